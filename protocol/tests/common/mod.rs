@@ -1,0 +1,174 @@
+//! One sample of every message, shared by the golden, round-trip and
+//! cross-language tests.
+
+#![allow(dead_code, reason = "each test binary uses a part of the samples")]
+#![allow(
+    clippy::unwrap_used,
+    reason = "test code: a panic is the failure report"
+)]
+
+use std::time::Duration;
+
+use protocol::{
+    CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
+    Guidance, Heartbeat, Id, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState, StationStamp,
+    Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoCodec, VideoFrame,
+};
+
+pub fn id(name: &str) -> Id {
+    Id::new(name).unwrap()
+}
+
+pub fn command() -> Command {
+    Command {
+        station_id: id("station-1"),
+        seq: 42,
+        station_stamp: StationStamp::from_nanos(1_234_567_890),
+        steering: -0.25,
+        throttle: 0.5,
+        brake: 0.125,
+        echo: Some(Echo {
+            vehicle_stamp: VehicleStamp::from_nanos(987_654_321),
+            held: Duration::from_millis(35),
+        }),
+        e_stop: false,
+        deadman: true,
+    }
+}
+
+pub fn first_command() -> Command {
+    Command {
+        station_id: id("station-1"),
+        seq: 0,
+        station_stamp: StationStamp::from_nanos(0),
+        steering: 0.0,
+        throttle: 0.0,
+        brake: 1.0,
+        echo: None,
+        e_stop: true,
+        deadman: false,
+    }
+}
+
+pub fn vehicle_state() -> VehicleState {
+    VehicleState {
+        vehicle_id: id("car1"),
+        seq: 7,
+        stamp: VehicleStamp::from_nanos(5_000_000_000),
+        world_from_vehicle: Pose2 {
+            x: 12.5,
+            y: -3.75,
+            yaw: 1.5,
+        },
+        speed: 8.25,
+        yaw_rate: 0.0625,
+        accel: -0.5,
+        steering_angle: 0.03125,
+        mode: ControlMode::Ptgc,
+        safety: SafetyState::Nominal,
+        measured_delay: Some(Duration::from_millis(412)),
+        controller_id: Some(id("station-1")),
+    }
+}
+
+pub fn video_frame(payload_len: usize) -> VideoFrame {
+    VideoFrame {
+        camera_id: id("front"),
+        seq: 3,
+        capture_stamp: VehicleStamp::from_nanos(5_050_000_000),
+        codec: VideoCodec::H264,
+        key_frame: true,
+        width: 800,
+        height: 600,
+        intrinsics: CameraIntrinsics {
+            fx: 400.0,
+            fy: 400.0,
+            cx: 400.0,
+            cy: 300.0,
+        },
+        vehicle_from_camera: Pose3 {
+            x: 0.5,
+            y: 0.0,
+            z: 1.25,
+            roll: 0.0,
+            pitch: 0.0625,
+            yaw: 0.0,
+        },
+        payload: (0..payload_len).map(|i| (i % 251) as u8).collect(),
+    }
+}
+
+pub fn guidance() -> Guidance {
+    let points = |curvature: f64| {
+        (1..=4)
+            .map(|k| {
+                let t = f64::from(k) * 0.5;
+                TrajectoryPoint {
+                    t,
+                    x: 8.0 * t,
+                    y: curvature * t * t,
+                    yaw: curvature * t,
+                    speed: 8.0,
+                }
+            })
+            .collect()
+    };
+    Guidance {
+        seq: 11,
+        anchor: VehicleStamp::from_nanos(4_600_000_000),
+        trajectories: vec![
+            Trajectory {
+                probability: 0.75,
+                points: points(0.25),
+            },
+            Trajectory {
+                probability: 0.25,
+                points: points(-0.5),
+            },
+        ],
+        chosen: 0,
+        preview_point: Point2 { x: 3.5, y: 0.25 },
+        delay: Duration::from_millis(412),
+    }
+}
+
+pub fn control_requests() -> Vec<ControlRequest> {
+    [
+        ControlAction::Claim,
+        ControlAction::Release,
+        ControlAction::SetMode(ControlMode::Dc),
+        ControlAction::EngageEStop,
+        ControlAction::ReleaseEStop,
+        ControlAction::RequestKeyFrame {
+            camera_id: id("front"),
+        },
+    ]
+    .into_iter()
+    .enumerate()
+    .map(|(i, action)| ControlRequest {
+        station_id: id("station-1"),
+        request_id: i as u64 + 1,
+        action,
+    })
+    .collect()
+}
+
+pub fn control_reply() -> ControlReply {
+    ControlReply {
+        request_id: 1,
+        status: ReplyStatus::Rejected,
+        reason: "station-2 holds control".to_owned(),
+        controller_id: Some(id("station-2")),
+        mode: ControlMode::Dc,
+        safety: SafetyState::Idle,
+    }
+}
+
+pub fn heartbeat() -> Heartbeat {
+    Heartbeat {
+        sender_id: id("car1"),
+        role: Role::Vehicle,
+        seq: 99,
+        stamp_ns: 5_100_000_000,
+    }
+}

@@ -1,0 +1,302 @@
+//! Property tests: valid messages survive a round trip unchanged, and no
+//! input, random or hostile, makes a decoder panic or return a value that
+//! breaks the protocol's rules.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a panic is the failure report"
+)]
+
+mod common;
+
+use std::time::Duration;
+
+use proptest::collection::vec;
+use proptest::prelude::*;
+use prost::Message as _;
+use protocol::{
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Guidance, Heartbeat,
+    Id, Message, Point2, Pose2, ReplyStatus, Role, SafetyState, StationStamp, Trajectory,
+    TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, wire,
+};
+
+fn ids() -> impl Strategy<Value = Id> {
+    "[A-Za-z0-9_-]{1,64}".prop_map(|s| Id::new(s).unwrap())
+}
+
+fn modes() -> impl Strategy<Value = ControlMode> {
+    prop_oneof![Just(ControlMode::Dc), Just(ControlMode::Ptgc)]
+}
+
+fn safety_states() -> impl Strategy<Value = SafetyState> {
+    prop_oneof![
+        Just(SafetyState::Idle),
+        Just(SafetyState::Nominal),
+        Just(SafetyState::Degraded),
+        Just(SafetyState::MinimalRiskStop),
+        Just(SafetyState::EStop),
+    ]
+}
+
+prop_compose! {
+    fn commands()(
+        station_id in ids(),
+        seq in any::<u64>(),
+        stamp in any::<u64>(),
+        steering in -1.0..=1.0f64,
+        throttle in 0.0..=1.0f64,
+        brake in 0.0..=1.0f64,
+        echo in proptest::option::of((any::<u64>(), 0..=60_000_000_000u64)),
+        e_stop in any::<bool>(),
+        deadman in any::<bool>(),
+    ) -> Command {
+        Command {
+            station_id,
+            seq,
+            station_stamp: StationStamp::from_nanos(stamp),
+            steering,
+            throttle,
+            brake,
+            echo: echo.map(|(v, held)| Echo {
+                vehicle_stamp: VehicleStamp::from_nanos(v),
+                held: Duration::from_nanos(held),
+            }),
+            e_stop,
+            deadman,
+        }
+    }
+}
+
+prop_compose! {
+    fn vehicle_states()(
+        vehicle_id in ids(),
+        seq in any::<u64>(),
+        stamp in any::<u64>(),
+        x in -1e6..1e6f64,
+        y in -1e6..1e6f64,
+        yaw in -10.0..10.0f64,
+        speed in -100.0..=100.0f64,
+        yaw_rate in -10.0..=10.0f64,
+        accel in -100.0..=100.0f64,
+        steering_angle in -1.5..=1.5f64,
+        mode in modes(),
+        safety in safety_states(),
+        delay in proptest::option::of(any::<u64>()),
+        controller_id in proptest::option::of(ids()),
+    ) -> VehicleState {
+        VehicleState {
+            vehicle_id,
+            seq,
+            stamp: VehicleStamp::from_nanos(stamp),
+            world_from_vehicle: Pose2 { x, y, yaw },
+            speed,
+            yaw_rate,
+            accel,
+            steering_angle,
+            mode,
+            safety,
+            measured_delay: delay.map(Duration::from_nanos),
+            controller_id,
+        }
+    }
+}
+
+prop_compose! {
+    fn video_frames()(
+        payload in vec(any::<u8>(), 1..4096),
+        seq in any::<u64>(),
+        key_frame in any::<bool>(),
+        width in 1..=8192u32,
+        height in 1..=8192u32,
+    ) -> VideoFrame {
+        let mut frame = common::video_frame(1);
+        frame.payload = payload;
+        frame.seq = seq;
+        frame.key_frame = key_frame;
+        frame.width = width;
+        frame.height = height;
+        frame.intrinsics.cx = f64::from(width) / 2.0;
+        frame.intrinsics.cy = f64::from(height) / 2.0;
+        frame
+    }
+}
+
+prop_compose! {
+    fn trajectory()(n in 1..40usize, dt in 0.01..0.5f64, v in 0.0..30.0f64, w in -1.0..1.0f64)
+        -> Vec<TrajectoryPoint>
+    {
+        (1..=n)
+            .map(|k| {
+                let t = k as f64 * dt;
+                TrajectoryPoint { t, x: v * t, y: w * t * t, yaw: w * t, speed: v }
+            })
+            .collect()
+    }
+}
+
+prop_compose! {
+    fn guidances()(
+        trajectories in vec((0.01..1.0f64, trajectory()), 1..8),
+        chosen_seed in any::<usize>(),
+        seq in any::<u64>(),
+        anchor in any::<u64>(),
+        preview in (-50.0..50.0f64, -50.0..50.0f64),
+        delay_ms in 0..2000u64,
+    ) -> Guidance {
+        let total: f64 = trajectories.iter().map(|(w, _)| w).sum();
+        let chosen = chosen_seed % trajectories.len();
+        Guidance {
+            seq,
+            anchor: VehicleStamp::from_nanos(anchor),
+            trajectories: trajectories
+                .into_iter()
+                .map(|(w, points)| Trajectory { probability: w / total, points })
+                .collect(),
+            chosen,
+            preview_point: Point2 { x: preview.0, y: preview.1 },
+            delay: Duration::from_millis(delay_ms),
+        }
+    }
+}
+
+fn control_requests() -> impl Strategy<Value = ControlRequest> {
+    let actions = prop_oneof![
+        Just(ControlAction::Claim),
+        Just(ControlAction::Release),
+        modes().prop_map(ControlAction::SetMode),
+        Just(ControlAction::EngageEStop),
+        Just(ControlAction::ReleaseEStop),
+        ids().prop_map(|camera_id| ControlAction::RequestKeyFrame { camera_id }),
+    ];
+    (ids(), any::<u64>(), actions).prop_map(|(station_id, request_id, action)| ControlRequest {
+        station_id,
+        request_id,
+        action,
+    })
+}
+
+prop_compose! {
+    fn control_replies()(
+        request_id in any::<u64>(),
+        accepted in any::<bool>(),
+        reason in "[ -~]{0,256}",
+        controller_id in proptest::option::of(ids()),
+        mode in modes(),
+        safety in safety_states(),
+    ) -> ControlReply {
+        ControlReply {
+            request_id,
+            status: if accepted { ReplyStatus::Accepted } else { ReplyStatus::Rejected },
+            reason,
+            controller_id,
+            mode,
+            safety,
+        }
+    }
+}
+
+prop_compose! {
+    fn heartbeats()(sender_id in ids(), station in any::<bool>(), seq in any::<u64>(), stamp_ns in any::<u64>())
+        -> Heartbeat
+    {
+        Heartbeat {
+            sender_id,
+            role: if station { Role::Station } else { Role::Vehicle },
+            seq,
+            stamp_ns,
+        }
+    }
+}
+
+fn round_trip<M: Message + PartialEq + std::fmt::Debug>(message: &M) -> Result<(), TestCaseError> {
+    let bytes = message
+        .encode()
+        .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    prop_assert_eq!(
+        &M::decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?,
+        message
+    );
+    Ok(())
+}
+
+/// Decodes `bytes` as every message; only `Ok` or `Err` may come back.
+fn decode_all(bytes: &[u8]) {
+    let _ = Command::decode(bytes);
+    let _ = VehicleState::decode(bytes);
+    let _ = VideoFrame::decode(bytes);
+    let _ = Guidance::decode(bytes);
+    let _ = ControlRequest::decode(bytes);
+    let _ = ControlReply::decode(bytes);
+    let _ = Heartbeat::decode(bytes);
+}
+
+proptest! {
+    #[test]
+    fn commands_round_trip(m in commands()) { round_trip(&m)?; }
+
+    #[test]
+    fn vehicle_states_round_trip(m in vehicle_states()) { round_trip(&m)?; }
+
+    #[test]
+    fn video_frames_round_trip(m in video_frames()) { round_trip(&m)?; }
+
+    #[test]
+    fn guidances_round_trip(m in guidances()) { round_trip(&m)?; }
+
+    #[test]
+    fn control_requests_round_trip(m in control_requests()) { round_trip(&m)?; }
+
+    #[test]
+    fn control_replies_round_trip(m in control_replies()) { round_trip(&m)?; }
+
+    #[test]
+    fn heartbeats_round_trip(m in heartbeats()) { round_trip(&m)?; }
+
+    #[test]
+    fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512)) {
+        decode_all(&bytes);
+    }
+
+    #[test]
+    fn corrupted_messages_never_panic(
+        position in any::<prop::sample::Index>(),
+        value in any::<u8>(),
+        cut in any::<prop::sample::Index>(),
+    ) {
+        for valid in [
+            common::command().encode().unwrap(),
+            common::vehicle_state().encode().unwrap(),
+            common::guidance().encode().unwrap(),
+            common::video_frame(64).encode().unwrap(),
+        ] {
+            let mut bytes = valid.clone();
+            bytes[position.index(valid.len())] = value;
+            decode_all(&bytes);
+            decode_all(&valid[..cut.index(valid.len())]);
+        }
+    }
+
+    /// Whatever numbers a peer puts on the wire, a decoded command obeys the
+    /// protocol's ranges.
+    #[test]
+    fn decoded_commands_are_always_in_range(
+        steering in any::<f64>(),
+        throttle in any::<f64>(),
+        brake in any::<f64>(),
+        held_ns in any::<u64>(),
+    ) {
+        let mut raw = common::command().encode().map(|b| wire::Envelope::decode(b.as_slice()).unwrap()).unwrap();
+        let Some(wire::envelope::Body::Command(command)) = raw.body.as_mut() else { unreachable!() };
+        command.steering = steering;
+        command.throttle = throttle;
+        command.brake = brake;
+        if let Some(echo) = command.echo.as_mut() { echo.held_ns = held_ns; }
+        if let Ok(decoded) = Command::decode(&raw.encode_to_vec()) {
+            prop_assert!((-1.0..=1.0).contains(&decoded.steering));
+            prop_assert!((0.0..=1.0).contains(&decoded.throttle));
+            prop_assert!((0.0..=1.0).contains(&decoded.brake));
+            prop_assert!(decoded.echo.is_some_and(|e| e.held <= Duration::from_secs(60)));
+        }
+    }
+}
