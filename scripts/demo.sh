@@ -3,18 +3,25 @@
 #
 # The main job will be a field-style demo session: vehicle-agent, netem with
 # the radio profile (180-550 ms) and a headless operator-station driving
-# laps, recorded and summarised (TCT, D2C, SE). The simulated vehicle and the
-# station are not built yet, so for now it builds everything, checks the wire
-# format against Python's protobuf, and says what is missing.
+# laps, recorded and summarised (TCT, D2C, SE). The control core and the
+# networked station are not built yet, so for now it builds everything,
+# checks the wire format against Python's protobuf, drives the simulated car
+# around the paper's test road with a scripted driver and writes what its
+# sensors see, and says what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 cargo build --workspace --locked
 cargo test --locked -p protocol --test python_cross_check --quiet
-cat <<'MSG'
+out=out/preview
+cargo run --locked --quiet -p vehicle-agent -- sim \
+  --road vehicle-agent/roads/ptgc-test-road.toml --seconds 10 --out "$out"
+cat <<MSG
 
-demo: the workspace builds and the wire format checks out against an independent
-decoder. The demo session itself is not built yet: it needs the simulated world
-and sensors, the control core and the networked vehicle-agent / operator-station
-(open issues; see ARCHITECTURE.md).
+demo: the workspace builds, the wire format checks out against an independent
+decoder, and $out/ holds 10 s of the simulated car on the paper's test road:
+camera/*.png (driver view), bev/*.png (LiDAR bird's-eye view: red non-ground,
+green ground), camera.h264 (the encoded video) and trajectory.csv.
+The demo session itself is not built yet: it needs the control core and the
+networked vehicle-agent / operator-station (open issues; see ARCHITECTURE.md).
 MSG

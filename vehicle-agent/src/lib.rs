@@ -1,0 +1,6 @@
+//! The vehicle side of the PTGC teleoperation system.
+
+pub mod camera;
+pub mod preview;
+pub mod road;
+pub mod sim;

@@ -1,0 +1,188 @@
+//! The simulated car: parameters, actuators (lag, rate and range limits) and
+//! the forces that rapier's ray-cast vehicle does not model (engine power,
+//! drag, rolling resistance).
+
+use serde::{Deserialize, Serialize};
+
+/// A mid-size car, front-wheel drive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleParams {
+    /// Distance between the axles, m.
+    pub wheelbase: f64,
+    /// Distance between the left and right wheels, m.
+    pub track: f64,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Body length, width, height, m.
+    pub body_size: [f64; 3],
+    /// How far the body's centre is ahead of the rear axle, m.
+    pub body_center_ahead_of_rear_axle: f64,
+    /// Wheel radius, m.
+    pub wheel_radius: f64,
+    /// Largest road-wheel angle, rad.
+    pub max_steer: f64,
+    /// Fastest road-wheel angle change, rad/s.
+    pub max_steer_rate: f64,
+    /// Time constant of the steering actuator, s.
+    pub steer_lag: f64,
+    /// Time constant of the throttle and brake actuators, s.
+    pub pedal_lag: f64,
+    /// Largest driving force at the wheels, N.
+    pub max_drive_force: f64,
+    /// Engine power at the wheels, W (caps the force at speed).
+    pub max_power: f64,
+    /// Largest braking force, all wheels together, N.
+    pub max_brake_force: f64,
+    /// Tyre–road friction coefficient.
+    pub tyre_friction: f64,
+    /// Drag area c_d·A, m².
+    pub drag_area: f64,
+    /// Rolling resistance coefficient.
+    pub rolling_resistance: f64,
+}
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        Self {
+            wheelbase: 2.9,
+            track: 1.6,
+            mass: 1800.0,
+            body_size: [4.8, 1.85, 1.45],
+            body_center_ahead_of_rear_axle: 1.45,
+            wheel_radius: 0.33,
+            max_steer: 35f64.to_radians(),
+            max_steer_rate: 60f64.to_radians(),
+            steer_lag: 0.08,
+            pedal_lag: 0.12,
+            max_drive_force: 6_000.0,
+            max_power: 110_000.0,
+            max_brake_force: 16_000.0,
+            tyre_friction: 1.0,
+            drag_area: 0.7,
+            rolling_resistance: 0.012,
+        }
+    }
+}
+
+/// What the driver (or the tracker) asks of the car.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Controls {
+    /// Normalised steering, -1 (full right) ..= 1 (full left).
+    pub steering: f64,
+    /// Throttle, 0 ..= 1.
+    pub throttle: f64,
+    /// Brake, 0 ..= 1.
+    pub brake: f64,
+}
+
+impl Controls {
+    /// The same controls with every value clamped into its range and NaN
+    /// treated as zero (brake: full), so bad input can never reach the physics.
+    pub fn sanitized(self) -> Self {
+        let clamp =
+            |v: f64, lo: f64, hi: f64, nan: f64| if v.is_nan() { nan } else { v.clamp(lo, hi) };
+        Self {
+            steering: clamp(self.steering, -1.0, 1.0, 0.0),
+            throttle: clamp(self.throttle, 0.0, 1.0, 0.0),
+            brake: clamp(self.brake, 0.0, 1.0, 1.0),
+        }
+    }
+}
+
+/// The actuators between the controls and the wheels.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Actuators {
+    /// Road-wheel angle, rad.
+    pub steer: f64,
+    /// Throttle, 0 ..= 1.
+    pub throttle: f64,
+    /// Brake, 0 ..= 1.
+    pub brake: f64,
+}
+
+impl Actuators {
+    /// Moves the actuators towards `controls` over `dt`: first-order lag,
+    /// then the steering-rate and range limits.
+    pub fn update(&mut self, params: &VehicleParams, controls: Controls, dt: f64) {
+        let controls = controls.sanitized();
+        let target_steer = controls.steering * params.max_steer;
+        let alpha_steer = dt / (params.steer_lag + dt);
+        let wanted = self.steer + alpha_steer * (target_steer - self.steer);
+        let max_change = params.max_steer_rate * dt;
+        self.steer = (self.steer + (wanted - self.steer).clamp(-max_change, max_change))
+            .clamp(-params.max_steer, params.max_steer);
+        let alpha_pedal = dt / (params.pedal_lag + dt);
+        self.throttle += alpha_pedal * (controls.throttle - self.throttle);
+        self.brake += alpha_pedal * (controls.brake - self.brake);
+    }
+
+    /// Driving force at the wheels at `speed`, N.
+    pub fn drive_force(&self, params: &VehicleParams, speed: f64) -> f64 {
+        let power_limited = params.max_power / speed.abs().max(1.0);
+        self.throttle * params.max_drive_force.min(power_limited)
+    }
+}
+
+/// Air drag and rolling resistance opposing `speed`, N (positive: backwards).
+pub fn resistance(params: &VehicleParams, speed: f64) -> f64 {
+    const AIR_DENSITY: f64 = 1.2;
+    const G: f64 = 9.81;
+    let drag = 0.5 * AIR_DENSITY * params.drag_area * speed * speed.abs();
+    let rolling = params.rolling_resistance * params.mass * G * speed.signum();
+    if speed.abs() < 0.05 {
+        drag
+    } else {
+        drag + rolling
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steering_is_rate_limited_and_lagged() {
+        let params = VehicleParams::default();
+        let mut actuators = Actuators::default();
+        let full_left = Controls {
+            steering: 1.0,
+            ..Controls::default()
+        };
+        actuators.update(&params, full_left, 0.01);
+        assert!(actuators.steer <= params.max_steer_rate * 0.01 + 1e-12);
+        for _ in 0..300 {
+            actuators.update(&params, full_left, 0.01);
+        }
+        assert!((actuators.steer - params.max_steer).abs() < 1e-3);
+    }
+
+    #[test]
+    fn bad_controls_are_made_safe() {
+        let controls = Controls {
+            steering: f64::NAN,
+            throttle: 7.0,
+            brake: f64::NAN,
+        }
+        .sanitized();
+        assert_eq!(
+            controls,
+            Controls {
+                steering: 0.0,
+                throttle: 1.0,
+                brake: 1.0
+            }
+        );
+    }
+
+    #[test]
+    fn engine_power_caps_the_force_at_speed() {
+        let params = VehicleParams::default();
+        let actuators = Actuators {
+            throttle: 1.0,
+            ..Actuators::default()
+        };
+        assert_eq!(actuators.drive_force(&params, 5.0), params.max_drive_force);
+        assert!((actuators.drive_force(&params, 40.0) - params.max_power / 40.0).abs() < 1e-9);
+    }
+}
