@@ -15,6 +15,7 @@ pub mod bev;
 pub mod driver;
 pub mod ground;
 pub mod lidar;
+mod raycast;
 pub mod scene;
 pub mod vehicle;
 
@@ -161,8 +162,8 @@ pub struct Sim {
     network: RoadNetwork,
     centerlines: Vec<Centerline>,
     world: PhysicsWorld,
-    ground: ColliderHandle,
     ground_map: GroundMap,
+    static_scene: raycast::StaticScene,
     chassis: RigidBodyHandle,
     chassis_collider: ColliderHandle,
     car: DynamicRayCastVehicleController,
@@ -329,13 +330,14 @@ impl Sim {
         }
 
         let ground_map = GroundMap::new(&network.roads, &centerlines);
+        let static_scene = raycast::StaticScene::new(&world.colliders, ground);
         let mut sim = Self {
             config,
             network,
             centerlines,
             world,
-            ground,
             ground_map,
+            static_scene,
             chassis,
             chassis_collider,
             car,
@@ -536,7 +538,8 @@ impl Sim {
     }
 
     /// Casts a ray from `origin` along the unit vector `dir` (world frame)
-    /// against everything but the car; returns the distance and what was hit.
+    /// against the static world (not the car); returns the distance and what
+    /// was hit.
     ///
     /// The ground is the plane z = 0, met in closed form; only the stretch of
     /// the ray above it is searched for curbs and objects.
@@ -552,20 +555,12 @@ impl Sim {
             f64::INFINITY
         };
         let limit = max_range.min(to_ground);
-        let queries = self.world.broad_phase.as_query_pipeline(
-            self.world.narrow_phase.query_dispatcher(),
-            &self.world.bodies,
-            &self.world.colliders,
-            QueryFilter::default()
-                .exclude_rigid_body(self.chassis)
-                .exclude_collider(self.ground),
-        );
         let ray = Ray::new(
             vec3(origin.x, origin.y, origin.z),
             vec3(dir.x, dir.y, dir.z),
         );
-        match queries.cast_ray(&ray, limit as f32, true) {
-            Some((handle, toi)) => Some((f64::from(toi), self.surface(handle)?)),
+        match self.static_scene.cast_ray(&ray, limit as f32) {
+            Some((toi, surface)) => Some((f64::from(toi), surface)),
             None => (to_ground <= max_range).then_some((to_ground, Surface::Ground)),
         }
     }
