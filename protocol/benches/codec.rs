@@ -9,62 +9,22 @@
     reason = "bench set-up: a panic is the failure report"
 )]
 
-use std::time::Duration;
-
 use divan::{Bencher, black_box};
-use protocol::{
-    CameraIntrinsics, Command, Echo, Id, Message, Pose3, StationStamp, VehicleStamp, VideoCodec,
-    VideoFrame,
-};
+use protocol::{Command, Message, VideoFrame};
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 fn main() {
     divan::main();
 }
 
 fn command() -> Command {
-    Command {
-        station_id: Id::new("station-1").unwrap(),
-        seq: 123_456,
-        station_stamp: StationStamp::from_nanos(9_876_543_210),
-        steering: -0.2,
-        throttle: 0.45,
-        brake: 0.0,
-        echo: Some(Echo {
-            vehicle_stamp: VehicleStamp::from_nanos(1_234_567_890),
-            held: Duration::from_millis(17),
-        }),
-        e_stop: false,
-        deadman: true,
-    }
+    common::command()
 }
 
 fn video_frame() -> VideoFrame {
-    VideoFrame {
-        camera_id: Id::new("front").unwrap(),
-        seq: 9_000,
-        capture_stamp: VehicleStamp::from_nanos(1_234_567_890),
-        codec: VideoCodec::H264,
-        key_frame: false,
-        width: 800,
-        height: 600,
-        intrinsics: CameraIntrinsics {
-            fx: 400.0,
-            fy: 400.0,
-            cx: 400.0,
-            cy: 300.0,
-        },
-        vehicle_from_camera: Pose3 {
-            x: 0.5,
-            y: 0.0,
-            z: 1.3,
-            roll: 0.0,
-            pitch: 0.05,
-            yaw: 0.0,
-        },
-        payload: (0..100_000u32)
-            .map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8)
-            .collect(),
-    }
+    common::video_frame(100_000)
 }
 
 #[divan::bench]

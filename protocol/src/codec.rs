@@ -211,6 +211,27 @@ mod tests {
     }
 
     #[test]
+    fn names_missing_and_unknown_enum_values() {
+        let state = wire::VehicleState {
+            vehicle_id: "car1".to_owned(),
+            world_from_vehicle: Some(wire::Pose2::default()),
+            mode: 7,
+            safety: wire::SafetyState::Nominal.into(),
+            ..wire::VehicleState::default()
+        };
+        let bytes = envelope(1, Some(Body::VehicleState(state.clone())));
+        let error = VehicleState::decode(&bytes).unwrap_err().to_string();
+        assert_eq!(
+            error,
+            "invalid message: vehicle_state.mode has the unknown value 7"
+        );
+        let unset = wire::VehicleState { mode: 0, ..state };
+        let bytes = envelope(1, Some(Body::VehicleState(unset)));
+        let error = VehicleState::decode(&bytes).unwrap_err().to_string();
+        assert_eq!(error, "invalid message: vehicle_state.mode is missing");
+    }
+
+    #[test]
     fn validates_on_encode_as_on_decode() {
         let mut bad = command();
         bad.throttle = f64::NAN;

@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use crate::validate::{
-    at_most, field, finite, id, in_range, int_in_range, length, optional_id, required,
+    at_most, enum_field, field, finite, id, in_range, int_in_range, length, optional_id, required,
 };
 use crate::{FieldError, Id, StationStamp, VehicleStamp, wire};
 
@@ -126,17 +126,11 @@ pub enum ControlMode {
 
 impl ControlMode {
     fn from_wire(path: &str, raw: i32) -> Result<Self, FieldError> {
-        match wire::ControlMode::try_from(raw) {
-            Ok(wire::ControlMode::Dc) => Ok(Self::Dc),
-            Ok(wire::ControlMode::Ptgc) => Ok(Self::Ptgc),
-            Ok(wire::ControlMode::Unspecified) => Err(FieldError::Missing {
-                field: path.to_owned(),
-            }),
-            Err(_) => Err(FieldError::UnknownEnum {
-                field: path.to_owned(),
-                value: raw,
-            }),
-        }
+        enum_field(path, raw, |mode| match mode {
+            wire::ControlMode::Dc => Some(Self::Dc),
+            wire::ControlMode::Ptgc => Some(Self::Ptgc),
+            wire::ControlMode::Unspecified => None,
+        })
     }
 
     fn to_wire(self) -> i32 {
@@ -166,20 +160,14 @@ pub enum SafetyState {
 impl SafetyState {
     fn from_wire(path: &str, raw: i32) -> Result<Self, FieldError> {
         use wire::SafetyState as W;
-        match W::try_from(raw) {
-            Ok(W::Idle) => Ok(Self::Idle),
-            Ok(W::Nominal) => Ok(Self::Nominal),
-            Ok(W::Degraded) => Ok(Self::Degraded),
-            Ok(W::MinimalRiskStop) => Ok(Self::MinimalRiskStop),
-            Ok(W::EStop) => Ok(Self::EStop),
-            Ok(W::Unspecified) => Err(FieldError::Missing {
-                field: path.to_owned(),
-            }),
-            Err(_) => Err(FieldError::UnknownEnum {
-                field: path.to_owned(),
-                value: raw,
-            }),
-        }
+        enum_field(path, raw, |state| match state {
+            W::Idle => Some(Self::Idle),
+            W::Nominal => Some(Self::Nominal),
+            W::Degraded => Some(Self::Degraded),
+            W::MinimalRiskStop => Some(Self::MinimalRiskStop),
+            W::EStop => Some(Self::EStop),
+            W::Unspecified => None,
+        })
     }
 
     fn to_wire(self) -> i32 {
@@ -380,20 +368,10 @@ pub struct VideoFrame {
 
 impl VideoFrame {
     pub(crate) fn from_wire(raw: wire::VideoFrame) -> Result<Self, FieldError> {
-        let codec = match wire::VideoCodec::try_from(raw.codec) {
-            Ok(wire::VideoCodec::H264) => VideoCodec::H264,
-            Ok(wire::VideoCodec::Unspecified) => {
-                return Err(FieldError::Missing {
-                    field: "video_frame.codec".to_owned(),
-                });
-            }
-            Err(_) => {
-                return Err(FieldError::UnknownEnum {
-                    field: "video_frame.codec".to_owned(),
-                    value: raw.codec,
-                });
-            }
-        };
+        let codec = enum_field("video_frame.codec", raw.codec, |codec| match codec {
+            wire::VideoCodec::H264 => Some(VideoCodec::H264),
+            wire::VideoCodec::Unspecified => None,
+        })?;
         let k = required("video_frame.intrinsics", raw.intrinsics)?;
         let p = required("video_frame.vehicle_from_camera", raw.vehicle_from_camera)?;
         Ok(Self {
@@ -790,21 +768,11 @@ pub struct ControlReply {
 
 impl ControlReply {
     pub(crate) fn from_wire(raw: wire::ControlReply) -> Result<Self, FieldError> {
-        let status = match wire::ReplyStatus::try_from(raw.status) {
-            Ok(wire::ReplyStatus::Accepted) => ReplyStatus::Accepted,
-            Ok(wire::ReplyStatus::Rejected) => ReplyStatus::Rejected,
-            Ok(wire::ReplyStatus::Unspecified) => {
-                return Err(FieldError::Missing {
-                    field: "control_reply.status".to_owned(),
-                });
-            }
-            Err(_) => {
-                return Err(FieldError::UnknownEnum {
-                    field: "control_reply.status".to_owned(),
-                    value: raw.status,
-                });
-            }
-        };
+        let status = enum_field("control_reply.status", raw.status, |status| match status {
+            wire::ReplyStatus::Accepted => Some(ReplyStatus::Accepted),
+            wire::ReplyStatus::Rejected => Some(ReplyStatus::Rejected),
+            wire::ReplyStatus::Unspecified => None,
+        })?;
         Ok(Self {
             request_id: raw.request_id,
             status,
@@ -863,21 +831,11 @@ pub struct Heartbeat {
 
 impl Heartbeat {
     pub(crate) fn from_wire(raw: wire::Heartbeat) -> Result<Self, FieldError> {
-        let role = match wire::Role::try_from(raw.role) {
-            Ok(wire::Role::Station) => Role::Station,
-            Ok(wire::Role::Vehicle) => Role::Vehicle,
-            Ok(wire::Role::Unspecified) => {
-                return Err(FieldError::Missing {
-                    field: "heartbeat.role".to_owned(),
-                });
-            }
-            Err(_) => {
-                return Err(FieldError::UnknownEnum {
-                    field: "heartbeat.role".to_owned(),
-                    value: raw.role,
-                });
-            }
-        };
+        let role = enum_field("heartbeat.role", raw.role, |role| match role {
+            wire::Role::Station => Some(Role::Station),
+            wire::Role::Vehicle => Some(Role::Vehicle),
+            wire::Role::Unspecified => None,
+        })?;
         Ok(Self {
             sender_id: id("heartbeat.sender_id", raw.sender_id)?,
             role,

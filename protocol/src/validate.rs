@@ -86,6 +86,25 @@ pub(crate) fn optional_id(path: &str, raw: String) -> Result<Option<Id>, FieldEr
     }
 }
 
+/// A protobuf enum field. `known` maps each specified wire value to its
+/// domain value and gives `None` for the `…_UNSPECIFIED` zero, which means
+/// the field was left out.
+pub(crate) fn enum_field<W: TryFrom<i32>, T>(
+    path: &str,
+    raw: i32,
+    known: impl FnOnce(W) -> Option<T>,
+) -> Result<T, FieldError> {
+    match W::try_from(raw) {
+        Ok(value) => known(value).ok_or_else(|| FieldError::Missing {
+            field: path.to_owned(),
+        }),
+        Err(_) => Err(FieldError::UnknownEnum {
+            field: path.to_owned(),
+            value: raw,
+        }),
+    }
+}
+
 /// A required sub-message.
 pub(crate) fn required<T>(path: &str, value: Option<T>) -> Result<T, FieldError> {
     value.ok_or_else(|| FieldError::Missing {

@@ -66,6 +66,31 @@ fn dashed(offset: f64) -> Line {
     }
 }
 
+impl Line {
+    /// The lateral extent of the paint: (right side, left side) offsets.
+    pub fn band(&self) -> (f64, f64) {
+        (
+            self.offset - LINE_WIDTH_M / 2.0,
+            self.offset + LINE_WIDTH_M / 2.0,
+        )
+    }
+
+    /// The stretches `(s0, s1)` of a road of `length` that this line paints:
+    /// all of it when solid, one dash per period when dashed.
+    pub fn spans(&self, length: f64) -> Vec<(f64, f64)> {
+        if !self.dashed {
+            return vec![(0.0, length)];
+        }
+        let mut spans = Vec::new();
+        let mut s = 0.0;
+        while s < length {
+            spans.push((s, (s + DASH_M).min(length)));
+            s += DASH_PERIOD_M;
+        }
+        spans
+    }
+}
+
 /// Whether the road surface at (`s`, `offset`) is painted.
 pub fn is_painted(lines: &[Line], s: f64, offset: f64) -> bool {
     lines.iter().any(|line| {

@@ -4,7 +4,7 @@
 
 use nalgebra::Point2;
 
-use crate::road::markings::{self, DASH_M, DASH_PERIOD_M, LINE_WIDTH_M};
+use crate::road::markings;
 use crate::road::{Centerline, Road};
 
 /// Cell size, m.
@@ -75,25 +75,9 @@ impl GroundMap {
                 Ground::Asphalt,
             );
             for paint in markings::lines(cs) {
-                let (lo, hi) = (
-                    paint.offset - LINE_WIDTH_M / 2.0,
-                    paint.offset + LINE_WIDTH_M / 2.0,
-                );
-                if paint.dashed {
-                    let mut s = 0.0;
-                    while s < line.length() {
-                        map.fill_band(
-                            line,
-                            s,
-                            (s + DASH_M).min(line.length()),
-                            lo,
-                            hi,
-                            Ground::Paint,
-                        );
-                        s += DASH_PERIOD_M;
-                    }
-                } else {
-                    map.fill_band(line, 0.0, line.length(), lo, hi, Ground::Paint);
+                let (lo, hi) = paint.band();
+                for (s0, s1) in paint.spans(line.length()) {
+                    map.fill_band(line, s0, s1, lo, hi, Ground::Paint);
                 }
             }
         }
@@ -183,6 +167,7 @@ impl GroundMap {
 mod tests {
     use super::*;
     use crate::road::RoadNetwork;
+    use crate::road::markings::{DASH_M, DASH_PERIOD_M, LINE_WIDTH_M};
 
     #[test]
     fn agrees_with_the_road_geometry() {

@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
 use crate::camera::Scene;
-use crate::road::markings::{self, DASH_M, DASH_PERIOD_M, LINE_WIDTH_M, Paint};
+use crate::road::markings::{self, Paint};
 use crate::road::{Centerline, ObjectKind, RoadNetwork};
 
 /// Step along a reference line when meshing, m.
@@ -78,19 +78,10 @@ pub fn build(network: &RoadNetwork) -> Scene {
                 Paint::White => color::WHITE,
                 Paint::Yellow => color::YELLOW,
             };
-            let (lo, hi) = (
-                paint.offset - LINE_WIDTH_M / 2.0,
-                paint.offset + LINE_WIDTH_M / 2.0,
-            );
-            if paint.dashed {
-                let mut s = 0.0;
-                while s < line.length() {
-                    let dash = stations_between(line, s, (s + DASH_M).min(line.length()));
-                    strip(&mut scene, line, &dash, lo, hi, PAINT_Z, rgb);
-                    s += DASH_PERIOD_M;
-                }
-            } else {
-                strip(&mut scene, line, &stations, lo, hi, PAINT_Z, rgb);
+            let (lo, hi) = paint.band();
+            for (s0, s1) in paint.spans(line.length()) {
+                let span = stations_between(line, s0, s1);
+                strip(&mut scene, line, &span, lo, hi, PAINT_Z, rgb);
             }
         }
         for object in &road.objects {
@@ -196,6 +187,7 @@ mod tests {
     use super::*;
     use crate::camera::{CameraModel, Renderer};
     use crate::preview::vehicle_from_camera;
+    use crate::road::markings::{DASH_PERIOD_M, LINE_WIDTH_M};
     use crate::road::{CrossSection, Road, Segment, StartPose};
 
     fn straight() -> RoadNetwork {
