@@ -1,6 +1,7 @@
 //! The vehicle side of the PTGC teleoperation system.
 
 pub mod camera;
+pub mod control;
 pub mod preview;
 pub mod road;
 pub mod sim;
