@@ -1,0 +1,597 @@
+//! Configuration: the TOML profile file and the command-line flags, both turned into
+//! a validated [`RelayConfig`] at this one boundary.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, ValueEnum};
+use serde::Deserialize;
+
+use crate::profile::{PRESETS, ProfileError, RawDelay, RawLoss, RawProfile};
+use crate::relay::{LinkConfig, Proto, RelayConfig};
+
+/// Errors building the configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The profile file could not be read.
+    #[error("profile file {path}: {error}")]
+    Read {
+        /// File.
+        path: String,
+        /// Cause.
+        error: std::io::Error,
+    },
+    /// The profile file is not valid TOML for this schema.
+    #[error("profile file {path}: {message}")]
+    Syntax {
+        /// File.
+        path: String,
+        /// Parser message (names the unknown field/variant and the expected ones).
+        message: String,
+    },
+    /// A value is out of range or unknown.
+    #[error("{origin}: {error}")]
+    Invalid {
+        /// File or `command line`.
+        origin: String,
+        /// Field and allowed values.
+        error: ProfileError,
+    },
+    /// Nothing to relay.
+    #[error(
+        "no links: give --link [NAME@]PROTO/LISTEN=UPSTREAM or a --profile file with [[link]] tables"
+    )]
+    NoLinks,
+}
+
+/// The profile file.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    control: Option<String>,
+    log: Option<PathBuf>,
+    seed: Option<u64>,
+    defaults: Option<RawProfile>,
+    #[serde(default)]
+    link: Vec<RawLink>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLink {
+    name: Option<String>,
+    proto: String,
+    listen: String,
+    upstream: String,
+    seed: Option<u64>,
+    both: Option<RawProfile>,
+    forward: Option<RawProfile>,
+    reverse: Option<RawProfile>,
+}
+
+/// Jitter distribution of `--jitter-ms`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Distribution {
+    /// `delay ± jitter`, uniform.
+    Uniform,
+    /// Normal, sd = jitter.
+    Normal,
+    /// Pareto-normal, sd = jitter, heavy right tail.
+    ParetoNormal,
+}
+
+/// Command line of the `netem` binary.
+#[derive(Debug, Parser)]
+#[command(
+    name = "netem",
+    version,
+    about = "User-space netem: a TCP/UDP relay adding radio-like delay, jitter, loss, rate limits and outages",
+    long_about = "User-space netem: a TCP/UDP relay adding radio-like delay, jitter, loss, rate limits and outages, \
+per direction, seeded and reproducible.\n\n\
+All delays in flags and profiles are ONE-WAY per direction. Preset names give the ROUND TRIP: \
+rtt-400 = 200 ms each way; radio = 180-550 ms round trip = 90-275 ms each way.\n\n\
+Live control (when --control is given): HTTP/1.1 on a loopback address:\n  \
+GET  /stats                                   per link/direction packets, bytes, drops, applied-delay p50/p95/p99\n  \
+GET  /links\n  \
+PUT  /links/<link>/<forward|reverse|both>/profile   body: profile TOML (or JSON); the next packet uses it\n  \
+POST /links/<link>/<forward|reverse|both>/outage?duration_ms=N\n\
+e.g. curl -X PUT --data 'preset = \"rtt-800\"' http://127.0.0.1:9901/links/link0/both/profile\n\n\
+forward = client (connects to LISTEN) -> UPSTREAM; reverse = UPSTREAM -> client.",
+    after_help = "Examples:\n  \
+netem --link tcp/127.0.0.1:7447=127.0.0.1:17447 --preset radio --control 127.0.0.1:9901\n  \
+netem --link udp/127.0.0.1:7447=127.0.0.1:17447 --delay-ms 100 --jitter-ms 20 --distribution normal --loss-pct 1\n  \
+netem --profile lab.toml --log delays.csv"
+)]
+pub struct Args {
+    /// TOML profile file with `[[link]]` tables (see the crate docs for the schema).
+    #[arg(long, value_name = "FILE")]
+    pub profile: Option<PathBuf>,
+    /// A link: `[NAME@]tcp|udp/LISTEN=UPSTREAM`, e.g. `zenoh@tcp/127.0.0.1:7447=127.0.0.1:17447`. Repeatable.
+    #[arg(long = "link", value_name = "SPEC")]
+    pub links: Vec<String>,
+    /// Preset for both directions: lan, radio, rtt-0, rtt-200, rtt-400, rtt-600, rtt-800, rtt-1000 (named by round trip).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// One-way delay (ms), per direction.
+    #[arg(long, value_name = "MS")]
+    pub delay_ms: Option<f64>,
+    /// Jitter (ms): half-width for uniform, standard deviation for normal / pareto-normal.
+    #[arg(long, value_name = "MS")]
+    pub jitter_ms: Option<f64>,
+    /// Jitter distribution.
+    #[arg(long, value_enum, default_value_t = Distribution::Normal)]
+    pub distribution: Distribution,
+    /// Correlation of successive jitter draws, 0 ≤ c < 1.
+    #[arg(long, default_value_t = 0.0)]
+    pub correlation: f64,
+    /// Replay a delay/loss trace CSV (`t_ms,delay_ms[,loss]`), looping.
+    #[arg(long, value_name = "CSV")]
+    pub trace: Option<PathBuf>,
+    /// Bernoulli loss in percent (UDP only; TCP cannot lose bytes).
+    #[arg(long, value_name = "PCT")]
+    pub loss_pct: Option<f64>,
+    /// Duplication in percent (UDP only).
+    #[arg(long, value_name = "PCT")]
+    pub duplicate_pct: Option<f64>,
+    /// Rate limit in kbit/s per direction.
+    #[arg(long, value_name = "KBIT")]
+    pub rate_kbit: Option<f64>,
+    /// Queue in front of the rate limit (bytes); full → tail drop (UDP) / back-pressure (TCP).
+    #[arg(long, value_name = "BYTES")]
+    pub queue_bytes: Option<u64>,
+    /// Let UDP datagrams overtake each other (off: release order = arrival order).
+    #[arg(long)]
+    pub reorder: bool,
+    /// Seed of all random processes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Loopback address for the HTTP control interface, e.g. 127.0.0.1:9901.
+    #[arg(long, value_name = "ADDR")]
+    pub control: Option<String>,
+    /// Write a per-packet CSV log of the delay applied.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// Validate the configuration, print it and exit.
+    #[arg(long)]
+    pub check: bool,
+}
+
+fn invalid(origin: &str, field: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        origin: origin.to_string(),
+        error: ProfileError {
+            field: field.into(),
+            message: message.into(),
+        },
+    }
+}
+
+fn parse_addr(origin: &str, field: &str, s: &str) -> Result<SocketAddr, ConfigError> {
+    s.parse().map_err(|_| {
+        invalid(
+            origin,
+            field,
+            format!("{s:?} is not an address; expected IP:PORT, e.g. 127.0.0.1:7447"),
+        )
+    })
+}
+
+fn parse_proto(origin: &str, field: &str, s: &str) -> Result<Proto, ConfigError> {
+    match s {
+        "tcp" => Ok(Proto::Tcp),
+        "udp" => Ok(Proto::Udp),
+        _ => Err(invalid(origin, field, format!("{s:?}; allowed: tcp, udp"))),
+    }
+}
+
+fn parse_control(origin: &str, s: &str) -> Result<SocketAddr, ConfigError> {
+    let a = parse_addr(origin, "control", s)?;
+    if !a.ip().is_loopback() {
+        return Err(invalid(
+            origin,
+            "control",
+            format!("{a} is not a loopback address; allowed: 127.0.0.0/8 or ::1"),
+        ));
+    }
+    Ok(a)
+}
+
+/// Resolve relative trace paths against the profile file's folder.
+fn anchor_paths(p: &mut Option<RawProfile>, base: &Path) {
+    if let Some(RawProfile {
+        delay: Some(RawDelay::Trace { path, .. }),
+        ..
+    }) = p
+        && path.is_relative()
+    {
+        *path = base.join(&*path);
+    }
+}
+
+impl Args {
+    /// The impairment given by flags (None if no impairment flag was used).
+    fn flag_profile(&self) -> Result<Option<RawProfile>, ConfigError> {
+        let o = "command line";
+        let mut p = RawProfile {
+            preset: self.preset.clone(),
+            ..Default::default()
+        };
+        let mut any = self.preset.is_some();
+        if let Some(path) = &self.trace {
+            p.delay = Some(RawDelay::Trace {
+                path: path.clone(),
+                looping: true,
+                period_ms: None,
+            });
+            any = true;
+        }
+        match (self.delay_ms, self.jitter_ms) {
+            (None, Some(_)) => return Err(invalid(o, "--jitter-ms", "needs --delay-ms")),
+            (Some(_), _) if self.trace.is_some() => {
+                return Err(invalid(o, "--delay-ms", "cannot be combined with --trace"));
+            }
+            (Some(d), None) => {
+                p.delay = Some(RawDelay::Constant { ms: d });
+                any = true;
+            }
+            (Some(d), Some(j)) => {
+                let c = self.correlation;
+                p.delay = Some(match self.distribution {
+                    Distribution::Uniform => RawDelay::Uniform {
+                        min_ms: d - j,
+                        max_ms: d + j,
+                        correlation: c,
+                    },
+                    Distribution::Normal => RawDelay::Normal {
+                        mean_ms: d,
+                        jitter_ms: j,
+                        correlation: c,
+                    },
+                    Distribution::ParetoNormal => RawDelay::ParetoNormal {
+                        mean_ms: d,
+                        jitter_ms: j,
+                        correlation: c,
+                    },
+                });
+                any = true;
+            }
+            (None, None) => {}
+        }
+        if let Some(l) = self.loss_pct {
+            p.loss = Some(RawLoss::Bernoulli { p: l / 100.0 });
+            any = true;
+        }
+        if let Some(d) = self.duplicate_pct {
+            p.duplicate = Some(d / 100.0);
+            any = true;
+        }
+        if self.rate_kbit.is_some() || self.queue_bytes.is_some() {
+            p.rate_kbit = self.rate_kbit;
+            p.queue_bytes = self.queue_bytes;
+            any = true;
+        }
+        if self.reorder {
+            p.reorder = Some(true);
+            any = true;
+        }
+        Ok(any.then_some(p))
+    }
+
+    /// Turn flags (and the profile file they name) into a validated configuration.
+    pub fn to_config(&self) -> Result<RelayConfig, ConfigError> {
+        let mut cfg = match &self.profile {
+            Some(path) => load_file(path, self.seed)?,
+            None => RelayConfig::default(),
+        };
+        let o = "command line";
+        let flags = self.flag_profile()?;
+        if let Some(p) = &flags
+            && self.links.is_empty()
+        {
+            // Flags override every link of the file.
+            for (i, l) in cfg.links.iter_mut().enumerate() {
+                l.forward = p.validate(&format!("link[{i}] (flags)")).map_err(|error| {
+                    ConfigError::Invalid {
+                        origin: o.into(),
+                        error,
+                    }
+                })?;
+                l.reverse = l.forward.clone();
+            }
+        }
+        let profile = flags.unwrap_or_default();
+        let base = cfg.links.len();
+        for (i, spec) in self.links.iter().enumerate() {
+            let field = format!("--link {spec}");
+            let (name, rest) = match spec.split_once('@') {
+                Some((n, r)) => (n.to_string(), r),
+                None => (format!("link{}", base + i), spec.as_str()),
+            };
+            let Some((proto, addrs)) = rest.split_once('/') else {
+                return Err(invalid(o, field, "expected [NAME@]tcp|udp/LISTEN=UPSTREAM"));
+            };
+            let Some((listen, upstream)) = addrs.split_once('=') else {
+                return Err(invalid(o, field, "expected [NAME@]tcp|udp/LISTEN=UPSTREAM"));
+            };
+            let valid = profile.validate("").map_err(|error| ConfigError::Invalid {
+                origin: o.into(),
+                error,
+            })?;
+            cfg.links.push(LinkConfig {
+                name,
+                proto: parse_proto(o, &field, proto)?,
+                listen: parse_addr(o, &field, listen)?,
+                upstream: parse_addr(o, &field, upstream)?,
+                forward: valid.clone(),
+                reverse: valid,
+                seed: self.seed.wrapping_add(1000 * (base + i) as u64),
+            });
+        }
+        if let Some(c) = &self.control {
+            cfg.control = Some(parse_control(o, c)?);
+        }
+        if self.log.is_some() {
+            cfg.log = self.log.clone();
+        }
+        check_names(o, &cfg)?;
+        if cfg.links.is_empty() {
+            return Err(ConfigError::NoLinks);
+        }
+        Ok(cfg)
+    }
+}
+
+fn check_names(origin: &str, cfg: &RelayConfig) -> Result<(), ConfigError> {
+    for (i, l) in cfg.links.iter().enumerate() {
+        if l.name.is_empty()
+            || !l
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(invalid(
+                origin,
+                format!("link[{i}].name"),
+                format!("{:?}; allowed: letters, digits, - and _", l.name),
+            ));
+        }
+        if cfg.links[..i].iter().any(|o| o.name == l.name) {
+            return Err(invalid(
+                origin,
+                format!("link[{i}].name"),
+                format!("{:?} is used twice; names must be unique", l.name),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Load and validate a profile file.
+pub fn load_file(path: &Path, default_seed: u64) -> Result<RelayConfig, ConfigError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+        path: p.clone(),
+        error,
+    })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    parse_file(&text, &p, base, default_seed)
+}
+
+/// Parse and validate profile-file text; `base` anchors relative trace paths.
+pub fn parse_file(
+    text: &str,
+    origin: &str,
+    base: &Path,
+    default_seed: u64,
+) -> Result<RelayConfig, ConfigError> {
+    let raw: RawFile = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+        path: origin.to_string(),
+        message: e.message().to_string() + &crate::profile::location(text, &e),
+    })?;
+    let seed = raw.seed.unwrap_or(default_seed);
+    let mut defaults = raw.defaults;
+    anchor_paths(&mut defaults, base);
+    let defaults = defaults.unwrap_or_default();
+    let mut links = Vec::new();
+    for (i, mut l) in raw.link.into_iter().enumerate() {
+        let at = format!("link[{i}]");
+        anchor_paths(&mut l.both, base);
+        anchor_paths(&mut l.forward, base);
+        anchor_paths(&mut l.reverse, base);
+        let both = defaults.overlay(&l.both.unwrap_or_default());
+        let v = |dir: &str, p: &Option<RawProfile>| {
+            both.overlay(p.as_ref().unwrap_or(&RawProfile::default()))
+                .validate(&format!("{at}.{dir}"))
+                .map_err(|error| ConfigError::Invalid {
+                    origin: origin.to_string(),
+                    error,
+                })
+        };
+        links.push(LinkConfig {
+            name: l.name.clone().unwrap_or_else(|| format!("link{i}")),
+            proto: parse_proto(origin, &format!("{at}.proto"), &l.proto)?,
+            listen: parse_addr(origin, &format!("{at}.listen"), &l.listen)?,
+            upstream: parse_addr(origin, &format!("{at}.upstream"), &l.upstream)?,
+            forward: v("forward", &l.forward)?,
+            reverse: v("reverse", &l.reverse)?,
+            seed: l.seed.unwrap_or(seed.wrapping_add(1000 * i as u64)),
+        });
+    }
+    let cfg = RelayConfig {
+        links,
+        control: raw
+            .control
+            .as_deref()
+            .map(|c| parse_control(origin, c))
+            .transpose()?,
+        log: raw
+            .log
+            .map(|l| if l.is_relative() { base.join(l) } else { l }),
+    };
+    check_names(origin, &cfg)?;
+    let _ = PRESETS;
+    Ok(cfg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::delay::DelaySpec;
+    use std::time::Duration;
+
+    const FILE: &str = r#"
+control = "127.0.0.1:0"
+seed = 9
+[defaults]
+preset = "rtt-400"
+
+[[link]]
+name = "zenoh"
+proto = "tcp"
+listen = "127.0.0.1:7447"
+upstream = "127.0.0.1:17447"
+[link.reverse]
+preset = "radio"
+
+[[link]]
+proto = "udp"
+listen = "127.0.0.1:7448"
+upstream = "127.0.0.1:17448"
+both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p = 0.01 } }
+"#;
+
+    #[test]
+    fn profile_file_layers_defaults_both_and_direction() {
+        let cfg = parse_file(FILE, "lab.toml", Path::new("."), 1).unwrap();
+        assert_eq!(cfg.links.len(), 2);
+        let z = &cfg.links[0];
+        assert_eq!((z.name.as_str(), z.proto), ("zenoh", Proto::Tcp));
+        assert_eq!(
+            z.forward.delay,
+            DelaySpec::Constant {
+                delay: Duration::from_millis(200)
+            }
+        );
+        assert!(matches!(z.reverse.delay, DelaySpec::Radio(_)));
+        assert_eq!(z.seed, 9);
+        let u = &cfg.links[1];
+        assert_eq!(u.name, "link1");
+        assert_eq!(
+            u.forward.delay,
+            DelaySpec::Constant {
+                delay: Duration::from_millis(5)
+            }
+        );
+        assert_eq!(u.reverse.loss, crate::loss::LossSpec::Bernoulli { p: 0.01 });
+    }
+
+    #[test]
+    fn bad_profile_files_name_the_field_and_allowed_values() {
+        let replace = |a: &str, b: &str| {
+            parse_file(&FILE.replacen(a, b, 1), "lab.toml", Path::new("."), 1)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = replace("proto = \"tcp\"", "proto = \"sctp\"");
+        assert!(e.contains("link[0].proto") && e.contains("tcp, udp"), "{e}");
+        let e = replace("preset = \"radio\"", "preset = \"sattelite\"");
+        assert!(
+            e.contains("link[0].reverse.preset") && e.contains("rtt-1000"),
+            "{e}"
+        );
+        let e = replace("listen = \"127.0.0.1:7447\"", "listen = \"localhost\"");
+        assert!(e.contains("link[0].listen") && e.contains("IP:PORT"), "{e}");
+        let e = replace("control = \"127.0.0.1:0\"", "control = \"0.0.0.0:9901\"");
+        assert!(e.contains("control") && e.contains("loopback"), "{e}");
+        let e = replace("p = 0.01", "p = 1.01");
+        assert!(
+            e.contains("link[1].forward.loss.p") && e.contains("0 ≤ p ≤ 1"),
+            "{e}"
+        );
+        let e = replace("seed = 9", "sede = 9");
+        assert!(
+            e.contains("sede") && e.contains("defaults") && e.contains("line 3"),
+            "{e}"
+        );
+        let e = replace("kind = \"constant\"", "kind = \"fixed\"");
+        assert!(
+            e.contains("fixed") && e.contains("constant") && e.contains("pareto-normal"),
+            "{e}"
+        );
+        let e = replace("name = \"zenoh\"", "name = \"link1\"");
+        assert!(e.contains("used twice"), "{e}");
+    }
+
+    #[test]
+    fn flags_build_links_and_reject_bad_input() {
+        let a = Args::try_parse_from([
+            "netem",
+            "--link",
+            "z@udp/127.0.0.1:0=127.0.0.1:9",
+            "--delay-ms",
+            "100",
+            "--jitter-ms",
+            "10",
+            "--distribution",
+            "uniform",
+            "--loss-pct",
+            "2",
+            "--control",
+            "127.0.0.1:0",
+        ])
+        .unwrap();
+        let cfg = a.to_config().unwrap();
+        assert_eq!(cfg.links[0].name, "z");
+        assert_eq!(
+            cfg.links[0].forward.delay,
+            DelaySpec::Uniform {
+                min: Duration::from_millis(90),
+                max: Duration::from_millis(110),
+                correlation: 0.0
+            }
+        );
+        assert_eq!(
+            cfg.links[0].reverse.loss,
+            crate::loss::LossSpec::Bernoulli { p: 0.02 }
+        );
+        let err = |args: &[&str]| {
+            let mut v = vec!["netem"];
+            v.extend_from_slice(args);
+            Args::try_parse_from(v)
+                .unwrap()
+                .to_config()
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(&[]).contains("no links"));
+        assert!(
+            err(&["--link", "tcp:1.2.3.4:5"]).contains("PROTO")
+                || err(&["--link", "tcp:1.2.3.4:5"]).contains("tcp|udp")
+        );
+        assert!(err(&["--link", "sctp/127.0.0.1:1=127.0.0.1:2"]).contains("tcp, udp"));
+        assert!(
+            err(&["--link", "tcp/127.0.0.1:1=127.0.0.1:2", "--preset", "x"]).contains("rtt-400")
+        );
+        assert!(
+            err(&["--link", "tcp/127.0.0.1:1=127.0.0.1:2", "--jitter-ms", "3"])
+                .contains("--delay-ms")
+        );
+        assert!(
+            err(&[
+                "--link",
+                "tcp/127.0.0.1:1=127.0.0.1:2",
+                "--correlation",
+                "2",
+                "--delay-ms",
+                "1",
+                "--jitter-ms",
+                "1"
+            ])
+            .contains("correlation")
+        );
+        let e = Args::try_parse_from(["netem", "--distribution", "gauss"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("pareto-normal"), "{e}");
+    }
+}

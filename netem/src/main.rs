@@ -1,0 +1,20 @@
+//! `netem`: see the library docs (`cargo doc -p netem`) or `netem --help`.
+
+use clap::Parser;
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = netem::Args::parse();
+    let config = args.to_config()?;
+    if args.check {
+        println!("{config:#?}");
+        return Ok(());
+    }
+    netem::run(config)?;
+    Ok(())
+}

@@ -1,0 +1,742 @@
+//! Profiles: the raw TOML/JSON shape, presets, and validation into [`Profile`].
+//!
+//! A direction profile (TOML shown; the same keys work in JSON):
+//!
+//! ```toml
+//! preset = "radio"            # optional base: lan | radio | rtt-0 | rtt-200 | rtt-400 | rtt-600 | rtt-800 | rtt-1000
+//! delay = { kind = "normal", mean_ms = 100, jitter_ms = 10, correlation = 0.25 }
+//! loss = { kind = "gilbert-elliott", p = 0.01, r = 0.3, loss_good = 0.0, loss_bad = 1.0 }
+//! duplicate = 0.0             # UDP only, probability 0..=1
+//! rate_kbit = 20000           # optional link rate
+//! queue_bytes = 262144        # queue in front of the rate limit
+//! limit_bytes = 67108864      # hard cap on bytes held in flight by the relay
+//! reorder = false             # UDP only: let datagrams overtake each other
+//! outages = [{ at_s = 10, duration_s = 3 }]
+//! periodic_outage = { period_s = 60, duration_s = 2, offset_s = 30 }
+//! seed = 7                    # optional, otherwise derived from the link seed
+//! ```
+//!
+//! Delay kinds: `constant {ms}`, `uniform {min_ms, max_ms, correlation}`,
+//! `normal {mean_ms, jitter_ms, correlation}`, `pareto-normal {mean_ms, jitter_ms,
+//! correlation}`, `radio {min_ms, max_ms, median_ms, correlation_time_s,
+//! spikes_per_min}`, `trace {path, loop, period_ms}`. Loss kinds: `none`,
+//! `bernoulli {p}`, `gilbert-elliott {p, r, loss_good, loss_bad}`.
+//!
+//! **All delays in a profile are one-way, per direction.** Preset names give the
+//! round trip: `rtt-400` is 200 ms each way; `radio` is 180–550 ms round trip, i.e.
+//! each direction 90–275 ms one-way (the paper measured loop latency).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use serde::Deserialize;
+
+use crate::delay::DelaySpec;
+use crate::loss::LossSpec;
+use crate::outage::{Outage, OutageSchedule, PeriodicOutage};
+use crate::radio::RadioSpec;
+use crate::rate::RateSpec;
+use crate::trace::Trace;
+
+/// Preset names, as accepted by `preset = "…"` and `--preset`.
+pub const PRESETS: &[&str] = &[
+    "lan", "radio", "rtt-0", "rtt-200", "rtt-400", "rtt-600", "rtt-800", "rtt-1000",
+];
+
+/// Default queue in front of a rate limit.
+pub const DEFAULT_QUEUE_BYTES: u64 = 256 * 1024;
+/// Default cap on bytes in flight per direction.
+pub const DEFAULT_LIMIT_BYTES: u64 = 64 * 1024 * 1024;
+
+/// A profile value that is out of range or unknown.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("field `{field}`: {message}")]
+pub struct ProfileError {
+    /// Dotted path of the field, e.g. `link[0].forward.delay.correlation`.
+    pub field: String,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+impl ProfileError {
+    fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Raw direction profile as written in TOML or JSON.
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawProfile {
+    /// Base preset.
+    pub preset: Option<String>,
+    /// Delay process.
+    pub delay: Option<RawDelay>,
+    /// Loss model.
+    pub loss: Option<RawLoss>,
+    /// Duplication probability (UDP).
+    pub duplicate: Option<f64>,
+    /// Link rate in kbit/s.
+    pub rate_kbit: Option<f64>,
+    /// Queue in front of the rate limit.
+    pub queue_bytes: Option<u64>,
+    /// Hard cap on bytes held in flight.
+    pub limit_bytes: Option<u64>,
+    /// Allow UDP reordering.
+    pub reorder: Option<bool>,
+    /// One-shot outages.
+    pub outages: Option<Vec<RawOutage>>,
+    /// Repeating outage.
+    pub periodic_outage: Option<RawPeriodicOutage>,
+    /// Seed override.
+    pub seed: Option<u64>,
+}
+
+/// Raw delay process.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+#[allow(missing_docs, reason = "fields are documented in the module docs")]
+pub enum RawDelay {
+    Constant {
+        ms: f64,
+    },
+    Uniform {
+        min_ms: f64,
+        max_ms: f64,
+        #[serde(default)]
+        correlation: f64,
+    },
+    Normal {
+        mean_ms: f64,
+        jitter_ms: f64,
+        #[serde(default)]
+        correlation: f64,
+    },
+    ParetoNormal {
+        mean_ms: f64,
+        jitter_ms: f64,
+        #[serde(default)]
+        correlation: f64,
+    },
+    Radio {
+        min_ms: Option<f64>,
+        max_ms: Option<f64>,
+        median_ms: Option<f64>,
+        correlation_time_s: Option<f64>,
+        spikes_per_min: Option<f64>,
+    },
+    Trace {
+        path: PathBuf,
+        #[serde(default = "yes", rename = "loop")]
+        looping: bool,
+        period_ms: Option<f64>,
+    },
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Raw loss model.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+#[allow(missing_docs, reason = "fields are documented in the module docs")]
+pub enum RawLoss {
+    None,
+    Bernoulli {
+        p: f64,
+    },
+    GilbertElliott {
+        p: f64,
+        r: f64,
+        #[serde(default)]
+        loss_good: f64,
+        #[serde(default = "one")]
+        loss_bad: f64,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Raw one-shot outage.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs, reason = "fields are documented in the module docs")]
+pub struct RawOutage {
+    pub at_s: f64,
+    pub duration_s: f64,
+}
+
+/// Raw repeating outage.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs, reason = "fields are documented in the module docs")]
+pub struct RawPeriodicOutage {
+    pub period_s: f64,
+    pub duration_s: f64,
+    #[serde(default)]
+    pub offset_s: f64,
+}
+
+impl RawProfile {
+    /// Fields set in `over` replace those in `self`.
+    pub fn overlay(&self, over: &RawProfile) -> RawProfile {
+        RawProfile {
+            preset: over.preset.clone().or_else(|| self.preset.clone()),
+            delay: over.delay.clone().or_else(|| self.delay.clone()),
+            loss: over.loss.clone().or_else(|| self.loss.clone()),
+            duplicate: over.duplicate.or(self.duplicate),
+            rate_kbit: over.rate_kbit.or(self.rate_kbit),
+            queue_bytes: over.queue_bytes.or(self.queue_bytes),
+            limit_bytes: over.limit_bytes.or(self.limit_bytes),
+            reorder: over.reorder.or(self.reorder),
+            outages: over.outages.clone().or_else(|| self.outages.clone()),
+            periodic_outage: over
+                .periodic_outage
+                .clone()
+                .or_else(|| self.periodic_outage.clone()),
+            seed: over.seed.or(self.seed),
+        }
+    }
+
+    /// Parse a direction profile from TOML, or JSON when the text starts with `{`.
+    pub fn parse(text: &str) -> Result<Self, ProfileError> {
+        if text.trim_start().starts_with('{') {
+            serde_json::from_str(text).map_err(|e| ProfileError::new("(json)", e.to_string()))
+        } else {
+            toml::from_str(text).map_err(|e| {
+                ProfileError::new("(toml)", e.message().to_string() + &location(text, &e))
+            })
+        }
+    }
+}
+
+pub(crate) fn location(text: &str, e: &toml::de::Error) -> String {
+    match e.span() {
+        Some(span) => {
+            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+            format!(" (line {line})")
+        }
+        None => String::new(),
+    }
+}
+
+/// A validated direction profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Profile {
+    /// Delay process.
+    pub delay: DelaySpec,
+    /// Loss model (UDP; ignored on TCP, which cannot lose bytes).
+    pub loss: LossSpec,
+    /// Duplication probability (UDP).
+    pub duplicate: f64,
+    /// Optional rate limit.
+    pub rate: Option<RateSpec>,
+    /// Cap on bytes held in flight.
+    pub limit_bytes: u64,
+    /// Allow UDP reordering.
+    pub reorder: bool,
+    /// Outages.
+    pub outages: OutageSchedule,
+    /// Seed override.
+    pub seed: Option<u64>,
+}
+
+impl Profile {
+    /// No impairment at all.
+    pub fn passthrough() -> Self {
+        Self {
+            delay: DelaySpec::constant_ms(0.0),
+            loss: LossSpec::None,
+            duplicate: 0.0,
+            rate: None,
+            limit_bytes: DEFAULT_LIMIT_BYTES,
+            reorder: false,
+            outages: OutageSchedule::default(),
+            seed: None,
+        }
+    }
+
+    /// Short description for stats.
+    pub fn describe(&self) -> String {
+        let mut s = self.delay.describe();
+        if self.loss != LossSpec::None {
+            s += &format!(", loss {:.4}", self.loss.stationary_loss());
+        }
+        if let Some(r) = self.rate {
+            s += &format!(
+                ", rate {} kbit/s queue {} B",
+                r.bits_per_s / 1e3,
+                r.queue_bytes
+            );
+        }
+        s
+    }
+}
+
+/// The raw profile of a preset (one-way values per direction).
+pub fn preset(name: &str) -> Option<RawProfile> {
+    let delay = match name {
+        "lan" => RawDelay::Normal {
+            mean_ms: 0.25,
+            jitter_ms: 0.05,
+            correlation: 0.0,
+        },
+        "radio" => {
+            let r = RadioSpec::paper_one_way();
+            RawDelay::Radio {
+                min_ms: Some(r.min_ms),
+                max_ms: Some(r.max_ms),
+                median_ms: Some(r.median_ms),
+                correlation_time_s: Some(r.correlation_time_s),
+                spikes_per_min: Some(r.spikes_per_min),
+            }
+        }
+        _ => {
+            let rtt: f64 = name.strip_prefix("rtt-")?.parse().ok()?;
+            if !PRESETS.contains(&name) {
+                return None;
+            }
+            RawDelay::Constant { ms: rtt / 2.0 }
+        }
+    };
+    Some(RawProfile {
+        delay: Some(delay),
+        ..RawProfile::default()
+    })
+}
+
+fn check(field: &str, v: f64, ok: bool, allowed: &str) -> Result<f64, ProfileError> {
+    if v.is_finite() && ok {
+        Ok(v)
+    } else {
+        Err(ProfileError::new(
+            field,
+            format!("{v} is out of range; allowed: {allowed}"),
+        ))
+    }
+}
+
+fn ms(field: &str, v: f64) -> Result<Duration, ProfileError> {
+    check(
+        field,
+        v,
+        (0.0..=3_600_000.0).contains(&v),
+        "0 ≤ ms ≤ 3600000",
+    )
+    .map(|v| Duration::from_secs_f64(v / 1e3))
+}
+
+fn corr(field: &str, v: f64) -> Result<f64, ProfileError> {
+    check(field, v, (0.0..1.0).contains(&v), "0 ≤ correlation < 1")
+}
+
+fn prob(field: &str, v: f64) -> Result<f64, ProfileError> {
+    check(
+        field,
+        v,
+        (0.0..=1.0).contains(&v),
+        "a probability 0 ≤ p ≤ 1",
+    )
+}
+
+fn secs(field: &str, v: f64, allow_zero: bool) -> Result<Duration, ProfileError> {
+    let ok = if allow_zero { v >= 0.0 } else { v > 0.0 } && v <= 1e7;
+    check(
+        field,
+        v,
+        ok,
+        if allow_zero {
+            "0 ≤ seconds ≤ 1e7"
+        } else {
+            "0 < seconds ≤ 1e7"
+        },
+    )
+    .map(Duration::from_secs_f64)
+}
+
+impl RawProfile {
+    /// Validate; `at` is the field path prefix used in errors (e.g. `link[0].forward`).
+    pub fn validate(&self, at: &str) -> Result<Profile, ProfileError> {
+        let f = |name: &str| {
+            if at.is_empty() {
+                name.to_string()
+            } else {
+                format!("{at}.{name}")
+            }
+        };
+        let base = match &self.preset {
+            Some(p) => preset(p).ok_or_else(|| {
+                ProfileError::new(
+                    f("preset"),
+                    format!("unknown preset {p:?}; allowed: {}", PRESETS.join(", ")),
+                )
+            })?,
+            None => RawProfile::default(),
+        };
+        let raw = base.overlay(&RawProfile {
+            preset: None,
+            ..self.clone()
+        });
+        let d = |n: &str| f(&format!("delay.{n}"));
+        let delay = match raw.delay.clone().unwrap_or(RawDelay::Constant { ms: 0.0 }) {
+            RawDelay::Constant { ms: v } => DelaySpec::Constant {
+                delay: ms(&d("ms"), v)?,
+            },
+            RawDelay::Uniform {
+                min_ms,
+                max_ms,
+                correlation,
+            } => {
+                let min = ms(&d("min_ms"), min_ms)?;
+                let max = ms(&d("max_ms"), max_ms)?;
+                if max < min {
+                    return Err(ProfileError::new(
+                        d("max_ms"),
+                        format!("{max_ms} must be ≥ min_ms ({min_ms})"),
+                    ));
+                }
+                DelaySpec::Uniform {
+                    min,
+                    max,
+                    correlation: corr(&d("correlation"), correlation)?,
+                }
+            }
+            RawDelay::Normal {
+                mean_ms,
+                jitter_ms,
+                correlation,
+            } => DelaySpec::Normal {
+                mean: ms(&d("mean_ms"), mean_ms)?,
+                jitter: ms(&d("jitter_ms"), jitter_ms)?,
+                correlation: corr(&d("correlation"), correlation)?,
+            },
+            RawDelay::ParetoNormal {
+                mean_ms,
+                jitter_ms,
+                correlation,
+            } => DelaySpec::ParetoNormal {
+                mean: ms(&d("mean_ms"), mean_ms)?,
+                jitter: ms(&d("jitter_ms"), jitter_ms)?,
+                correlation: corr(&d("correlation"), correlation)?,
+            },
+            RawDelay::Radio {
+                min_ms,
+                max_ms,
+                median_ms,
+                correlation_time_s,
+                spikes_per_min,
+            } => {
+                let def = RadioSpec::paper_one_way();
+                let min = min_ms.unwrap_or(def.min_ms);
+                let max = max_ms.unwrap_or(def.max_ms);
+                ms(&d("min_ms"), min)?;
+                ms(&d("max_ms"), max)?;
+                if max <= min {
+                    return Err(ProfileError::new(
+                        d("max_ms"),
+                        format!("{max} must be > min_ms ({min})"),
+                    ));
+                }
+                let median = median_ms.unwrap_or(min + 0.325 * (max - min));
+                check(
+                    &d("median_ms"),
+                    median,
+                    median > min && median < max,
+                    "min_ms < median_ms < max_ms",
+                )?;
+                let tau = correlation_time_s.unwrap_or(def.correlation_time_s);
+                check(
+                    &d("correlation_time_s"),
+                    tau,
+                    (0.05..=3600.0).contains(&tau),
+                    "0.05 ≤ seconds ≤ 3600",
+                )?;
+                let spikes = spikes_per_min.unwrap_or(def.spikes_per_min);
+                check(
+                    &d("spikes_per_min"),
+                    spikes,
+                    (0.0..=600.0).contains(&spikes),
+                    "0 ≤ spikes_per_min ≤ 600",
+                )?;
+                DelaySpec::Radio(RadioSpec {
+                    min_ms: min,
+                    max_ms: max,
+                    median_ms: median,
+                    correlation_time_s: tau,
+                    spikes_per_min: spikes,
+                })
+            }
+            RawDelay::Trace {
+                path,
+                looping,
+                period_ms,
+            } => {
+                let t = Trace::load(&path, looping, period_ms)
+                    .map_err(|e| ProfileError::new(d("path"), e.to_string()))?;
+                DelaySpec::Trace(t)
+            }
+        };
+        let l = |n: &str| f(&format!("loss.{n}"));
+        let loss = match raw.loss.clone().unwrap_or(RawLoss::None) {
+            RawLoss::None => LossSpec::None,
+            RawLoss::Bernoulli { p } => LossSpec::Bernoulli {
+                p: prob(&l("p"), p)?,
+            },
+            RawLoss::GilbertElliott {
+                p,
+                r,
+                loss_good,
+                loss_bad,
+            } => LossSpec::GilbertElliott {
+                p: prob(&l("p"), p)?,
+                r: prob(&l("r"), r)?,
+                loss_good: prob(&l("loss_good"), loss_good)?,
+                loss_bad: prob(&l("loss_bad"), loss_bad)?,
+            },
+        };
+        let duplicate = prob(&f("duplicate"), raw.duplicate.unwrap_or(0.0))?;
+        let queue_bytes = raw.queue_bytes.unwrap_or(DEFAULT_QUEUE_BYTES);
+        if queue_bytes < 1500 {
+            return Err(ProfileError::new(
+                f("queue_bytes"),
+                format!("{queue_bytes} is too small; allowed: ≥ 1500"),
+            ));
+        }
+        let rate = match raw.rate_kbit {
+            None => None,
+            Some(k) => {
+                check(
+                    &f("rate_kbit"),
+                    k,
+                    (1.0..=100_000_000.0).contains(&k),
+                    "1 ≤ kbit/s ≤ 100000000",
+                )?;
+                Some(RateSpec {
+                    bits_per_s: k * 1e3,
+                    queue_bytes,
+                })
+            }
+        };
+        let limit_bytes = raw.limit_bytes.unwrap_or(DEFAULT_LIMIT_BYTES);
+        if !(65_536..=1 << 34).contains(&limit_bytes) {
+            return Err(ProfileError::new(
+                f("limit_bytes"),
+                format!("{limit_bytes} is out of range; allowed: 65536 ≤ bytes ≤ 17179869184"),
+            ));
+        }
+        let mut once = Vec::new();
+        for (i, o) in raw.outages.clone().unwrap_or_default().iter().enumerate() {
+            once.push(Outage {
+                at: secs(&f(&format!("outages[{i}].at_s")), o.at_s, true)?,
+                duration: secs(&f(&format!("outages[{i}].duration_s")), o.duration_s, false)?,
+            });
+        }
+        let periodic = match &raw.periodic_outage {
+            None => None,
+            Some(p) => {
+                let period = secs(&f("periodic_outage.period_s"), p.period_s, false)?;
+                let duration = secs(&f("periodic_outage.duration_s"), p.duration_s, false)?;
+                if duration >= period {
+                    return Err(ProfileError::new(
+                        f("periodic_outage.duration_s"),
+                        format!("{} must be < period_s ({})", p.duration_s, p.period_s),
+                    ));
+                }
+                let offset = secs(&f("periodic_outage.offset_s"), p.offset_s, true)?;
+                Some(PeriodicOutage {
+                    period,
+                    duration,
+                    offset,
+                })
+            }
+        };
+        Ok(Profile {
+            delay,
+            loss,
+            duplicate,
+            rate,
+            limit_bytes,
+            reorder: raw.reorder.unwrap_or(false),
+            outages: OutageSchedule { once, periodic },
+            seed: raw.seed,
+        })
+    }
+}
+
+/// Shared, immutable validated profile.
+pub type SharedProfile = Arc<Profile>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_named_by_round_trip() {
+        for (name, one_way) in [
+            ("rtt-0", 0),
+            ("rtt-200", 100),
+            ("rtt-400", 200),
+            ("rtt-1000", 500),
+        ] {
+            let p = RawProfile {
+                preset: Some(name.into()),
+                ..Default::default()
+            }
+            .validate("")
+            .unwrap();
+            assert_eq!(
+                p.delay,
+                DelaySpec::Constant {
+                    delay: Duration::from_millis(one_way)
+                },
+                "{name}"
+            );
+        }
+        let radio = RawProfile {
+            preset: Some("radio".into()),
+            ..Default::default()
+        }
+        .validate("")
+        .unwrap();
+        let DelaySpec::Radio(r) = radio.delay else {
+            panic!("radio preset is not radio")
+        };
+        assert_eq!((r.min_ms * 2.0, r.max_ms * 2.0), (180.0, 550.0));
+        let lan = RawProfile {
+            preset: Some("lan".into()),
+            ..Default::default()
+        }
+        .validate("")
+        .unwrap();
+        assert!(matches!(lan.delay, DelaySpec::Normal { .. }));
+    }
+
+    #[test]
+    fn every_listed_preset_resolves_and_unknown_is_rejected() {
+        for p in PRESETS {
+            assert!(preset(p).is_some(), "{p}");
+        }
+        let e = RawProfile {
+            preset: Some("rtt-300".into()),
+            ..Default::default()
+        }
+        .validate("link[0].forward")
+        .unwrap_err();
+        assert_eq!(e.field, "link[0].forward.preset");
+        assert!(
+            e.message.contains("rtt-400") && e.message.contains("radio"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn toml_and_json_parse_to_the_same_profile() {
+        let t = RawProfile::parse(
+            "delay = { kind = \"normal\", mean_ms = 50, jitter_ms = 5, correlation = 0.5 }\nloss = { kind = \"bernoulli\", p = 0.1 }\nrate_kbit = 1000\n",
+        )
+        .unwrap();
+        let j = RawProfile::parse(
+            r#"{"delay": {"kind": "normal", "mean_ms": 50, "jitter_ms": 5, "correlation": 0.5}, "loss": {"kind": "bernoulli", "p": 0.1}, "rate_kbit": 1000}"#,
+        )
+        .unwrap();
+        assert_eq!(t, j);
+        let p = t.validate("").unwrap();
+        assert_eq!(p.loss, LossSpec::Bernoulli { p: 0.1 });
+        assert_eq!(
+            p.rate,
+            Some(RateSpec {
+                bits_per_s: 1e6,
+                queue_bytes: DEFAULT_QUEUE_BYTES
+            })
+        );
+    }
+
+    #[test]
+    fn overrides_apply_on_top_of_a_preset() {
+        let p = RawProfile::parse("preset = \"rtt-400\"\nloss = { kind = \"bernoulli\", p = 0.5 }")
+            .unwrap()
+            .validate("")
+            .unwrap();
+        assert_eq!(
+            p.delay,
+            DelaySpec::Constant {
+                delay: Duration::from_millis(200)
+            }
+        );
+        assert_eq!(p.loss, LossSpec::Bernoulli { p: 0.5 });
+    }
+
+    #[test]
+    fn bad_values_name_field_and_allowed_values() {
+        let cases = [
+            (
+                "delay = { kind = \"normal\", mean_ms = 5, jitter_ms = 1, correlation = 1.5 }",
+                "delay.correlation",
+                "< 1",
+            ),
+            (
+                "loss = { kind = \"bernoulli\", p = -0.1 }",
+                "loss.p",
+                "0 ≤ p ≤ 1",
+            ),
+            ("duplicate = 2.0", "duplicate", "0 ≤ p ≤ 1"),
+            (
+                "delay = { kind = \"uniform\", min_ms = 10, max_ms = 5 }",
+                "delay.max_ms",
+                "min_ms",
+            ),
+            ("rate_kbit = 0", "rate_kbit", "1 ≤ kbit/s"),
+            (
+                "periodic_outage = { period_s = 1, duration_s = 2 }",
+                "periodic_outage.duration_s",
+                "period_s",
+            ),
+            (
+                "outages = [{ at_s = 1, duration_s = 0 }]",
+                "outages[0].duration_s",
+                "0 < seconds",
+            ),
+            (
+                "delay = { kind = \"radio\", min_ms = 100, max_ms = 90 }",
+                "delay.max_ms",
+                "min_ms",
+            ),
+        ];
+        for (text, field, allowed) in cases {
+            let e = RawProfile::parse(text).unwrap().validate("x").unwrap_err();
+            assert_eq!(e.field, format!("x.{field}"), "{text}");
+            assert!(e.message.contains(allowed), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn unknown_kinds_and_fields_list_the_allowed_ones() {
+        let e = RawProfile::parse("delay = { kind = \"gaussian\", ms = 1 }")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("gaussian") && e.contains("pareto-normal") && e.contains("radio"),
+            "{e}"
+        );
+        let e = RawProfile::parse("dealy = 3").unwrap_err().to_string();
+        assert!(
+            e.contains("dealy") && e.contains("delay") && e.contains("rate_kbit"),
+            "{e}"
+        );
+        let e = RawProfile::parse("delay = { kind = \"constant\", msec = 3 }")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("msec") && e.contains("`ms`"), "{e}");
+        let e = RawProfile::parse("{\"loss\": {\"kind\": \"gilbert\"}}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gilbert-elliott"), "{e}");
+    }
+}

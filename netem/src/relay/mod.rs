@@ -1,0 +1,645 @@
+//! The relay: OS threads with blocking sockets around the sans-IO [`Impairment`].
+//!
+//! Why threads and not tokio: tokio's timer wheel has 1 ms resolution (deadlines are
+//! rounded up to the next millisecond), which alone would use up the ≤ 1 ms p99
+//! budget for release accuracy. Each direction instead has a writer thread that waits
+//! on a condition variable with the exact timeout to the next release (futex timeout,
+//! tens of µs late). A Zenoh link has one or two connections, so the thread count
+//! (four per TCP connection, two per UDP link plus one per UDP client) stays small.
+
+mod sched;
+mod tcp;
+mod udp;
+
+use std::collections::HashMap;
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::impair::{Impairment, Transport, Verdict};
+use crate::log::{LogRow, PacketLog};
+use crate::profile::{Profile, ProfileError, RawProfile};
+use crate::stats::{DirectionSnapshot, DirectionStats};
+
+/// Transport of a link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Proto {
+    /// TCP stream relay (Zenoh `tcp/`, `tls/`, `ws/`).
+    Tcp,
+    /// UDP datagram relay (Zenoh `udp/`, `quic/`).
+    Udp,
+}
+
+impl Proto {
+    fn transport(self) -> Transport {
+        match self {
+            Self::Tcp => Transport::Stream,
+            Self::Udp => Transport::Datagram,
+        }
+    }
+}
+
+/// One direction of a link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dir {
+    /// Client (the side connecting to `listen`) → upstream.
+    Forward = 0,
+    /// Upstream → client.
+    Reverse = 1,
+}
+
+impl Dir {
+    /// `forward` / `reverse`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Forward => "forward",
+            Self::Reverse => "reverse",
+        }
+    }
+}
+
+/// A validated link.
+#[derive(Debug, Clone)]
+pub struct LinkConfig {
+    /// Unique name (used in the control URLs and logs).
+    pub name: String,
+    /// TCP or UDP.
+    pub proto: Proto,
+    /// Where clients connect (port 0 picks a free port; see [`Relay::listen_addr`]).
+    pub listen: SocketAddr,
+    /// Where the relay forwards to.
+    pub upstream: SocketAddr,
+    /// Client → upstream profile.
+    pub forward: Profile,
+    /// Upstream → client profile.
+    pub reverse: Profile,
+    /// Seed of this link (each direction derives its own).
+    pub seed: u64,
+}
+
+/// A validated relay configuration.
+#[derive(Debug, Clone, Default)]
+pub struct RelayConfig {
+    /// Links.
+    pub links: Vec<LinkConfig>,
+    /// Loopback address of the HTTP control interface, if any.
+    pub control: Option<SocketAddr>,
+    /// Per-packet CSV log, if any.
+    pub log: Option<PathBuf>,
+}
+
+/// Errors starting or controlling the relay.
+#[derive(Debug, thiserror::Error)]
+pub enum RelayError {
+    /// A socket could not be bound.
+    #[error("link {link}: cannot listen on {addr}: {error}")]
+    Bind {
+        /// Link.
+        link: String,
+        /// Address.
+        addr: SocketAddr,
+        /// Cause.
+        error: std::io::Error,
+    },
+    /// The control interface could not be bound.
+    #[error("control interface: cannot listen on {addr}: {error}")]
+    Control {
+        /// Address.
+        addr: SocketAddr,
+        /// Cause.
+        error: std::io::Error,
+    },
+    /// The log file could not be created.
+    #[error("packet log {path}: {error}")]
+    Log {
+        /// File.
+        path: String,
+        /// Cause.
+        error: std::io::Error,
+    },
+    /// A thread could not be spawned.
+    #[error("cannot spawn thread: {0}")]
+    Spawn(std::io::Error),
+    /// Unknown link name.
+    #[error("unknown link {0:?}")]
+    UnknownLink(String),
+    /// Invalid profile.
+    #[error(transparent)]
+    Profile(#[from] ProfileError),
+}
+
+pub(crate) struct DirState {
+    pub imp: Impairment,
+    pub stats: DirectionStats,
+    pub seq: u64,
+}
+
+pub(crate) struct Direction {
+    seed: u64,
+    state: Mutex<DirState>,
+}
+
+/// Shared state of one link.
+pub(crate) struct Link {
+    pub name: Arc<str>,
+    pub proto: Proto,
+    pub listen: SocketAddr,
+    pub upstream: SocketAddr,
+    pub epoch: Instant,
+    dirs: [Direction; 2],
+    log: Option<PacketLog>,
+}
+
+impl std::fmt::Debug for Link {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Link")
+            .field("name", &self.name)
+            .field("listen", &self.listen)
+            .finish_non_exhaustive()
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic while holding the lock cannot leave counters inconsistent in a way
+    // that matters more than stopping the relay; keep going.
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The outcome of admitting a chunk, for the relay threads.
+pub(crate) enum Admit {
+    Deliver { release: Instant, duplicate: bool },
+    Drop,
+    Wait { until: Instant },
+}
+
+impl Link {
+    fn direction(&self, dir: Dir) -> &Direction {
+        &self.dirs[dir as usize]
+    }
+
+    pub fn limit_bytes(&self, dir: Dir) -> u64 {
+        lock(&self.direction(dir).state).imp.profile().limit_bytes
+    }
+
+    pub fn rate_limited(&self, dir: Dir) -> Option<u64> {
+        lock(&self.direction(dir).state)
+            .imp
+            .profile()
+            .rate
+            .map(|r| r.queue_bytes)
+    }
+
+    /// Decide the fate of `bytes` that arrived at `arrival`.
+    pub fn admit(&self, dir: Dir, arrival: Instant, bytes: usize) -> Admit {
+        let now = arrival.saturating_duration_since(self.epoch);
+        let d = self.direction(dir);
+        let mut st = lock(&d.state);
+        let verdict = st.imp.on_packet(now, bytes);
+        if let Verdict::Wait { until } = verdict {
+            // Not admitted: the reader retries at `until`; not counted yet.
+            return Admit::Wait {
+                until: self.epoch + until,
+            };
+        }
+        st.stats.arrived(bytes);
+        st.seq += 1;
+        let seq = st.seq;
+        let (admit, row_verdict, delay) = match verdict {
+            Verdict::Deliver { release, duplicate } => {
+                let applied = release.saturating_sub(now);
+                st.stats.scheduled(applied);
+                (
+                    Admit::Deliver {
+                        release: self.epoch + release,
+                        duplicate,
+                    },
+                    if duplicate { "duplicate" } else { "deliver" },
+                    Some(applied),
+                )
+            }
+            Verdict::Drop(reason) => {
+                st.stats.dropped(reason);
+                (Admit::Drop, reason.as_str(), None)
+            }
+            Verdict::Wait { until } => (
+                Admit::Wait {
+                    until: self.epoch + until,
+                },
+                "wait",
+                None,
+            ),
+        };
+        drop(st);
+        if let Some(log) = &self.log {
+            log.write(LogRow {
+                link: self.name.clone(),
+                direction: dir.as_str(),
+                seq,
+                arrival: now,
+                bytes,
+                verdict: row_verdict,
+                delay,
+            });
+        }
+        admit
+    }
+
+    /// Count a drop decided by the relay itself (memory cap).
+    pub fn overflow(&self, dir: Dir, bytes: usize) {
+        let mut st = lock(&self.direction(dir).state);
+        st.stats.arrived(bytes);
+        st.stats.dropped(crate::impair::DropReason::Overflow);
+    }
+
+    /// Count a send.
+    pub fn sent(&self, dir: Dir, bytes: usize, release: Instant, duplicate: bool) {
+        let late = Instant::now().saturating_duration_since(release);
+        lock(&self.direction(dir).state)
+            .stats
+            .sent(bytes, late, duplicate);
+    }
+
+    fn set_profile(&self, dir: Dir, profile: Profile) {
+        let d = self.direction(dir);
+        let now = self.epoch.elapsed();
+        lock(&d.state).imp.replace(profile, d.seed, now);
+    }
+
+    fn outage_now(&self, dir: Dir, duration: Duration) {
+        let now = self.epoch.elapsed();
+        lock(&self.direction(dir).state)
+            .imp
+            .outage_now(now, duration);
+    }
+
+    fn snapshot(&self) -> LinkSnapshot {
+        let snap = |dir: Dir| {
+            let st = lock(&self.direction(dir).state);
+            st.stats.snapshot(st.imp.profile().describe())
+        };
+        LinkSnapshot {
+            name: self.name.to_string(),
+            proto: self.proto,
+            listen: self.listen.to_string(),
+            upstream: self.upstream.to_string(),
+            forward: snap(Dir::Forward),
+            reverse: snap(Dir::Reverse),
+        }
+    }
+}
+
+/// Stats of one link, as served by `GET /stats`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LinkSnapshot {
+    /// Name.
+    pub name: String,
+    /// Transport.
+    pub proto: Proto,
+    /// Listen address.
+    pub listen: String,
+    /// Upstream address.
+    pub upstream: String,
+    /// Client → upstream.
+    pub forward: DirectionSnapshot,
+    /// Upstream → client.
+    pub reverse: DirectionSnapshot,
+}
+
+/// Stats of the whole relay.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StatsSnapshot {
+    /// Seconds since start.
+    pub uptime_s: f64,
+    /// Rows the packet log could not keep up with.
+    pub log_rows_dropped: u64,
+    /// Links.
+    pub links: Vec<LinkSnapshot>,
+}
+
+/// Which directions a control request addresses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DirSel {
+    /// One direction.
+    One(Dir),
+    /// Both directions.
+    Both,
+}
+
+impl DirSel {
+    /// Parse `forward`, `reverse` or `both`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "forward" => Some(Self::One(Dir::Forward)),
+            "reverse" => Some(Self::One(Dir::Reverse)),
+            "both" => Some(Self::Both),
+            _ => None,
+        }
+    }
+
+    fn dirs(self) -> &'static [Dir] {
+        match self {
+            Self::One(Dir::Forward) => &[Dir::Forward],
+            Self::One(Dir::Reverse) => &[Dir::Reverse],
+            Self::Both => &[Dir::Forward, Dir::Reverse],
+        }
+    }
+}
+
+/// Stop signal and what must be woken to honour it.
+#[derive(Debug, Default)]
+pub(crate) struct Stop {
+    flag: AtomicBool,
+    next_id: AtomicU64,
+    conns: Mutex<HashMap<u64, Vec<TcpStream>>>,
+    threads: Mutex<Vec<JoinHandle<()>>>,
+}
+
+impl Stop {
+    pub fn stopped(&self) -> bool {
+        self.flag.load(Ordering::Acquire)
+    }
+
+    pub fn register(&self, streams: Vec<TcpStream>) -> u64 {
+        let id = self.next_id.fetch_add(1, Ordering::Relaxed);
+        lock(&self.conns).insert(id, streams);
+        id
+    }
+
+    pub fn unregister(&self, id: u64) {
+        lock(&self.conns).remove(&id);
+    }
+
+    pub fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) -> std::io::Result<()> {
+        let h = std::thread::Builder::new().name(name).spawn(f)?;
+        let mut threads = lock(&self.threads);
+        threads.retain(|t| !t.is_finished());
+        threads.push(h);
+        Ok(())
+    }
+
+    /// Sleep until `until` in short slices; false if stopped meanwhile.
+    pub fn sleep_until(&self, until: Instant) -> bool {
+        loop {
+            if self.stopped() {
+                return false;
+            }
+            let now = Instant::now();
+            if now >= until {
+                return true;
+            }
+            std::thread::sleep((until - now).min(Duration::from_millis(50)));
+        }
+    }
+}
+
+pub(crate) struct Shared {
+    pub epoch: Instant,
+    pub links: Vec<Arc<Link>>,
+    pub log: Option<PacketLog>,
+}
+
+impl Shared {
+    fn link(&self, name: &str) -> Result<&Arc<Link>, RelayError> {
+        self.links
+            .iter()
+            .find(|l| &*l.name == name)
+            .ok_or_else(|| RelayError::UnknownLink(name.to_string()))
+    }
+
+    pub fn stats(&self) -> StatsSnapshot {
+        StatsSnapshot {
+            uptime_s: self.epoch.elapsed().as_secs_f64(),
+            log_rows_dropped: self.log.as_ref().map_or(0, PacketLog::dropped),
+            links: self.links.iter().map(|l| l.snapshot()).collect(),
+        }
+    }
+
+    pub fn link_names(&self) -> Vec<String> {
+        self.links.iter().map(|l| l.name.to_string()).collect()
+    }
+
+    pub fn set_profile(
+        &self,
+        link: &str,
+        dirs: DirSel,
+        raw: &RawProfile,
+    ) -> Result<String, RelayError> {
+        let link = self.link(link)?;
+        let profile = raw.validate("profile")?;
+        let described = profile.describe();
+        for d in dirs.dirs() {
+            link.set_profile(*d, profile.clone());
+        }
+        Ok(described)
+    }
+
+    pub fn outage_now(
+        &self,
+        link: &str,
+        dirs: DirSel,
+        duration: Duration,
+    ) -> Result<(), RelayError> {
+        let link = self.link(link)?;
+        for d in dirs.dirs() {
+            link.outage_now(*d, duration);
+        }
+        Ok(())
+    }
+}
+
+/// A running relay. Dropping it stops all threads.
+#[derive(Debug)]
+pub struct Relay {
+    shared: Arc<Shared>,
+    stop: Arc<Stop>,
+    wake: Vec<SocketAddr>,
+    control: Option<SocketAddr>,
+}
+
+impl std::fmt::Debug for Shared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Shared")
+            .field("links", &self.links)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Relay {
+    /// Bind every link (and the control interface) and start relaying.
+    pub fn start(cfg: RelayConfig) -> Result<Self, RelayError> {
+        let epoch = Instant::now();
+        let log = match &cfg.log {
+            Some(p) => Some(PacketLog::create(p).map_err(|error| RelayError::Log {
+                path: p.display().to_string(),
+                error,
+            })?),
+            None => None,
+        };
+        let stop = Arc::new(Stop::default());
+        let mut links = Vec::new();
+        let mut wake = Vec::new();
+        enum Sock {
+            Tcp(TcpListener),
+            Udp(UdpSocket),
+        }
+        let mut socks = Vec::new();
+        for l in &cfg.links {
+            let bind_err = |error| RelayError::Bind {
+                link: l.name.clone(),
+                addr: l.listen,
+                error,
+            };
+            let (sock, addr) = match l.proto {
+                Proto::Tcp => {
+                    let s = TcpListener::bind(l.listen).map_err(bind_err)?;
+                    let a = s.local_addr().map_err(bind_err)?;
+                    wake.push(a);
+                    (Sock::Tcp(s), a)
+                }
+                Proto::Udp => {
+                    let s = UdpSocket::bind(l.listen).map_err(bind_err)?;
+                    let a = s.local_addr().map_err(bind_err)?;
+                    (Sock::Udp(s), a)
+                }
+            };
+            let mk = |dir: Dir, p: &Profile| Direction {
+                seed: l.seed.wrapping_mul(2).wrapping_add(dir as u64),
+                state: Mutex::new(DirState {
+                    imp: Impairment::new(
+                        p.clone(),
+                        l.proto.transport(),
+                        l.seed.wrapping_mul(2).wrapping_add(dir as u64),
+                        Duration::ZERO,
+                    ),
+                    stats: DirectionStats::default(),
+                    seq: 0,
+                }),
+            };
+            let link = Arc::new(Link {
+                name: l.name.as_str().into(),
+                proto: l.proto,
+                listen: addr,
+                upstream: l.upstream,
+                epoch,
+                dirs: [mk(Dir::Forward, &l.forward), mk(Dir::Reverse, &l.reverse)],
+                log: log.clone(),
+            });
+            links.push(link.clone());
+            socks.push((link, sock));
+        }
+        let shared = Arc::new(Shared { epoch, links, log });
+        let control = match cfg.control {
+            Some(addr) => {
+                let listener =
+                    TcpListener::bind(addr).map_err(|error| RelayError::Control { addr, error })?;
+                let a = listener
+                    .local_addr()
+                    .map_err(|error| RelayError::Control { addr, error })?;
+                wake.push(a);
+                let (sh, st) = (shared.clone(), stop.clone());
+                stop.spawn("netem-control".into(), move || {
+                    crate::control::serve(listener, sh, st)
+                })
+                .map_err(RelayError::Spawn)?;
+                Some(a)
+            }
+            None => None,
+        };
+        for (link, sock) in socks {
+            match sock {
+                Sock::Tcp(s) => tcp::spawn(link, s, stop.clone()).map_err(RelayError::Spawn)?,
+                Sock::Udp(s) => udp::spawn(link, s, stop.clone()).map_err(RelayError::Spawn)?,
+            }
+        }
+        tracing::info!(links = shared.links.len(), ?control, "relay started");
+        Ok(Self {
+            shared,
+            stop,
+            wake,
+            control,
+        })
+    }
+
+    /// The bound listen address of a link.
+    pub fn listen_addr(&self, link: &str) -> Option<SocketAddr> {
+        self.shared.link(link).ok().map(|l| l.listen)
+    }
+
+    /// The bound control address, if enabled.
+    pub fn control_addr(&self) -> Option<SocketAddr> {
+        self.control
+    }
+
+    /// The instant every link's time 0 refers to.
+    pub fn epoch(&self) -> Instant {
+        self.shared.epoch
+    }
+
+    /// Current stats.
+    pub fn stats(&self) -> StatsSnapshot {
+        self.shared.stats()
+    }
+
+    /// Replace the profile of a link's direction(s); the next packet uses it.
+    pub fn set_profile(
+        &self,
+        link: &str,
+        dirs: DirSel,
+        raw: &RawProfile,
+    ) -> Result<String, RelayError> {
+        self.shared.set_profile(link, dirs, raw)
+    }
+
+    /// Silence a link's direction(s) from now for `duration`.
+    pub fn outage_now(
+        &self,
+        link: &str,
+        dirs: DirSel,
+        duration: Duration,
+    ) -> Result<(), RelayError> {
+        self.shared.outage_now(link, dirs, duration)
+    }
+
+    /// Block the calling thread until the process is killed.
+    pub fn run_forever(&self) {
+        while !self.stop.stopped() {
+            std::thread::park_timeout(Duration::from_secs(3600));
+        }
+    }
+
+    /// Stop all threads and wait for them.
+    pub fn shutdown(&mut self) {
+        if self.stop.flag.swap(true, Ordering::AcqRel) {
+            return;
+        }
+        for s in lock(&self.stop.conns).values() {
+            for t in s {
+                let _ = t.shutdown(std::net::Shutdown::Both);
+            }
+        }
+        for a in &self.wake {
+            let _ = TcpStream::connect_timeout(a, Duration::from_millis(200));
+        }
+        loop {
+            let h = lock(&self.stop.threads).pop();
+            match h {
+                Some(h) => {
+                    let _ = h.join();
+                }
+                None => break,
+            }
+        }
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}

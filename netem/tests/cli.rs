@@ -1,0 +1,107 @@
+//! The `netem` binary: bad input gives a clear error and a non-zero exit, never a panic.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: failed setup should panic"
+)]
+
+use std::process::Command;
+
+fn netem(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_netem"))
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn bad_profile_file_names_field_and_allowed_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("bad.toml");
+    std::fs::write(
+        &f,
+        "[[link]]\nproto = \"tcp\"\nlisten = \"127.0.0.1:0\"\nupstream = \"127.0.0.1:1\"\n[link.forward]\nloss = { kind = \"gilbert-elliott\", p = 0.1, r = 1.5 }\n",
+    )
+    .unwrap();
+    let (code, _, err) = netem(&["--profile", f.to_str().unwrap()]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("link[0].forward.loss.r") && err.contains("0 ≤ p ≤ 1"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+
+    std::fs::write(&f, "[[link]]\nproto = \"tcp\"\nlisten = \"127.0.0.1:0\"\nupstream = \"127.0.0.1:1\"\nforward = { delay = { kind = \"wobbly\" } }\n").unwrap();
+    let (code, _, err) = netem(&["--profile", f.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("wobbly")
+            && err.contains("radio")
+            && err.contains("trace")
+            && err.contains("line 5"),
+        "{err}"
+    );
+
+    let (code, _, err) = netem(&["--profile", "/nonexistent/x.toml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("/nonexistent/x.toml"), "{err}");
+}
+
+#[test]
+fn bad_flags_are_rejected_with_the_allowed_values() {
+    let (code, _, err) = netem(&[
+        "--link",
+        "tcp/127.0.0.1:0=127.0.0.1:1",
+        "--preset",
+        "rtt-450",
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("preset") && err.contains("rtt-400"), "{err}");
+    let (code, _, err) = netem(&[
+        "--link",
+        "tcp/127.0.0.1:0=127.0.0.1:1",
+        "--control",
+        "10.0.0.1:9",
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("loopback"), "{err}");
+    let (code, _, err) = netem(&["--link", "tcp/127.0.0.1:0=127.0.0.1:1", "--loss-pct", "150"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("loss.p") && err.contains("0 ≤ p ≤ 1"), "{err}");
+    let (code, _, err) = netem(&["--distribution", "cauchy"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("uniform") && err.contains("pareto-normal"),
+        "{err}"
+    );
+}
+
+#[test]
+fn help_documents_control_interface_and_preset_semantics() {
+    let (code, out, _) = netem(&["--help"]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("HTTP") && out.contains("loopback") && out.contains("/stats"),
+        "{out}"
+    );
+    assert!(
+        out.contains("ONE-WAY") && out.contains("ROUND TRIP") && out.contains("90-275"),
+        "{out}"
+    );
+    let (code, out, err) = netem(&[
+        "--link",
+        "z@udp/127.0.0.1:0=127.0.0.1:1",
+        "--preset",
+        "rtt-600",
+        "--check",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("300ms") && out.contains("Udp"), "{out}");
+}
