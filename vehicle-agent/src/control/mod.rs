@@ -9,6 +9,8 @@
 //!   s(t − t_d) and the predictor's input (2 s at 10 Hz).
 //! - [`predictor`]: the [`predictor::Predictor`] trait and the CTRA baseline.
 //! - [`stanley`]: the Stanley tracker at the preview point w_td (eq. 11–15).
+//! - [`gate`]: the safety gate: control lease, command watchdog (degraded,
+//!   minimal-risk stop), latched e-stop, steering-rate and acceleration limits.
 //!
 //! Frames: the world frame is the simulation's (x east, y north, z up); an
 //! *anchor frame* is the vehicle frame (origin below the middle of the rear
@@ -17,6 +19,7 @@
 //! are all in the anchor frame.
 
 pub mod aligner;
+pub mod gate;
 pub mod predictor;
 pub mod stanley;
 

@@ -504,3 +504,108 @@ fn ptgc_with_ctra_beats_direct_control_under_delay_on_the_rapier_car() {
         }
     }
 }
+
+/// Drives with the lane follower's commands through the safety gate until
+/// `cut_at` seconds, then sends nothing: returns the car's speed when the
+/// commands stopped, the distance it then travelled, the gate's states in
+/// order of appearance after the cut, and whether it stayed on the road.
+fn stop_when_commands_end(
+    mode: protocol::ControlMode,
+    cut_at: f64,
+) -> (f64, f64, Vec<protocol::SafetyState>, bool) {
+    use super::gate::{GateConfig, SafetyGate};
+    use crate::sim::driver::LaneFollower;
+    use protocol::{Command, ControlAction, ControlRequest, Id, StationStamp};
+
+    let network = network(vec![Segment::Straight(400.0)]);
+    let lane = network.roads[0].cross_section.forward_lane_center(1);
+    let mut sim = Sim::new(network, SimConfig::default()).unwrap();
+    let line = sim.centerlines()[0].clone();
+    let params = sim.config().vehicle;
+    let driver = LaneFollower {
+        lane_offset: lane,
+        cruise_speed: 12.0,
+        max_lateral_accel: 3.0,
+    };
+    let config = GateConfig::for_vehicle(&params);
+    let mut gate = SafetyGate::new(config, mode);
+    let station = Id::new("station").unwrap();
+    gate.on_request(
+        &ControlRequest {
+            station_id: station.clone(),
+            request_id: 1,
+            action: ControlAction::Claim,
+        },
+        stamp(0.0),
+    );
+    let dt = 1.0 / f64::from(sim.config().physics_hz);
+    let mut cut = None;
+    let mut states = Vec::new();
+    let mut step = 0u64;
+    while sim.time() < cut_at + 15.0 {
+        let now = stamp(sim.time());
+        let car = sim.snapshot();
+        let wanted = driver.controls(&params, &line, &car);
+        if sim.time() < cut_at {
+            if step.is_multiple_of(STEPS_PER_CONTROL as u64) {
+                gate.on_command(
+                    &Command {
+                        station_id: station.clone(),
+                        seq: step,
+                        station_stamp: StationStamp::from_nanos(0),
+                        steering: wanted.steering,
+                        throttle: wanted.throttle,
+                        brake: wanted.brake,
+                        echo: None,
+                        e_stop: false,
+                        deadman: true,
+                    },
+                    now,
+                );
+            }
+        } else if cut.is_none() {
+            cut = Some((car.speed, car.position));
+        }
+        let out = gate.apply(now, wanted, car.speed, car.accel, dt);
+        if cut.is_some() && states.last() != Some(&out.state) {
+            states.push(out.state);
+        }
+        sim.step(out.controls);
+        step += 1;
+    }
+    let (speed, from) = cut.unwrap();
+    let end = sim.snapshot();
+    assert!(end.speed.abs() < 0.05, "at rest: {} m/s", end.speed);
+    let off_road = sim
+        .take_events()
+        .iter()
+        .any(|e| matches!(e, SimEvent::LeftRoad { .. }));
+    (speed, (end.position - from).norm(), states, !off_road)
+}
+
+#[test]
+fn when_commands_stop_the_car_comes_to_rest_within_the_configured_distance() {
+    use protocol::{ControlMode, SafetyState};
+    let config =
+        super::gate::GateConfig::for_vehicle(&crate::sim::vehicle::VehicleParams::default());
+    for mode in [ControlMode::Ptgc, ControlMode::Dc] {
+        let (speed, distance, states, on_road) = stop_when_commands_end(mode, 8.0);
+        let bound = config.stop_distance(speed);
+        eprintln!(
+            "{mode:?}: from {speed:.2} m/s stopped in {distance:.1} m (bound {bound:.1} m), {states:?}"
+        );
+        assert!(speed > 8.0, "was driving: {speed}");
+        assert!(distance <= bound, "{distance} m > {bound} m");
+        // Every stage shows; at last the silent station's lease lapses.
+        assert_eq!(
+            states,
+            vec![
+                SafetyState::Nominal,
+                SafetyState::Degraded,
+                SafetyState::MinimalRiskStop,
+                SafetyState::Idle
+            ],
+        );
+        assert!(on_road);
+    }
+}
