@@ -3,8 +3,8 @@
 #
 # The main job will be a field-style demo session: vehicle-agent, netem with
 # the radio profile (180-550 ms) and a headless operator-station driving
-# laps, recorded and summarised (TCT, D2C, SE). The safety gate, the simulated
-# operator and the networked binaries are not built yet, so for now it builds everything,
+# laps, recorded and summarised (TCT, D2C, SE). The simulated operator and
+# the networked binaries are not built yet, so for now it builds everything,
 # checks the wire format against Python's protobuf, drives the simulated car
 # around the paper's test road with a scripted driver and writes what its
 # sensors see, and says what is missing.
@@ -22,7 +22,7 @@ demo: the workspace builds, the wire format checks out against an independent
 decoder, and $out/ holds 10 s of the simulated car on the paper's test road:
 camera/*.png (driver view), bev/*.png (LiDAR bird's-eye view: red non-ground,
 green ground), camera.h264 (the encoded video) and trajectory.csv.
-The demo session itself is not built yet: it needs the safety gate, the
-simulated operator and the networked vehicle-agent / operator-station (open
-issues; see ARCHITECTURE.md).
+The demo session itself is not built yet: it needs the simulated operator
+and the networked vehicle-agent / operator-station (open issues; see
+ARCHITECTURE.md).
 MSG
