@@ -100,15 +100,7 @@ pub struct Renderer {
     adapter_info: wgpu::AdapterInfo,
     device: wgpu::Device,
     queue: wgpu::Queue,
-    scene_pipeline: wgpu::RenderPipeline,
-    sky_pipeline: wgpu::RenderPipeline,
-    uniforms: wgpu::Buffer,
-    bind_group: wgpu::BindGroup,
-    color: wgpu::Texture,
-    color_view: wgpu::TextureView,
-    depth_view: wgpu::TextureView,
-    readback: wgpu::Buffer,
-    padded_row_bytes: u32,
+    gpu: GpuObjects,
     scene: Option<SceneBuffers>,
     image: RgbImage,
     /// Set by wgpu's device-lost callback.
@@ -231,17 +223,6 @@ impl Renderer {
             return Err(CameraError::Gpu(error.to_string()));
         }
         let (width, height) = (model.width, model.height);
-        let GpuObjects {
-            scene_pipeline,
-            sky_pipeline,
-            uniforms,
-            bind_group,
-            color,
-            color_view,
-            depth_view,
-            readback,
-            padded_row_bytes,
-        } = built;
 
         Ok(Self {
             model,
@@ -249,15 +230,7 @@ impl Renderer {
             adapter_info,
             device,
             queue,
-            scene_pipeline,
-            sky_pipeline,
-            uniforms,
-            bind_group,
-            color,
-            color_view,
-            depth_view,
-            readback,
-            padded_row_bytes,
+            gpu: built,
             scene: None,
             image: RgbImage::new(width, height),
             lost,
@@ -443,7 +416,7 @@ impl Renderer {
 
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         self.queue
-            .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&uniforms));
+            .write_buffer(&self.gpu.uniforms, 0, bytemuck::bytes_of(&uniforms));
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -453,7 +426,7 @@ impl Renderer {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("camera pass"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.color_view,
+                    view: &self.gpu.color_view,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
@@ -463,7 +436,7 @@ impl Renderer {
                     },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_view,
+                    view: &self.gpu.depth_view,
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(0.0),
                         store: wgpu::StoreOp::Discard,
@@ -474,28 +447,28 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_bind_group(0, &self.gpu.bind_group, &[]);
             if let Some(scene) = &self.scene {
-                pass.set_pipeline(&self.scene_pipeline);
+                pass.set_pipeline(&self.gpu.scene_pipeline);
                 pass.set_vertex_buffer(0, scene.vertices.slice(..));
                 pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
                 pass.draw_indexed(0..scene.index_count, 0, 0..1);
             }
-            pass.set_pipeline(&self.sky_pipeline);
+            pass.set_pipeline(&self.gpu.sky_pipeline);
             pass.draw(0..3, 0..1);
         }
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
-                texture: &self.color,
+                texture: &self.gpu.color,
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
+                buffer: &self.gpu.readback,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
-                    bytes_per_row: Some(self.padded_row_bytes),
+                    bytes_per_row: Some(self.gpu.padded_row_bytes),
                     rows_per_image: Some(self.model.height),
                 },
             },
@@ -511,7 +484,8 @@ impl Renderer {
         }
 
         let (sender, receiver) = mpsc::channel();
-        self.readback
+        self.gpu
+            .readback
             .slice(..)
             .map_async(wgpu::MapMode::Read, move |result| {
                 // The receiver only goes away if render() already returned an error.
@@ -523,7 +497,7 @@ impl Renderer {
         });
         if let Err(e) = waited {
             // Cancel the pending map so that the next frame starts clean.
-            self.readback.unmap();
+            self.gpu.readback.unmap();
             // A lost device is the better explanation when there is one.
             self.check_device()?;
             return Err(CameraError::Poll(e.to_string()));
@@ -531,11 +505,11 @@ impl Renderer {
         match receiver.try_recv() {
             Ok(Ok(())) => {}
             Ok(Err(e)) => {
-                self.readback.unmap();
+                self.gpu.readback.unmap();
                 return Err(CameraError::MapFailed(e.to_string()));
             }
             Err(_) => {
-                self.readback.unmap();
+                self.gpu.readback.unmap();
                 self.check_device()?;
                 return Err(CameraError::MapFailed(
                     "the map callback did not run after the wait".into(),
@@ -543,7 +517,7 @@ impl Renderer {
             }
         }
         let copied = self.copy_out();
-        self.readback.unmap();
+        self.gpu.readback.unmap();
         copied?;
         self.check_device()?;
         Ok(&self.image)
@@ -552,12 +526,13 @@ impl Renderer {
     /// RGBA rows with padded stride → tightly packed RGB.
     fn copy_out(&mut self) -> Result<(), CameraError> {
         let view = self
+            .gpu
             .readback
             .slice(..)
             .get_mapped_range()
             .map_err(|e| CameraError::MapFailed(e.to_string()))?;
         let width = self.model.width as usize;
-        let src_rows = view.chunks_exact(self.padded_row_bytes as usize);
+        let src_rows = view.chunks_exact(self.gpu.padded_row_bytes as usize);
         let dst_rows = self.image.data.chunks_exact_mut(width * 3);
         for (src, dst) in src_rows.zip(dst_rows) {
             rgba_to_rgb(&src[..width * 4], dst);
@@ -573,6 +548,8 @@ fn rgba_to_rgb(src: &[u8], dst: &mut [u8]) {
     }
 }
 
+/// The pipelines, targets and buffers of one camera model.
+#[derive(Debug)]
 struct GpuObjects {
     scene_pipeline: wgpu::RenderPipeline,
     sky_pipeline: wgpu::RenderPipeline,

@@ -12,28 +12,14 @@ use super::PlanarState;
 use super::aligner::{Aligner, AlignerConfig, StateSample};
 use super::predictor::CommandInput;
 use super::stanley::{Longitudinal, Stanley, StanleyConfig};
-use crate::road::{Centerline, CrossSection, Road, RoadNetwork, Segment, StartPose};
+use crate::road::{Centerline, RoadNetwork, Segment};
 use crate::sim::{Sim, SimConfig, SimEvent, VehicleSnapshot};
 
 /// Physics steps per 20 Hz control period at 200 Hz.
 const STEPS_PER_CONTROL: usize = 10;
 
 fn network(segments: Vec<Segment>) -> RoadNetwork {
-    RoadNetwork {
-        name: "control-test".to_owned(),
-        roads: vec![Road {
-            id: "road".to_owned(),
-            closed: false,
-            start: StartPose {
-                x: 0.0,
-                y: 0.0,
-                heading_deg: 0.0,
-            },
-            cross_section: CrossSection::default(),
-            segments,
-            objects: vec![],
-        }],
-    }
+    RoadNetwork::single_road(segments, vec![])
 }
 
 fn planar(s: &VehicleSnapshot) -> PlanarState {

@@ -315,6 +315,26 @@ impl RoadNetwork {
         toml::to_string(self).unwrap_or_default()
     }
 
+    /// A network of one open road from the origin heading east, with the
+    /// default cross-section.
+    pub fn single_road(segments: Vec<Segment>, objects: Vec<RoadsideObject>) -> Self {
+        Self {
+            name: "single-road".to_owned(),
+            roads: vec![Road {
+                id: "road".to_owned(),
+                closed: false,
+                start: StartPose {
+                    x: 0.0,
+                    y: 0.0,
+                    heading_deg: 0.0,
+                },
+                cross_section: CrossSection::default(),
+                segments,
+                objects,
+            }],
+        }
+    }
+
     /// The shipped test road of the paper (§V-B): a 622 m closed loop, two-way
     /// four lanes, six turns of radius 17–45 m.
     pub fn paper_test_road() -> Self {

@@ -2,24 +2,10 @@ use super::bev::{Bev, BevConfig, BevRasterizer};
 use super::lidar::{self, Lidar, LidarConfig};
 use super::vehicle::Controls;
 use super::*;
-use crate::road::{CrossSection, RoadsideObject, Segment, StartPose};
+use crate::road::{CrossSection, RoadsideObject, Segment};
 
 fn straight_road(length: f64, objects: Vec<RoadsideObject>) -> RoadNetwork {
-    RoadNetwork {
-        name: "straight".to_owned(),
-        roads: vec![Road {
-            id: "straight".to_owned(),
-            closed: false,
-            start: StartPose {
-                x: 0.0,
-                y: 0.0,
-                heading_deg: 0.0,
-            },
-            cross_section: CrossSection::default(),
-            segments: vec![Segment::Straight(length)],
-            objects,
-        }],
-    }
+    RoadNetwork::single_road(vec![Segment::Straight(length)], objects)
 }
 
 fn drive(throttle: f64, steering: f64) -> Controls {
