@@ -282,9 +282,12 @@ enum Criteria {
     /// 5-50 ms late at p99 (see `cargo bench --bench schedule`), so these run only on
     /// request (`cargo test -p netem --test zenoh -- --ignored`).
     Issue,
-    /// Robust to this VM's scheduling hiccups, still catches a wrong delay: median
-    /// within 2 % of the profile's median, and at least 80 % of the packets within 5 ms
-    /// of the delay the profile scheduled for them.
+    /// What holds on any host, so it runs by default: no packet arrives before the
+    /// delay the profile scheduled for it (less 1 ms of clock noise) — the relay never
+    /// releases early — and the median is within 2 % (at least 5 ms) of the profile's.
+    /// The tail is left to [`Criteria::Issue`]: on this 2-core VM, even when idle,
+    /// up to a quarter of the packets came 5–100 ms late (QUIC's pacing at 200 ms
+    /// round trip, and the scheduler under load), and a 160 ms median moved by 3.5 ms.
     Robust,
 }
 
@@ -319,14 +322,17 @@ fn check(name: &str, measured: &[f64], expected: &[f64], criteria: Criteria) {
         }
         Criteria::Robust => {
             assert!(
-                (dm - de).abs() <= 0.02 * de,
+                (dm - de).abs() <= (0.02 * de).max(5.0),
                 "{name}: median {dm} vs profile {de}"
             );
-            let close = diffs.iter().filter(|d| **d <= 5.0).count() as f64 / diffs.len() as f64;
-            assert!(
-                close >= 0.8,
-                "{name}: only {:.1} % of packets within 5 ms of their scheduled delay",
-                close * 100.0
+            let early = measured
+                .iter()
+                .zip(expected)
+                .filter(|(m, e)| **m < **e - 1.0)
+                .count();
+            assert_eq!(
+                early, 0,
+                "{name}: {early} packets arrived before their scheduled delay"
             );
         }
     }
