@@ -188,6 +188,9 @@ impl std::fmt::Debug for Sim {
 /// Why a simulation could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The road network breaks a rule of the road format.
+    #[error(transparent)]
+    Road(#[from] crate::road::RoadError),
     /// The physics rate is too low for the car's dynamics.
     #[error("physics_hz is {0}; allowed: 100 ..= 2000")]
     PhysicsRate(u32),
@@ -224,6 +227,7 @@ fn vec3(x: f64, y: f64, z: f64) -> Vector {
 impl Sim {
     /// Builds the world of `network` and places the car at the configured start.
     pub fn new(network: RoadNetwork, config: SimConfig) -> Result<Self, SimError> {
+        network.validate()?;
         if !(100..=2000).contains(&config.physics_hz) {
             return Err(SimError::PhysicsRate(config.physics_hz));
         }

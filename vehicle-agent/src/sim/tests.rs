@@ -312,3 +312,16 @@ fn the_bev_marks_road_ground_and_curbs_and_objects_non_ground() {
     assert!(object > 5, "{object}");
     assert!(ahead(0.0).abs() < 0.1);
 }
+
+#[test]
+fn a_network_built_in_code_is_checked_like_a_file() {
+    let empty = RoadNetwork {
+        name: "empty".to_owned(),
+        roads: vec![],
+    };
+    let error = Sim::new(empty, SimConfig::default()).unwrap_err();
+    assert_eq!(
+        error.to_string(),
+        "roads: is empty; a network needs at least one road"
+    );
+}
