@@ -150,14 +150,9 @@ fn strip(
     z: f64,
     rgb: [f32; 3],
 ) {
-    let at = |s: f64, offset: f64| {
-        let p = line.point_at(s, offset);
-        Point3::new(p.x, p.y, z)
-    };
-    for pair in stations.windows(2) {
-        let (a, b) = (pair[0], pair[1]);
-        scene.push_quad([at(a, lo), at(b, lo), at(b, hi), at(a, hi)], rgb);
-    }
+    ribbon(scene, line, stations, rgb, |first| {
+        if first { (lo, z) } else { (hi, z) }
+    });
 }
 
 /// A vertical face at one lateral offset.
@@ -170,13 +165,28 @@ fn wall(
     z1: f64,
     rgb: [f32; 3],
 ) {
-    let at = |s: f64, z: f64| {
+    ribbon(scene, line, stations, rgb, |first| {
+        if first { (offset, z0) } else { (offset, z1) }
+    });
+}
+
+/// Quads along the line between two edges, each an (offset, height):
+/// `edge(true)` and `edge(false)`.
+fn ribbon(
+    scene: &mut Scene,
+    line: &Centerline,
+    stations: &[f64],
+    rgb: [f32; 3],
+    edge: impl Fn(bool) -> (f64, f64),
+) {
+    let at = |s: f64, first: bool| {
+        let (offset, z) = edge(first);
         let p = line.point_at(s, offset);
         Point3::new(p.x, p.y, z)
     };
     for pair in stations.windows(2) {
         let (a, b) = (pair[0], pair[1]);
-        scene.push_quad([at(a, z0), at(b, z0), at(b, z1), at(a, z1)], rgb);
+        scene.push_quad([at(a, true), at(b, true), at(b, false), at(a, false)], rgb);
     }
 }
 
