@@ -10,6 +10,10 @@
 
 use std::cell::Cell;
 
+#[path = "../tests/support/track.rs"]
+mod track;
+use track::Track;
+
 use vehicle_agent::camera::{CameraModel, EncoderSettings, H264Encoder, Renderer, RgbImage, Scene};
 
 fn main() {
@@ -84,44 +88,40 @@ fn track_frames() -> Vec<RgbImage> {
 /// includes one IDR per 40 frames), by thread count.
 #[divan::bench(args = [1, 2])]
 fn encode_800x600_default(bencher: divan::Bencher, threads: u16) {
-    let frames = track_frames();
     let settings = EncoderSettings {
         threads,
         ..EncoderSettings::default()
     };
-    let mut encoder = H264Encoder::new(800, 600, settings).expect("encoder");
-    let i = Cell::new(0usize);
-    bencher.bench_local(|| {
-        i.set((i.get() + 1) % frames.len());
-        encoder.encode(&frames[i.get()]).expect("encode").data.len()
-    });
+    encode_track_frames(bencher, settings, false);
 }
 
 /// P frames only (no periodic IDR).
 #[divan::bench]
 fn encode_800x600_p_frame(bencher: divan::Bencher) {
-    let frames = track_frames();
     let settings = EncoderSettings {
         idr_interval: 0,
         ..EncoderSettings::default()
     };
-    let mut encoder = H264Encoder::new(800, 600, settings).expect("encoder");
-    let i = Cell::new(0usize);
-    bencher.bench_local(|| {
-        i.set((i.get() + 1) % frames.len());
-        encoder.encode(&frames[i.get()]).expect("encode").data.len()
-    });
+    encode_track_frames(bencher, settings, false);
 }
 
 /// Every frame an IDR (worst case, e.g. after a key-frame request).
 #[divan::bench]
 fn encode_800x600_idr_frame(bencher: divan::Bencher) {
+    encode_track_frames(bencher, EncoderSettings::default(), true);
+}
+
+/// Encodes the track's frames in a loop, each one a requested key frame if
+/// `every_frame_key`.
+fn encode_track_frames(bencher: divan::Bencher, settings: EncoderSettings, every_frame_key: bool) {
     let frames = track_frames();
-    let mut encoder = H264Encoder::new(800, 600, EncoderSettings::default()).expect("encoder");
+    let mut encoder = H264Encoder::new(800, 600, settings).expect("encoder");
     let i = Cell::new(0usize);
     bencher.bench_local(|| {
         i.set((i.get() + 1) % frames.len());
-        encoder.request_key_frame();
+        if every_frame_key {
+            encoder.request_key_frame();
+        }
         encoder.encode(&frames[i.get()]).expect("encode").data.len()
     });
 }
@@ -140,26 +140,4 @@ fn render_and_encode_800x600_track(bencher: divan::Bencher) {
             .expect("render");
         encoder.encode(image).expect("encode").data.len()
     });
-}
-
-/// The paper's test road as the camera sees it, and driver-view poses along its right lane.
-struct Track {
-    scene: Scene,
-    line: vehicle_agent::road::Centerline,
-    lane: f64,
-}
-
-impl Track {
-    fn new() -> Self {
-        let network = vehicle_agent::road::RoadNetwork::paper_test_road();
-        Self {
-            scene: vehicle_agent::sim::scene::build(&network),
-            line: vehicle_agent::road::Centerline::new(&network.roads[0]),
-            lane: network.roads[0].cross_section.forward_lane_center(1),
-        }
-    }
-
-    fn driver_pose(&self, s: f64) -> nalgebra::Isometry3<f64> {
-        vehicle_agent::sim::scene::camera_on_road(&self.line, s, self.lane)
-    }
 }

@@ -6,6 +6,10 @@
 
 use std::collections::HashSet;
 
+#[path = "support/track.rs"]
+mod track;
+use track::Track;
+
 use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector3};
 use openh264::decoder::Decoder;
 use openh264::formats::YUVSource;
@@ -488,26 +492,4 @@ fn camera_renderer_and_encoder_can_move_to_a_worker_thread() {
     is_send::<Renderer>();
     is_send::<H264Encoder>();
     is_send::<CameraError>();
-}
-
-/// The paper's test road as the camera sees it, and driver-view poses along its right lane.
-struct Track {
-    scene: Scene,
-    line: vehicle_agent::road::Centerline,
-    lane: f64,
-}
-
-impl Track {
-    fn new() -> Self {
-        let network = vehicle_agent::road::RoadNetwork::paper_test_road();
-        Self {
-            scene: vehicle_agent::sim::scene::build(&network),
-            line: vehicle_agent::road::Centerline::new(&network.roads[0]),
-            lane: network.roads[0].cross_section.forward_lane_center(1),
-        }
-    }
-
-    fn driver_pose(&self, s: f64) -> Isometry3<f64> {
-        vehicle_agent::sim::scene::camera_on_road(&self.line, s, self.lane)
-    }
 }
