@@ -21,7 +21,7 @@ cargo build --workspace --locked
 cargo test --locked -p protocol --test python_cross_check --quiet
 out=out/preview
 cargo run --locked --quiet -p vehicle-agent -- sim \
-  --road vehicle-agent/roads/ptgc-test-road.toml --seconds 10 --out "$out"
+  --road road/roads/ptgc-test-road.toml --seconds 10 --out "$out"
 cat <<MSG
 
 demo: the workspace builds, the wire format checks out against an independent

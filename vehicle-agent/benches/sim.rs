@@ -10,7 +10,7 @@
 )]
 
 use divan::{Bencher, black_box};
-use vehicle_agent::road::RoadNetwork;
+use road::RoadNetwork;
 use vehicle_agent::sim::bev::{Bev, BevConfig, BevRasterizer};
 use vehicle_agent::sim::lidar::{Lidar, LidarConfig};
 use vehicle_agent::sim::vehicle::Controls;

@@ -3,5 +3,4 @@
 pub mod camera;
 pub mod control;
 pub mod preview;
-pub mod road;
 pub mod sim;

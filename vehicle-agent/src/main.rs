@@ -23,7 +23,7 @@ enum Command {
     /// the trajectory (CSV).
     Sim {
         /// Road file (TOML; see vehicle-agent/src/road/mod.rs), e.g.
-        /// vehicle-agent/roads/ptgc-test-road.toml.
+        /// road/roads/ptgc-test-road.toml.
         #[arg(long)]
         road: PathBuf,
         /// Simulated seconds.

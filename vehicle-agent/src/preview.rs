@@ -9,11 +9,11 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 use crate::camera::{CameraError, CameraModel, EncoderSettings, H264Encoder, Renderer};
-use crate::road::{RoadError, RoadNetwork};
 use crate::sim::bev::{Bev, BevConfig, BevRasterizer};
 use crate::sim::driver::LaneFollower;
 use crate::sim::lidar::{Lidar, LidarConfig};
 use crate::sim::{Sim, SimConfig, SimError, SimEvent, scene};
+use road::{RoadError, RoadNetwork};
 
 /// Sensor frames per second (camera and LiDAR), Hz.
 pub const SENSOR_HZ: u32 = 20;

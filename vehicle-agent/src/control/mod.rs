@@ -23,7 +23,7 @@ pub mod gate;
 pub mod predictor;
 pub mod stanley;
 
-use crate::road::wrap_angle;
+use road::wrap_angle;
 
 /// A planar vehicle state: the pose of the vehicle frame's origin (the
 /// middle of the rear axle) and the forward speed. Which frame the pose is

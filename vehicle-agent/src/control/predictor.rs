@@ -13,8 +13,8 @@ use protocol::{Trajectory, TrajectoryPoint};
 
 use super::PlanarState;
 use super::aligner::StateSample;
-use crate::road::wrap_angle;
 use crate::sim::bev::Bev;
+use road::wrap_angle;
 
 /// Most points in one trajectory (the wire's limit).
 const MAX_POINTS: usize = 512;

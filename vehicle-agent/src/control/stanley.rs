@@ -27,8 +27,8 @@ use protocol::{Trajectory, TrajectoryPoint};
 
 use super::PlanarState;
 use super::predictor::CommandInput;
-use crate::road::wrap_angle;
 use crate::sim::vehicle::{Controls, VehicleParams};
+use road::wrap_angle;
 
 /// How throttle and brake are decided.
 #[derive(Debug, Clone, Copy, PartialEq)]

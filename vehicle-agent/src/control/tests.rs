@@ -12,8 +12,8 @@ use super::PlanarState;
 use super::aligner::{Aligner, AlignerConfig, StateSample};
 use super::predictor::CommandInput;
 use super::stanley::{Longitudinal, Stanley, StanleyConfig};
-use crate::road::{Centerline, RoadNetwork, Segment};
 use crate::sim::{Sim, SimConfig, SimEvent, VehicleSnapshot};
+use road::{Centerline, RoadNetwork, Segment};
 
 /// Physics steps per 20 Hz control period at 200 Hz.
 const STEPS_PER_CONTROL: usize = 10;

@@ -6,7 +6,7 @@ use nalgebra::Point3;
 
 use super::VehicleSnapshot;
 use super::vehicle::{Controls, VehicleParams};
-use crate::road::Centerline;
+use road::Centerline;
 
 /// How the scripted driver drives.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,8 +59,8 @@ impl LaneFollower {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::road::RoadNetwork;
     use crate::sim::{Sim, SimConfig, SimEvent};
+    use road::RoadNetwork;
 
     #[test]
     fn drives_the_test_road_in_its_lane() {

@@ -4,8 +4,8 @@
 
 use nalgebra::Point2;
 
-use crate::road::markings;
-use crate::road::{Centerline, Road};
+use road::markings;
+use road::{Centerline, Road};
 
 /// Cell size, m.
 const CELL_M: f64 = 0.05;
@@ -166,8 +166,8 @@ impl GroundMap {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::road::RoadNetwork;
-    use crate::road::markings::{DASH_M, DASH_PERIOD_M, LINE_WIDTH_M};
+    use road::RoadNetwork;
+    use road::markings::{DASH_M, DASH_PERIOD_M, LINE_WIDTH_M};
 
     #[test]
     fn agrees_with_the_road_geometry() {

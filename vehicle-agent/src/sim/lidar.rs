@@ -13,7 +13,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::ground::Ground;
 use super::{Sim, Surface};
-use crate::road::ObjectKind;
+use road::ObjectKind;
 
 /// How the LiDAR samples the world.
 #[derive(Debug, Clone, PartialEq)]

@@ -23,8 +23,8 @@ use nalgebra::{Isometry3, Point2, Translation3, UnitQuaternion, Vector3};
 use rapier3d::control::{DynamicRayCastVehicleController, WheelTuning};
 use rapier3d::prelude::*;
 
-use crate::road::{Centerline, ObjectKind, Road, RoadNetwork};
 use ground::{Ground, GroundMap};
+use road::{Centerline, ObjectKind, Road, RoadNetwork};
 use vehicle::{Actuators, Controls, VehicleParams};
 
 /// Suspension rest length, m.
@@ -190,7 +190,7 @@ impl std::fmt::Debug for Sim {
 pub enum SimError {
     /// The road network breaks a rule of the road format.
     #[error(transparent)]
-    Road(#[from] crate::road::RoadError),
+    Road(#[from] road::RoadError),
     /// The physics rate is too low for the car's dynamics.
     #[error("physics_hz is {0}; allowed: 100 ..= 2000")]
     PhysicsRate(u32),
@@ -679,10 +679,7 @@ fn curb_meshes(
 }
 
 /// The colliders of a roadside object: boxes and cylinders standing on the ground.
-fn object_colliders(
-    object: &crate::road::RoadsideObject,
-    line: &Centerline,
-) -> Vec<ColliderBuilder> {
+fn object_colliders(object: &road::RoadsideObject, line: &Centerline) -> Vec<ColliderBuilder> {
     let (length, width, height) = object.size();
     let p = line.point_at(object.s, object.offset);
     let (_, heading) = line.pose_at(object.s);

@@ -5,8 +5,8 @@
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
 use crate::camera::Scene;
-use crate::road::markings::{self, Paint};
-use crate::road::{Centerline, ObjectKind, RoadNetwork};
+use road::markings::{self, Paint};
+use road::{Centerline, ObjectKind, RoadNetwork};
 
 /// Step along a reference line when meshing, m.
 const STEP_M: f64 = 1.0;
@@ -197,8 +197,8 @@ mod tests {
     use super::*;
     use crate::camera::{CameraModel, Renderer};
     use crate::preview::vehicle_from_camera;
-    use crate::road::markings::{DASH_PERIOD_M, LINE_WIDTH_M};
-    use crate::road::{CrossSection, Road, Segment, StartPose};
+    use road::markings::{DASH_PERIOD_M, LINE_WIDTH_M};
+    use road::{CrossSection, Road, Segment, StartPose};
 
     fn straight() -> RoadNetwork {
         RoadNetwork {

@@ -2,7 +2,7 @@ use super::bev::{Bev, BevConfig, BevRasterizer};
 use super::lidar::{self, Lidar, LidarConfig};
 use super::vehicle::Controls;
 use super::*;
-use crate::road::{CrossSection, RoadsideObject, Segment};
+use road::{CrossSection, RoadsideObject, Segment};
 
 fn straight_road(length: f64, objects: Vec<RoadsideObject>) -> RoadNetwork {
     RoadNetwork::single_road(vec![Segment::Straight(length)], objects)

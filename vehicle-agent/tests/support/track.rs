@@ -2,8 +2,8 @@
 //! and the camera bench.
 
 use nalgebra::Isometry3;
+use road::{Centerline, RoadNetwork};
 use vehicle_agent::camera::Scene;
-use vehicle_agent::road::{Centerline, RoadNetwork};
 use vehicle_agent::sim::scene;
 
 /// The test road's scene and driver-view poses along its right lane.

@@ -339,7 +339,7 @@ impl RoadNetwork {
     /// four lanes, six turns of radius 17–45 m.
     pub fn paper_test_road() -> Self {
         // The file is part of the crate and checked by the tests.
-        Self::parse(include_str!("../../roads/ptgc-test-road.toml"))
+        Self::parse(include_str!("../roads/ptgc-test-road.toml"))
             .unwrap_or_else(|e| unreachable!("the shipped test road is valid: {e}"))
     }
 
