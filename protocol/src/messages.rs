@@ -82,7 +82,9 @@ impl Command {
         })
     }
 
-    pub(crate) fn validate(&self) -> Result<(), FieldError> {
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
         in_range("command.steering", self.steering, -1.0, 1.0)?;
         in_range("command.throttle", self.throttle, 0.0, 1.0)?;
         in_range("command.brake", self.brake, 0.0, 1.0)?;
@@ -264,7 +266,9 @@ impl VehicleState {
         })
     }
 
-    pub(crate) fn validate(&self) -> Result<(), FieldError> {
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.world_from_vehicle
             .validate("vehicle_state.world_from_vehicle")?;
         in_range("vehicle_state.speed_mps", self.speed, -100.0, 100.0)?;
@@ -400,7 +404,9 @@ impl VideoFrame {
         })
     }
 
-    pub(crate) fn validate(&self) -> Result<(), FieldError> {
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
         let edge = u64::from(MAX_FRAME_EDGE);
         int_in_range("video_frame.width", self.width.into(), 1, edge)?;
         int_in_range("video_frame.height", self.height.into(), 1, edge)?;
@@ -568,7 +574,9 @@ impl Guidance {
         })
     }
 
-    pub(crate) fn validate(&self) -> Result<(), FieldError> {
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
         length(
             "guidance.trajectories",
             self.trajectories.len(),
@@ -783,7 +791,9 @@ impl ControlReply {
         })
     }
 
-    pub(crate) fn validate(&self) -> Result<(), FieldError> {
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
         at_most("control_reply.reason", self.reason.len(), MAX_REASON_BYTES)
     }
 

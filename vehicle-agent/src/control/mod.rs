@@ -9,6 +9,8 @@
 //!   s(t − t_d) and the predictor's input (2 s at 10 Hz).
 //! - [`predictor`]: the [`predictor::Predictor`] trait and the CTRA baseline.
 //! - [`stanley`]: the Stanley tracker at the preview point w_td (eq. 11–15).
+//! - [`agent`]: the core that puts them together: DC or PTGC behind the
+//!   gate, and what the vehicle publishes.
 //! - [`gate`]: the safety gate: control lease, command watchdog (degraded,
 //!   minimal-risk stop), latched e-stop, steering-rate and acceleration limits.
 //!
@@ -18,6 +20,7 @@
 //! trajectories, the predictor's history and the state the tracker is given
 //! are all in the anchor frame.
 
+pub mod agent;
 pub mod aligner;
 pub mod gate;
 pub mod predictor;

@@ -196,7 +196,7 @@ impl Stanley {
 
 /// The trajectory at time `delay` (interpolated; yaw the short way round)
 /// and its curvature there, from the segment that starts at or before it.
-fn sample(
+pub(crate) fn sample(
     points: &[TrajectoryPoint],
     delay: Duration,
 ) -> Result<(TrajectoryPoint, f64), StanleyError> {

@@ -1,0 +1,240 @@
+//! DC vs PTGC over a cohort and the paper's delay levels (§V-C): every
+//! participant drives one lap per level, framework and repetition; the
+//! table gives the means of the valid runs and the improvement of eq. 20–21.
+
+use std::fmt::Write as _;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+
+use operator_station::metrics::{Invalid, LapMetrics};
+use operator_station::operator::Cohort;
+use protocol::ControlMode;
+use road::RoadNetwork;
+
+use crate::{LabError, RunConfig, RunResult, run};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct TableConfig {
+    /// Who drives.
+    pub cohort: Cohort,
+    /// Loop delays (round trip, split evenly), ms.
+    pub levels_ms: Vec<u64>,
+    /// Laps per participant, level and framework.
+    pub repetitions: u32,
+    /// The road.
+    pub network: RoadNetwork,
+    /// Runs at once.
+    pub threads: usize,
+}
+
+/// One run of the table.
+#[derive(Debug, Clone)]
+pub struct TableRun {
+    /// The participant's name.
+    pub participant: String,
+    /// DC or PTGC.
+    pub mode: ControlMode,
+    /// The loop delay, ms.
+    pub level_ms: u64,
+    /// Which repetition.
+    pub repetition: u32,
+    /// What it gave.
+    pub result: RunResult,
+}
+
+/// Runs every participant at every level in both frameworks.
+pub fn run_table(config: &TableConfig) -> Result<Vec<TableRun>, LabError> {
+    let mut jobs = Vec::new();
+    for &level_ms in &config.levels_ms {
+        for mode in [ControlMode::Dc, ControlMode::Ptgc] {
+            for participant in &config.cohort.participants {
+                for repetition in 0..config.repetitions {
+                    jobs.push((participant.clone(), mode, level_ms, repetition));
+                }
+            }
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<TableRun, LabError>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..config.threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some((participant, mode, level_ms, repetition)) = jobs.get(i) else {
+                        break;
+                    };
+                    let run_config = RunConfig {
+                        network: config.network.clone(),
+                        seed: 1 + u64::from(*repetition) * 7919 + i as u64,
+                        ..RunConfig::paper(
+                            *mode,
+                            Duration::from_millis(*level_ms),
+                            participant.clone(),
+                        )
+                    };
+                    let outcome = run(&run_config).map(|result| TableRun {
+                        participant: participant.name.clone(),
+                        mode: *mode,
+                        level_ms: *level_ms,
+                        repetition: *repetition,
+                        result,
+                    });
+                    if let Ok(mut slots) = results.lock() {
+                        slots[i] = Some(outcome);
+                    }
+                }
+            });
+        }
+    });
+    let slots = results
+        .into_inner()
+        .map_err(|_| LabError::Config("a run panicked".to_owned()))?;
+    slots
+        .into_iter()
+        .map(|slot| slot.unwrap_or_else(|| Err(LabError::Config("a run panicked".to_owned()))))
+        .collect()
+}
+
+/// Means of the valid runs of one framework at one level.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellMeans {
+    /// TCT, s.
+    pub tct: f64,
+    /// D2C, m².
+    pub d2c: f64,
+    /// SE, degrees.
+    pub se: f64,
+    /// Mean measured t_d, ms.
+    pub delay_ms: f64,
+    /// Valid runs.
+    pub valid: usize,
+    /// Runs that completed the lap.
+    pub completed: usize,
+    /// Why the invalid runs were invalid, e.g. "slow 3, off road 1".
+    pub invalid_reasons: String,
+    /// All runs.
+    pub runs: usize,
+}
+
+/// The means of the valid runs of `mode` at `level_ms`.
+pub fn cell(runs: &[TableRun], mode: ControlMode, level_ms: u64) -> CellMeans {
+    let all: Vec<&TableRun> = runs
+        .iter()
+        .filter(|r| r.mode == mode && r.level_ms == level_ms)
+        .collect();
+    let valid: Vec<&LapMetrics> = all
+        .iter()
+        .map(|r| &r.result.metrics)
+        .filter(|m| m.is_valid())
+        .collect();
+    let mean = |f: &dyn Fn(&LapMetrics) -> f64| {
+        if valid.is_empty() {
+            f64::NAN
+        } else {
+            valid.iter().map(|m| f(m)).sum::<f64>() / valid.len() as f64
+        }
+    };
+    CellMeans {
+        tct: mean(&|m| m.tct),
+        d2c: mean(&|m| m.d2c),
+        se: mean(&|m| m.se),
+        delay_ms: all.iter().map(|r| r.result.mean_delay()).sum::<f64>() * 1e3
+            / all.len().max(1) as f64,
+        valid: valid.len(),
+        completed: all.iter().filter(|r| r.result.metrics.completed).count(),
+        invalid_reasons: reasons(&all),
+        runs: all.len(),
+    }
+}
+
+fn reasons(runs: &[&TableRun]) -> String {
+    [
+        (Invalid::Unfinished, "unfinished"),
+        (Invalid::OffRoad, "off road"),
+        (Invalid::Rollover, "rolled"),
+        (Invalid::TooSlow, "slow"),
+    ]
+    .iter()
+    .filter_map(|(kind, name)| {
+        let n = runs
+            .iter()
+            .filter(|r| r.result.metrics.invalid().contains(kind))
+            .count();
+        (n > 0).then(|| format!("{name} {n}"))
+    })
+    .collect::<Vec<_>>()
+    .join(", ")
+}
+
+/// Improvement of PTGC over DC (eq. 20, signed: positive when PTGC is
+/// better) against the zero-delay DC mean.
+pub fn improvement(ptgc: f64, dc: f64, baseline: f64) -> f64 {
+    let span = (dc - baseline).abs();
+    if span > 0.0 { (dc - ptgc) / span } else { 0.0 }
+}
+
+/// The table as Markdown.
+pub fn format_table(runs: &[TableRun], levels_ms: &[u64]) -> String {
+    let baseline = cell(runs, ControlMode::Dc, 0);
+    let mut out = String::from(
+        "| t_d (ms) | measured DC/PTGC (ms) | TCT DC (s) | TCT PTGC (s) | D2C DC (m²) | D2C PTGC (m²) | SE DC (°) | SE PTGC (°) | valid DC | valid PTGC | P_TCT | P_D2C | P_SE | P_ove |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for &level in levels_ms {
+        let dc = cell(runs, ControlMode::Dc, level);
+        let ptgc = cell(runs, ControlMode::Ptgc, level);
+        let (p_tct, p_d2c, p_se) = if level == 0 || baseline.valid == 0 {
+            (f64::NAN, f64::NAN, f64::NAN)
+        } else {
+            (
+                improvement(ptgc.tct, dc.tct, baseline.tct),
+                improvement(ptgc.d2c, dc.d2c, baseline.d2c),
+                improvement(ptgc.se, dc.se, baseline.se),
+            )
+        };
+        let pct = |p: f64| {
+            if p.is_nan() {
+                "–".to_owned()
+            } else {
+                format!("{:.0} %", 100.0 * p)
+            }
+        };
+        let _ = writeln!(
+            out,
+            "| {level} | {:.0}/{:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {}/{} | {}/{} | {} | {} | {} | {} |",
+            dc.delay_ms,
+            ptgc.delay_ms,
+            dc.tct,
+            ptgc.tct,
+            dc.d2c,
+            ptgc.d2c,
+            dc.se,
+            ptgc.se,
+            dc.valid,
+            dc.runs,
+            ptgc.valid,
+            ptgc.runs,
+            pct(p_tct),
+            pct(p_d2c),
+            pct(p_se),
+            pct((p_tct + p_d2c + p_se) / 3.0),
+        );
+    }
+    out.push_str("\nInvalid runs (§V-D; a run can break several rules):\n");
+    for &level in levels_ms {
+        for mode in [ControlMode::Dc, ControlMode::Ptgc] {
+            let c = cell(runs, mode, level);
+            if !c.invalid_reasons.is_empty() {
+                let _ = writeln!(
+                    out,
+                    "- {level} ms {mode:?}: {} (laps completed {}/{})",
+                    c.invalid_reasons, c.completed, c.runs
+                );
+            }
+        }
+    }
+    out
+}

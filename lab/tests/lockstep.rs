@@ -1,0 +1,144 @@
+//! The whole loop lock-stepped: delay measurement, and how the simulated
+//! operator's driving degrades with delay.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests")]
+
+use std::time::Duration;
+
+use netem::delay::DelaySpec;
+use netem::radio::RadioSpec;
+use operator_station::operator::Cohort;
+use protocol::ControlMode;
+use ptgc_lab::table::{TableConfig, TableRun, run_table};
+use ptgc_lab::{RunConfig, run};
+use road::RoadNetwork;
+
+fn constant(ms: u64) -> DelaySpec {
+    DelaySpec::Constant {
+        delay: Duration::from_millis(ms),
+    }
+}
+
+#[test]
+fn the_measured_loop_delay_is_the_injected_round_trip_within_one_control_period() {
+    let radio = DelaySpec::Radio(RadioSpec::paper_one_way());
+    let cases = [
+        (
+            "constant 200 + 200 ms",
+            constant(200),
+            constant(200),
+            7,
+            false,
+        ),
+        (
+            "constant 100 up, 300 ms down",
+            constant(100),
+            constant(300),
+            86_400,
+            false,
+        ),
+        ("radio each way", radio.clone(), radio, 3_600, true),
+    ];
+    let participant = Cohort::default_cohort().participants[0].clone();
+    for (name, uplink, downlink, offset_s, variable) in cases {
+        let config = RunConfig {
+            uplink,
+            downlink,
+            station_clock_offset: Duration::from_secs(offset_s),
+            time_limit: 30.0,
+            ..RunConfig::paper(ControlMode::Ptgc, Duration::ZERO, participant.clone())
+        };
+        let result = run(&config).unwrap();
+        assert!(result.delays.len() > 500, "{name}: {}", result.delays.len());
+        // The station holds a state until its next tick and says how long
+        // in the echo; the lock-step delivers on physics steps (5 ms) at
+        // each end. Under a constant delay states arrive every 50 ms, so
+        // the hold is at most one control period; under a variable one the
+        // newest state can be older (states arrive in order, in bunches).
+        let period = Duration::from_millis(50);
+        let steps = Duration::from_millis(10);
+        let mut worst = Duration::ZERO;
+        let (mut lo, mut hi) = (Duration::MAX, Duration::ZERO);
+        for d in &result.delays {
+            let accounted = d.injected + d.held;
+            assert!(
+                d.measured >= accounted && d.measured - accounted <= steps,
+                "{name}: measured {:?}, injected {:?}, held {:?}",
+                d.measured,
+                d.injected,
+                d.held
+            );
+            if !variable {
+                assert!(d.measured - d.injected <= period, "{name}: {d:?}");
+            }
+            worst = worst.max(d.measured - d.injected);
+            lo = lo.min(d.injected);
+            hi = hi.max(d.injected);
+        }
+        println!(
+            "{name}, station clock {offset_s} s ahead: {} commands, injected {lo:?} ..= {hi:?}, measured − injected at most {worst:?}",
+            result.delays.len()
+        );
+    }
+}
+
+fn runs(levels_ms: Vec<u64>, mode: ControlMode) -> Vec<TableRun> {
+    let config = TableConfig {
+        cohort: Cohort::default_cohort(),
+        levels_ms,
+        repetitions: 1,
+        network: RoadNetwork::paper_test_road(),
+        threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+    };
+    run_table(&config)
+        .unwrap()
+        .into_iter()
+        .filter(|r| r.mode == mode)
+        .collect()
+}
+
+/// The cohort's median of `f` at `level_ms`.
+fn median(runs: &[TableRun], level_ms: u64, f: impl Fn(&TableRun) -> f64) -> f64 {
+    let mut values: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.level_ms == level_ms)
+        .map(f)
+        .collect();
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+#[test]
+fn with_the_simulated_operator_in_dc_d2c_and_tct_rise_with_delay() {
+    let levels = vec![0, 200, 400, 600, 800, 1000];
+    let dc = runs(levels.clone(), ControlMode::Dc);
+    // An unfinished lap (off the road, stuck) counts at the time limit,
+    // and its D2C per metre over a whole lap.
+    let tct = |r: &TableRun| r.result.metrics.tct;
+    let d2c = |r: &TableRun| {
+        let m = &r.result.metrics;
+        if m.completed {
+            m.d2c
+        } else {
+            m.d2c / m.distance.max(1.0) * 622.0
+        }
+    };
+    let tcts: Vec<f64> = levels.iter().map(|&l| median(&dc, l, tct)).collect();
+    let d2cs: Vec<f64> = levels.iter().map(|&l| median(&dc, l, d2c)).collect();
+    println!("DC, cohort medians by delay {levels:?}: TCT {tcts:.1?} s, D2C {d2cs:.0?} m²");
+    for i in 1..levels.len() {
+        assert!(tcts[i] > tcts[i - 1], "TCT {tcts:?}");
+        assert!(d2cs[i] > d2cs[i - 1], "D2C {d2cs:?}");
+    }
+}
+
+#[test]
+fn ptgc_keeps_closer_to_the_centre_line_than_dc_at_600_ms() {
+    let d2c = |mode| {
+        let runs = runs(vec![600], mode);
+        median(&runs, 600, |r| r.result.metrics.d2c)
+    };
+    let (dc, ptgc) = (d2c(ControlMode::Dc), d2c(ControlMode::Ptgc));
+    println!("600 ms, cohort median D2C: DC {dc:.0} m², PTGC {ptgc:.0} m²");
+    assert!(ptgc < 0.8 * dc, "DC {dc}, PTGC {ptgc}");
+}

@@ -1,0 +1,646 @@
+//! The simulated operator: a human-like driver that sees only what the
+//! station shows — the newest (delayed) vehicle state, rendered against the
+//! road as the camera frame shows it — and answers with steering, throttle
+//! and brake.
+//!
+//! # Steering: the two-point visual model
+//!
+//! After Salvucci & Gray (2004), "A two-point visual control model of
+//! steering": the driver looks at a *near point* (the lane's centre a fixed
+//! distance ahead; it keeps the car centred) and a *far point* (the lane's
+//! centre a time headway ahead; it anticipates the road's curvature) and
+//! changes the steering by
+//!
+//! Δδ = k_far·Δθ_far + k_near·Δθ_near + k_I·θ_near·Δt
+//!
+//! where θ are the visual angles of the two points from the car's heading,
+//! seen from the driver's eye. On top of the model:
+//!
+//! - **reaction time** τ_r: the angles acted on at t are those seen at t − τ_r
+//!   (interpolated between the views shown);
+//! - **neuromuscular lag**: the hands follow the intended steering through a
+//!   first-order lag;
+//! - **motor noise**: a Wiener increment of σ·√Δt on every steering change.
+//!
+//! # Speed
+//!
+//! The operator wants their cruising speed, limited in turns to the speed
+//! that gives their preferred lateral acceleration on the tightest lane
+//! curvature within the next 3 s. Like people under delay, they slow down
+//! when control gets hard: a *difficulty* — the lane error they see,
+//! smoothed, rising within about a second and fading over several — above
+//! their tolerance divides the speed by 1 + caution·excess/tolerance.
+//! Pedals follow the speed error they see (also τ_r late).
+//!
+//! # Delay
+//!
+//! The station shows the loop delay t_d the vehicle measures. Trained
+//! operators know it, and like people in McRuer's crossover model they
+//! lower their steering gains where the loop is slower: by 1 + a·t_d, a
+//! per participant.
+//!
+//! The operator drives the first road of a network in one lane; forks are
+//! not chosen.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use nalgebra::{Point2, Vector2};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+use road::{Centerline, wrap_angle};
+use serde::{Deserialize, Serialize};
+
+/// The driver's eye ahead of the rear axle, m.
+const EYE_FORWARD: f64 = 1.3;
+/// The far point is at least this far ahead, m.
+const FAR_MIN_DISTANCE: f64 = 8.0;
+/// How far ahead, in seconds of travel, the operator looks for turns.
+const TURN_PREVIEW_S: f64 = 3.0;
+/// ... and at least this many metres.
+const TURN_PREVIEW_MIN_M: f64 = 20.0;
+/// The difficulty rises with this time constant, s.
+const DIFFICULTY_RISE_S: f64 = 1.0;
+/// The difficulty fades with this time constant, s.
+const DIFFICULTY_FADE_S: f64 = 6.0;
+/// No operator drives slower than this on purpose, m/s.
+const MIN_SPEED: f64 = 3.0;
+/// How long percepts are remembered, s (more than any reaction time).
+const MEMORY_S: f64 = 1.0;
+
+/// One participant's parameters. Every field is checked against the range
+/// [`Cohort::parse`] names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Participant {
+    /// A name, unique in its cohort.
+    pub name: String,
+    /// τ_r: from seeing to acting, s.
+    pub reaction_time: f64,
+    /// Time constant of the hands' first-order lag, s.
+    pub neuromuscular_lag: f64,
+    /// The near point's distance ahead of the eye, m.
+    pub near_distance: f64,
+    /// The far point's time headway, s (at least 8 m ahead).
+    pub far_time: f64,
+    /// k_far: road-wheel angle per radian of the far point's motion.
+    pub k_far: f64,
+    /// k_near: road-wheel angle per radian of the near point's motion.
+    pub k_near: f64,
+    /// k_I: road-wheel angle per second per radian of near-point angle.
+    pub k_integral: f64,
+    /// σ of the motor noise, rad/√s of road-wheel angle.
+    pub motor_noise: f64,
+    /// Preferred speed where the road allows, m/s.
+    pub cruise_speed: f64,
+    /// Preferred lateral acceleration in turns, m/s².
+    pub lateral_accel: f64,
+    /// Smoothed lane error tolerated before slowing down, m.
+    pub error_tolerance: f64,
+    /// How strongly an error above tolerance lowers the speed.
+    pub caution: f64,
+    /// How strongly the loop delay the station shows lowers the steering
+    /// gains, 1/s: they are divided by 1 + gain_adaptation·t_d.
+    pub gain_adaptation: f64,
+    /// Pedal per m/s of speed error.
+    pub pedal_gain: f64,
+}
+
+/// A group of participants, as read from a cohort file (TOML):
+///
+/// ```toml
+/// [[participants]]
+/// name = "P1"
+/// reaction_time = 0.2          # s
+/// neuromuscular_lag = 0.1      # s
+/// near_distance = 7.0          # m
+/// far_time = 1.6               # s
+/// k_far = 0.6
+/// k_near = 0.4
+/// k_integral = 0.8             # 1/s
+/// motor_noise = 0.02           # rad/√s
+/// cruise_speed = 13.0          # m/s
+/// lateral_accel = 3.0          # m/s²
+/// error_tolerance = 0.4        # m
+/// caution = 1.5
+/// gain_adaptation = 1.0      # 1/s
+/// pedal_gain = 0.25            # per m/s
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cohort {
+    /// The participants, 1 ..= 100.
+    pub participants: Vec<Participant>,
+}
+
+/// Why a cohort file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum CohortError {
+    /// The file could not be read.
+    #[error("cannot read cohort file {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not TOML of the cohort format (the message names key and line).
+    #[error("cohort file {path}: {source}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What the parser says.
+        source: Box<toml::de::Error>,
+    },
+    /// A value is out of its range.
+    #[error("{field}: is {value}; allowed: {allowed}")]
+    Invalid {
+        /// Path of the field, e.g. `participants[3].reaction_time`.
+        field: String,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// No participant of that name.
+    #[error("no participant {name} in the cohort; there are {known}")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// The names there are.
+        known: String,
+    },
+}
+
+/// Each numeric field with its allowed range and unit.
+const RANGES: [(&str, f64, f64, &str); 14] = [
+    ("reaction_time", 0.05, 0.6, "s"),
+    ("neuromuscular_lag", 0.02, 0.5, "s"),
+    ("near_distance", 2.0, 20.0, "m"),
+    ("far_time", 0.5, 4.0, "s"),
+    ("k_far", 0.0, 5.0, ""),
+    ("k_near", 0.0, 5.0, ""),
+    ("k_integral", 0.0, 10.0, "1/s"),
+    ("motor_noise", 0.0, 0.5, "rad/√s"),
+    ("cruise_speed", 2.0, 40.0, "m/s"),
+    ("lateral_accel", 0.5, 8.0, "m/s²"),
+    ("error_tolerance", 0.05, 3.0, "m"),
+    ("caution", 0.0, 10.0, ""),
+    ("gain_adaptation", 0.0, 10.0, "1/s"),
+    ("pedal_gain", 0.01, 2.0, "per m/s"),
+];
+
+impl Participant {
+    fn fields(&self) -> [f64; 14] {
+        [
+            self.reaction_time,
+            self.neuromuscular_lag,
+            self.near_distance,
+            self.far_time,
+            self.k_far,
+            self.k_near,
+            self.k_integral,
+            self.motor_noise,
+            self.cruise_speed,
+            self.lateral_accel,
+            self.error_tolerance,
+            self.caution,
+            self.gain_adaptation,
+            self.pedal_gain,
+        ]
+    }
+}
+
+impl Cohort {
+    /// The default cohort: nine participants of varied reaction, gains,
+    /// noise, speed and caution (`cohort/default.toml`).
+    #[allow(
+        clippy::expect_used,
+        reason = "the built-in file is checked by a test, so it cannot fail for users"
+    )]
+    pub fn default_cohort() -> Self {
+        Self::parse(include_str!("../cohort/default.toml")).expect("the built-in cohort is valid")
+    }
+
+    /// Reads and checks a cohort file.
+    pub fn load(path: &Path) -> Result<Self, CohortError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CohortError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::parse_named(&text, &path.display().to_string())
+    }
+
+    /// Parses and checks a cohort given as text.
+    pub fn parse(text: &str) -> Result<Self, CohortError> {
+        Self::parse_named(text, "<text>")
+    }
+
+    fn parse_named(text: &str, path: &str) -> Result<Self, CohortError> {
+        let cohort: Self = toml::from_str(text).map_err(|source| CohortError::Parse {
+            path: path.to_owned(),
+            source: Box::new(source),
+        })?;
+        cohort.validate()?;
+        Ok(cohort)
+    }
+
+    /// Checks every field's range and that names are unique.
+    pub fn validate(&self) -> Result<(), CohortError> {
+        let n = self.participants.len();
+        if !(1..=100).contains(&n) {
+            return Err(CohortError::Invalid {
+                field: "participants".to_owned(),
+                value: format!("{n} participants"),
+                allowed: "1 ..= 100 participants".to_owned(),
+            });
+        }
+        for (i, p) in self.participants.iter().enumerate() {
+            let name_ok = !p.name.is_empty()
+                && p.name.len() <= 64
+                && p.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            if !name_ok {
+                return Err(CohortError::Invalid {
+                    field: format!("participants[{i}].name"),
+                    value: format!("{:?}", p.name),
+                    allowed: "1 ..= 64 of A–Z, a–z, 0–9, '-', '_'".to_owned(),
+                });
+            }
+            if self.participants[..i].iter().any(|q| q.name == p.name) {
+                return Err(CohortError::Invalid {
+                    field: format!("participants[{i}].name"),
+                    value: format!("{:?}", p.name),
+                    allowed: "a name no earlier participant has".to_owned(),
+                });
+            }
+            for ((field, lo, hi, unit), value) in RANGES.iter().zip(p.fields()) {
+                if !(value.is_finite() && (*lo..=*hi).contains(&value)) {
+                    return Err(CohortError::Invalid {
+                        field: format!("participants[{i}].{field}"),
+                        value: format!("{value} {unit}").trim_end().to_owned(),
+                        allowed: format!("{lo} ..= {hi} {unit}").trim_end().to_owned(),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The participant called `name`.
+    pub fn participant(&self, name: &str) -> Result<&Participant, CohortError> {
+        self.participants
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| CohortError::Unknown {
+                name: name.to_owned(),
+                known: self
+                    .participants
+                    .iter()
+                    .map(|p| p.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+}
+
+/// What the station shows of the vehicle: its pose and speed as last
+/// received.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// Position of the rear axle, m, world frame.
+    pub position: Point2<f64>,
+    /// Heading, rad.
+    pub yaw: f64,
+    /// Speed, m/s.
+    pub speed: f64,
+    /// The loop delay shown, s (0 until one is known).
+    pub loop_delay: f64,
+}
+
+/// What the operator's hands and feet do.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DriverInput {
+    /// Normalised steering, −1 ..= 1, positive left.
+    pub steering: f64,
+    /// Throttle, 0 ..= 1.
+    pub throttle: f64,
+    /// Brake, 0 ..= 1.
+    pub brake: f64,
+}
+
+/// What the operator takes in from one look at the screen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Percept {
+    /// When it was seen, s.
+    time: f64,
+    near: f64,
+    far: f64,
+    /// Offset from the lane's centre, m (positive: left of it).
+    lane_error: f64,
+    speed: f64,
+    loop_delay: f64,
+    /// The speed the road ahead allows at the preferred lateral acceleration.
+    turn_speed: f64,
+}
+
+impl Percept {
+    fn lerp(&self, other: &Percept, f: f64) -> Percept {
+        let mix = |a: f64, b: f64| a + (b - a) * f;
+        Percept {
+            time: mix(self.time, other.time),
+            near: self.near + wrap_angle(other.near - self.near) * f,
+            far: self.far + wrap_angle(other.far - self.far) * f,
+            lane_error: mix(self.lane_error, other.lane_error),
+            speed: mix(self.speed, other.speed),
+            loop_delay: mix(self.loop_delay, other.loop_delay),
+            turn_speed: mix(self.turn_speed, other.turn_speed),
+        }
+    }
+}
+
+/// A simulated operator driving one lane of one road.
+#[derive(Debug)]
+pub struct SimulatedOperator {
+    participant: Participant,
+    line: Centerline,
+    lane_offset: f64,
+    max_steer: f64,
+    rng: StdRng,
+    memory: VecDeque<Percept>,
+    acted_on: Option<Percept>,
+    intended: f64,
+    steer: f64,
+    difficulty: f64,
+    last_time: Option<f64>,
+}
+
+impl SimulatedOperator {
+    /// `participant` driving the lane `lane_offset` left of `line` in a car
+    /// whose full steering is `max_steer` rad; `seed` fixes the motor noise.
+    pub fn new(
+        participant: Participant,
+        line: Centerline,
+        lane_offset: f64,
+        max_steer: f64,
+        seed: u64,
+    ) -> Self {
+        Self {
+            participant,
+            line,
+            lane_offset,
+            max_steer,
+            rng: StdRng::seed_from_u64(seed),
+            memory: VecDeque::new(),
+            acted_on: None,
+            intended: 0.0,
+            steer: 0.0,
+            difficulty: 0.0,
+            last_time: None,
+        }
+    }
+
+    /// The participant.
+    pub fn participant(&self) -> &Participant {
+        &self.participant
+    }
+
+    /// The smoothed lane error that slows the operator down, m.
+    pub fn difficulty(&self) -> f64 {
+        self.difficulty
+    }
+
+    /// One step at `now` (s, the station's clock, increasing) with `view`
+    /// on the screen (`None` before anything was shown).
+    pub fn step(&mut self, now: f64, view: Option<&View>) -> DriverInput {
+        let dt = self.last_time.map_or(0.0, |t| (now - t).max(0.0));
+        self.last_time = Some(now);
+        if let Some(view) = view {
+            let percept = self.look(now, view);
+            self.memory.push_back(percept);
+        }
+        while self.memory.len() > 2 && self.memory[1].time < now - MEMORY_S {
+            self.memory.pop_front();
+        }
+        let Some(seen) = self.recall(now - self.participant.reaction_time) else {
+            // Nothing seen long enough ago to act on: wait, foot on the brake.
+            return DriverInput {
+                steering: 0.0,
+                throttle: 0.0,
+                brake: 1.0,
+            };
+        };
+        self.steer_towards(&seen, dt);
+        self.update_difficulty(&seen, dt);
+        let (throttle, brake) = self.pedals(&seen);
+        DriverInput {
+            steering: (self.steer / self.max_steer).clamp(-1.0, 1.0),
+            throttle,
+            brake,
+        }
+    }
+
+    fn look(&self, now: f64, view: &View) -> Percept {
+        let forward = Vector2::new(view.yaw.cos(), view.yaw.sin());
+        let eye = view.position + forward * EYE_FORWARD;
+        let s = self.line.project(&eye).s;
+        let angle_to = |distance: f64| {
+            let p = self.line.point_at(s + distance, self.lane_offset);
+            let d = p - eye;
+            wrap_angle(d.y.atan2(d.x) - view.yaw)
+        };
+        let speed = view.speed.max(0.0);
+        let far_distance = (self.participant.far_time * speed).max(FAR_MIN_DISTANCE);
+        let preview = (TURN_PREVIEW_S * speed).max(TURN_PREVIEW_MIN_M);
+        let tightest = (0..=10)
+            .map(|i| {
+                let k = self.line.curvature_at(s + preview * f64::from(i) / 10.0);
+                // The lane's own curvature, not the reference line's.
+                (k / (1.0 - k * self.lane_offset)).abs()
+            })
+            .fold(0.0, f64::max);
+        let turn_speed = if tightest > 0.0 {
+            (self.participant.lateral_accel / tightest).sqrt()
+        } else {
+            f64::INFINITY
+        };
+        let rear = self.line.project(&view.position);
+        Percept {
+            time: now,
+            near: angle_to(self.participant.near_distance),
+            far: angle_to(far_distance),
+            lane_error: rear.offset - self.lane_offset,
+            speed,
+            loop_delay: view.loop_delay,
+            turn_speed: turn_speed.min(1e3),
+        }
+    }
+
+    /// What was on the screen at `time`, interpolated between looks.
+    fn recall(&self, time: f64) -> Option<Percept> {
+        let after = self.memory.partition_point(|p| p.time <= time);
+        let before = self.memory.get(after.checked_sub(1)?)?;
+        Some(match self.memory.get(after) {
+            Some(next) if next.time > before.time => {
+                before.lerp(next, (time - before.time) / (next.time - before.time))
+            }
+            _ => *before,
+        })
+    }
+
+    fn steer_towards(&mut self, seen: &Percept, dt: f64) {
+        let p = &self.participant;
+        if let Some(last) = &self.acted_on {
+            let noise: f64 = StandardNormal.sample(&mut self.rng);
+            let gain = 1.0 / (1.0 + p.gain_adaptation * seen.loop_delay);
+            self.intended += gain
+                * (p.k_far * wrap_angle(seen.far - last.far)
+                    + p.k_near * wrap_angle(seen.near - last.near)
+                    + p.k_integral * seen.near * dt)
+                + p.motor_noise * dt.sqrt() * noise;
+            self.intended = self.intended.clamp(-self.max_steer, self.max_steer);
+        }
+        self.acted_on = Some(*seen);
+        let follow = 1.0 - (-dt / p.neuromuscular_lag).exp();
+        self.steer += (self.intended - self.steer) * follow;
+    }
+
+    fn update_difficulty(&mut self, seen: &Percept, dt: f64) {
+        let error = seen.lane_error.abs();
+        let tau = if error > self.difficulty {
+            DIFFICULTY_RISE_S
+        } else {
+            DIFFICULTY_FADE_S
+        };
+        self.difficulty += (error - self.difficulty) * (1.0 - (-dt / tau).exp());
+    }
+
+    /// How far the difficulty is above the tolerance, in tolerances.
+    fn excess_difficulty(&self) -> f64 {
+        let tolerance = self.participant.error_tolerance;
+        (self.difficulty - tolerance).max(0.0) / tolerance
+    }
+
+    /// The speed the operator wants now.
+    fn wanted_speed(&self, turn_speed: f64) -> f64 {
+        let p = &self.participant;
+        (p.cruise_speed.min(turn_speed) / (1.0 + p.caution * self.excess_difficulty()))
+            .max(MIN_SPEED)
+    }
+
+    fn pedals(&self, seen: &Percept) -> (f64, f64) {
+        let error = self.wanted_speed(seen.turn_speed) - seen.speed;
+        let gain = self.participant.pedal_gain;
+        let throttle = if error > -0.3 {
+            (gain * error + 0.12).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let brake = if error < -1.0 {
+            (-0.5 * gain * error).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (throttle, brake)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use road::{RoadNetwork, Segment};
+
+    #[test]
+    fn the_default_cohort_has_nine_distinct_valid_participants() {
+        let cohort = Cohort::default_cohort();
+        assert_eq!(cohort.participants.len(), 9);
+        cohort.validate().unwrap();
+        let reactions: Vec<f64> = cohort
+            .participants
+            .iter()
+            .map(|p| p.reaction_time)
+            .collect();
+        assert!(
+            reactions.iter().any(|r| *r != reactions[0]),
+            "{reactions:?}"
+        );
+        assert_eq!(cohort.participant("P3").unwrap().name, "P3");
+    }
+
+    #[test]
+    fn bad_cohorts_name_the_field_and_the_allowed_values() {
+        let text = include_str!("../cohort/default.toml");
+        let broken = text.replacen("reaction_time = 0.2\n", "reaction_time = 1.5\n", 1);
+        let e = Cohort::parse(&broken).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "participants[0].reaction_time: is 1.5 s; allowed: 0.05 ..= 0.6 s"
+        );
+        let e = Cohort::parse(&text.replacen("k_far", "k_farr", 1))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("k_farr"), "{e}");
+        let e = Cohort::parse(&text.replacen("name = \"P2\"", "name = \"P1\"", 1))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("participants[1].name"), "{e}");
+        let e = Cohort::default_cohort()
+            .participant("P10")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("P10") && e.contains("P1, P2"), "{e}");
+    }
+
+    fn straight_operator() -> (SimulatedOperator, f64) {
+        let network = RoadNetwork::single_road(vec![Segment::Straight(500.0)], vec![]);
+        let line = Centerline::new(&network.roads[0]);
+        let lane = network.roads[0].cross_section.forward_lane_center(0);
+        let mut participant = Cohort::default_cohort().participants[0].clone();
+        participant.motor_noise = 0.0;
+        (
+            SimulatedOperator::new(participant, line, lane, 0.6, 1),
+            lane,
+        )
+    }
+
+    #[test]
+    fn it_waits_its_reaction_time_then_steers_towards_the_lane() {
+        let (mut operator, lane) = straight_operator();
+        // Parked 1 m to the right of the lane, heading along the road.
+        let view = View {
+            position: Point2::new(50.0, lane - 1.0),
+            yaw: 0.0,
+            speed: 8.0,
+            loop_delay: 0.0,
+        };
+        let reaction = operator.participant().reaction_time;
+        let first = operator.step(0.0, Some(&view));
+        assert_eq!(first.brake, 1.0, "nothing seen long enough ago");
+        let mut t = 0.0;
+        let mut input = first;
+        while t < reaction + 1.0 {
+            t += 0.05;
+            input = operator.step(t, Some(&view));
+        }
+        // The near point is to the left: the integral term steers left.
+        assert!(input.steering > 0.0, "{input:?}");
+        assert_eq!(input.brake, 0.0);
+    }
+
+    #[test]
+    fn it_slows_for_turns_ahead_and_when_driving_gets_hard() {
+        let (operator, _) = straight_operator();
+        let p = operator.participant().clone();
+        assert_eq!(operator.wanted_speed(f64::INFINITY), p.cruise_speed);
+        assert_eq!(operator.wanted_speed(6.0), 6.0);
+        let mut hard = operator;
+        hard.difficulty = 3.0 * p.error_tolerance;
+        let slower = hard.wanted_speed(f64::INFINITY);
+        assert!(
+            (slower - (p.cruise_speed / (1.0 + 2.0 * p.caution)).max(MIN_SPEED)).abs() < 1e-9,
+            "{slower}"
+        );
+    }
+}

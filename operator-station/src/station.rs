@@ -1,0 +1,221 @@
+//! The station's core, sans-IO: it keeps the newest state received (an
+//! older one is dropped, never shown late), and turns the operator's input
+//! into commands that echo the vehicle stamp of what was on the screen, so
+//! the vehicle can measure the loop delay on its own clock.
+
+use std::time::Duration;
+
+use protocol::{Command, ControlAction, ControlRequest, Echo, Id, StationStamp, VehicleState};
+
+use crate::operator::{DriverInput, View};
+
+/// The newest state and when it arrived.
+#[derive(Debug, Clone, PartialEq)]
+struct Shown {
+    state: VehicleState,
+    at: StationStamp,
+}
+
+/// Counts of what the station received.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Received {
+    /// States shown.
+    pub shown: u64,
+    /// States older than the one shown (dropped).
+    pub stale: u64,
+    /// States from another vehicle (ignored).
+    pub foreign: u64,
+}
+
+/// The station core for one vehicle.
+#[derive(Debug, Clone)]
+pub struct StationCore {
+    station_id: Id,
+    vehicle_id: Id,
+    seq: u64,
+    request_id: u64,
+    shown: Option<Shown>,
+    received: Received,
+}
+
+impl StationCore {
+    /// A station `station_id` driving `vehicle_id`.
+    pub fn new(station_id: Id, vehicle_id: Id) -> Self {
+        Self {
+            station_id,
+            vehicle_id,
+            seq: 0,
+            request_id: 0,
+            shown: None,
+            received: Received::default(),
+        }
+    }
+
+    /// This station's identifier.
+    pub fn station_id(&self) -> &Id {
+        &self.station_id
+    }
+
+    /// What was received so far.
+    pub fn received(&self) -> Received {
+        self.received
+    }
+
+    /// Takes a state received at `now`; returns whether it is now shown.
+    pub fn on_state(&mut self, state: VehicleState, now: StationStamp) -> bool {
+        if state.vehicle_id != self.vehicle_id {
+            self.received.foreign += 1;
+            return false;
+        }
+        if self
+            .shown
+            .as_ref()
+            .is_some_and(|shown| state.stamp <= shown.state.stamp)
+        {
+            self.received.stale += 1;
+            return false;
+        }
+        self.received.shown += 1;
+        self.shown = Some(Shown { state, at: now });
+        true
+    }
+
+    /// The state on the screen.
+    pub fn shown(&self) -> Option<&VehicleState> {
+        self.shown.as_ref().map(|s| &s.state)
+    }
+
+    /// The state on the screen as the operator sees it.
+    pub fn view(&self) -> Option<View> {
+        self.shown().map(|s| View {
+            position: nalgebra::Point2::new(s.world_from_vehicle.x, s.world_from_vehicle.y),
+            yaw: s.world_from_vehicle.yaw,
+            speed: s.speed,
+            loop_delay: s.measured_delay.map_or(0.0, |d| d.as_secs_f64()),
+        })
+    }
+
+    /// The command for `input` sent at `now`, echoing the state on the
+    /// screen and how long it has been there. `e_stop` latches the
+    /// vehicle's emergency stop; `deadman` says the operator is driving.
+    pub fn command(
+        &mut self,
+        input: &DriverInput,
+        now: StationStamp,
+        e_stop: bool,
+        deadman: bool,
+    ) -> Command {
+        self.seq += 1;
+        Command {
+            station_id: self.station_id.clone(),
+            seq: self.seq,
+            station_stamp: now,
+            // NaN from a broken input: no steering, no throttle, full brake.
+            steering: or_if_nan(input.steering, 0.0).clamp(-1.0, 1.0),
+            throttle: or_if_nan(input.throttle, 0.0).clamp(0.0, 1.0),
+            brake: or_if_nan(input.brake, 1.0).clamp(0.0, 1.0),
+            echo: self.shown.as_ref().map(|shown| Echo {
+                vehicle_stamp: shown.state.stamp,
+                held: now.checked_since(shown.at).unwrap_or(Duration::ZERO),
+            }),
+            e_stop,
+            deadman,
+        }
+    }
+
+    /// A control request (claim, release, mode, e-stop) with a fresh id.
+    pub fn request(&mut self, action: ControlAction) -> ControlRequest {
+        self.request_id += 1;
+        ControlRequest {
+            station_id: self.station_id.clone(),
+            request_id: self.request_id,
+            action,
+        }
+    }
+}
+
+/// `value`, or `fallback` where it is NaN (a broken input device).
+fn or_if_nan(value: f64, fallback: f64) -> f64 {
+    if value.is_nan() { fallback } else { value }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{ControlMode, Pose2, SafetyState, VehicleStamp};
+
+    fn state(vehicle: &str, stamp_ms: u64) -> VehicleState {
+        VehicleState {
+            vehicle_id: Id::new(vehicle).unwrap(),
+            seq: stamp_ms,
+            stamp: VehicleStamp::from_nanos(stamp_ms * 1_000_000),
+            world_from_vehicle: Pose2 {
+                x: 1.0,
+                y: 2.0,
+                yaw: 0.5,
+            },
+            speed: 3.0,
+            yaw_rate: 0.0,
+            accel: 0.0,
+            steering_angle: 0.0,
+            mode: ControlMode::Ptgc,
+            safety: SafetyState::Nominal,
+            measured_delay: Some(Duration::from_millis(400)),
+            controller_id: None,
+        }
+    }
+
+    fn at(ms: u64) -> StationStamp {
+        StationStamp::from_nanos(ms * 1_000_000)
+    }
+
+    #[test]
+    fn it_shows_the_newest_state_and_echoes_it_with_the_time_held() {
+        let mut station = StationCore::new(Id::new("s").unwrap(), Id::new("car").unwrap());
+        let none = station.command(&DriverInput::default(), at(10), false, true);
+        assert_eq!(none.echo, None, "nothing shown yet");
+        assert!(station.on_state(state("car", 100), at(5_000)));
+        assert!(
+            !station.on_state(state("car", 50), at(5_010)),
+            "older: dropped"
+        );
+        assert!(!station.on_state(state("other", 200), at(5_020)));
+        assert_eq!(
+            station.received(),
+            Received {
+                shown: 1,
+                stale: 1,
+                foreign: 1
+            }
+        );
+        let view = station.view().unwrap();
+        assert_eq!(
+            (view.position.x, view.yaw, view.loop_delay),
+            (1.0, 0.5, 0.4)
+        );
+        let c = station.command(&DriverInput::default(), at(5_030), false, true);
+        let echo = c.echo.unwrap();
+        assert_eq!(echo.vehicle_stamp, VehicleStamp::from_nanos(100_000_000));
+        assert_eq!(echo.held, Duration::from_millis(30));
+        assert_eq!(c.seq, 2, "one seq per command");
+    }
+
+    #[test]
+    fn a_broken_input_gives_a_safe_command() {
+        let mut station = StationCore::new(Id::new("s").unwrap(), Id::new("car").unwrap());
+        let input = DriverInput {
+            steering: f64::NAN,
+            throttle: f64::NAN,
+            brake: f64::NAN,
+        };
+        let c = station.command(&input, at(0), false, true);
+        assert_eq!((c.steering, c.throttle, c.brake), (0.0, 0.0, 1.0));
+        let wild = DriverInput {
+            steering: -7.0,
+            throttle: f64::INFINITY,
+            brake: -1.0,
+        };
+        let c = station.command(&wild, at(1), false, true);
+        assert_eq!((c.steering, c.throttle, c.brake), (-1.0, 1.0, 0.0));
+    }
+}
