@@ -171,10 +171,15 @@ fn reasons(runs: &[&TableRun]) -> String {
 }
 
 /// Improvement of PTGC over DC (eq. 20, signed: positive when PTGC is
-/// better) against the zero-delay DC mean.
+/// better) against the zero-delay DC mean; NaN where a mean is missing (no
+/// valid run) or DC equals the baseline.
 pub fn improvement(ptgc: f64, dc: f64, baseline: f64) -> f64 {
     let span = (dc - baseline).abs();
-    if span > 0.0 { (dc - ptgc) / span } else { 0.0 }
+    if span > 0.0 {
+        (dc - ptgc) / span
+    } else {
+        f64::NAN
+    }
 }
 
 /// The table as Markdown.
@@ -186,7 +191,7 @@ pub fn format_table(runs: &[TableRun], levels_ms: &[u64]) -> String {
     for &level in levels_ms {
         let dc = cell(runs, ControlMode::Dc, level);
         let ptgc = cell(runs, ControlMode::Ptgc, level);
-        let (p_tct, p_d2c, p_se) = if level == 0 || baseline.valid == 0 {
+        let (p_tct, p_d2c, p_se) = if level == 0 {
             (f64::NAN, f64::NAN, f64::NAN)
         } else {
             (

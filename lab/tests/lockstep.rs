@@ -112,17 +112,11 @@ fn median(runs: &[TableRun], level_ms: u64, f: impl Fn(&TableRun) -> f64) -> f64
 fn with_the_simulated_operator_in_dc_d2c_and_tct_rise_with_delay() {
     let levels = vec![0, 200, 400, 600, 800, 1000];
     let dc = runs(levels.clone(), ControlMode::Dc);
-    // An unfinished lap (off the road, stuck) counts at the time limit,
-    // and its D2C per metre over a whole lap.
-    let tct = |r: &TableRun| r.result.metrics.tct;
-    let d2c = |r: &TableRun| {
-        let m = &r.result.metrics;
-        if m.completed {
-            m.d2c
-        } else {
-            m.d2c / m.distance.max(1.0) * 622.0
-        }
-    };
+    // An unfinished lap (off the road and stuck, or out of time) counts at
+    // the pace it kept: TCT and D2C over the part driven, scaled to a lap.
+    let per_lap = |r: &TableRun, value: f64| value / r.result.metrics.lap_fraction.max(1e-3);
+    let tct = |r: &TableRun| per_lap(r, r.result.metrics.tct);
+    let d2c = |r: &TableRun| per_lap(r, r.result.metrics.d2c);
     let tcts: Vec<f64> = levels.iter().map(|&l| median(&dc, l, tct)).collect();
     let d2cs: Vec<f64> = levels.iter().map(|&l| median(&dc, l, d2c)).collect();
     println!("DC, cohort medians by delay {levels:?}: TCT {tcts:.1?} s, D2C {d2cs:.0?} m²");

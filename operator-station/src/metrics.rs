@@ -72,6 +72,8 @@ pub struct LapMetrics {
     pub se: f64,
     /// Distance along the lane, m.
     pub distance: f64,
+    /// How much of the lap was driven, 0 ..= 1 (1 when completed).
+    pub lap_fraction: f64,
     /// Distance over time, m/s.
     pub mean_speed: f64,
     /// Time off the carriageway, s.
@@ -247,6 +249,11 @@ impl LapRecorder {
                 0.0
             },
             distance: self.distance,
+            lap_fraction: if self.lap_length > 0.0 {
+                (self.progress / self.lap_length).clamp(0.0, 1.0)
+            } else {
+                1.0
+            },
             mean_speed: if elapsed > 0.0 {
                 self.distance / elapsed
             } else {

@@ -35,9 +35,10 @@
 //! # Delay
 //!
 //! The station shows the loop delay t_d the vehicle measures. Trained
-//! operators know it, and like people in McRuer's crossover model they
-//! lower their steering gains where the loop is slower: by 1 + a·t_d, a
-//! per participant.
+//! operators know it and drive more carefully the longer it is: like people
+//! in McRuer's crossover model they lower their steering (and pedal) gains
+//! where the loop is slower, and they pick a lower speed. Gains and speed
+//! are divided by 1 + a·t_d, a per participant.
 //!
 //! The operator drives the first road of a network in one lane; forks are
 //! not chosen.
@@ -65,7 +66,7 @@ const DIFFICULTY_RISE_S: f64 = 1.0;
 /// The difficulty fades with this time constant, s.
 const DIFFICULTY_FADE_S: f64 = 6.0;
 /// No operator drives slower than this on purpose, m/s.
-const MIN_SPEED: f64 = 3.0;
+const MIN_SPEED: f64 = 5.5;
 /// How long percepts are remembered, s (more than any reaction time).
 const MEMORY_S: f64 = 1.0;
 
@@ -100,9 +101,10 @@ pub struct Participant {
     pub error_tolerance: f64,
     /// How strongly an error above tolerance lowers the speed.
     pub caution: f64,
-    /// How strongly the loop delay the station shows lowers the steering
-    /// gains, 1/s: they are divided by 1 + gain_adaptation·t_d.
-    pub gain_adaptation: f64,
+    /// How strongly the loop delay the station shows makes the operator
+    /// careful, 1/s: steering gains, pedal gain and speed are divided by
+    /// 1 + delay_adaptation·t_d.
+    pub delay_adaptation: f64,
     /// Pedal per m/s of speed error.
     pub pedal_gain: f64,
 }
@@ -124,7 +126,7 @@ pub struct Participant {
 /// lateral_accel = 3.0          # m/s²
 /// error_tolerance = 0.4        # m
 /// caution = 1.5
-/// gain_adaptation = 1.0      # 1/s
+/// delay_adaptation = 0.5     # 1/s
 /// pedal_gain = 0.25            # per m/s
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -187,7 +189,7 @@ const RANGES: [(&str, f64, f64, &str); 14] = [
     ("lateral_accel", 0.5, 8.0, "m/s²"),
     ("error_tolerance", 0.05, 3.0, "m"),
     ("caution", 0.0, 10.0, ""),
-    ("gain_adaptation", 0.0, 10.0, "1/s"),
+    ("delay_adaptation", 0.0, 10.0, "1/s"),
     ("pedal_gain", 0.01, 2.0, "per m/s"),
 ];
 
@@ -206,7 +208,7 @@ impl Participant {
             self.lateral_accel,
             self.error_tolerance,
             self.caution,
-            self.gain_adaptation,
+            self.delay_adaptation,
             self.pedal_gain,
         ]
     }
@@ -494,7 +496,7 @@ impl SimulatedOperator {
         let p = &self.participant;
         if let Some(last) = &self.acted_on {
             let noise: f64 = StandardNormal.sample(&mut self.rng);
-            let gain = 1.0 / (1.0 + p.gain_adaptation * seen.loop_delay);
+            let gain = 1.0 / self.delay_care(seen);
             self.intended += gain
                 * (p.k_far * wrap_angle(seen.far - last.far)
                     + p.k_near * wrap_angle(seen.near - last.near)
@@ -517,22 +519,27 @@ impl SimulatedOperator {
         self.difficulty += (error - self.difficulty) * (1.0 - (-dt / tau).exp());
     }
 
+    /// The divisor of gains and speed for the delay shown in `seen`.
+    fn delay_care(&self, seen: &Percept) -> f64 {
+        1.0 + self.participant.delay_adaptation * seen.loop_delay
+    }
+
     /// How far the difficulty is above the tolerance, in tolerances.
     fn excess_difficulty(&self) -> f64 {
         let tolerance = self.participant.error_tolerance;
         (self.difficulty - tolerance).max(0.0) / tolerance
     }
 
-    /// The speed the operator wants now.
-    fn wanted_speed(&self, turn_speed: f64) -> f64 {
+    /// The speed the operator wants now, for what was seen in `seen`.
+    fn wanted_speed(&self, seen: &Percept) -> f64 {
         let p = &self.participant;
-        (p.cruise_speed.min(turn_speed) / (1.0 + p.caution * self.excess_difficulty()))
-            .max(MIN_SPEED)
+        let care = self.delay_care(seen) * (1.0 + p.caution * self.excess_difficulty());
+        (p.cruise_speed.min(seen.turn_speed) / care).max(MIN_SPEED)
     }
 
     fn pedals(&self, seen: &Percept) -> (f64, f64) {
-        let error = self.wanted_speed(seen.turn_speed) - seen.speed;
-        let gain = self.participant.pedal_gain;
+        let error = self.wanted_speed(seen) - seen.speed;
+        let gain = self.participant.pedal_gain / self.delay_care(seen);
         let throttle = if error > -0.3 {
             (gain * error + 0.12).clamp(0.0, 1.0)
         } else {
@@ -633,14 +640,24 @@ mod tests {
     fn it_slows_for_turns_ahead_and_when_driving_gets_hard() {
         let (operator, _) = straight_operator();
         let p = operator.participant().clone();
-        assert_eq!(operator.wanted_speed(f64::INFINITY), p.cruise_speed);
-        assert_eq!(operator.wanted_speed(6.0), 6.0);
+        let seen = |turn_speed: f64, loop_delay: f64| Percept {
+            time: 0.0,
+            near: 0.0,
+            far: 0.0,
+            lane_error: 0.0,
+            speed: 0.0,
+            loop_delay,
+            turn_speed,
+        };
+        assert_eq!(operator.wanted_speed(&seen(1e3, 0.0)), p.cruise_speed);
+        assert_eq!(operator.wanted_speed(&seen(9.0, 0.0)), 9.0);
+        let delayed = operator.wanted_speed(&seen(1e3, 1.0));
+        let expected = p.cruise_speed / (1.0 + p.delay_adaptation);
+        assert!((delayed - expected).abs() < 1e-9, "{delayed}");
         let mut hard = operator;
         hard.difficulty = 3.0 * p.error_tolerance;
-        let slower = hard.wanted_speed(f64::INFINITY);
-        assert!(
-            (slower - (p.cruise_speed / (1.0 + 2.0 * p.caution)).max(MIN_SPEED)).abs() < 1e-9,
-            "{slower}"
-        );
+        let slower = hard.wanted_speed(&seen(1e3, 0.0));
+        let expected = (p.cruise_speed / (1.0 + 2.0 * p.caution)).max(MIN_SPEED);
+        assert!((slower - expected).abs() < 1e-9, "{slower}");
     }
 }
