@@ -306,8 +306,11 @@ pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
         if step % period == station_phase {
             let view = station.view();
             let input = operator.step(station_now.as_nanos() as f64 * 1e-9, view.as_ref());
-            let command = station.command(&input, station_now, false, true);
-            up.send(t, command);
+            // Nothing to answer before the first state is on the screen.
+            if view.is_some() {
+                let command = station.command(&input, station_now, false, true);
+                up.send(t, command);
+            }
         }
 
         let out = core.control(now, &car, dt);

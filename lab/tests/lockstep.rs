@@ -50,6 +50,7 @@ fn the_measured_loop_delay_is_the_injected_round_trip_within_one_control_period(
         };
         let result = run(&config).unwrap();
         assert!(result.delays.len() > 500, "{name}: {}", result.delays.len());
+        assert_eq!(result.rejected, 0, "{name}: every command is accepted");
         // The station holds a state until its next tick and says how long
         // in the echo; the lock-step delivers on physics steps (5 ms) at
         // each end. Under a constant delay states arrive every 50 ms, so
