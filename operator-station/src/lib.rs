@@ -1,12 +1,15 @@
-//! The operator side of the PTGC teleoperation system, sans-IO:
+//! The operator side of the PTGC teleoperation system; all but [`headless`]
+//! is sans-IO:
 //!
 //! - [`station`]: the station core: the newest vehicle state on the screen,
 //!   commands that echo its stamp, control requests;
 //! - [`operator`]: the simulated operator (two-point visual model with
 //!   reaction time, neuromuscular lag, motor noise and a speed policy) and
 //!   its cohorts of participants;
-//! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules.
+//! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules;
+//! - [`headless`]: a session over Zenoh with the simulated operator.
 
+pub mod headless;
 pub mod metrics;
 pub mod operator;
 pub mod station;

@@ -1,14 +1,202 @@
-//! The operator side of the system. Nothing of it is built yet: the simulated
-//! operator, the video decoder and the Zenoh I/O come with their own issues.
-//! Until then the binary says so instead of pretending to run.
+//! `operator-station`: the operator side of the system. Today it runs
+//! headless sessions with the simulated operator (`--headless --operator
+//! P1`); the window comes with its own issue.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use clap::{Parser, ValueEnum};
+use operator_station::headless::{self, HeadlessOptions, SessionSummary};
+use operator_station::operator::Cohort;
+use protocol::session::Endpoints;
+use protocol::{ControlMode, Id};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Mode {
+    Dc,
+    Ptgc,
+}
+
+#[derive(Debug, Parser)]
+#[command(version, about = "The operator side of PTGC teleoperation")]
+struct Cli {
+    /// Drive with the simulated operator and no window (the window is not
+    /// built yet, so this is required).
+    #[arg(long)]
+    headless: bool,
+    /// The simulated participant (a name in the cohort).
+    #[arg(long, default_value = "P1")]
+    operator: String,
+    /// Cohort file (default: the built-in nine participants).
+    #[arg(long)]
+    cohort: Option<PathBuf>,
+    /// The road the vehicle drives (default: the paper's test road).
+    #[arg(long)]
+    road: Option<PathBuf>,
+    /// The forward lane to keep to (0: next to the centre line).
+    #[arg(long, default_value_t = 0)]
+    lane: u32,
+    /// The vehicle to drive.
+    #[arg(long, default_value = "car1")]
+    vehicle_id: String,
+    /// This station's identifier.
+    #[arg(long, default_value = "station1")]
+    station_id: String,
+    /// DC or PTGC.
+    #[arg(long, value_enum, default_value = "ptgc")]
+    mode: Mode,
+    /// Laps to drive.
+    #[arg(long, default_value_t = 1)]
+    laps: u32,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 600.0)]
+    time_limit: f64,
+    /// Seed of the operator's motor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Zenoh endpoint to connect to (repeatable; default
+    /// tcp/127.0.0.1:7447).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh configuration file (JSON5); --listen/--connect override its
+    /// endpoints.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Find peers by multicast and gossip scouting.
+    #[arg(long)]
+    scouting: bool,
+    /// No status line.
+    #[arg(long)]
+    quiet: bool,
+}
 
 fn main() -> ExitCode {
-    eprintln!(
-        "operator-station {}: not built yet. The simulated operator, the station core and the \
-         networked station are open issues; see ARCHITECTURE.md.",
-        env!("CARGO_PKG_VERSION")
+    match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("operator-station: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode, String> {
+    if !cli.headless {
+        return Err(
+            "the window is not built yet; run with --headless --operator <participant>".into(),
+        );
+    }
+    let cohort = match &cli.cohort {
+        Some(path) => Cohort::load(path).map_err(|e| e.to_string())?,
+        None => Cohort::default_cohort(),
+    };
+    let participant = cohort
+        .participant(&cli.operator)
+        .map_err(|e| format!("--operator: {e}"))?
+        .clone();
+    if !(cli.time_limit.is_finite() && cli.time_limit > 0.0) {
+        return Err(format!(
+            "--time-limit is {}; allowed: more than 0 s",
+            cli.time_limit
+        ));
+    }
+    if cli.laps == 0 {
+        return Err("--laps is 0; allowed: at least 1".into());
+    }
+    let connect = if cli.connect.is_empty() && cli.listen.is_empty() && cli.zenoh_config.is_none() {
+        vec!["tcp/127.0.0.1:7447".to_owned()]
+    } else {
+        cli.connect
+    };
+    let options = HeadlessOptions {
+        road: cli.road,
+        lane: cli.lane,
+        vehicle_id: Id::new(&cli.vehicle_id).map_err(|e| format!("--vehicle-id: {e}"))?,
+        station_id: Id::new(&cli.station_id).map_err(|e| format!("--station-id: {e}"))?,
+        endpoints: Endpoints {
+            listen: cli.listen,
+            connect,
+            config_file: cli.zenoh_config,
+            scouting: cli.scouting,
+        },
+        participant,
+        mode: match cli.mode {
+            Mode::Dc => ControlMode::Dc,
+            Mode::Ptgc => ControlMode::Ptgc,
+        },
+        laps: cli.laps,
+        time_limit: Duration::from_secs_f64(cli.time_limit),
+        seed: cli.seed,
+        status: !cli.quiet,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .map_err(|e| format!("cannot handle Ctrl-C: {e}"))?;
+    let summary = headless::run(&options, &stop).map_err(|e| e.to_string())?;
+    print_summary(&options, &summary);
+    Ok(if summary.laps.len() == options.laps as usize {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn print_summary(options: &HeadlessOptions, s: &SessionSummary) {
+    println!(
+        "operator-station: {} in {:?}, {:.0} s: {} of {} laps",
+        options.participant.name,
+        options.mode,
+        s.seconds,
+        s.laps.len(),
+        options.laps
     );
-    ExitCode::FAILURE
+    for (i, m) in s.laps.iter().enumerate() {
+        let invalid: Vec<String> = m.invalid().iter().map(ToString::to_string).collect();
+        println!(
+            "  lap {}: TCT {:.1} s, D2C {:.1} m², SE {:.2}°, mean speed {:.1} km/h, off road {:.1} s{}",
+            i + 1,
+            m.tct,
+            m.d2c,
+            m.se,
+            m.mean_speed * 3.6,
+            m.time_off_road,
+            if invalid.is_empty() {
+                String::new()
+            } else {
+                format!(" (invalid: {})", invalid.join(", "))
+            }
+        );
+    }
+    if let Some(m) = &s.unfinished {
+        println!(
+            "  unfinished lap: {:.0} % in {:.1} s",
+            100.0 * m.lap_fraction,
+            m.tct
+        );
+    }
+    let mut delays = s.delays_ms.clone();
+    delays.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        delays
+            .get(((delays.len() as f64 - 1.0) * q).round() as usize)
+            .map_or("–".to_owned(), |d| format!("{d:.0}"))
+    };
+    println!(
+        "  loop delay measured by the vehicle: p50 {} ms, p95 {} ms, max {} ms ({} states)",
+        at(0.5),
+        at(0.95),
+        at(1.0),
+        delays.len()
+    );
+    println!(
+        "  states shown {}, stale dropped {}, malformed {}, guidance {}, commands sent {}; safety states {:?}",
+        s.states_shown, s.states_stale, s.malformed, s.guidance, s.commands, s.safety
+    );
 }

@@ -30,6 +30,8 @@ mod error;
 mod id;
 pub mod keys;
 mod messages;
+#[cfg(feature = "zenoh")]
+pub mod session;
 mod time;
 mod validate;
 

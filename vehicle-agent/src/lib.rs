@@ -2,5 +2,6 @@
 
 pub mod camera;
 pub mod control;
+pub mod node;
 pub mod preview;
 pub mod sim;

@@ -1,12 +1,19 @@
 //! `vehicle-agent`: the vehicle side of the system.
 //!
-//! Today it previews the simulated world (`vehicle-agent sim`); the networked
-//! agent (Zenoh I/O, control core) comes with its own issues.
+//! - `vehicle-agent run`: the networked vehicle (simulated car, control
+//!   core, Zenoh);
+//! - `vehicle-agent sim`: a preview of the simulated world and its sensors.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use protocol::session::Endpoints;
+use protocol::{ControlMode, Id};
+use vehicle_agent::node::{self, NodeOptions};
 use vehicle_agent::preview::{self, PreviewOptions};
 
 #[derive(Debug, Parser)]
@@ -16,13 +23,54 @@ struct Cli {
     command: Command,
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Mode {
+    Dc,
+    Ptgc,
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the networked vehicle: the simulated car in real time, the control
+    /// core (DC or PTGC behind the safety gate) and Zenoh. Peer mode; listens
+    /// on tcp/127.0.0.1:7447 unless told otherwise; multicast scouting off
+    /// unless --scouting.
+    Run {
+        /// Road file (TOML; format in road/src/lib.rs). Default: the paper's
+        /// test road.
+        #[arg(long)]
+        road: Option<PathBuf>,
+        /// The forward lane to start in (0: next to the centre line).
+        #[arg(long, default_value_t = 0)]
+        lane: u32,
+        /// The vehicle's identifier in key expressions.
+        #[arg(long, default_value = "car1")]
+        vehicle_id: String,
+        /// DC or PTGC at start (a station may switch).
+        #[arg(long, value_enum, default_value = "ptgc")]
+        mode: Mode,
+        /// Zenoh endpoint to listen on (repeatable).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// Zenoh endpoint to connect to (repeatable).
+        #[arg(long)]
+        connect: Vec<String>,
+        /// Zenoh configuration file (JSON5) for separate machines;
+        /// --listen/--connect override its endpoints.
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+        /// Find peers by multicast and gossip scouting.
+        #[arg(long)]
+        scouting: bool,
+        /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
     /// Drive the simulated car along a road with a scripted lane follower and
     /// write its sensors' output: camera PNGs, BEV PNGs, the H.264 stream and
     /// the trajectory (CSV).
     Sim {
-        /// Road file (TOML; see vehicle-agent/src/road/mod.rs), e.g.
+        /// Road file (TOML; format in road/src/lib.rs), e.g.
         /// road/roads/ptgc-test-road.toml.
         #[arg(long)]
         road: PathBuf,
@@ -46,22 +94,116 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let Command::Sim {
-        road,
-        seconds,
-        out,
-        speed,
-        seed,
-        bitrate,
-    } = cli.command;
-    let options = PreviewOptions {
-        road,
-        seconds,
-        out: out.clone(),
-        speed,
-        seed,
-        bitrate_bps: bitrate,
+    match cli.command {
+        Command::Run {
+            road,
+            lane,
+            vehicle_id,
+            mode,
+            listen,
+            connect,
+            zenoh_config,
+            scouting,
+            seconds,
+        } => run(
+            road,
+            lane,
+            &vehicle_id,
+            mode,
+            Endpoints {
+                listen: if listen.is_empty() && connect.is_empty() && zenoh_config.is_none() {
+                    vec!["tcp/127.0.0.1:7447".to_owned()]
+                } else {
+                    listen
+                },
+                connect,
+                config_file: zenoh_config,
+                scouting,
+            },
+            seconds,
+        ),
+        Command::Sim {
+            road,
+            seconds,
+            out,
+            speed,
+            seed,
+            bitrate,
+        } => sim(PreviewOptions {
+            road,
+            seconds,
+            out,
+            speed,
+            seed,
+            bitrate_bps: bitrate,
+        }),
+    }
+}
+
+fn run(
+    road: Option<PathBuf>,
+    lane: u32,
+    vehicle_id: &str,
+    mode: Mode,
+    endpoints: Endpoints,
+    seconds: Option<f64>,
+) -> ExitCode {
+    let vehicle_id = match Id::new(vehicle_id) {
+        Ok(id) => id,
+        Err(e) => {
+            eprintln!("vehicle-agent run: --vehicle-id: {e}");
+            return ExitCode::FAILURE;
+        }
     };
+    let duration = match seconds {
+        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => {
+            eprintln!("vehicle-agent run: --seconds is {s}; allowed: more than 0");
+            return ExitCode::FAILURE;
+        }
+        None => None,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        eprintln!("vehicle-agent run: cannot handle Ctrl-C: {e}");
+        return ExitCode::FAILURE;
+    }
+    let options = NodeOptions {
+        road,
+        start_lane: lane,
+        vehicle_id,
+        endpoints,
+        mode: match mode {
+            Mode::Dc => ControlMode::Dc,
+            Mode::Ptgc => ControlMode::Ptgc,
+        },
+        duration,
+    };
+    match node::run(&options, &stop) {
+        Ok(summary) => {
+            let mut refused: Vec<_> = summary.refused.iter().collect();
+            refused.sort();
+            println!(
+                "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states, accepted {} commands, refused {:?}, {} late physics steps",
+                summary.seconds,
+                summary.distance,
+                summary.states,
+                summary.commands,
+                refused,
+                summary.late_steps
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("vehicle-agent run: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn sim(options: PreviewOptions) -> ExitCode {
+    let out = options.out.clone();
     match preview::run(&options) {
         Ok(summary) => {
             println!(

@@ -1,0 +1,408 @@
+//! `operator-station --headless`: a session with the simulated operator and
+//! no window. The station claims control of the vehicle, sets the framework,
+//! then every 50 ms shows the newest state to the operator and sends the
+//! command that answers it (echoing its stamp). A status line each second;
+//! the laps' metrics at the end, from the states the vehicle published.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use protocol::keys::{Channel, VehicleKeys};
+use protocol::session::Endpoints;
+use protocol::{
+    ControlAction, ControlMode, ControlReply, Guidance, Id, Message, ReplyStatus, SafetyState,
+    StationStamp, VehicleState,
+};
+use road::{Centerline, RoadError, RoadNetwork};
+use zenoh::Wait as _;
+
+use crate::metrics::{LapMetrics, LapRecorder, Sample};
+use crate::operator::{Participant, SimulatedOperator};
+use crate::station::StationCore;
+
+/// Commands per second.
+pub const COMMAND_HZ: u32 = 20;
+/// How long the station waits for the vehicle to answer a control request.
+const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long the station tries to reach the vehicle before giving up.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// How the session runs.
+#[derive(Debug, Clone)]
+pub struct HeadlessOptions {
+    /// The road the vehicle drives (None: the paper's test road).
+    pub road: Option<PathBuf>,
+    /// The forward lane the operator keeps to.
+    pub lane: u32,
+    /// The vehicle to drive.
+    pub vehicle_id: Id,
+    /// This station.
+    pub station_id: Id,
+    /// Zenoh endpoints.
+    pub endpoints: Endpoints,
+    /// Who drives.
+    pub participant: Participant,
+    /// DC or PTGC.
+    pub mode: ControlMode,
+    /// Laps to drive.
+    pub laps: u32,
+    /// Give up after this long.
+    pub time_limit: Duration,
+    /// Seeds the operator's motor noise.
+    pub seed: u64,
+    /// Print a status line each second.
+    pub status: bool,
+}
+
+/// Why a session failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StationError {
+    /// The road file.
+    #[error(transparent)]
+    Road(#[from] RoadError),
+    /// Zenoh could not be configured or opened.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// The vehicle did not answer or refused control.
+    #[error("control of {vehicle}: {reason}")]
+    Control {
+        /// The vehicle.
+        vehicle: Id,
+        /// What happened.
+        reason: String,
+    },
+}
+
+fn zenoh_error(e: impl std::fmt::Display) -> StationError {
+    StationError::Zenoh(e.to_string())
+}
+
+/// What a session gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionSummary {
+    /// The laps completed, in order.
+    pub laps: Vec<LapMetrics>,
+    /// The lap in progress when the session ended, if any was started.
+    pub unfinished: Option<LapMetrics>,
+    /// The loop delays the vehicle reported, ms, one per state shown.
+    pub delays_ms: Vec<f64>,
+    /// States shown, and older ones dropped.
+    pub states_shown: u64,
+    /// States dropped because a newer one had been shown.
+    pub states_stale: u64,
+    /// Samples that did not decode.
+    pub malformed: u64,
+    /// Guidance messages received.
+    pub guidance: u64,
+    /// Commands sent.
+    pub commands: u64,
+    /// Times control was lost and claimed back.
+    pub reclaims: u64,
+    /// Every safety state the vehicle reported, in order of appearance.
+    pub safety: Vec<SafetyState>,
+    /// Seconds the session ran.
+    pub seconds: f64,
+}
+
+/// The road's first reference line, the lane offset and the carriageway's
+/// edges, for the operator and the metrics.
+fn geometry(options: &HeadlessOptions) -> Result<(Centerline, f64, f64, f64), StationError> {
+    let network = match &options.road {
+        Some(path) => RoadNetwork::load(path)?,
+        None => RoadNetwork::paper_test_road(),
+    };
+    let road = &network.roads[0];
+    let cross = road.cross_section;
+    if options.lane >= cross.lanes_forward {
+        return Err(StationError::Road(RoadError::Invalid {
+            field: "--lane".to_owned(),
+            reason: format!(
+                "is {}; allowed: 0 ..= {} (the road has {} forward lanes)",
+                options.lane,
+                cross.lanes_forward.saturating_sub(1),
+                cross.lanes_forward
+            ),
+        }));
+    }
+    Ok((
+        Centerline::new(road),
+        cross.forward_lane_center(options.lane),
+        cross.right_edge(),
+        cross.left_edge(),
+    ))
+}
+
+/// Sends `action` to the vehicle's control queryable and waits for the
+/// reply.
+fn request(
+    session: &zenoh::Session,
+    keys: &VehicleKeys,
+    station: &mut StationCore,
+    action: ControlAction,
+) -> Result<ControlReply, String> {
+    let request = station.request(action);
+    let bytes = request.encode().map_err(|e| e.to_string())?;
+    let replies = session
+        .get(keys.control())
+        .payload(bytes)
+        .timeout(REPLY_TIMEOUT)
+        .wait()
+        .map_err(|e| e.to_string())?;
+    while let Ok(reply) = replies.recv() {
+        match reply.result() {
+            Ok(sample) => match ControlReply::decode(&sample.payload().to_bytes()) {
+                Ok(reply) if reply.request_id == request.request_id => return Ok(reply),
+                Ok(_) => {}
+                Err(e) => return Err(format!("malformed reply: {e}")),
+            },
+            Err(e) => return Err(format!("error reply: {e:?}")),
+        }
+    }
+    Err("no reply".to_owned())
+}
+
+/// Runs a headless session until its laps are done, the time limit passes
+/// or `stop` is set.
+pub fn run(
+    options: &HeadlessOptions,
+    stop: &Arc<AtomicBool>,
+) -> Result<SessionSummary, StationError> {
+    let (line, lane_offset, right_edge, left_edge) = geometry(options)?;
+    let config = options.endpoints.config().map_err(zenoh_error)?;
+    let session = zenoh::open(config).wait().map_err(zenoh_error)?;
+    let keys = VehicleKeys::new(&options.vehicle_id);
+    let states = session
+        .declare_subscriber(keys.state())
+        .wait()
+        .map_err(zenoh_error)?;
+    let guidance = session
+        .declare_subscriber(keys.guidance())
+        .wait()
+        .map_err(zenoh_error)?;
+    let qos = Channel::Command.qos();
+    let commands = session
+        .declare_publisher(keys.command())
+        .priority(qos.priority.into())
+        .congestion_control(qos.congestion.into())
+        .express(qos.express)
+        .wait()
+        .map_err(zenoh_error)?;
+    let mut station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone());
+    let control_error = |reason: String| StationError::Control {
+        vehicle: options.vehicle_id.clone(),
+        reason,
+    };
+
+    // Claim control (the vehicle may not be up yet), then set the mode.
+    let start = Instant::now();
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return Err(control_error("stopped before the vehicle answered".into()));
+        }
+        match request(&session, &keys, &mut station, ControlAction::Claim) {
+            Ok(reply) if reply.status == ReplyStatus::Accepted => break,
+            Ok(reply) => return Err(control_error(format!("claim refused: {}", reply.reason))),
+            Err(e) if start.elapsed() > CONNECT_TIMEOUT => {
+                return Err(control_error(format!(
+                    "no answer within {CONNECT_TIMEOUT:?} ({e}); is vehicle-agent running and reachable at {:?}?",
+                    options.endpoints.connect
+                )));
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(200)),
+        }
+    }
+    let reply = request(
+        &session,
+        &keys,
+        &mut station,
+        ControlAction::SetMode(options.mode),
+    )
+    .map_err(control_error)?;
+    if reply.status != ReplyStatus::Accepted {
+        return Err(control_error(format!("mode refused: {}", reply.reason)));
+    }
+
+    let mut operator = SimulatedOperator::new(
+        options.participant.clone(),
+        line.clone(),
+        lane_offset,
+        // The simulated car's full lock; the station learns the car's real
+        // steering only as an angle.
+        35f64.to_radians(),
+        options.seed,
+    );
+    let mut recorder = LapRecorder::new(line.clone(), lane_offset);
+    let mut summary = SessionSummary {
+        laps: Vec::new(),
+        unfinished: None,
+        delays_ms: Vec::new(),
+        states_shown: 0,
+        states_stale: 0,
+        malformed: 0,
+        guidance: 0,
+        commands: 0,
+        reclaims: 0,
+        safety: Vec::new(),
+        seconds: 0.0,
+    };
+    let epoch = Instant::now();
+    let period = Duration::from_secs(1) / COMMAND_HZ;
+    let mut next_command = Instant::now();
+    let mut last_status = Instant::now();
+    let mut shown_since_status = 0u64;
+    let mut last_claim = Instant::now();
+    while !stop.load(Ordering::Relaxed)
+        && summary.laps.len() < options.laps as usize
+        && epoch.elapsed() < options.time_limit
+    {
+        // A new state is answered at once (no hold adds to the loop delay);
+        // without one, a command still goes out every 50 ms.
+        let wait = next_command.saturating_duration_since(Instant::now());
+        let first = if wait.is_zero() {
+            states.try_recv()
+        } else {
+            states.recv_timeout(wait)
+        };
+        let mut received = Vec::new();
+        if let Ok(Some(sample)) = first {
+            received.push(sample);
+            while let Ok(Some(sample)) = states.try_recv() {
+                received.push(sample);
+            }
+        }
+        let now = StationStamp::from_nanos(epoch.elapsed().as_nanos() as u64);
+        let mut fresh = false;
+        for sample in received {
+            match VehicleState::decode(&sample.payload().to_bytes()) {
+                Ok(state) => {
+                    let sample = Sample {
+                        time: state.stamp.as_nanos() as f64 * 1e-9,
+                        position: nalgebra::Point2::new(
+                            state.world_from_vehicle.x,
+                            state.world_from_vehicle.y,
+                        ),
+                        steer: state.steering_angle,
+                        on_road: {
+                            let offset = line
+                                .project(&nalgebra::Point2::new(
+                                    state.world_from_vehicle.x,
+                                    state.world_from_vehicle.y,
+                                ))
+                                .offset;
+                            (right_edge..=left_edge).contains(&offset)
+                        },
+                        // The state carries no roll: rollovers are not seen here.
+                        tilt: 0.0,
+                    };
+                    let delay = state.measured_delay;
+                    let safety = state.safety;
+                    if station.on_state(state, now) {
+                        fresh = true;
+                        shown_since_status += 1;
+                        if let Some(d) = delay {
+                            summary.delays_ms.push(d.as_secs_f64() * 1e3);
+                        }
+                        if summary.safety.last() != Some(&safety) {
+                            summary.safety.push(safety);
+                        }
+                        recorder.add(&sample);
+                        if recorder.is_complete() {
+                            summary.laps.push(recorder.metrics());
+                            recorder = LapRecorder::new(line.clone(), lane_offset);
+                        }
+                    }
+                }
+                Err(e) => {
+                    summary.malformed += 1;
+                    eprintln!("operator-station: refused a state: {e}");
+                }
+            }
+        }
+        if !fresh && Instant::now() < next_command {
+            continue;
+        }
+        next_command = Instant::now() + period;
+        while let Ok(Some(sample)) = guidance.try_recv() {
+            match Guidance::decode(&sample.payload().to_bytes()) {
+                Ok(_) => summary.guidance += 1,
+                Err(e) => {
+                    summary.malformed += 1;
+                    eprintln!("operator-station: refused guidance: {e}");
+                }
+            }
+        }
+        // Control lost (the lease lapsed while the link was down): claim it
+        // back, at most once a second.
+        let lost = station
+            .shown()
+            .is_some_and(|s| s.controller_id.as_ref() != Some(&options.station_id));
+        if lost && last_claim.elapsed() >= Duration::from_secs(1) {
+            last_claim = Instant::now();
+            match request(&session, &keys, &mut station, ControlAction::Claim) {
+                Ok(reply) if reply.status == ReplyStatus::Accepted => {
+                    summary.reclaims += 1;
+                    eprintln!("operator-station: control claimed back");
+                    let _ = request(
+                        &session,
+                        &keys,
+                        &mut station,
+                        ControlAction::SetMode(options.mode),
+                    );
+                }
+                Ok(reply) => eprintln!("operator-station: claim refused: {}", reply.reason),
+                Err(e) => eprintln!("operator-station: claim not answered: {e}"),
+            }
+        }
+        let view = station.view();
+        let input = operator.step(now.as_nanos() as f64 * 1e-9, view.as_ref());
+        if view.is_some() {
+            let command = station.command(&input, now, false, true);
+            match command.encode() {
+                Ok(bytes) => {
+                    if commands.put(bytes).wait().is_ok() {
+                        summary.commands += 1;
+                    }
+                }
+                Err(e) => eprintln!("operator-station: command does not encode: {e}"),
+            }
+        }
+        if options.status && last_status.elapsed() >= Duration::from_secs(1) {
+            let rate = shown_since_status as f64 / last_status.elapsed().as_secs_f64();
+            if let Some(s) = station.shown() {
+                eprintln!(
+                    "t {:5.0} s | delay {} | {rate:4.1} states/s | {:5.1} km/h | {:?} | {:?} | lap {} {:3.0} %",
+                    epoch.elapsed().as_secs_f64(),
+                    s.measured_delay.map_or("–".to_owned(), |d| format!(
+                        "{:.0} ms",
+                        d.as_secs_f64() * 1e3
+                    )),
+                    s.speed * 3.6,
+                    s.mode,
+                    s.safety,
+                    summary.laps.len() + 1,
+                    100.0 * recorder.metrics().lap_fraction,
+                );
+            } else {
+                eprintln!("t {:5.0} s | no state yet", epoch.elapsed().as_secs_f64());
+            }
+            last_status = Instant::now();
+            shown_since_status = 0;
+        }
+    }
+    // Hand control back; the vehicle stops on its own if this is lost.
+    if let Err(e) = request(&session, &keys, &mut station, ControlAction::Release) {
+        eprintln!("operator-station: release not confirmed: {e}");
+    }
+    let received = station.received();
+    summary.states_shown = received.shown;
+    summary.states_stale = received.stale;
+    let progress = recorder.metrics();
+    if progress.lap_fraction > 0.0 && summary.laps.len() < options.laps as usize {
+        summary.unfinished = Some(progress);
+    }
+    summary.seconds = epoch.elapsed().as_secs_f64();
+    let _ = session.close().wait();
+    Ok(summary)
+}

@@ -1,0 +1,197 @@
+//! Whole sessions over Zenoh through the netem relay, in one process: the
+//! networked vehicle (`vehicle_agent::node`), the relay and a headless
+//! station with the simulated operator (`operator_station::headless`), on
+//! a short loop.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a panic is the failure report"
+)]
+
+use std::net::{SocketAddr, TcpListener};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+use operator_station::headless::{self, HeadlessOptions, SessionSummary};
+use operator_station::operator::Cohort;
+use protocol::session::Endpoints;
+use protocol::{ControlMode, Id, SafetyState};
+use vehicle_agent::node::{self, NodeOptions, NodeSummary};
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn small_loop() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/roads/small-loop.toml"
+    ))
+}
+
+fn relay(listen: SocketAddr, upstream: SocketAddr, preset: &str) -> Relay {
+    let profile = RawProfile::parse(&format!("preset = \"{preset}\""))
+        .unwrap()
+        .validate("test")
+        .unwrap();
+    Relay::start(RelayConfig {
+        links: vec![LinkConfig {
+            name: "radio".into(),
+            proto: Proto::Tcp,
+            listen,
+            upstream,
+            forward: profile.clone(),
+            reverse: profile,
+            seed: 7,
+        }],
+        control: None,
+        log: None,
+    })
+    .unwrap()
+}
+
+struct Vehicle {
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<NodeSummary>,
+}
+
+impl Vehicle {
+    fn start(id: &str, port: u16) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let options = NodeOptions {
+            road: Some(small_loop()),
+            start_lane: 0,
+            vehicle_id: Id::new(id).unwrap(),
+            endpoints: Endpoints {
+                listen: vec![format!("tcp/127.0.0.1:{port}")],
+                ..Endpoints::default()
+            },
+            mode: ControlMode::Ptgc,
+            duration: Some(Duration::from_secs(170)),
+        };
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());
+        Self { stop, thread }
+    }
+
+    fn stop(self) -> NodeSummary {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap()
+    }
+}
+
+fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
+    HeadlessOptions {
+        road: Some(small_loop()),
+        lane: 0,
+        vehicle_id: Id::new(id).unwrap(),
+        station_id: Id::new("station1").unwrap(),
+        endpoints: Endpoints {
+            connect: vec![format!("tcp/{relay}")],
+            ..Endpoints::default()
+        },
+        participant: Cohort::default_cohort().participants[0].clone(),
+        mode,
+        laps: 1,
+        time_limit: Duration::from_secs(120),
+        seed: 1,
+        status: false,
+    }
+}
+
+fn percentile(values: &[f64], q: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn report(mode: ControlMode, s: &SessionSummary) {
+    for lap in &s.laps {
+        println!(
+            "{mode:?}: TCT {:.1} s, D2C {:.1} m², SE {:.2}°, loop delay p50 {:.0} ms, p95 {:.0} ms",
+            lap.tct,
+            lap.d2c,
+            lap.se,
+            percentile(&s.delays_ms, 0.5),
+            percentile(&s.delays_ms, 0.95)
+        );
+    }
+}
+
+#[test]
+fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() {
+    let sessions: Vec<_> = [(ControlMode::Ptgc, "car-ptgc"), (ControlMode::Dc, "car-dc")]
+        .into_iter()
+        .map(|(mode, id)| {
+            std::thread::spawn(move || {
+                let port = free_port();
+                let vehicle = Vehicle::start(id, port);
+                let relay = relay(
+                    "127.0.0.1:0".parse().unwrap(),
+                    format!("127.0.0.1:{port}").parse().unwrap(),
+                    "radio",
+                );
+                let addr = relay.listen_addr("radio").unwrap();
+                let stop = Arc::new(AtomicBool::new(false));
+                let summary = headless::run(&station(id, addr, mode), &stop).unwrap();
+                (mode, summary, vehicle.stop())
+            })
+        })
+        .collect();
+    for session in sessions {
+        let (mode, summary, vehicle) = session.join().unwrap();
+        report(mode, &summary);
+        assert_eq!(summary.laps.len(), 1, "{mode:?}: {summary:?}");
+        assert_eq!(summary.malformed, 0);
+        // The radio preset: 180–550 ms round trip, plus the station's hold.
+        let p50 = percentile(&summary.delays_ms, 0.5);
+        assert!((180.0..=650.0).contains(&p50), "{mode:?}: p50 {p50} ms");
+        assert!(vehicle.commands > 500, "{vehicle:?}");
+        assert!(
+            vehicle.refused.is_empty(),
+            "{mode:?}: {:?}",
+            vehicle.refused
+        );
+    }
+}
+
+#[test]
+fn killing_the_relay_stops_the_car_safely_and_the_session_resumes() {
+    let port = free_port();
+    let vehicle = Vehicle::start("car-outage", port);
+    let upstream: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let listen: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
+    let mut first = relay(listen, upstream, "rtt-200");
+    let options = station("car-outage", listen, ControlMode::Ptgc);
+    let stop = Arc::new(AtomicBool::new(false));
+    let session = std::thread::spawn(move || headless::run(&options, &stop).unwrap());
+    // Drive for a while, then the link dies for longer than the lease.
+    std::thread::sleep(Duration::from_secs(10));
+    first.shutdown();
+    drop(first);
+    std::thread::sleep(Duration::from_secs(8));
+    let _second = relay(listen, upstream, "rtt-200");
+    let summary = session.join().unwrap();
+    let vehicle = vehicle.stop();
+    report(ControlMode::Ptgc, &summary);
+    println!("stops: {:?}, reclaims {}", vehicle.stops, summary.reclaims);
+    assert_eq!(summary.laps.len(), 1, "resumed and finished: {summary:?}");
+    assert!(summary.reclaims >= 1, "{summary:?}");
+    assert!(
+        summary.safety.contains(&SafetyState::Idle),
+        "{:?}",
+        summary.safety
+    );
+    let stop = vehicle.stops.first().expect("the car stopped");
+    assert!(stop.speed > 3.0, "it was driving: {stop:?}");
+    assert!(stop.distance <= stop.bound, "{stop:?}");
+}

@@ -1,0 +1,380 @@
+//! `vehicle-agent run`: the networked vehicle. The simulated car runs in
+//! real time at the physics rate; the control core ([`AgentCore`]) takes the
+//! commands and control requests that arrive over Zenoh; the state (20 Hz)
+//! and the guidance go out; a liveliness token says the vehicle is up.
+//!
+//! Nothing from the network can panic the agent: every sample is decoded
+//! and validated by `protocol`, and whatever is refused is counted and
+//! logged (at most once a second per kind, so a flood cannot flood the log).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use protocol::keys::{Channel, VehicleKeys};
+use protocol::session::Endpoints;
+use protocol::{
+    Command, ControlMode, ControlReply, ControlRequest, Id, Message, ReplyStatus, SafetyState,
+    VehicleStamp,
+};
+use road::{RoadError, RoadNetwork};
+use zenoh::Wait as _;
+
+use crate::control::PlanarState;
+use crate::control::agent::{AgentConfig, AgentCore, CarState, CommandError};
+use crate::control::predictor::{Ctra, TurnRate};
+use crate::sim::{Sim, SimConfig, SimError, SimEvent, VehicleSnapshot};
+
+/// States published per second.
+pub const STATE_HZ: u32 = 20;
+
+/// How the agent runs.
+#[derive(Debug, Clone)]
+pub struct NodeOptions {
+    /// The road file (None: the paper's test road).
+    pub road: Option<PathBuf>,
+    /// The forward lane the car starts in.
+    pub start_lane: u32,
+    /// The vehicle's identifier (key expressions, states).
+    pub vehicle_id: Id,
+    /// Zenoh endpoints.
+    pub endpoints: Endpoints,
+    /// DC or PTGC at start (a station may switch).
+    pub mode: ControlMode,
+    /// Stop after this long (None: until stopped).
+    pub duration: Option<Duration>,
+}
+
+/// Why the agent stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// The road file.
+    #[error(transparent)]
+    Road(#[from] RoadError),
+    /// The simulation refused the road.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Zenoh could not be configured or opened.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+fn zenoh_error(e: impl std::fmt::Display) -> NodeError {
+    NodeError::Zenoh(e.to_string())
+}
+
+/// What the agent did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NodeSummary {
+    /// Simulated (= wall) seconds run.
+    pub seconds: f64,
+    /// States published.
+    pub states: u64,
+    /// Commands accepted.
+    pub commands: u64,
+    /// Samples and requests refused, by reason.
+    pub refused: HashMap<String, u64>,
+    /// Distance driven, m.
+    pub distance: f64,
+    /// How many physics steps started late by more than one step.
+    pub late_steps: u64,
+    /// Every time commands stopped and the car came to rest.
+    pub stops: Vec<StopRecord>,
+}
+
+/// The car brought to rest after commands stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopRecord {
+    /// Speed when the last command arrived, m/s.
+    pub speed: f64,
+    /// Distance from there to rest, m.
+    pub distance: f64,
+    /// The gate's bound for that speed, m.
+    pub bound: f64,
+}
+
+/// Logs a refusal at most once a second per reason, and counts it.
+struct Refusals {
+    counts: HashMap<String, u64>,
+    last_logged: HashMap<String, Instant>,
+}
+
+impl Refusals {
+    fn new() -> Self {
+        Self {
+            counts: HashMap::new(),
+            last_logged: HashMap::new(),
+        }
+    }
+
+    fn refuse(&mut self, reason: &str, detail: &str) {
+        let count = self.counts.entry(reason.to_owned()).or_insert(0);
+        *count += 1;
+        let now = Instant::now();
+        let due = self
+            .last_logged
+            .get(reason)
+            .is_none_or(|t| now.duration_since(*t) >= Duration::from_secs(1));
+        if due {
+            eprintln!("vehicle-agent: refused ({reason}, {count} so far): {detail}");
+            self.last_logged.insert(reason.to_owned(), now);
+        }
+    }
+}
+
+fn car_state(s: &VehicleSnapshot) -> CarState {
+    CarState {
+        world: PlanarState {
+            x: s.position.x,
+            y: s.position.y,
+            yaw: s.yaw,
+            speed: s.speed,
+        },
+        yaw_rate: s.yaw_rate,
+        accel: s.accel,
+        steer: s.steer,
+    }
+}
+
+fn command_reason(e: &CommandError) -> &'static str {
+    match e {
+        CommandError::NotInControl { .. } => "not in control",
+        CommandError::Predictor(_) => "no plan",
+        CommandError::Rejected(r) => match r.kind() {
+            crate::control::aligner::RejectionKind::Stale => "stale",
+            crate::control::aligner::RejectionKind::Duplicate => "duplicate",
+            crate::control::aligner::RejectionKind::OutOfOrder => "out of order",
+            crate::control::aligner::RejectionKind::NoEcho => "no echo",
+            crate::control::aligner::RejectionKind::FutureEcho => "future echo",
+            crate::control::aligner::RejectionKind::UnknownEcho => "unknown echo",
+        },
+    }
+}
+
+/// Runs the agent until `stop` is set or the duration has passed.
+pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary, NodeError> {
+    let network = match &options.road {
+        Some(path) => RoadNetwork::load(path)?,
+        None => RoadNetwork::paper_test_road(),
+    };
+    let mut sim = Sim::new(
+        network,
+        SimConfig {
+            start_lane: options.start_lane,
+            ..SimConfig::default()
+        },
+    )?;
+    let params = sim.config().vehicle;
+    let physics_hz = sim.config().physics_hz;
+    let mut core = AgentCore::new(
+        AgentConfig {
+            mode: options.mode,
+            ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
+        },
+        Box::new(Ctra {
+            turn_rate: TurnRate::Command {
+                max_steer: params.max_steer,
+                wheelbase: params.wheelbase,
+            },
+            ..Ctra::default()
+        }),
+    )
+    .map_err(|e| NodeError::Zenoh(format!("control core: {e}")))?;
+
+    let config = options.endpoints.config().map_err(zenoh_error)?;
+    let session = zenoh::open(config).wait().map_err(zenoh_error)?;
+    let keys = VehicleKeys::new(&options.vehicle_id);
+    let commands = session
+        .declare_subscriber(keys.command())
+        .wait()
+        .map_err(zenoh_error)?;
+    let control = session
+        .declare_queryable(keys.control())
+        .wait()
+        .map_err(zenoh_error)?;
+    let publisher = |key: String, channel: Channel| {
+        let qos = channel.qos();
+        session
+            .declare_publisher(key)
+            .priority(qos.priority.into())
+            .congestion_control(qos.congestion.into())
+            .express(qos.express)
+            .wait()
+            .map_err(zenoh_error)
+    };
+    let state_pub = publisher(keys.state(), Channel::State)?;
+    let guidance_pub = publisher(keys.guidance(), Channel::Guidance)?;
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive())
+        .wait()
+        .map_err(zenoh_error)?;
+    eprintln!(
+        "vehicle-agent {}: up, {:?}, keys {}",
+        options.vehicle_id,
+        options.mode,
+        keys.state()
+    );
+
+    let mut refusals = Refusals::new();
+    let mut summary = NodeSummary::default();
+    let dt = Duration::from_nanos(1_000_000_000 / u64::from(physics_hz));
+    let per_state = u64::from(physics_hz / STATE_HZ);
+    // The vehicle's clock: nanoseconds since start, from 1 s.
+    let start = Instant::now();
+    let stamp = |at: Instant| {
+        VehicleStamp::from_nanos(1_000_000_000 + at.duration_since(start).as_nanos() as u64)
+    };
+    let mut last_position = sim.snapshot().position;
+    let mut last_safety = SafetyState::Idle;
+    let gate_config = crate::control::gate::GateConfig::for_vehicle(&params);
+    // Where and how fast the car was at the last accepted command, while a
+    // stop is not yet accounted for.
+    let mut last_command: Option<(nalgebra::Point2<f64>, f64)> = None;
+    let mut step: u64 = 0;
+    loop {
+        let due = start + Duration::from_nanos(step * dt.as_nanos() as u64);
+        if stop.load(Ordering::Relaxed)
+            || options
+                .duration
+                .is_some_and(|d| due.duration_since(start) >= d)
+        {
+            break;
+        }
+        // Until the step is due, take commands as they arrive, each stamped
+        // on arrival (the measured delay then holds no wait for the step).
+        let mut arrived = Vec::new();
+        loop {
+            let wait = due.saturating_duration_since(Instant::now());
+            let sample = if wait.is_zero() {
+                commands.try_recv()
+            } else {
+                commands.recv_timeout(wait)
+            };
+            match sample {
+                Ok(Some(sample)) => arrived.push((stamp(Instant::now()), sample)),
+                _ if wait.is_zero() => break,
+                _ => {}
+            }
+        }
+        if Instant::now().duration_since(due) > dt {
+            summary.late_steps += 1;
+        }
+        let now = stamp(Instant::now());
+        let snapshot = sim.snapshot();
+        let car = car_state(&snapshot);
+        for (at, sample) in arrived {
+            match Command::decode(&sample.payload().to_bytes()) {
+                Ok(command) => match core.on_command(&command, at, None) {
+                    Ok(_) => {
+                        summary.commands += 1;
+                        last_command = Some((snapshot.position, snapshot.speed));
+                    }
+                    Err(CommandError::Predictor(e)) => {
+                        summary.commands += 1;
+                        last_command = Some((snapshot.position, snapshot.speed));
+                        refusals.refuse("no plan", &e);
+                    }
+                    Err(e) => refusals.refuse(command_reason(&e), &e.to_string()),
+                },
+                Err(e) => refusals.refuse("malformed command", &e.to_string()),
+            }
+        }
+        if let Err(e) = core.record_state(now, &car) {
+            // Only a clock that went backwards or a broken simulation.
+            refusals.refuse("state history", &e.to_string());
+        }
+        while let Ok(Some(query)) = control.try_recv() {
+            let reply = match query
+                .payload()
+                .map(|p| ControlRequest::decode(&p.to_bytes()))
+            {
+                Some(Ok(request)) => core.on_request(&request, now),
+                Some(Err(e)) => {
+                    refusals.refuse("malformed request", &e.to_string());
+                    ControlReply {
+                        request_id: 0,
+                        status: ReplyStatus::Rejected,
+                        reason: format!("malformed request: {e}"),
+                        controller_id: None,
+                        mode: core.mode(),
+                        safety: core.safety(now),
+                    }
+                }
+                None => {
+                    refusals.refuse("malformed request", "no payload");
+                    continue;
+                }
+            };
+            match reply.encode() {
+                Ok(bytes) => {
+                    if let Err(e) = query.reply(keys.control(), bytes).wait() {
+                        eprintln!("vehicle-agent: could not answer a control request: {e}");
+                    }
+                }
+                Err(e) => eprintln!("vehicle-agent: control reply does not encode: {e}"),
+            }
+        }
+
+        let out = core.control(now, &car, dt.as_secs_f64());
+        if out.safety != last_safety {
+            eprintln!("vehicle-agent: safety {last_safety:?} -> {:?}", out.safety);
+            last_safety = out.safety;
+        }
+        sim.step(out.controls);
+        for event in sim.take_events() {
+            if matches!(
+                event,
+                SimEvent::Collision { .. } | SimEvent::LeftRoad { .. }
+            ) {
+                eprintln!("vehicle-agent: {event:?}");
+            }
+        }
+        let after = sim.snapshot();
+        summary.distance += (after.position - last_position).norm();
+        last_position = after.position;
+        let stopping = matches!(out.safety, SafetyState::MinimalRiskStop | SafetyState::Idle);
+        if stopping
+            && after.speed.abs() < 0.1
+            && let Some((from, speed)) = last_command.take()
+        {
+            let stop = StopRecord {
+                speed,
+                distance: (after.position - from).norm(),
+                bound: gate_config.stop_distance(speed),
+            };
+            eprintln!(
+                "vehicle-agent: at rest {:.1} m after the last command at {:.1} m/s (bound {:.1} m)",
+                stop.distance, stop.speed, stop.bound
+            );
+            summary.stops.push(stop);
+        }
+
+        if step.is_multiple_of(per_state) {
+            let state = core.vehicle_state(now, &car);
+            match state.encode() {
+                Ok(bytes) => {
+                    if state_pub.put(bytes).wait().is_ok() {
+                        summary.states += 1;
+                    }
+                }
+                Err(e) => eprintln!("vehicle-agent: state does not encode: {e}"),
+            }
+            if let Some(guidance) = core.guidance() {
+                match guidance.encode() {
+                    Ok(bytes) => {
+                        let _ = guidance_pub.put(bytes).wait();
+                    }
+                    Err(e) => eprintln!("vehicle-agent: guidance does not encode: {e}"),
+                }
+            }
+        }
+        step += 1;
+    }
+    summary.seconds = start.elapsed().as_secs_f64();
+    summary.refused = refusals.counts;
+    let _ = session.close().wait();
+    Ok(summary)
+}
