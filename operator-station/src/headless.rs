@@ -15,6 +15,7 @@ use protocol::{
     ControlAction, ControlMode, ControlReply, Guidance, Id, Message, ReplyStatus, SafetyState,
     StationStamp, VehicleState,
 };
+use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{Centerline, RoadError, RoadNetwork};
 use zenoh::Wait as _;
 
@@ -26,6 +27,9 @@ use crate::station::StationCore;
 pub const COMMAND_HZ: u32 = 20;
 /// How long the station waits for the vehicle to answer a control request.
 const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
+/// States whose poses are kept for drawing guidance (2.5 s at 20 Hz, more
+/// than the largest loop delay accepted).
+const ANCHORS_KEPT: usize = 50;
 /// How long the station tries to reach the vehicle before giving up.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -54,6 +58,8 @@ pub struct HeadlessOptions {
     pub seed: u64,
     /// Print a status line each second.
     pub status: bool,
+    /// Record the session to this MCAP file.
+    pub record: Option<PathBuf>,
 }
 
 /// Why a session failed.
@@ -65,6 +71,9 @@ pub enum StationError {
     /// Zenoh could not be configured or opened.
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// The recording could not be created.
+    #[error(transparent)]
+    Record(#[from] RecordError),
     /// The vehicle did not answer or refused control.
     #[error("control of {vehicle}: {reason}")]
     Control {
@@ -104,6 +113,8 @@ pub struct SessionSummary {
     pub safety: Vec<SafetyState>,
     /// Seconds the session ran.
     pub seconds: f64,
+    /// The recording, when one was made and finished.
+    pub recording: Option<RecordingSummary>,
 }
 
 /// The road's first reference line, the lane offset and the carriageway's
@@ -140,10 +151,12 @@ fn request(
     session: &zenoh::Session,
     keys: &VehicleKeys,
     station: &mut StationCore,
+    recording: &mut Recording,
     action: ControlAction,
 ) -> Result<ControlReply, String> {
     let request = station.request(action);
     let bytes = request.encode().map_err(|e| e.to_string())?;
+    recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
     let replies = session
         .get(keys.control())
         .payload(bytes)
@@ -153,7 +166,11 @@ fn request(
     while let Ok(reply) = replies.recv() {
         match reply.result() {
             Ok(sample) => match ControlReply::decode(&sample.payload().to_bytes()) {
-                Ok(reply) if reply.request_id == request.request_id => return Ok(reply),
+                Ok(reply) if reply.request_id == request.request_id => {
+                    let bytes = sample.payload().to_bytes();
+                    recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
+                    return Ok(reply);
+                }
                 Ok(_) => {}
                 Err(e) => return Err(format!("malformed reply: {e}")),
             },
@@ -195,13 +212,20 @@ pub fn run(
         reason,
     };
 
+    let mut recording = Recording::new("operator-station", options.record.as_deref())?;
     // Claim control (the vehicle may not be up yet), then set the mode.
     let start = Instant::now();
     loop {
         if stop.load(Ordering::Relaxed) {
             return Err(control_error("stopped before the vehicle answered".into()));
         }
-        match request(&session, &keys, &mut station, ControlAction::Claim) {
+        match request(
+            &session,
+            &keys,
+            &mut station,
+            &mut recording,
+            ControlAction::Claim,
+        ) {
             Ok(reply) if reply.status == ReplyStatus::Accepted => break,
             Ok(reply) => return Err(control_error(format!("claim refused: {}", reply.reason))),
             Err(e) if start.elapsed() > CONNECT_TIMEOUT => {
@@ -217,6 +241,7 @@ pub fn run(
         &session,
         &keys,
         &mut station,
+        &mut recording,
         ControlAction::SetMode(options.mode),
     )
     .map_err(control_error)?;
@@ -246,7 +271,11 @@ pub fn run(
         reclaims: 0,
         safety: Vec::new(),
         seconds: 0.0,
+        recording: None,
     };
+    // Recent states' poses, to draw guidance from its anchor.
+    let mut anchors: std::collections::VecDeque<(protocol::VehicleStamp, protocol::Pose2)> =
+        std::collections::VecDeque::new();
     let epoch = Instant::now();
     let period = Duration::from_secs(1) / COMMAND_HZ;
     let mut next_command = Instant::now();
@@ -275,8 +304,22 @@ pub fn run(
         let now = StationStamp::from_nanos(epoch.elapsed().as_nanos() as u64);
         let mut fresh = false;
         for sample in received {
-            match VehicleState::decode(&sample.payload().to_bytes()) {
+            let bytes = sample.payload().to_bytes();
+            match VehicleState::decode(&bytes) {
                 Ok(state) => {
+                    let wall = wall_nanos();
+                    recording.with(|r| {
+                        r.protocol(&keys.state(), wall, &bytes)?;
+                        r.foxglove(
+                            "/tf",
+                            wall,
+                            &views::transform(wall, &state.world_from_vehicle),
+                        )
+                    });
+                    anchors.push_back((state.stamp, state.world_from_vehicle));
+                    if anchors.len() > ANCHORS_KEPT {
+                        anchors.pop_front();
+                    }
                     let sample = Sample {
                         time: state.stamp.as_nanos() as f64 * 1e-9,
                         position: nalgebra::Point2::new(
@@ -325,8 +368,25 @@ pub fn run(
         }
         next_command = Instant::now() + period;
         while let Ok(Some(sample)) = guidance.try_recv() {
-            match Guidance::decode(&sample.payload().to_bytes()) {
-                Ok(_) => summary.guidance += 1,
+            let bytes = sample.payload().to_bytes();
+            match Guidance::decode(&bytes) {
+                Ok(g) => {
+                    summary.guidance += 1;
+                    let wall = wall_nanos();
+                    let anchor = anchors
+                        .iter()
+                        .find(|(stamp, _)| *stamp == g.anchor)
+                        .map(|(_, p)| *p);
+                    recording.with(|r| {
+                        r.protocol(&keys.guidance(), wall, &bytes)?;
+                        match &anchor {
+                            Some(pose) => {
+                                r.foxglove("/guidance", wall, &views::guidance(wall, pose, &g))
+                            }
+                            None => Ok(()),
+                        }
+                    });
+                }
                 Err(e) => {
                     summary.malformed += 1;
                     eprintln!("operator-station: refused guidance: {e}");
@@ -340,7 +400,13 @@ pub fn run(
             .is_some_and(|s| s.controller_id.as_ref() != Some(&options.station_id));
         if lost && last_claim.elapsed() >= Duration::from_secs(1) {
             last_claim = Instant::now();
-            match request(&session, &keys, &mut station, ControlAction::Claim) {
+            match request(
+                &session,
+                &keys,
+                &mut station,
+                &mut recording,
+                ControlAction::Claim,
+            ) {
                 Ok(reply) if reply.status == ReplyStatus::Accepted => {
                     summary.reclaims += 1;
                     eprintln!("operator-station: control claimed back");
@@ -348,6 +414,7 @@ pub fn run(
                         &session,
                         &keys,
                         &mut station,
+                        &mut recording,
                         ControlAction::SetMode(options.mode),
                     );
                 }
@@ -361,6 +428,7 @@ pub fn run(
             let command = station.command(&input, now, false, true);
             match command.encode() {
                 Ok(bytes) => {
+                    recording.with(|r| r.protocol(&keys.command(), wall_nanos(), &bytes));
                     if commands.put(bytes).wait().is_ok() {
                         summary.commands += 1;
                     }
@@ -392,7 +460,13 @@ pub fn run(
         }
     }
     // Hand control back; the vehicle stops on its own if this is lost.
-    if let Err(e) = request(&session, &keys, &mut station, ControlAction::Release) {
+    if let Err(e) = request(
+        &session,
+        &keys,
+        &mut station,
+        &mut recording,
+        ControlAction::Release,
+    ) {
         eprintln!("operator-station: release not confirmed: {e}");
     }
     let received = station.received();
@@ -403,6 +477,7 @@ pub fn run(
         summary.unfinished = Some(progress);
     }
     summary.seconds = epoch.elapsed().as_secs_f64();
+    summary.recording = recording.finish();
     let _ = session.close().wait();
     Ok(summary)
 }

@@ -74,6 +74,10 @@ struct Cli {
     /// No status line.
     #[arg(long)]
     quiet: bool,
+    /// Record the session to this MCAP file: every protocol message sent and
+    /// received, the pose and the predicted trajectories for Foxglove.
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -134,6 +138,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
         time_limit: Duration::from_secs_f64(cli.time_limit),
         seed: cli.seed,
         status: !cli.quiet,
+        record: cli.record,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -199,4 +204,12 @@ fn print_summary(options: &HeadlessOptions, s: &SessionSummary) {
         "  states shown {}, stale dropped {}, malformed {}, guidance {}, commands sent {}; safety states {:?}",
         s.states_shown, s.states_stale, s.malformed, s.guidance, s.commands, s.safety
     );
+    if let Some(recording) = &s.recording {
+        let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();
+        println!(
+            "  recorded {total} messages to {} ({:?})",
+            recording.path.display(),
+            recording.messages
+        );
+    }
 }

@@ -25,6 +25,13 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+/// The compiled schema (`proto/ptgc.proto`) as a protobuf
+/// `FileDescriptorSet`, for readers that decode recordings by schema. Every
+/// sample is a `ptgc.v1.Envelope`.
+pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/ptgc.fds"));
+/// The message every sample is, in [`FILE_DESCRIPTOR_SET`].
+pub const ENVELOPE_NAME: &str = "ptgc.v1.Envelope";
+
 mod codec;
 mod error;
 mod id;

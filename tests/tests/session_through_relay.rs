@@ -9,6 +9,7 @@
     reason = "test code: a panic is the failure report"
 )]
 
+use std::collections::BTreeMap;
 use std::net::{SocketAddr, TcpListener};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -19,7 +20,9 @@ use std::time::Duration;
 use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use operator_station::headless::{self, HeadlessOptions, SessionSummary};
 use operator_station::operator::Cohort;
+use prost::Message as _;
 use protocol::session::Endpoints;
+use protocol::wire::Envelope;
 use protocol::{ControlMode, Id, SafetyState};
 use vehicle_agent::node::{self, NodeOptions, NodeSummary};
 
@@ -66,6 +69,10 @@ struct Vehicle {
 
 impl Vehicle {
     fn start(id: &str, port: u16) -> Self {
+        Self::recording(id, port, None)
+    }
+
+    fn recording(id: &str, port: u16, record: Option<PathBuf>) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let options = NodeOptions {
             road: Some(small_loop()),
@@ -77,6 +84,7 @@ impl Vehicle {
             },
             mode: ControlMode::Ptgc,
             duration: Some(Duration::from_secs(170)),
+            record,
         };
         let flag = stop.clone();
         let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());
@@ -105,6 +113,7 @@ fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
         time_limit: Duration::from_secs(120),
         seed: 1,
         status: false,
+        record: None,
     }
 }
 
@@ -127,14 +136,67 @@ fn report(mode: ControlMode, s: &SessionSummary) {
     }
 }
 
+/// Messages per topic, read with the mcap crate; every protocol message
+/// decodes.
+fn read_back(path: &std::path::Path) -> BTreeMap<String, u64> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let mut counts = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        if message.channel.topic.starts_with("teleop/") {
+            let schema = message.channel.schema.as_ref().unwrap();
+            assert_eq!(schema.name, protocol::ENVELOPE_NAME);
+            assert!(
+                Envelope::decode(message.data.as_ref()).is_ok(),
+                "{}",
+                message.channel.topic
+            );
+        }
+        *counts.entry(message.channel.topic.clone()).or_insert(0) += 1;
+    }
+    let total: u64 = counts.values().sum();
+    assert_eq!(summary.stats.unwrap().message_count, total);
+    counts
+}
+
+/// The same, read by Foxglove's Python reader decoding every message by the
+/// schema in the file.
+fn read_back_in_python(path: &std::path::Path) -> BTreeMap<String, u64> {
+    let python = std::env::var_os("PTGC_PYTHON").map_or_else(
+        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python")),
+        PathBuf::from,
+    );
+    let output = std::process::Command::new(&python)
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/read_mcap.py"))
+        .arg(path)
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}; run scripts/setup.sh", python.display()));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    json["channels"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(topic, c)| (topic.clone(), c["count"].as_u64().unwrap()))
+        .collect()
+}
+
 #[test]
 fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() {
+    let dir = tempfile::tempdir().unwrap();
     let sessions: Vec<_> = [(ControlMode::Ptgc, "car-ptgc"), (ControlMode::Dc, "car-dc")]
         .into_iter()
         .map(|(mode, id)| {
+            let vehicle_file = dir.path().join(format!("{id}-vehicle.mcap"));
+            let station_file = dir.path().join(format!("{id}-station.mcap"));
             std::thread::spawn(move || {
                 let port = free_port();
-                let vehicle = Vehicle::start(id, port);
+                let vehicle = Vehicle::recording(id, port, Some(vehicle_file));
                 let relay = relay(
                     "127.0.0.1:0".parse().unwrap(),
                     format!("127.0.0.1:{port}").parse().unwrap(),
@@ -142,13 +204,17 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
                 );
                 let addr = relay.listen_addr("radio").unwrap();
                 let stop = Arc::new(AtomicBool::new(false));
-                let summary = headless::run(&station(id, addr, mode), &stop).unwrap();
-                (mode, summary, vehicle.stop())
+                let options = HeadlessOptions {
+                    record: Some(station_file),
+                    ..station(id, addr, mode)
+                };
+                let summary = headless::run(&options, &stop).unwrap();
+                (mode, id, summary, vehicle.stop())
             })
         })
         .collect();
     for session in sessions {
-        let (mode, summary, vehicle) = session.join().unwrap();
+        let (mode, id, summary, vehicle) = session.join().unwrap();
         report(mode, &summary);
         assert_eq!(summary.laps.len(), 1, "{mode:?}: {summary:?}");
         assert_eq!(summary.malformed, 0);
@@ -161,6 +227,38 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
             "{mode:?}: {:?}",
             vehicle.refused
         );
+
+        // Both recordings hold what was said, and two readers agree.
+        let state = format!("teleop/{id}/state");
+        let command = format!("teleop/{id}/cmd");
+        let v = vehicle.recording.unwrap();
+        let s = summary.recording.clone().unwrap();
+        let vehicle_counts = read_back(&v.path);
+        let station_counts = read_back(&s.path);
+        println!("{mode:?} vehicle recording: {vehicle_counts:?}");
+        println!("{mode:?} station recording: {station_counts:?}");
+        assert_eq!(vehicle_counts[&state], vehicle.states);
+        assert_eq!(vehicle_counts[&command], vehicle.commands);
+        assert_eq!(station_counts[&command], summary.commands);
+        assert_eq!(
+            station_counts[&state],
+            summary.states_shown + summary.states_stale
+        );
+        for topic in [
+            "/tf",
+            "/guidance",
+            "/lidar",
+            &format!("teleop/{id}/guidance"),
+        ] {
+            assert!(
+                vehicle_counts.get(topic).copied().unwrap_or(0) > 100,
+                "{topic}"
+            );
+        }
+        assert_eq!(vehicle_counts["/tf"], vehicle.states);
+        assert_eq!(vehicle_counts, v.messages.into_iter().collect());
+        assert_eq!(read_back_in_python(&v.path), vehicle_counts);
+        assert_eq!(read_back_in_python(&s.path), station_counts);
     }
 }
 

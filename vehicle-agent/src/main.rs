@@ -65,6 +65,10 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
         #[arg(long)]
         seconds: Option<f64>,
+        /// Record the session to this MCAP file: every protocol message, the
+        /// pose, the predicted trajectories and the LiDAR for Foxglove.
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Drive the simulated car along a road with a scripted lane follower and
     /// write its sensors' output: camera PNGs, BEV PNGs, the H.264 stream and
@@ -105,6 +109,7 @@ fn main() -> ExitCode {
             zenoh_config,
             scouting,
             seconds,
+            record,
         } => run(
             road,
             lane,
@@ -121,6 +126,7 @@ fn main() -> ExitCode {
                 scouting,
             },
             seconds,
+            record,
         ),
         Command::Sim {
             road,
@@ -147,6 +153,7 @@ fn run(
     mode: Mode,
     endpoints: Endpoints,
     seconds: Option<f64>,
+    record: Option<PathBuf>,
 ) -> ExitCode {
     let vehicle_id = match Id::new(vehicle_id) {
         Ok(id) => id,
@@ -179,6 +186,7 @@ fn run(
             Mode::Ptgc => ControlMode::Ptgc,
         },
         duration,
+        record,
     };
     match node::run(&options, &stop) {
         Ok(summary) => {
@@ -193,6 +201,14 @@ fn run(
                 refused,
                 summary.late_steps
             );
+            if let Some(recording) = &summary.recording {
+                let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();
+                println!(
+                    "vehicle-agent: recorded {total} messages to {} ({:?})",
+                    recording.path.display(),
+                    recording.messages
+                );
+            }
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -19,12 +19,14 @@ use protocol::{
     Command, ControlMode, ControlReply, ControlRequest, Id, Message, ReplyStatus, SafetyState,
     VehicleStamp,
 };
+use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{RoadError, RoadNetwork};
 use zenoh::Wait as _;
 
 use crate::control::PlanarState;
 use crate::control::agent::{AgentConfig, AgentCore, CarState, CommandError};
 use crate::control::predictor::{Ctra, TurnRate};
+use crate::sim::lidar::{Lidar, LidarConfig};
 use crate::sim::{Sim, SimConfig, SimError, SimEvent, VehicleSnapshot};
 
 /// States published per second.
@@ -45,6 +47,8 @@ pub struct NodeOptions {
     pub mode: ControlMode,
     /// Stop after this long (None: until stopped).
     pub duration: Option<Duration>,
+    /// Record the session to this MCAP file (with the LiDAR at 20 Hz).
+    pub record: Option<PathBuf>,
 }
 
 /// Why the agent stopped with an error.
@@ -59,6 +63,9 @@ pub enum NodeError {
     /// Zenoh could not be configured or opened.
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// The recording could not be created.
+    #[error(transparent)]
+    Record(#[from] RecordError),
 }
 
 fn zenoh_error(e: impl std::fmt::Display) -> NodeError {
@@ -82,6 +89,8 @@ pub struct NodeSummary {
     pub late_steps: u64,
     /// Every time commands stopped and the car came to rest.
     pub stops: Vec<StopRecord>,
+    /// The recording, when one was made and finished.
+    pub recording: Option<RecordingSummary>,
 }
 
 /// The car brought to rest after commands stopped.
@@ -218,6 +227,11 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         keys.state()
     );
 
+    // Created once Zenoh is up, so a failed start leaves no empty file.
+    let mut recording = Recording::new("vehicle-agent", options.record.as_deref())?;
+    let mut lidar = recording
+        .is_on()
+        .then(|| Lidar::new(LidarConfig::hdl32e(), 1));
     let mut refusals = Refusals::new();
     let mut summary = NodeSummary::default();
     let dt = Duration::from_nanos(1_000_000_000 / u64::from(physics_hz));
@@ -266,19 +280,23 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         let snapshot = sim.snapshot();
         let car = car_state(&snapshot);
         for (at, sample) in arrived {
-            match Command::decode(&sample.payload().to_bytes()) {
-                Ok(command) => match core.on_command(&command, at, None) {
-                    Ok(_) => {
-                        summary.commands += 1;
-                        last_command = Some((snapshot.position, snapshot.speed));
+            let bytes = sample.payload().to_bytes();
+            match Command::decode(&bytes) {
+                Ok(command) => {
+                    recording.with(|r| r.protocol(&keys.command(), wall_nanos(), &bytes));
+                    match core.on_command(&command, at, None) {
+                        Ok(_) => {
+                            summary.commands += 1;
+                            last_command = Some((snapshot.position, snapshot.speed));
+                        }
+                        Err(CommandError::Predictor(e)) => {
+                            summary.commands += 1;
+                            last_command = Some((snapshot.position, snapshot.speed));
+                            refusals.refuse("no plan", &e);
+                        }
+                        Err(e) => refusals.refuse(command_reason(&e), &e.to_string()),
                     }
-                    Err(CommandError::Predictor(e)) => {
-                        summary.commands += 1;
-                        last_command = Some((snapshot.position, snapshot.speed));
-                        refusals.refuse("no plan", &e);
-                    }
-                    Err(e) => refusals.refuse(command_reason(&e), &e.to_string()),
-                },
+                }
                 Err(e) => refusals.refuse("malformed command", &e.to_string()),
             }
         }
@@ -287,11 +305,14 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
             refusals.refuse("state history", &e.to_string());
         }
         while let Ok(Some(query)) = control.try_recv() {
-            let reply = match query
-                .payload()
-                .map(|p| ControlRequest::decode(&p.to_bytes()))
-            {
-                Some(Ok(request)) => core.on_request(&request, now),
+            let payload = query.payload().map(|p| p.to_bytes());
+            let reply = match payload.as_deref().map(ControlRequest::decode) {
+                Some(Ok(request)) => {
+                    if let Some(bytes) = payload.as_deref() {
+                        recording.with(|r| r.protocol(&keys.control(), wall_nanos(), bytes));
+                    }
+                    core.on_request(&request, now)
+                }
                 Some(Err(e)) => {
                     refusals.refuse("malformed request", &e.to_string());
                     ControlReply {
@@ -310,6 +331,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
             };
             match reply.encode() {
                 Ok(bytes) => {
+                    recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
                     if let Err(e) = query.reply(keys.control(), bytes).wait() {
                         eprintln!("vehicle-agent: could not answer a control request: {e}");
                     }
@@ -354,8 +376,17 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
 
         if step.is_multiple_of(per_state) {
             let state = core.vehicle_state(now, &car);
+            let wall = wall_nanos();
             match state.encode() {
                 Ok(bytes) => {
+                    recording.with(|r| {
+                        r.protocol(&keys.state(), wall, &bytes)?;
+                        r.foxglove(
+                            "/tf",
+                            wall,
+                            &views::transform(wall, &state.world_from_vehicle),
+                        )
+                    });
                     if state_pub.put(bytes).wait().is_ok() {
                         summary.states += 1;
                     }
@@ -365,16 +396,48 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
             if let Some(guidance) = core.guidance() {
                 match guidance.encode() {
                     Ok(bytes) => {
+                        let anchor = core.state_at(guidance.anchor);
+                        recording.with(|r| {
+                            r.protocol(&keys.guidance(), wall, &bytes)?;
+                            match anchor {
+                                Some(a) => r.foxglove(
+                                    "/guidance",
+                                    wall,
+                                    &views::guidance(
+                                        wall,
+                                        &protocol::Pose2 {
+                                            x: a.x,
+                                            y: a.y,
+                                            yaw: a.yaw,
+                                        },
+                                        &guidance,
+                                    ),
+                                ),
+                                None => Ok(()),
+                            }
+                        });
                         let _ = guidance_pub.put(bytes).wait();
                     }
                     Err(e) => eprintln!("vehicle-agent: guidance does not encode: {e}"),
                 }
+            }
+            if let Some(lidar) = lidar.as_mut() {
+                let points: Vec<[f32; 4]> = lidar
+                    .scan(&sim)
+                    .iter()
+                    .map(|p| {
+                        let v = p.point_in_vehicle;
+                        [v.x, v.y, v.z, p.intensity]
+                    })
+                    .collect();
+                recording.with(|r| r.foxglove("/lidar", wall, &views::point_cloud(wall, &points)));
             }
         }
         step += 1;
     }
     summary.seconds = start.elapsed().as_secs_f64();
     summary.refused = refusals.counts;
+    summary.recording = recording.finish();
     let _ = session.close().wait();
     Ok(summary)
 }

@@ -192,6 +192,12 @@ impl AgentCore {
         self.plan_failures
     }
 
+    /// The car's recorded state at `stamp` (interpolated), if the history
+    /// covers it: where a plan's anchor was, for example.
+    pub fn state_at(&self, stamp: VehicleStamp) -> Option<PlanarState> {
+        self.aligner.state_at(stamp)
+    }
+
     /// Records the car's state at `now` (every control step).
     pub fn record_state(&mut self, now: VehicleStamp, car: &CarState) -> Result<(), HistoryError> {
         self.aligner.record_state(StateSample {

@@ -1,0 +1,345 @@
+//! MCAP recordings of sessions, readable by the mcap crate, Python's `mcap`
+//! package and Foxglove.
+//!
+//! - Every protocol message goes on a channel named by its key expression
+//!   (`teleop/car1/state`, …), as the bytes on the wire: a
+//!   `ptgc.v1.Envelope`, encoding `protobuf`, with the compiled schema
+//!   ([`protocol::FILE_DESCRIPTOR_SET`]) so any reader can decode it.
+//! - Views for Foxglove use its well-known schemas (protobuf, from the
+//!   `foxglove` crate): `/tf` (`foxglove.FrameTransform`, world → vehicle),
+//!   `/guidance` (`foxglove.SceneUpdate`, the predicted trajectories in the
+//!   world), `/lidar` (`foxglove.PointCloud`), `/camera`
+//!   (`foxglove.CompressedVideo`, h264).
+//!
+//! Messages are written in compressed chunks; [`Recorder::finish`] writes
+//! the summary and footer, so a recording is complete once it returns. The
+//! binaries call it on Ctrl-C and SIGTERM too.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use foxglove::Encode;
+
+pub mod views;
+
+/// Why recording failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file could not be created.
+    #[error("cannot create recording {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Writing failed (disk full, …).
+    #[error("recording {path}: {message}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the writer said.
+        message: String,
+    },
+}
+
+/// What a finished recording holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordingSummary {
+    /// The file.
+    pub path: PathBuf,
+    /// Messages per channel.
+    pub messages: Vec<(String, u64)>,
+}
+
+/// Now on the wall clock, ns since the UNIX epoch (MCAP's log time).
+pub fn wall_nanos() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// An MCAP file being written.
+pub struct Recorder {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    schemas: HashMap<String, u16>,
+    channels: HashMap<String, (u16, u32)>,
+    counts: Vec<(String, u64)>,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .field("counts", &self.counts)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Recorder {
+    /// Creates (or truncates) `path`.
+    pub fn create(path: &Path) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError::Create {
+            path: path.to_owned(),
+            source,
+        })?;
+        let writer = mcap::WriteOptions::new()
+            .profile("ptgc")
+            .create(BufWriter::new(file))
+            .map_err(|e| RecordError::Write {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
+        Ok(Self {
+            path: path.to_owned(),
+            writer,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            counts: Vec::new(),
+        })
+    }
+
+    fn error(&self, e: impl std::fmt::Display) -> RecordError {
+        RecordError::Write {
+            path: self.path.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    fn channel(
+        &mut self,
+        topic: &str,
+        schema: (&str, &str, &[u8]),
+        encoding: &str,
+    ) -> Result<u16, RecordError> {
+        if let Some((id, _)) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let (name, schema_encoding, data) = schema;
+        let schema_id = match self.schemas.get(name) {
+            Some(id) => *id,
+            None => {
+                let id = self
+                    .writer
+                    .add_schema(name, schema_encoding, data)
+                    .map_err(|e| self.error(e))?;
+                self.schemas.insert(name.to_owned(), id);
+                id
+            }
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, encoding, &Default::default())
+            .map_err(|e| self.error(e))?;
+        self.channels.insert(topic.to_owned(), (id, 0));
+        self.counts.push((topic.to_owned(), 0));
+        Ok(id)
+    }
+
+    fn write(
+        &mut self,
+        topic: &str,
+        id: u16,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        let sequence = self.channels.get_mut(topic).map_or(0, |(_, seq)| {
+            *seq += 1;
+            *seq
+        });
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence,
+                    log_time,
+                    publish_time: log_time,
+                },
+                data,
+            )
+            .map_err(|e| self.error(e))?;
+        if let Some((_, n)) = self.counts.iter_mut().find(|(t, _)| t == topic) {
+            *n += 1;
+        }
+        Ok(())
+    }
+
+    /// Records a protocol sample (an encoded `ptgc.v1.Envelope`) on `topic`,
+    /// its key expression, at `log_time` (ns since the UNIX epoch).
+    pub fn protocol(
+        &mut self,
+        topic: &str,
+        log_time: u64,
+        envelope: &[u8],
+    ) -> Result<(), RecordError> {
+        let id = self.channel(
+            topic,
+            (
+                protocol::ENVELOPE_NAME,
+                "protobuf",
+                protocol::FILE_DESCRIPTOR_SET,
+            ),
+            "protobuf",
+        )?;
+        self.write(topic, id, log_time, envelope)
+    }
+
+    /// Records a Foxglove message on `topic` at `log_time`.
+    pub fn foxglove<T: Encode>(
+        &mut self,
+        topic: &str,
+        log_time: u64,
+        message: &T,
+    ) -> Result<(), RecordError> {
+        let Some(schema) = T::get_schema() else {
+            return Err(self.error(format!("{topic}: a Foxglove type without a schema")));
+        };
+        let id = self.channel(
+            topic,
+            (&schema.name, &schema.encoding, &schema.data),
+            &T::get_message_encoding(),
+        )?;
+        let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+        message.encode(&mut buf).map_err(|e| self.error(e))?;
+        self.write(topic, id, log_time, &buf)
+    }
+
+    /// Writes the summary and footer: the file is complete.
+    pub fn finish(mut self) -> Result<RecordingSummary, RecordError> {
+        self.writer.finish().map_err(|e| self.error(e))?;
+        Ok(RecordingSummary {
+            path: self.path.clone(),
+            messages: std::mem::take(&mut self.counts),
+        })
+    }
+}
+
+/// A session's recording, if one was asked for: a write error is reported
+/// once and ends the recording (what was written is finished and kept), so
+/// the session it records goes on.
+#[derive(Debug)]
+pub struct Recording {
+    who: &'static str,
+    recorder: Option<Recorder>,
+    finished: Option<RecordingSummary>,
+}
+
+impl Recording {
+    /// Records to `path` if given; `who` names the program in messages.
+    pub fn new(who: &'static str, path: Option<&Path>) -> Result<Self, RecordError> {
+        Ok(Self {
+            who,
+            recorder: path.map(Recorder::create).transpose()?,
+            finished: None,
+        })
+    }
+
+    /// Whether it is recording.
+    pub fn is_on(&self) -> bool {
+        self.recorder.is_some()
+    }
+
+    /// Runs `f` on the recorder, if recording.
+    pub fn with(&mut self, f: impl FnOnce(&mut Recorder) -> Result<(), RecordError>) {
+        let Some(recorder) = self.recorder.as_mut() else {
+            return;
+        };
+        if let Err(e) = f(recorder) {
+            eprintln!("{}: recording stopped: {e}", self.who);
+            self.stop();
+        }
+    }
+
+    fn stop(&mut self) {
+        if let Some(recorder) = self.recorder.take() {
+            match recorder.finish() {
+                Ok(summary) => self.finished = Some(summary),
+                Err(e) => eprintln!("{}: recording not finished: {e}", self.who),
+            }
+        }
+    }
+
+    /// Finishes the file; what it holds, if anything was recorded.
+    pub fn finish(mut self) -> Option<RecordingSummary> {
+        self.stop();
+        self.finished.take()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use foxglove::messages::{FrameTransform, Quaternion, Timestamp, Vector3};
+    use protocol::{Command, Id, Message, StationStamp};
+
+    #[test]
+    fn a_recording_reads_back_with_its_schemas_and_counts() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("session.mcap");
+        let mut recorder = Recorder::create(&path).unwrap();
+        let command = Command {
+            station_id: Id::new("station1").unwrap(),
+            seq: 1,
+            station_stamp: StationStamp::from_nanos(5),
+            steering: 0.25,
+            throttle: 0.5,
+            brake: 0.0,
+            echo: None,
+            e_stop: false,
+            deadman: true,
+        };
+        for i in 0..3 {
+            recorder
+                .protocol("teleop/car1/cmd", 1_000 + i, &command.encode().unwrap())
+                .unwrap();
+        }
+        let tf = FrameTransform {
+            timestamp: Some(Timestamp::new(1, 2)),
+            parent_frame_id: "world".into(),
+            child_frame_id: "vehicle".into(),
+            translation: Some(Vector3 {
+                x: 1.0,
+                y: 2.0,
+                z: 0.0,
+            }),
+            rotation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }),
+        };
+        recorder.foxglove("/tf", 2_000, &tf).unwrap();
+        let summary = recorder.finish().unwrap();
+        assert_eq!(
+            summary.messages,
+            vec![("teleop/car1/cmd".to_owned(), 3), ("/tf".to_owned(), 1)]
+        );
+
+        let bytes = std::fs::read(&path).unwrap();
+        let mut seen = HashMap::new();
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let message = message.unwrap();
+            let schema = message.channel.schema.as_ref().unwrap();
+            *seen
+                .entry((message.channel.topic.clone(), schema.name.clone()))
+                .or_insert(0) += 1;
+            if message.channel.topic == "teleop/car1/cmd" {
+                assert_eq!(Command::decode(&message.data).unwrap(), command);
+                assert_eq!(schema.data.as_ref(), protocol::FILE_DESCRIPTOR_SET);
+            }
+        }
+        assert_eq!(
+            seen.get(&("teleop/car1/cmd".into(), "ptgc.v1.Envelope".into())),
+            Some(&3)
+        );
+        assert_eq!(
+            seen.get(&("/tf".into(), "foxglove.FrameTransform".into())),
+            Some(&1)
+        );
+    }
+}

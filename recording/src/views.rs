@@ -1,0 +1,134 @@
+//! The protocol's content as Foxglove's well-known messages, for looking at
+//! a recording: the vehicle's pose, the predicted trajectories, the LiDAR.
+//! Frames: `world` (the simulation's: x east, y north, z up) and `vehicle`
+//! (rear axle, x forward, y left, z up).
+
+use foxglove::messages::{
+    Color, FrameTransform, LinePrimitive, PackedElementField, Point3, PointCloud, Pose, Quaternion,
+    SceneEntity, SceneUpdate, Timestamp, Vector3, line_primitive, packed_element_field,
+};
+use protocol::{Guidance, Pose2};
+
+/// The world frame's name.
+pub const WORLD: &str = "world";
+/// The vehicle frame's name.
+pub const VEHICLE: &str = "vehicle";
+
+fn timestamp(nanos: u64) -> Timestamp {
+    Timestamp::new(
+        u32::try_from(nanos / 1_000_000_000).unwrap_or(u32::MAX),
+        (nanos % 1_000_000_000) as u32,
+    )
+}
+
+fn yaw_quaternion(yaw: f64) -> Quaternion {
+    Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: (yaw / 2.0).sin(),
+        w: (yaw / 2.0).cos(),
+    }
+}
+
+/// world → vehicle at `pose`.
+pub fn transform(nanos: u64, pose: &Pose2) -> FrameTransform {
+    FrameTransform {
+        timestamp: Some(timestamp(nanos)),
+        parent_frame_id: WORLD.to_owned(),
+        child_frame_id: VEHICLE.to_owned(),
+        translation: Some(Vector3 {
+            x: pose.x,
+            y: pose.y,
+            z: 0.0,
+        }),
+        rotation: Some(yaw_quaternion(pose.yaw)),
+    }
+}
+
+/// The predicted trajectories of `guidance`, drawn from `anchor` (the world
+/// pose of the state they start from): the followed one thick and green,
+/// the others thin, their opacity their probability.
+pub fn guidance(nanos: u64, anchor: &Pose2, guidance: &Guidance) -> SceneUpdate {
+    let lines = guidance
+        .trajectories
+        .iter()
+        .enumerate()
+        .map(|(i, trajectory)| {
+            let chosen = i == guidance.chosen;
+            LinePrimitive {
+                r#type: line_primitive::Type::LineStrip as i32,
+                pose: Some(Pose {
+                    position: Some(Vector3 {
+                        x: anchor.x,
+                        y: anchor.y,
+                        z: 0.05,
+                    }),
+                    orientation: Some(yaw_quaternion(anchor.yaw)),
+                }),
+                thickness: if chosen { 0.3 } else { 0.1 },
+                scale_invariant: false,
+                points: trajectory
+                    .points
+                    .iter()
+                    .map(|p| Point3 {
+                        x: p.x,
+                        y: p.y,
+                        z: 0.0,
+                    })
+                    .collect(),
+                color: Some(Color {
+                    r: if chosen { 0.1 } else { 0.9 },
+                    g: 0.8,
+                    b: 0.2,
+                    a: trajectory.probability.max(0.2),
+                }),
+                ..Default::default()
+            }
+        })
+        .collect();
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(timestamp(nanos)),
+            frame_id: WORLD.to_owned(),
+            id: "guidance".to_owned(),
+            frame_locked: false,
+            lines,
+            ..Default::default()
+        }],
+    }
+}
+
+/// LiDAR points `[x, y, z, intensity]` in the vehicle frame.
+pub fn point_cloud(nanos: u64, points: &[[f32; 4]]) -> PointCloud {
+    let field = |name: &str, offset: u32| PackedElementField {
+        name: name.to_owned(),
+        offset,
+        r#type: packed_element_field::NumericType::Float32 as i32,
+    };
+    let data: Vec<u8> = points
+        .iter()
+        .flat_map(|p| p.iter().flat_map(|v| v.to_le_bytes()))
+        .collect();
+    PointCloud {
+        timestamp: Some(timestamp(nanos)),
+        frame_id: VEHICLE.to_owned(),
+        pose: Some(Pose {
+            position: Some(Vector3::default()),
+            orientation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }),
+        }),
+        point_stride: 16,
+        fields: vec![
+            field("x", 0),
+            field("y", 4),
+            field("z", 8),
+            field("intensity", 12),
+        ],
+        data: data.into(),
+    }
+}
