@@ -13,7 +13,7 @@ use protocol::keys::{Channel, VehicleKeys};
 use protocol::session::Endpoints;
 use protocol::{
     ControlAction, ControlMode, ControlReply, Guidance, Id, Message, ReplyStatus, SafetyState,
-    StationStamp, VehicleState,
+    StationStamp, VehicleState, VideoFrame,
 };
 use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{Centerline, RoadError, RoadNetwork};
@@ -105,6 +105,12 @@ pub struct SessionSummary {
     pub malformed: u64,
     /// Guidance messages received.
     pub guidance: u64,
+    /// Video frames decoded and shown.
+    pub frames_shown: u64,
+    /// Video frames older than the one shown (dropped, never shown late).
+    pub frames_stale: u64,
+    /// Video frames that did not decode.
+    pub frames_bad: u64,
     /// Commands sent.
     pub commands: u64,
     /// Times control was lost and claimed back.
@@ -198,6 +204,13 @@ pub fn run(
         .declare_subscriber(keys.guidance())
         .wait()
         .map_err(zenoh_error)?;
+    let video = session
+        .declare_subscriber(keys.all_video())
+        .wait()
+        .map_err(zenoh_error)?;
+    let mut decoder = openh264::decoder::Decoder::new()
+        .map_err(|e| StationError::Zenoh(format!("H.264 decoder: {e}")))?;
+    let mut last_frame: Option<u64> = None;
     let qos = Channel::Command.qos();
     let commands = session
         .declare_publisher(keys.command())
@@ -267,6 +280,9 @@ pub fn run(
         states_stale: 0,
         malformed: 0,
         guidance: 0,
+        frames_shown: 0,
+        frames_stale: 0,
+        frames_bad: 0,
         commands: 0,
         reclaims: 0,
         safety: Vec::new(),
@@ -281,6 +297,7 @@ pub fn run(
     let mut next_command = Instant::now();
     let mut last_status = Instant::now();
     let mut shown_since_status = 0u64;
+    let mut frames_since_status = 0u64;
     let mut last_claim = Instant::now();
     while !stop.load(Ordering::Relaxed)
         && summary.laps.len() < options.laps as usize
@@ -363,6 +380,41 @@ pub fn run(
                 }
             }
         }
+        while let Ok(Some(sample)) = video.try_recv() {
+            let bytes = sample.payload().to_bytes();
+            match VideoFrame::decode(&bytes) {
+                Ok(frame) => {
+                    let wall = wall_nanos();
+                    recording.with(|r| {
+                        r.protocol(sample.key_expr().as_str(), wall, &bytes)?;
+                        r.foxglove("/camera", wall, &views::video(wall, &frame))
+                    });
+                    if last_frame.is_some_and(|last| frame.seq <= last) {
+                        summary.frames_stale += 1;
+                        continue;
+                    }
+                    last_frame = Some(frame.seq);
+                    match decoder.decode(&frame.payload) {
+                        Ok(Some(_picture)) => {
+                            summary.frames_shown += 1;
+                            frames_since_status += 1;
+                        }
+                        Ok(None) => {}
+                        Err(e) => {
+                            summary.frames_bad += 1;
+                            eprintln!(
+                                "operator-station: video frame {} does not decode: {e}",
+                                frame.seq
+                            );
+                        }
+                    }
+                }
+                Err(e) => {
+                    summary.malformed += 1;
+                    eprintln!("operator-station: refused a video frame: {e}");
+                }
+            }
+        }
         if !fresh && Instant::now() < next_command {
             continue;
         }
@@ -438,9 +490,10 @@ pub fn run(
         }
         if options.status && last_status.elapsed() >= Duration::from_secs(1) {
             let rate = shown_since_status as f64 / last_status.elapsed().as_secs_f64();
+            let fps = frames_since_status as f64 / last_status.elapsed().as_secs_f64();
             if let Some(s) = station.shown() {
                 eprintln!(
-                    "t {:5.0} s | delay {} | {rate:4.1} states/s | {:5.1} km/h | {:?} | {:?} | lap {} {:3.0} %",
+                    "t {:5.0} s | delay {} | {rate:4.1} states/s | video {fps:4.1} fps | {:5.1} km/h | {:?} | {:?} | lap {} {:3.0} %",
                     epoch.elapsed().as_secs_f64(),
                     s.measured_delay.map_or("–".to_owned(), |d| format!(
                         "{:.0} ms",
@@ -457,6 +510,7 @@ pub fn run(
             }
             last_status = Instant::now();
             shown_since_status = 0;
+            frames_since_status = 0;
         }
     }
     // Hand control back; the vehicle stops on its own if this is lost.

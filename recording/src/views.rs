@@ -4,11 +4,14 @@
 //! (rear axle, x forward, y left, z up).
 
 use foxglove::messages::{
-    Color, FrameTransform, LinePrimitive, PackedElementField, Point3, PointCloud, Pose, Quaternion,
-    SceneEntity, SceneUpdate, Timestamp, Vector3, line_primitive, packed_element_field,
+    Color, CompressedVideo, FrameTransform, LinePrimitive, PackedElementField, Point3, PointCloud,
+    Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3, line_primitive,
+    packed_element_field,
 };
-use protocol::{Guidance, Pose2};
+use protocol::{Guidance, Pose2, VideoFrame};
 
+/// The camera frame's name (x right, y down, z forward in the image).
+pub const CAMERA: &str = "camera";
 /// The world frame's name.
 pub const WORLD: &str = "world";
 /// The vehicle frame's name.
@@ -130,5 +133,16 @@ pub fn point_cloud(nanos: u64, points: &[[f32; 4]]) -> PointCloud {
             field("intensity", 12),
         ],
         data: data.into(),
+    }
+}
+
+/// A video frame as Foxglove's `CompressedVideo` (H.264, Annex B, one
+/// access unit).
+pub fn video(nanos: u64, frame: &VideoFrame) -> CompressedVideo {
+    CompressedVideo {
+        timestamp: Some(timestamp(nanos)),
+        frame_id: CAMERA.to_owned(),
+        data: frame.payload.clone().into(),
+        format: "h264".to_owned(),
     }
 }

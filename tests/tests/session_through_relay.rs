@@ -85,6 +85,7 @@ impl Vehicle {
             mode: ControlMode::Ptgc,
             duration: Some(Duration::from_secs(170)),
             record,
+            camera: false,
         };
         let flag = stop.clone();
         let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use vehicle_agent::node::{self, NodeOptions};
@@ -29,47 +29,54 @@ enum Mode {
     Ptgc,
 }
 
+/// `vehicle-agent run`'s flags.
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// Road file (TOML; format in road/src/lib.rs). Default: the paper's
+    /// test road.
+    #[arg(long)]
+    road: Option<PathBuf>,
+    /// The forward lane to start in (0: next to the centre line).
+    #[arg(long, default_value_t = 0)]
+    lane: u32,
+    /// The vehicle's identifier in key expressions.
+    #[arg(long, default_value = "car1")]
+    vehicle_id: String,
+    /// DC or PTGC at start (a station may switch).
+    #[arg(long, value_enum, default_value = "ptgc")]
+    mode: Mode,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh endpoint to connect to (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Zenoh configuration file (JSON5) for separate machines;
+    /// --listen/--connect override its endpoints.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Find peers by multicast and gossip scouting.
+    #[arg(long)]
+    scouting: bool,
+    /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Record the session to this MCAP file: every protocol message, the
+    /// pose, the predicted trajectories and the LiDAR for Foxglove.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Do not stream the camera.
+    #[arg(long)]
+    no_camera: bool,
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the networked vehicle: the simulated car in real time, the control
     /// core (DC or PTGC behind the safety gate) and Zenoh. Peer mode; listens
     /// on tcp/127.0.0.1:7447 unless told otherwise; multicast scouting off
     /// unless --scouting.
-    Run {
-        /// Road file (TOML; format in road/src/lib.rs). Default: the paper's
-        /// test road.
-        #[arg(long)]
-        road: Option<PathBuf>,
-        /// The forward lane to start in (0: next to the centre line).
-        #[arg(long, default_value_t = 0)]
-        lane: u32,
-        /// The vehicle's identifier in key expressions.
-        #[arg(long, default_value = "car1")]
-        vehicle_id: String,
-        /// DC or PTGC at start (a station may switch).
-        #[arg(long, value_enum, default_value = "ptgc")]
-        mode: Mode,
-        /// Zenoh endpoint to listen on (repeatable).
-        #[arg(long)]
-        listen: Vec<String>,
-        /// Zenoh endpoint to connect to (repeatable).
-        #[arg(long)]
-        connect: Vec<String>,
-        /// Zenoh configuration file (JSON5) for separate machines;
-        /// --listen/--connect override its endpoints.
-        #[arg(long)]
-        zenoh_config: Option<PathBuf>,
-        /// Find peers by multicast and gossip scouting.
-        #[arg(long)]
-        scouting: bool,
-        /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
-        #[arg(long)]
-        seconds: Option<f64>,
-        /// Record the session to this MCAP file: every protocol message, the
-        /// pose, the predicted trajectories and the LiDAR for Foxglove.
-        #[arg(long)]
-        record: Option<PathBuf>,
-    },
+    Run(RunArgs),
     /// Drive the simulated car along a road with a scripted lane follower and
     /// write its sensors' output: camera PNGs, BEV PNGs, the H.264 stream and
     /// the trajectory (CSV).
@@ -99,35 +106,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run {
-            road,
-            lane,
-            vehicle_id,
-            mode,
-            listen,
-            connect,
-            zenoh_config,
-            scouting,
-            seconds,
-            record,
-        } => run(
-            road,
-            lane,
-            &vehicle_id,
-            mode,
-            Endpoints {
-                listen: if listen.is_empty() && connect.is_empty() && zenoh_config.is_none() {
-                    vec!["tcp/127.0.0.1:7447".to_owned()]
-                } else {
-                    listen
-                },
-                connect,
-                config_file: zenoh_config,
-                scouting,
-            },
-            seconds,
-            record,
-        ),
+        Command::Run(args) => run(args),
         Command::Sim {
             road,
             seconds,
@@ -146,16 +125,32 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(
-    road: Option<PathBuf>,
-    lane: u32,
-    vehicle_id: &str,
-    mode: Mode,
-    endpoints: Endpoints,
-    seconds: Option<f64>,
-    record: Option<PathBuf>,
-) -> ExitCode {
-    let vehicle_id = match Id::new(vehicle_id) {
+fn run(args: RunArgs) -> ExitCode {
+    let RunArgs {
+        road,
+        lane,
+        vehicle_id,
+        mode,
+        listen,
+        connect,
+        zenoh_config,
+        scouting,
+        seconds,
+        record,
+        no_camera,
+    } = args;
+    let endpoints = Endpoints {
+        listen: if listen.is_empty() && connect.is_empty() && zenoh_config.is_none() {
+            vec!["tcp/127.0.0.1:7447".to_owned()]
+        } else {
+            listen
+        },
+        connect,
+        config_file: zenoh_config,
+        scouting,
+    };
+    let camera = !no_camera;
+    let vehicle_id = match Id::new(&vehicle_id) {
         Ok(id) => id,
         Err(e) => {
             eprintln!("vehicle-agent run: --vehicle-id: {e}");
@@ -187,16 +182,19 @@ fn run(
         },
         duration,
         record,
+        camera,
     };
     match node::run(&options, &stop) {
         Ok(summary) => {
             let mut refused: Vec<_> = summary.refused.iter().collect();
             refused.sort();
             println!(
-                "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states, accepted {} commands, refused {:?}, {} late physics steps",
+                "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states and {} video frames ({} not made while busy), accepted {} commands, refused {:?}, {} late physics steps",
                 summary.seconds,
                 summary.distance,
                 summary.states,
+                summary.frames,
+                summary.frames_dropped,
                 summary.commands,
                 refused,
                 summary.late_steps

@@ -28,6 +28,7 @@ use crate::control::agent::{AgentConfig, AgentCore, CarState, CommandError};
 use crate::control::predictor::{Ctra, TurnRate};
 use crate::sim::lidar::{Lidar, LidarConfig};
 use crate::sim::{Sim, SimConfig, SimError, SimEvent, VehicleSnapshot};
+use crate::stream::CameraStream;
 
 /// States published per second.
 pub const STATE_HZ: u32 = 20;
@@ -49,6 +50,8 @@ pub struct NodeOptions {
     pub duration: Option<Duration>,
     /// Record the session to this MCAP file (with the LiDAR at 20 Hz).
     pub record: Option<PathBuf>,
+    /// Stream the driver's view (800 × 600, H.264, 20 Hz).
+    pub camera: bool,
 }
 
 /// Why the agent stopped with an error.
@@ -66,6 +69,9 @@ pub enum NodeError {
     /// The recording could not be created.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The camera could not start.
+    #[error("{0} (run without the camera: --no-camera)")]
+    Camera(String),
 }
 
 fn zenoh_error(e: impl std::fmt::Display) -> NodeError {
@@ -89,6 +95,10 @@ pub struct NodeSummary {
     pub late_steps: u64,
     /// Every time commands stopped and the car came to rest.
     pub stops: Vec<StopRecord>,
+    /// Video frames published.
+    pub frames: u64,
+    /// Frames not made because the previous one was still being made.
+    pub frames_dropped: u64,
     /// The recording, when one was made and finished.
     pub recording: Option<RecordingSummary>,
 }
@@ -168,6 +178,15 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         Some(path) => RoadNetwork::load(path)?,
         None => RoadNetwork::paper_test_road(),
     };
+    let camera_id = Id::new("front").map_err(zenoh_error)?;
+    let camera = if options.camera {
+        Some(
+            CameraStream::start(&network, camera_id.clone(), 2_000_000)
+                .map_err(NodeError::Camera)?,
+        )
+    } else {
+        None
+    };
     let mut sim = Sim::new(
         network,
         SimConfig {
@@ -215,6 +234,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
     };
     let state_pub = publisher(keys.state(), Channel::State)?;
     let guidance_pub = publisher(keys.guidance(), Channel::Guidance)?;
+    let video_pub = publisher(keys.video(&camera_id), Channel::Video)?;
     let _alive = session
         .liveliness()
         .declare_token(keys.alive())
@@ -421,6 +441,11 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
                     Err(e) => eprintln!("vehicle-agent: guidance does not encode: {e}"),
                 }
             }
+            if let Some(camera) = &camera
+                && !camera.capture(now, snapshot.world_from_vehicle)
+            {
+                summary.frames_dropped += 1;
+            }
             if let Some(lidar) = lidar.as_mut() {
                 let points: Vec<[f32; 4]> = lidar
                     .scan(&sim)
@@ -431,6 +456,22 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
                     })
                     .collect();
                 recording.with(|r| r.foxglove("/lidar", wall, &views::point_cloud(wall, &points)));
+            }
+        }
+        while let Some(frame) = camera.as_ref().and_then(CameraStream::try_frame) {
+            match frame.map(|f| (f.encode(), f)) {
+                Ok((Ok(bytes), frame)) => {
+                    let wall = wall_nanos();
+                    recording.with(|r| {
+                        r.protocol(&keys.video(&camera_id), wall, &bytes)?;
+                        r.foxglove("/camera", wall, &views::video(wall, &frame))
+                    });
+                    if video_pub.put(bytes).wait().is_ok() {
+                        summary.frames += 1;
+                    }
+                }
+                Ok((Err(e), _)) => eprintln!("vehicle-agent: video frame does not encode: {e}"),
+                Err(e) => refusals.refuse("camera", &e),
             }
         }
         step += 1;
