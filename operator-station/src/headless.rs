@@ -211,6 +211,7 @@ pub fn run(
     let mut decoder = openh264::decoder::Decoder::new()
         .map_err(|e| StationError::Zenoh(format!("H.264 decoder: {e}")))?;
     let mut last_frame: Option<u64> = None;
+    let mut last_key_request: Option<Instant> = None;
     let qos = Channel::Command.qos();
     let commands = session
         .declare_publisher(keys.command())
@@ -393,19 +394,45 @@ pub fn run(
                         summary.frames_stale += 1;
                         continue;
                     }
+                    let lost = last_frame.is_some_and(|last| frame.seq > last + 1);
                     last_frame = Some(frame.seq);
-                    match decoder.decode(&frame.payload) {
+                    let decoded = match decoder.decode(&frame.payload) {
                         Ok(Some(_picture)) => {
                             summary.frames_shown += 1;
                             frames_since_status += 1;
+                            true
                         }
-                        Ok(None) => {}
+                        Ok(None) => false,
                         Err(e) => {
                             summary.frames_bad += 1;
                             eprintln!(
                                 "operator-station: video frame {} does not decode: {e}",
                                 frame.seq
                             );
+                            false
+                        }
+                    };
+                    // Joined mid-stream or lost frames: ask for a key frame
+                    // (at most once a second) rather than wait for the next.
+                    let due = last_key_request
+                        .is_none_or(|t: Instant| t.elapsed() >= Duration::from_secs(1));
+                    if (!decoded || lost) && !frame.key_frame && due {
+                        last_key_request = Some(Instant::now());
+                        let action = ControlAction::RequestKeyFrame {
+                            camera_id: frame.camera_id.clone(),
+                        };
+                        // Not waited for: driving must not pause for it.
+                        let sent = station.request(action).encode().map(|bytes| {
+                            recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
+                            session
+                                .get(keys.control())
+                                .payload(bytes)
+                                .timeout(REPLY_TIMEOUT)
+                                .callback(|_reply| {})
+                                .wait()
+                        });
+                        if !matches!(sent, Ok(Ok(()))) {
+                            eprintln!("operator-station: key frame request not sent");
                         }
                     }
                 }

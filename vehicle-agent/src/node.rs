@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 use protocol::keys::{Channel, VehicleKeys};
 use protocol::session::Endpoints;
 use protocol::{
-    Command, ControlMode, ControlReply, ControlRequest, Id, Message, ReplyStatus, SafetyState,
-    VehicleStamp,
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, Message, ReplyStatus,
+    SafetyState, VehicleStamp,
 };
 use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{RoadError, RoadNetwork};
@@ -69,6 +69,9 @@ pub enum NodeError {
     /// The recording could not be created.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The control core refused its configuration.
+    #[error("control core: {0}")]
+    Core(String),
     /// The camera could not start.
     #[error("{0} (run without the camera: --no-camera)")]
     Camera(String),
@@ -178,7 +181,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         Some(path) => RoadNetwork::load(path)?,
         None => RoadNetwork::paper_test_road(),
     };
-    let camera_id = Id::new("front").map_err(zenoh_error)?;
+    let camera_id = Id::new("front").map_err(|e| NodeError::Camera(e.to_string()))?;
     let camera = if options.camera {
         Some(
             CameraStream::start(&network, camera_id.clone(), 2_000_000)
@@ -209,7 +212,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
             ..Ctra::default()
         }),
     )
-    .map_err(|e| NodeError::Zenoh(format!("control core: {e}")))?;
+    .map_err(|e| NodeError::Core(e.to_string()))?;
 
     let config = options.endpoints.config().map_err(zenoh_error)?;
     let session = zenoh::open(config).wait().map_err(zenoh_error)?;
@@ -330,6 +333,12 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
                 Some(Ok(request)) => {
                     if let Some(bytes) = payload.as_deref() {
                         recording.with(|r| r.protocol(&keys.control(), wall_nanos(), bytes));
+                    }
+                    if let (ControlAction::RequestKeyFrame { camera_id: wanted }, Some(camera)) =
+                        (&request.action, &camera)
+                        && *wanted == camera_id
+                    {
+                        camera.request_key_frame();
                     }
                     core.on_request(&request, now)
                 }

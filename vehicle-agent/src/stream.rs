@@ -3,6 +3,8 @@
 //! carry the car's pose at capture; one made while a frame is still being
 //! rendered is dropped, so frames never queue up behind each other.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
@@ -24,6 +26,7 @@ pub const HEIGHT: u32 = 600;
 pub struct CameraStream {
     requests: Option<SyncSender<(VehicleStamp, Isometry3<f64>)>>,
     frames: Receiver<Result<VideoFrame, String>>,
+    key_frame: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -36,6 +39,8 @@ impl CameraStream {
         let (requests, inbox) = mpsc::sync_channel::<(VehicleStamp, Isometry3<f64>)>(0);
         let (outbox, frames) = mpsc::channel();
         let (ready_tx, ready) = mpsc::channel();
+        let key_frame = Arc::new(AtomicBool::new(false));
+        let wanted = key_frame.clone();
         let thread = std::thread::Builder::new()
             .name("camera".into())
             .spawn(move || {
@@ -66,6 +71,9 @@ impl CameraStream {
                 let mount = vehicle_from_camera();
                 let (roll, pitch, yaw) = mount.rotation.euler_angles();
                 for (seq, (stamp, world_from_vehicle)) in (1..).zip(inbox) {
+                    if wanted.swap(false, Ordering::Relaxed) {
+                        encoder.request_key_frame();
+                    }
                     let frame = renderer
                         .render(&(world_from_vehicle * mount))
                         .map_err(|e| e.to_string())
@@ -104,6 +112,7 @@ impl CameraStream {
             Ok(Ok(())) => Ok(Self {
                 requests: Some(requests),
                 frames,
+                key_frame,
                 thread: Some(thread),
             }),
             Ok(Err(e)) => Err(format!("camera: {e}")),
@@ -121,6 +130,11 @@ impl CameraStream {
             },
             None => false,
         }
+    }
+
+    /// Makes the next frame a key frame (a station joined or lost frames).
+    pub fn request_key_frame(&self) {
+        self.key_frame.store(true, Ordering::Relaxed);
     }
 
     /// A finished frame, if one is ready.
