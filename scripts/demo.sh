@@ -19,6 +19,12 @@ case "$mode" in
   *) echo "usage: scripts/demo.sh [ptgc|dc]" >&2; exit 2 ;;
 esac
 scripts/setup.sh
+# Mesa's Vulkan loader (the camera's software renderer) complains on every
+# start when there is no per-user runtime directory, as over ssh.
+if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "$XDG_RUNTIME_DIR" ]; then
+  XDG_RUNTIME_DIR=$(mktemp -d)
+  export XDG_RUNTIME_DIR
+fi
 cargo build --workspace --locked
 bin=${CARGO_TARGET_DIR:-target}/debug
 vehicle_port=${DEMO_VEHICLE_PORT:-7447}
