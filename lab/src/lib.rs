@@ -23,7 +23,6 @@ use protocol::{
     Command, ControlAction, ControlMode, Id, ReplyStatus, StationStamp, VehicleStamp, VehicleState,
 };
 use road::RoadNetwork;
-use vehicle_agent::control::PlanarState;
 use vehicle_agent::control::agent::{AgentConfig, AgentCore, CarState, CommandError};
 use vehicle_agent::control::predictor::{Ctra, TurnRate};
 use vehicle_agent::sim::{Sim, SimConfig, SimEvent, VehicleSnapshot};
@@ -164,20 +163,6 @@ impl<T> DelayLine<T> {
     }
 }
 
-fn car_state(s: &VehicleSnapshot) -> CarState {
-    CarState {
-        world: PlanarState {
-            x: s.position.x,
-            y: s.position.y,
-            yaw: s.yaw,
-            speed: s.speed,
-        },
-        yaw_rate: s.yaw_rate,
-        accel: s.accel,
-        steer: s.steer,
-    }
-}
-
 fn tilt(s: &VehicleSnapshot) -> f64 {
     let up = s.world_from_vehicle.rotation * nalgebra::Vector3::z();
     up.z.clamp(-1.0, 1.0).acos()
@@ -268,7 +253,7 @@ pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
         let now = VehicleStamp::from_nanos(vehicle_epoch + t);
         let station_now = StationStamp::from_nanos(vehicle_epoch + t + offset);
         let snapshot = sim.snapshot();
-        let car = car_state(&snapshot);
+        let car = CarState::of(&snapshot);
         core.record_state(now, &car)
             .map_err(|e| LabError::Config(e.to_string()))?;
 

@@ -212,13 +212,7 @@ pub fn run(
         .map_err(|e| StationError::Zenoh(format!("H.264 decoder: {e}")))?;
     let mut last_frame: Option<u64> = None;
     let mut last_key_request: Option<Instant> = None;
-    let qos = Channel::Command.qos();
-    let commands = session
-        .declare_publisher(keys.command())
-        .priority(qos.priority.into())
-        .congestion_control(qos.congestion.into())
-        .express(qos.express)
-        .wait()
+    let commands = protocol::session::publisher(&session, keys.command(), Channel::Command)
         .map_err(zenoh_error)?;
     let mut station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone());
     let control_error = |reason: String| StationError::Control {

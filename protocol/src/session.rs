@@ -61,6 +61,23 @@ impl Endpoints {
     }
 }
 
+/// A publisher on `key` with `channel`'s QoS (the one table,
+/// [`crate::keys::Channel::qos`]).
+pub fn publisher(
+    session: &zenoh::Session,
+    key: String,
+    channel: crate::keys::Channel,
+) -> zenoh::Result<zenoh::pubsub::Publisher<'static>> {
+    use zenoh::Wait as _;
+    let qos = channel.qos();
+    session
+        .declare_publisher(key)
+        .priority(qos.priority.into())
+        .congestion_control(qos.congestion.into())
+        .express(qos.express)
+        .wait()
+}
+
 fn set(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), SessionError> {
     config
         .insert_json5(key, value)

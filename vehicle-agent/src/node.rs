@@ -23,11 +23,10 @@ use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{RoadError, RoadNetwork};
 use zenoh::Wait as _;
 
-use crate::control::PlanarState;
 use crate::control::agent::{AgentConfig, AgentCore, CarState, CommandError};
 use crate::control::predictor::{Ctra, TurnRate};
 use crate::sim::lidar::{Lidar, LidarConfig};
-use crate::sim::{Sim, SimConfig, SimError, SimEvent, VehicleSnapshot};
+use crate::sim::{Sim, SimConfig, SimError, SimEvent};
 use crate::stream::CameraStream;
 
 /// States published per second.
@@ -146,20 +145,6 @@ impl Refusals {
     }
 }
 
-fn car_state(s: &VehicleSnapshot) -> CarState {
-    CarState {
-        world: PlanarState {
-            x: s.position.x,
-            y: s.position.y,
-            yaw: s.yaw,
-            speed: s.speed,
-        },
-        yaw_rate: s.yaw_rate,
-        accel: s.accel,
-        steer: s.steer,
-    }
-}
-
 fn command_reason(e: &CommandError) -> &'static str {
     match e {
         CommandError::NotInControl { .. } => "not in control",
@@ -226,14 +211,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         .wait()
         .map_err(zenoh_error)?;
     let publisher = |key: String, channel: Channel| {
-        let qos = channel.qos();
-        session
-            .declare_publisher(key)
-            .priority(qos.priority.into())
-            .congestion_control(qos.congestion.into())
-            .express(qos.express)
-            .wait()
-            .map_err(zenoh_error)
+        protocol::session::publisher(&session, key, channel).map_err(zenoh_error)
     };
     let state_pub = publisher(keys.state(), Channel::State)?;
     let guidance_pub = publisher(keys.guidance(), Channel::Guidance)?;
@@ -301,7 +279,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         }
         let now = stamp(Instant::now());
         let snapshot = sim.snapshot();
-        let car = car_state(&snapshot);
+        let car = CarState::of(&snapshot);
         for (at, sample) in arrived {
             let bytes = sample.payload().to_bytes();
             match Command::decode(&bytes) {

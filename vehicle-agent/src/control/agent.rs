@@ -28,6 +28,7 @@ use super::aligner::{
 use super::gate::{GateConfig, SafetyGate};
 use super::predictor::{CommandInput, Horizon, PredictError, Predictor};
 use super::stanley::{Stanley, StanleyConfig, StanleyError, sample};
+use crate::sim::VehicleSnapshot;
 use crate::sim::bev::Bev;
 use crate::sim::vehicle::{Controls, VehicleParams};
 
@@ -73,6 +74,23 @@ pub struct CarState {
     pub accel: f64,
     /// Road-wheel steering angle, rad.
     pub steer: f64,
+}
+
+impl CarState {
+    /// The simulated car's state in `snapshot`.
+    pub fn of(snapshot: &VehicleSnapshot) -> Self {
+        Self {
+            world: PlanarState {
+                x: snapshot.position.x,
+                y: snapshot.position.y,
+                yaw: snapshot.yaw,
+                speed: snapshot.speed,
+            },
+            yaw_rate: snapshot.yaw_rate,
+            accel: snapshot.accel,
+            steer: snapshot.steer,
+        }
+    }
 }
 
 /// Why a received command does not drive the car.
