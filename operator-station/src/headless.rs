@@ -74,6 +74,9 @@ pub enum StationError {
     /// The recording could not be created.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The video decoder could not start.
+    #[error("H.264 decoder: {0}")]
+    Decoder(String),
     /// The vehicle did not answer or refused control.
     #[error("control of {vehicle}: {reason}")]
     Control {
@@ -208,8 +211,8 @@ pub fn run(
         .declare_subscriber(keys.all_video())
         .wait()
         .map_err(zenoh_error)?;
-    let mut decoder = openh264::decoder::Decoder::new()
-        .map_err(|e| StationError::Zenoh(format!("H.264 decoder: {e}")))?;
+    let mut decoder =
+        openh264::decoder::Decoder::new().map_err(|e| StationError::Decoder(e.to_string()))?;
     let mut last_frame: Option<u64> = None;
     let mut last_key_request: Option<Instant> = None;
     let commands = protocol::session::publisher(&session, keys.command(), Channel::Command)

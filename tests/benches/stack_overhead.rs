@@ -9,32 +9,18 @@
     reason = "a bench binary: a panic is the failure report"
 )]
 
-use std::net::TcpListener;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use operator_station::headless::{self, HeadlessOptions};
 use operator_station::operator::Cohort;
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
+use ptgc_tests::{LINK, free_port, percentile, relay};
 use vehicle_agent::node::{self, NodeOptions};
 
 const INJECTED_MS: f64 = 200.0;
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn percentile(values: &mut [f64], q: f64) -> f64 {
-    values.sort_by(f64::total_cmp);
-    values[((values.len() - 1) as f64 * q).round() as usize]
-}
 
 fn session(camera: bool) {
     let port = free_port();
@@ -54,31 +40,18 @@ fn session(camera: bool) {
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());
-    let profile = RawProfile::parse("preset = \"rtt-200\"")
-        .unwrap()
-        .validate("bench")
-        .unwrap();
-    let relay = Relay::start(RelayConfig {
-        links: vec![LinkConfig {
-            name: "link".into(),
-            proto: Proto::Tcp,
-            listen: "127.0.0.1:0".parse().unwrap(),
-            upstream: format!("127.0.0.1:{port}").parse().unwrap(),
-            forward: profile.clone(),
-            reverse: profile,
-            seed: 1,
-        }],
-        control: None,
-        log: None,
-    })
-    .unwrap();
+    let relay = relay(
+        "127.0.0.1:0".parse().unwrap(),
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        "rtt-200",
+    );
     let station = HeadlessOptions {
         road: None,
         lane: 0,
         vehicle_id: Id::new("bench-car").unwrap(),
         station_id: Id::new("bench-station").unwrap(),
         endpoints: Endpoints {
-            connect: vec![format!("tcp/{}", relay.listen_addr("link").unwrap())],
+            connect: vec![format!("tcp/{}", relay.listen_addr(LINK).unwrap())],
             ..Endpoints::default()
         },
         participant: Cohort::default_cohort().participants[0].clone(),
@@ -93,7 +66,7 @@ fn session(camera: bool) {
     stop.store(true, Ordering::Relaxed);
     let vehicle = vehicle.join().unwrap();
     // The first states echo no command yet.
-    let mut overhead: Vec<f64> = summary
+    let overhead: Vec<f64> = summary
         .delays_ms
         .iter()
         .skip(20)
@@ -104,9 +77,9 @@ fn session(camera: bool) {
         if camera { "on " } else { "off" },
         overhead.len(),
         vehicle.frames,
-        percentile(&mut overhead, 0.5),
-        percentile(&mut overhead, 0.95),
-        percentile(&mut overhead, 1.0),
+        percentile(&overhead, 0.5),
+        percentile(&overhead, 0.95),
+        percentile(&overhead, 1.0),
     );
 }
 

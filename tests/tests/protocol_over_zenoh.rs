@@ -8,24 +8,16 @@
     reason = "test code: a panic is the failure report"
 )]
 
-use std::net::TcpListener;
 use std::time::Duration;
 
 use protocol::keys::{Channel, VehicleKeys};
 use protocol::{
     Command, ControlMode, Id, Message, Pose2, SafetyState, StationStamp, VehicleStamp, VehicleState,
 };
+use ptgc_tests::free_port;
 use tokio::time::timeout;
 
 const STEP: Duration = Duration::from_secs(10);
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 fn config(listen: &[String], connect: &[String]) -> zenoh::Config {
     let mut config = zenoh::Config::default();

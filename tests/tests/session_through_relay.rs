@@ -10,56 +10,27 @@
 )]
 
 use std::collections::BTreeMap;
-use std::net::{SocketAddr, TcpListener};
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use operator_station::headless::{self, HeadlessOptions, SessionSummary};
 use operator_station::operator::Cohort;
 use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
 use protocol::{ControlMode, Id, SafetyState};
+use ptgc_tests::{LINK, free_port, percentile, relay};
 use vehicle_agent::node::{self, NodeOptions, NodeSummary};
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 fn small_loop() -> PathBuf {
     PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/roads/small-loop.toml"
     ))
-}
-
-fn relay(listen: SocketAddr, upstream: SocketAddr, preset: &str) -> Relay {
-    let profile = RawProfile::parse(&format!("preset = \"{preset}\""))
-        .unwrap()
-        .validate("test")
-        .unwrap();
-    Relay::start(RelayConfig {
-        links: vec![LinkConfig {
-            name: "radio".into(),
-            proto: Proto::Tcp,
-            listen,
-            upstream,
-            forward: profile.clone(),
-            reverse: profile,
-            seed: 7,
-        }],
-        control: None,
-        log: None,
-    })
-    .unwrap()
 }
 
 struct Vehicle {
@@ -116,12 +87,6 @@ fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
         status: false,
         record: None,
     }
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
 fn report(mode: ControlMode, s: &SessionSummary) {
@@ -203,7 +168,7 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
                     format!("127.0.0.1:{port}").parse().unwrap(),
                     "radio",
                 );
-                let addr = relay.listen_addr("radio").unwrap();
+                let addr = relay.listen_addr(LINK).unwrap();
                 let stop = Arc::new(AtomicBool::new(false));
                 let options = HeadlessOptions {
                     record: Some(station_file),
