@@ -1,11 +1,16 @@
 //! Release accuracy under a delay schedule at 20 Mbit/s (plain bench binary).
 //!
-//! `cargo bench -p netem --bench schedule` (`NETEM_BENCH_SECS`, default 20 per case).
+//! `cargo bench -p netem --bench schedule` (`NETEM_BENCH_SECS`, default 10 per case).
 //! A sender paces 1250-byte messages at 20 Mbit/s (one per 0.5 ms), each stamped with
 //! its send time, through a link whose delay follows a schedule (the `radio` process
 //! or a stepping trace). The receiver computes each message's one-way delay; the
 //! scheduled delay is recomputed from the same seeded process at the send time with
 //! the relay's order rule. Printed: deviation (measured − scheduled) percentiles.
+//!
+//! Each case runs with the relay's threads time-shared (`--priority normal`) and
+//! real-time (`auto`, where permitted), on an idle host and with one spinning
+//! time-shared thread per core (a host busy with the station, vehicle or a build).
+//! The sender and the receiver are scheduled like the relay in each row.
 
 #![allow(
     clippy::unwrap_used,
@@ -18,7 +23,9 @@ use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::time::{Duration, Instant};
 
 use netem::delay::DelayProcess;
-use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+use netem::{LinkConfig, Priority, Proto, RawProfile, Relay, RelayConfig};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 const MSG: usize = 1250;
 const EVERY: Duration = Duration::from_micros(500);
@@ -27,7 +34,7 @@ fn main() {
     let secs: u64 = std::env::var("NETEM_BENCH_SECS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(20);
+        .unwrap_or(10);
     let dir = std::env::temp_dir().join(format!("netem-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let trace = dir.join("steps.csv");
@@ -50,11 +57,59 @@ fn main() {
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         std::env::consts::ARCH
     );
-    baseline();
-    for (proto, name, text) in cases {
-        run(proto, name, &text, Duration::from_secs(secs));
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for hogs in [0, cores] {
+        let load = Hogs::start(hogs);
+        println!("-- {hogs} spinning threads");
+        baseline();
+        for priority in [Priority::Normal, Priority::Auto] {
+            for (proto, name, text) in &cases {
+                let (proto, name, text) = (*proto, *name, text.clone());
+                std::thread::spawn(move || {
+                    // The endpoints are scheduled like the relay, so a real-time row
+                    // is not charged for time-shared wake-ups of the sender or receiver.
+                    priority.resolve().unwrap().apply();
+                    run(proto, name, &text, priority, Duration::from_secs(secs));
+                })
+                .join()
+                .unwrap();
+            }
+        }
+        drop(load);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Time-shared threads that spin until dropped.
+struct Hogs {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Hogs {
+    fn start(n: usize) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads = (0..n)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        std::hint::spin_loop();
+                    }
+                })
+            })
+            .collect();
+        Self { stop, threads }
+    }
+}
+
+impl Drop for Hogs {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
 }
 
 /// The machine's floor: how late a bare `thread::sleep(0.5 ms)` wakes up. No relay can
@@ -81,7 +136,7 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
     v[(((v.len() as f64) * p).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
-fn run(proto: &str, name: &str, text: &str, dur: Duration) {
+fn run(proto: &str, name: &str, text: &str, priority: Priority, dur: Duration) {
     let profile = RawProfile::parse(text).unwrap().validate("bench").unwrap();
     let udp = proto == "udp";
     let tcp_sink = TcpListener::bind("127.0.0.1:0").unwrap();
@@ -101,6 +156,7 @@ fn run(proto: &str, name: &str, text: &str, dur: Duration) {
             reverse: profile.clone(),
             seed: 1,
         }],
+        priority,
         ..Default::default()
     })
     .unwrap();
@@ -182,10 +238,12 @@ fn run(proto: &str, name: &str, text: &str, dur: Duration) {
         let measured = (*recv - *sent).as_secs_f64() * 1e3;
         dev.push(measured - scheduled);
     }
-    let stats = relay.stats().links[0].forward.clone();
+    let snapshot = relay.stats();
+    let stats = snapshot.links[0].forward.clone();
     let mut abs: Vec<f64> = dev.iter().map(|d| d.abs()).collect();
     println!(
-        "{proto} {name:<5} 20 Mbit/s {:>5.1} s: n {} of {n}, deviation measured−scheduled ms: p50 {:+.3} p95 {:+.3} p99 {:+.3} max {:+.3}; |dev| p99 {:.3}; relay send lateness p50 {:.3} p99 {:.3} ms; applied delay p50 {:.1} p99 {:.1} ms",
+        "{proto} {name:<5} {:<8} 20 Mbit/s {:>5.1} s: n {} of {n}, deviation measured−scheduled ms: p50 {:+.3} p95 {:+.3} p99 {:+.3} max {:+.3}; |dev| p99 {:.3}; relay send lateness p50 {:.3} p99 {:.3} ms; applied delay p50 {:.1} p99 {:.1} ms",
+        format!("{:?}", snapshot.scheduling).to_lowercase(),
         dur.as_secs_f64(),
         got.len(),
         pct(&mut dev.clone(), 0.5),

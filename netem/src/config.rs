@@ -8,7 +8,7 @@ use clap::{Parser, ValueEnum};
 use serde::Deserialize;
 
 use crate::profile::{PRESETS, ProfileError, RawDelay, RawLoss, RawProfile};
-use crate::relay::{LinkConfig, Proto, RelayConfig};
+use crate::relay::{LinkConfig, Priority, Proto, RelayConfig};
 
 /// Errors building the configuration.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +50,7 @@ pub enum ConfigError {
 struct RawFile {
     control: Option<String>,
     log: Option<PathBuf>,
+    priority: Option<Priority>,
     seed: Option<u64>,
     defaults: Option<RawProfile>,
     #[serde(default)]
@@ -151,6 +152,10 @@ pub struct Args {
     /// Write a per-packet CSV log of the delay applied.
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
+    /// Scheduling of the relay's threads: `realtime` (SCHED_FIFO) releases on time
+    /// when the cores are busy; `auto` uses it where permitted [default: auto, or the file's].
+    #[arg(long, value_enum, value_name = "POLICY")]
+    pub priority: Option<Priority>,
     /// Validate the configuration, print it and exit.
     #[arg(long)]
     pub check: bool,
@@ -333,6 +338,9 @@ impl Args {
         if self.log.is_some() {
             cfg.log = self.log.clone();
         }
+        if let Some(p) = self.priority {
+            cfg.priority = p;
+        }
         check_names(o, &cfg)?;
         if cfg.links.is_empty() {
             return Err(ConfigError::NoLinks);
@@ -427,6 +435,7 @@ pub fn parse_file(
         log: raw
             .log
             .map(|l| if l.is_relative() { base.join(l) } else { l }),
+        priority: raw.priority.unwrap_or_default(),
     };
     check_names(origin, &cfg)?;
     let _ = PRESETS;
@@ -483,6 +492,10 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
             }
         );
         assert_eq!(u.reverse.loss, crate::loss::LossSpec::Bernoulli { p: 0.01 });
+        assert_eq!(cfg.priority, Priority::Auto);
+        let rt = FILE.replacen("seed = 9", "seed = 9\npriority = \"realtime\"", 1);
+        let cfg = parse_file(&rt, "lab.toml", Path::new("."), 1).unwrap();
+        assert_eq!(cfg.priority, Priority::Realtime);
     }
 
     #[test]
@@ -506,6 +519,11 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
         let e = replace("p = 0.01", "p = 1.01");
         assert!(
             e.contains("link[1].forward.loss.p") && e.contains("0 ≤ p ≤ 1"),
+            "{e}"
+        );
+        let e = replace("seed = 9", "seed = 9\npriority = \"fast\"");
+        assert!(
+            e.contains("fast") && e.contains("realtime") && e.contains("normal"),
             "{e}"
         );
         let e = replace("seed = 9", "sede = 9");

@@ -49,11 +49,16 @@
 //! ## Accuracy and limits (measured on the 2-core shared development VM)
 //! - Zero delay, TCP loopback: > 5 Gbit/s through the relay; added one-way latency at
 //!   p50 6–80 µs (`cargo bench -p netem --bench relay`).
-//! - Scheduled release: p50 0.1 ms behind schedule, but p95 1–12 ms and p99 13–50 ms on
-//!   that VM, where a bare 50 ms `thread::sleep` (even `SCHED_FIFO`) already wakes up to
-//!   tens of ms late at p99 (`cargo bench -p netem --bench schedule` prints the baseline
-//!   next to the figures). `GET /stats` reports the relay's own `send_lateness`, so the
-//!   accuracy actually achieved on a host is always visible.
+//! - Scheduled release: the relay's threads run under `SCHED_FIFO` where permitted
+//!   (`--priority auto`, the default; `realtime` insists, `normal` opts out; see
+//!   [`relay::Priority`]), so a release preempts whatever else runs on the host. At
+//!   20 Mbit/s the relay sends p99 0.2–0.6 ms behind schedule, idle or with every core
+//!   busy; time-shared, that grows to 3–4 ms on a busy host
+//!   (`cargo bench -p netem --bench schedule`). `GET /stats` reports the relay's own
+//!   `send_lateness` and its `scheduling`, so the accuracy achieved on a host is
+//!   always visible.
+//! - Chunks of a TCP stream that fall due together (a burst after a delay step) leave
+//!   in one write.
 //! - TCP loss/duplication are not emulated (a relay cannot drop bytes of a stream);
 //!   Zenoh `tls/`/`ws/` over the TCP relay are expected to work but are untested.
 //!
@@ -86,7 +91,8 @@
 //! `netem --link [NAME@]tcp|udp/LISTEN=UPSTREAM … [--preset P | --delay-ms D
 //! [--jitter-ms J --distribution uniform|normal|pareto-normal --correlation C] |
 //! --trace CSV] [--loss-pct L] [--duplicate-pct P] [--rate-kbit R --queue-bytes Q]
-//! [--reorder] [--seed S] [--control ADDR] [--log FILE] [--check]`. Flag impairments
+//! [--reorder] [--seed S] [--control ADDR] [--log FILE] [--priority auto|realtime|normal]
+//! [--check]`. Flag impairments
 //! apply to both directions of the `--link` links (or, without `--link`, override every
 //! link of the `--profile` file).
 
@@ -106,7 +112,10 @@ pub mod trace;
 
 pub use config::{Args, ConfigError};
 pub use profile::{Profile, ProfileError, RawProfile};
-pub use relay::{Dir, DirSel, LinkConfig, Proto, Relay, RelayConfig, RelayError, StatsSnapshot};
+pub use relay::{
+    Dir, DirSel, LinkConfig, Priority, Proto, Relay, RelayConfig, RelayError, Scheduling,
+    StatsSnapshot,
+};
 
 /// Start the relay, print where each link listens, and serve until killed.
 pub fn run(config: RelayConfig) -> Result<(), RelayError> {

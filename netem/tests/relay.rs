@@ -291,6 +291,7 @@ fn profile_change_through_control_takes_effect_on_next_packet() {
         )],
         control: Some("127.0.0.1:0".parse().unwrap()),
         log: Some(log.clone()),
+        ..Default::default()
     })
     .unwrap();
     let ctl = relay.control_addr().unwrap();
@@ -360,7 +361,7 @@ fn control_reports_stats_and_rejects_bad_requests() {
             "",
         )],
         control: Some("127.0.0.1:0".parse().unwrap()),
-        log: None,
+        ..Default::default()
     })
     .unwrap();
     let ctl = relay.control_addr().unwrap();
@@ -448,7 +449,7 @@ fn udp_outage_silences_link_for_its_duration() {
     let relay = Relay::start(RelayConfig {
         links: vec![link("o", Proto::Udp, echo.addr, "", "")],
         control: Some("127.0.0.1:0".parse().unwrap()),
-        log: None,
+        ..Default::default()
     })
     .unwrap();
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();

@@ -30,6 +30,10 @@ static SERIAL: Mutex<()> = Mutex::new(());
 /// multi-thread runtime, bounded by 55 s.
 fn serial<F: Future<Output = ()>>(f: F) {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // The endpoints run as the relay does: real-time where permitted. Threads inherit
+    // the policy, so the runtime's workers and Zenoh's own threads do too, and the
+    // host's time-sharing wake-ups are not charged to the relay (as `chrt -f` would).
+    netem::Priority::Auto.resolve().unwrap().apply();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -42,6 +46,10 @@ fn serial<F: Future<Output = ()>>(f: F) {
     });
 }
 const PING: &str = "netem/test/ping";
+/// Pings per delay test, one every [`EVERY`]: 10 s, so that one stall of the host
+/// (tens of ms, seen now and then on a shared VM) cannot move the p99 on its own.
+const PINGS: u64 = 2000;
+const EVERY: Duration = Duration::from_millis(5);
 const PONG: &str = "netem/test/pong";
 
 fn config(mode: &str, listen: &[String], connect: &[String]) -> zenoh::Config {
@@ -120,6 +128,7 @@ async fn bench_scheme(
         links: vec![link("z", proto, vehicle_addr, forward, reverse)],
         control: control.then(|| "127.0.0.1:0".parse().unwrap()),
         log: std::env::var_os("NETEM_TEST_LOG").map(Into::into),
+        ..Default::default()
     })
     .unwrap();
     let relay_addr = relay.listen_addr("z").unwrap();
@@ -273,31 +282,16 @@ fn median(v: &[f64]) -> f64 {
     s[s.len() / 2]
 }
 
-/// How strictly to compare measured one-way delays with the profile.
-#[derive(Clone, Copy, PartialEq)]
-enum Criteria {
-    /// The issue's acceptance criteria: mean within 2 %, p99 within 5 ms. Needs a
-    /// machine whose scheduling jitter is well below 5 ms at p99; on the shared 2-core
-    /// VM this project is developed on, a bare 50 ms `thread::sleep` already wakes up
-    /// 5-50 ms late at p99 (see `cargo bench --bench schedule`), so these run only on
-    /// request (`cargo test -p netem --test zenoh -- --ignored`).
-    Issue,
-    /// What holds on any host, so it runs by default: no packet arrives before the
-    /// delay the profile scheduled for it (less 1 ms of clock noise) — the relay never
-    /// releases early — and the median is within 2 % (at least 5 ms) of the profile's.
-    /// The tail is left to [`Criteria::Issue`]: on this 2-core VM, even when idle,
-    /// up to a quarter of the packets came 5–100 ms late (QUIC's pacing at 200 ms
-    /// round trip, and the scheduler under load), and a 160 ms median moved by 3.5 ms.
-    Robust,
-}
-
 fn quantile(v: &[f64], q: f64) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
     s[(((s.len() as f64) * q).ceil() as usize).clamp(1, s.len()) - 1]
 }
 
-fn check(name: &str, measured: &[f64], expected: &[f64], criteria: Criteria) {
+/// The issue's criteria: mean within 2 % and p99 within 5 ms of the profile's; and
+/// no packet arrives before the delay the profile scheduled for it (less 1 ms of
+/// clock noise): the relay never releases early.
+fn check(name: &str, measured: &[f64], expected: &[f64]) {
     let (mm, me) = (mean(measured), mean(expected));
     let (pm, pe) = (p99(measured), p99(expected));
     let (dm, de) = (median(measured), median(expected));
@@ -312,66 +306,40 @@ fn check(name: &str, measured: &[f64], expected: &[f64], criteria: Criteria) {
         measured.len(),
         p99(&diffs)
     );
-    match criteria {
-        Criteria::Issue => {
-            assert!(
-                (mm - me).abs() <= 0.02 * me,
-                "{name}: mean {mm} vs profile {me}"
-            );
-            assert!((pm - pe).abs() <= 5.0, "{name}: p99 {pm} vs profile {pe}");
-        }
-        Criteria::Robust => {
-            assert!(
-                (dm - de).abs() <= (0.02 * de).max(5.0),
-                "{name}: median {dm} vs profile {de}"
-            );
-            let early = measured
-                .iter()
-                .zip(expected)
-                .filter(|(m, e)| **m < **e - 1.0)
-                .count();
-            assert_eq!(
-                early, 0,
-                "{name}: {early} packets arrived before their scheduled delay"
-            );
-        }
-    }
+    assert!(
+        (mm - me).abs() <= 0.02 * me,
+        "{name}: mean {mm} vs profile {me}"
+    );
+    assert!((pm - pe).abs() <= 5.0, "{name}: p99 {pm} vs profile {pe}");
+    let early = measured
+        .iter()
+        .zip(expected)
+        .filter(|(m, e)| **m < **e - 1.0)
+        .count();
+    assert_eq!(
+        early, 0,
+        "{name}: {early} packets arrived before their scheduled delay"
+    );
 }
 
 #[test]
 fn zenoh_tcp_one_way_delay_matches_rtt400_profile() {
-    tcp_rtt400(Criteria::Robust);
-}
-
-#[test]
-#[ignore = "issue criteria (p99 within 5 ms) need a quiet machine; run with --ignored"]
-fn zenoh_tcp_one_way_delay_meets_issue_criteria_rtt400() {
-    tcp_rtt400(Criteria::Issue);
-}
-
-fn tcp_rtt400(criteria: Criteria) {
     serial(async {
         let p = "preset = \"rtt-400\"";
         let b = bench(Proto::Tcp, p, p, false).await;
-        let rounds = ping_pong(&b, 500, Duration::from_millis(10), |_| {}).await;
-        let missing: Vec<u64> = (0..500)
+        let rounds = ping_pong(&b, PINGS, EVERY, |_| {}).await;
+        let missing: Vec<u64> = (0..PINGS)
             .filter(|i| !rounds.iter().any(|r| r.seq == *i))
             .collect();
-        assert_eq!(rounds.len(), 500, "pings lost over TCP: {missing:?}");
+        assert_eq!(
+            rounds.len() as u64,
+            PINGS,
+            "pings lost over TCP: {missing:?}"
+        );
         let fwd: Vec<f64> = rounds.iter().map(|r| ms(r.forward())).collect();
         let rev: Vec<f64> = rounds.iter().map(|r| ms(r.reverse())).collect();
-        check(
-            "tcp rtt-400 forward",
-            &fwd,
-            &vec![200.0; fwd.len()],
-            criteria,
-        );
-        check(
-            "tcp rtt-400 reverse",
-            &rev,
-            &vec![200.0; rev.len()],
-            criteria,
-        );
+        check("tcp rtt-400 forward", &fwd, &vec![200.0; fwd.len()]);
+        check("tcp rtt-400 reverse", &rev, &vec![200.0; rev.len()]);
         let rtt: Vec<f64> = rounds
             .iter()
             .map(|r| ms(r.pong_recv - r.ping_sent))
@@ -392,23 +360,13 @@ fn tcp_rtt400(criteria: Criteria) {
 
 #[test]
 fn zenoh_udp_one_way_delay_matches_radio_profile() {
-    udp_radio(Criteria::Robust);
-}
-
-#[test]
-#[ignore = "issue criteria (p99 within 5 ms) need a quiet machine; run with --ignored"]
-fn zenoh_udp_one_way_delay_meets_issue_criteria_radio() {
-    udp_radio(Criteria::Issue);
-}
-
-fn udp_radio(criteria: Criteria) {
     serial(async {
         let p = "preset = \"radio\"";
         let b = bench(Proto::Udp, p, p, false).await;
-        let rounds = ping_pong(&b, 600, Duration::from_millis(10), |_| {}).await;
+        let rounds = ping_pong(&b, PINGS, EVERY, |_| {}).await;
         assert!(
-            rounds.len() >= 594,
-            "only {} of 600 pings answered over UDP",
+            rounds.len() as u64 >= PINGS * 99 / 100,
+            "only {} of {PINGS} pings answered over UDP",
             rounds.len()
         );
         let epoch = b.relay.epoch();
@@ -425,8 +383,8 @@ fn udp_radio(criteria: Criteria) {
             "relay forward: applied delay {:?}; send lateness {:?}",
             st.links[0].forward.applied_delay, st.links[0].forward.send_lateness
         );
-        check("udp radio forward", &fwd, &ef, criteria);
-        check("udp radio reverse", &rev, &er, criteria);
+        check("udp radio forward", &fwd, &ef);
+        check("udp radio reverse", &rev, &er);
         // And the profile is the paper's radio: round trip within 180-550 ms.
         for r in &rounds {
             let rtt = ms(r.forward() + r.reverse());
@@ -437,40 +395,25 @@ fn udp_radio(criteria: Criteria) {
 
 #[test]
 fn zenoh_quic_one_way_delay_matches_rtt200_profile() {
-    quic_rtt200(Criteria::Robust);
-}
-
-#[test]
-#[ignore = "issue criteria (p99 within 5 ms) need a quiet machine; run with --ignored"]
-fn zenoh_quic_one_way_delay_meets_issue_criteria_rtt200() {
-    quic_rtt200(Criteria::Issue);
-}
-
-fn quic_rtt200(criteria: Criteria) {
     serial(async {
         let p = "preset = \"rtt-200\"";
         let b = bench_scheme(Proto::Udp, Some(()), p, p, false).await;
-        let rounds = ping_pong(&b, 300, Duration::from_millis(10), |_| {}).await;
+        let rounds = ping_pong(&b, PINGS, EVERY, |_| {}).await;
         assert!(
-            rounds.len() >= 297,
-            "only {} of 300 pings answered over QUIC",
+            rounds.len() as u64 >= PINGS * 99 / 100,
+            "only {} of {PINGS} pings answered over QUIC",
             rounds.len()
         );
         let fwd: Vec<f64> = rounds.iter().map(|r| ms(r.forward())).collect();
         let rev: Vec<f64> = rounds.iter().map(|r| ms(r.reverse())).collect();
-        check(
-            "quic rtt-200 forward",
-            &fwd,
-            &vec![100.0; fwd.len()],
-            criteria,
+        check("quic rtt-200 forward", &fwd, &vec![100.0; fwd.len()]);
+        check("quic rtt-200 reverse", &rev, &vec![100.0; rev.len()]);
+        let st = b.relay.stats();
+        eprintln!(
+            "relay send lateness forward {:?}, reverse {:?}",
+            st.links[0].forward.send_lateness, st.links[0].reverse.send_lateness
         );
-        check(
-            "quic rtt-200 reverse",
-            &rev,
-            &vec![100.0; rev.len()],
-            criteria,
-        );
-        assert!(b.relay.stats().links[0].forward.packets_out > 300);
+        assert!(st.links[0].forward.packets_out > PINGS);
     });
 }
 

@@ -40,8 +40,7 @@ pub fn relay(listen: SocketAddr, upstream: SocketAddr, preset: &str) -> Relay {
             reverse: profile,
             seed: 7,
         }],
-        control: None,
-        log: None,
+        ..Default::default()
     })
     .unwrap()
 }

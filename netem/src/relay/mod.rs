@@ -4,9 +4,11 @@
 //! rounded up to the next millisecond), which alone would use up the ≤ 1 ms p99
 //! budget for release accuracy. Each direction instead has a writer thread that waits
 //! on a condition variable with the exact timeout to the next release (futex timeout,
-//! tens of µs late). A Zenoh link has one or two connections, so the thread count
-//! (four per TCP connection, two per UDP link plus one per UDP client) stays small.
+//! tens of µs late), real-time where permitted ([`Priority`]). A Zenoh link has one
+//! or two connections, so the thread count (four per TCP connection, two per UDP
+//! link plus one per UDP client) stays small.
 
+mod priority;
 mod sched;
 mod tcp;
 mod udp;
@@ -25,6 +27,8 @@ use crate::impair::{Impairment, Transport, Verdict};
 use crate::log::{LogRow, PacketLog};
 use crate::profile::{Profile, ProfileError, RawProfile};
 use crate::stats::{DirectionSnapshot, DirectionStats};
+
+pub use priority::{Priority, Scheduling};
 
 /// Transport of a link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -92,6 +96,8 @@ pub struct RelayConfig {
     pub control: Option<SocketAddr>,
     /// Per-packet CSV log, if any.
     pub log: Option<PathBuf>,
+    /// Scheduling of the relay's threads.
+    pub priority: Priority,
 }
 
 /// Errors starting or controlling the relay.
@@ -126,6 +132,12 @@ pub enum RelayError {
     /// A thread could not be spawned.
     #[error("cannot spawn thread: {0}")]
     Spawn(std::io::Error),
+    /// Real-time scheduling was required and is not permitted.
+    #[error(
+        "--priority realtime: SCHED_FIFO is not permitted ({0}); run as root, grant \
+         CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r), or use --priority auto or normal"
+    )]
+    Realtime(String),
     /// Unknown link name.
     #[error("unknown link {0:?}")]
     UnknownLink(String),
@@ -318,6 +330,8 @@ pub struct StatsSnapshot {
     pub uptime_s: f64,
     /// Rows the packet log could not keep up with.
     pub log_rows_dropped: u64,
+    /// How the relay's threads are scheduled (see [`Priority`]).
+    pub scheduling: Scheduling,
     /// Links.
     pub links: Vec<LinkSnapshot>,
 }
@@ -351,9 +365,10 @@ impl DirSel {
     }
 }
 
-/// Stop signal and what must be woken to honour it.
-#[derive(Debug, Default)]
+/// Stop signal and what must be woken to honour it; spawns the relay's threads.
+#[derive(Debug)]
 pub(crate) struct Stop {
+    scheduling: Scheduling,
     flag: AtomicBool,
     next_id: AtomicU64,
     conns: Mutex<HashMap<u64, Vec<TcpStream>>>,
@@ -361,6 +376,16 @@ pub(crate) struct Stop {
 }
 
 impl Stop {
+    fn new(scheduling: Scheduling) -> Self {
+        Self {
+            scheduling,
+            flag: AtomicBool::new(false),
+            next_id: AtomicU64::new(0),
+            conns: Mutex::default(),
+            threads: Mutex::default(),
+        }
+    }
+
     pub fn stopped(&self) -> bool {
         self.flag.load(Ordering::Acquire)
     }
@@ -375,12 +400,26 @@ impl Stop {
         lock(&self.conns).remove(&id);
     }
 
+    /// Spawn a relay thread (scheduled as the relay is) that the stop joins.
     pub fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) -> std::io::Result<()> {
-        let h = std::thread::Builder::new().name(name).spawn(f)?;
+        let h = self.spawn_joinable(name, f)?;
         let mut threads = lock(&self.threads);
         threads.retain(|t| !t.is_finished());
         threads.push(h);
         Ok(())
+    }
+
+    /// Spawn a relay thread (scheduled as the relay is) that the caller joins.
+    pub fn spawn_joinable<T: Send + 'static>(
+        &self,
+        name: String,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> std::io::Result<JoinHandle<T>> {
+        let scheduling = self.scheduling;
+        std::thread::Builder::new().name(name).spawn(move || {
+            scheduling.apply();
+            f()
+        })
     }
 
     /// Sleep until `until` in short slices; false if stopped meanwhile.
@@ -400,6 +439,7 @@ impl Stop {
 
 pub(crate) struct Shared {
     pub epoch: Instant,
+    pub scheduling: Scheduling,
     pub links: Vec<Arc<Link>>,
     pub log: Option<PacketLog>,
 }
@@ -416,6 +456,7 @@ impl Shared {
         StatsSnapshot {
             uptime_s: self.epoch.elapsed().as_secs_f64(),
             log_rows_dropped: self.log.as_ref().map_or(0, PacketLog::dropped),
+            scheduling: self.scheduling,
             links: self.links.iter().map(|l| l.snapshot()).collect(),
         }
     }
@@ -481,7 +522,8 @@ impl Relay {
             })?),
             None => None,
         };
-        let stop = Arc::new(Stop::default());
+        let scheduling = cfg.priority.resolve().map_err(RelayError::Realtime)?;
+        let stop = Arc::new(Stop::new(scheduling));
         let mut links = Vec::new();
         let mut wake = Vec::new();
         enum Sock {
@@ -533,7 +575,12 @@ impl Relay {
             links.push(link.clone());
             socks.push((link, sock));
         }
-        let shared = Arc::new(Shared { epoch, links, log });
+        let shared = Arc::new(Shared {
+            epoch,
+            scheduling,
+            links,
+            log,
+        });
         let control = match cfg.control {
             Some(addr) => {
                 let listener =
@@ -557,7 +604,12 @@ impl Relay {
                 Sock::Udp(s) => udp::spawn(link, s, stop.clone()).map_err(RelayError::Spawn)?,
             }
         }
-        tracing::info!(links = shared.links.len(), ?control, "relay started");
+        tracing::info!(
+            links = shared.links.len(),
+            ?control,
+            ?scheduling,
+            "relay started"
+        );
         Ok(Self {
             shared,
             stop,

@@ -118,6 +118,27 @@ impl<T> Scheduler<T> {
         self.space.notify_all();
     }
 
+    /// Take the earliest item if it is due by `now`.
+    fn take_due(&self, g: &mut Inner<T>, now: Instant) -> Option<Due<T>> {
+        if g.heap.peek().is_none_or(|e| e.release > now) {
+            return None;
+        }
+        let e = g.heap.pop()?;
+        g.bytes -= e.bytes;
+        self.space.notify_one();
+        Some(Due {
+            release: e.release,
+            bytes: e.bytes,
+            duplicate: e.duplicate,
+            item: e.item,
+        })
+    }
+
+    /// The next item if it is already due, without waiting.
+    pub fn pop_due(&self) -> Option<Due<T>> {
+        self.take_due(&mut lock(&self.inner), Instant::now())
+    }
+
     /// Wait for the next item to become due. None when closed and drained, or stopped.
     pub fn pop(&self, stop: &Stop) -> Option<Due<T>> {
         let mut g = lock(&self.inner);
@@ -125,23 +146,12 @@ impl<T> Scheduler<T> {
             if stop.stopped() {
                 return None;
             }
+            let now = Instant::now();
+            if let Some(due) = self.take_due(&mut g, now) {
+                return Some(due);
+            }
             let wait = match g.heap.peek() {
-                Some(e) => {
-                    let now = Instant::now();
-                    if e.release <= now {
-                        let e = g.heap.pop()?;
-                        g.bytes -= e.bytes;
-                        drop(g);
-                        self.space.notify_one();
-                        return Some(Due {
-                            release: e.release,
-                            bytes: e.bytes,
-                            duplicate: e.duplicate,
-                            item: e.item,
-                        });
-                    }
-                    (e.release - now).min(SLICE)
-                }
+                Some(e) => (e.release - now).min(SLICE),
                 None if g.closed => return None,
                 None => SLICE,
             };

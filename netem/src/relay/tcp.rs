@@ -13,6 +13,8 @@ use super::{Admit, Dir, Link, Stop};
 /// Segment size used to pace a rate-limited stream (a typical TCP MSS).
 const SEGMENT: usize = 1448;
 const READ_BUF: usize = 64 * 1024;
+/// Most bytes of due chunks coalesced into one write.
+const BATCH: usize = 256 * 1024;
 
 pub(crate) fn spawn(
     link: Arc<Link>,
@@ -93,9 +95,10 @@ fn pump(link: Arc<Link>, dir: Dir, mut from: TcpStream, to: TcpStream, stop: Arc
     let writer = {
         let (sched, link, stop) = (sched.clone(), link.clone(), stop.clone());
         let reader_side = from.try_clone().ok();
-        std::thread::Builder::new()
-            .name(format!("netem-w-{}-{}", link.name, dir.as_str()))
-            .spawn(move || write_loop(&link, dir, &sched, to, reader_side, &stop))
+        let name = format!("netem-w-{}-{}", link.name, dir.as_str());
+        stop.clone().spawn_joinable(name, move || {
+            write_loop(&link, dir, &sched, to, reader_side, &stop)
+        })
     };
     let writer = match writer {
         Ok(w) => w,
@@ -155,8 +158,21 @@ fn write_loop(
     from: Option<TcpStream>,
     stop: &Stop,
 ) {
-    while let Some(due) = sched.pop(stop) {
-        if let Err(e) = to.write_all(&due.item) {
+    let mut batch = Vec::new();
+    let mut out = Vec::with_capacity(BATCH);
+    while let Some(first) = sched.pop(stop) {
+        // Chunks due together (after a delay step, the order rule releases a burst at
+        // one instant) leave in one write, not one system call each.
+        out.clear();
+        out.extend_from_slice(&first.item);
+        batch.push(first);
+        while out.len() < BATCH
+            && let Some(due) = sched.pop_due()
+        {
+            out.extend_from_slice(&due.item);
+            batch.push(due);
+        }
+        if let Err(e) = to.write_all(&out) {
             tracing::debug!(link = %link.name, dir = dir.as_str(), "write failed, closing: {e}");
             let _ = to.shutdown(Shutdown::Both);
             sched.close(); // unblock a reader waiting for space
@@ -165,7 +181,9 @@ fn write_loop(
             }
             return;
         }
-        link.sent(dir, due.bytes, due.release, false);
+        for due in batch.drain(..) {
+            link.sent(dir, due.bytes, due.release, false);
+        }
     }
     // Peer finished sending and everything was delivered: pass the FIN on.
     let _ = to.shutdown(Shutdown::Write);

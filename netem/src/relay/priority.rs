@@ -1,0 +1,122 @@
+//! Scheduling of the relay's threads.
+//!
+//! A release is only as punctual as the thread that makes it is woken. Under the
+//! default time-sharing scheduler a woken writer may wait for the running task's
+//! slice (milliseconds) when the cores are busy, as they are when the relay shares a
+//! host with the station, the vehicle and a build. Under `SCHED_FIFO` it preempts any
+//! time-sharing task at once, the way `tc netem` runs in the kernel's softirq. Every
+//! relay thread blocks (on a socket, a condition variable or a bounded sleep), so a
+//! real-time relay never spins, and the kernel's real-time throttling
+//! (`sched_rt_runtime_us`) leaves the rest of the host a share regardless.
+
+use serde::{Deserialize, Serialize};
+use thread_priority::{
+    RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+    set_thread_priority_and_policy, thread_native_id,
+};
+
+/// `SCHED_FIFO` priority of the relay's threads: above every time-sharing task,
+/// below the kernel's own real-time threads (watchdogs, migration at 99).
+const FIFO_PRIORITY: u8 = 50;
+
+/// What the relay asks of the scheduler.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Priority {
+    /// Real-time if the process may (root, `CAP_SYS_NICE` or `RLIMIT_RTPRIO`),
+    /// otherwise time-sharing with a warning.
+    #[default]
+    Auto,
+    /// Real-time or refuse to start.
+    Realtime,
+    /// Time-sharing, like any other process.
+    Normal,
+}
+
+/// How the relay's threads are actually scheduled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheduling {
+    /// `SCHED_FIFO`.
+    Realtime,
+    /// The default time-sharing scheduler.
+    Normal,
+}
+
+/// Put the calling thread under `SCHED_FIFO`.
+fn realtime_here() -> Result<(), String> {
+    let priority = ThreadPriority::Crossplatform(
+        FIFO_PRIORITY
+            .try_into()
+            .map_err(|e| format!("priority {FIFO_PRIORITY}: {e}"))?,
+    );
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        priority,
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    )
+    .map_err(|e| format!("{e:?}"))
+}
+
+impl Priority {
+    /// Decide the scheduling by trying it on a probe thread (never on the caller's).
+    pub fn resolve(self) -> Result<Scheduling, String> {
+        if self == Self::Normal {
+            return Ok(Scheduling::Normal);
+        }
+        let probe = std::thread::Builder::new()
+            .name("netem-probe".into())
+            .spawn(realtime_here)
+            .map_err(|e| format!("cannot spawn a probe thread: {e}"))?
+            .join()
+            .unwrap_or_else(|_| Err("the probe thread panicked".into()));
+        match (probe, self) {
+            (Ok(()), _) => Ok(Scheduling::Realtime),
+            (Err(e), Self::Realtime) => Err(e),
+            (Err(e), _) => {
+                tracing::warn!(
+                    "real-time scheduling (SCHED_FIFO) is not permitted ({e}); releases run \
+                     time-shared and may be late when the cores are busy. Run as root, grant \
+                     CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r) for punctual releases"
+                );
+                Ok(Scheduling::Normal)
+            }
+        }
+    }
+}
+
+impl Scheduling {
+    /// Apply to the calling thread (a relay thread at its start, or a measuring
+    /// endpoint that should be woken as promptly as the relay); threads it spawns
+    /// later inherit it.
+    pub fn apply(self) {
+        if self == Self::Realtime
+            && let Err(e) = realtime_here()
+        {
+            // Permitted for the probe, so this is unexpected; the thread still works.
+            tracing::warn!("cannot make a relay thread real-time: {e}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_is_never_refused() {
+        assert_eq!(Priority::Normal.resolve(), Ok(Scheduling::Normal));
+    }
+
+    #[test]
+    fn auto_always_starts_and_realtime_agrees_with_it() {
+        let auto = Priority::Auto.resolve().expect("auto never refuses");
+        match Priority::Realtime.resolve() {
+            Ok(s) => assert_eq!((s, auto), (Scheduling::Realtime, Scheduling::Realtime)),
+            Err(e) => {
+                assert_eq!(auto, Scheduling::Normal);
+                assert!(!e.is_empty());
+            }
+        }
+    }
+}
