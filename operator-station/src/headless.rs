@@ -1,8 +1,9 @@
 //! `operator-station --headless`: a session with the simulated operator and
 //! no window. The station claims control of the vehicle, sets the framework,
-//! then every 50 ms shows the newest state to the operator and sends the
-//! command that answers it (echoing its stamp). A status line each second;
-//! the laps' metrics at the end, from the states the vehicle published.
+//! then answers each new state at once (at least every 50 ms) with the
+//! operator's command, echoing the state's stamp. The video is decoded on its
+//! own thread ([`crate::video`]). A status line each second; the laps' metrics
+//! at the end, from the states the vehicle published.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -13,7 +14,7 @@ use protocol::keys::{Channel, VehicleKeys};
 use protocol::session::Endpoints;
 use protocol::{
     ControlAction, ControlMode, ControlReply, Guidance, Id, Message, ReplyStatus, SafetyState,
-    StationStamp, VehicleState, VideoFrame,
+    StationStamp, VehicleState,
 };
 use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{Centerline, RoadError, RoadNetwork};
@@ -22,6 +23,7 @@ use zenoh::Wait as _;
 use crate::metrics::{LapMetrics, LapRecorder, Sample};
 use crate::operator::{Participant, SimulatedOperator};
 use crate::station::StationCore;
+use crate::video::{Received, VideoCounts, VideoEvent, VideoThread};
 
 /// Commands per second.
 pub const COMMAND_HZ: u32 = 20;
@@ -60,6 +62,9 @@ pub struct HeadlessOptions {
     pub status: bool,
     /// Record the session to this MCAP file.
     pub record: Option<PathBuf>,
+    /// Scheduling of the command path and Zenoh's threads (the video
+    /// decoding stays time-shared, so it yields to them).
+    pub priority: realtime::Priority,
 }
 
 /// Why a session failed.
@@ -77,6 +82,9 @@ pub enum StationError {
     /// The video decoder could not start.
     #[error("H.264 decoder: {0}")]
     Decoder(String),
+    /// Real-time scheduling was required and is not permitted.
+    #[error(transparent)]
+    Priority(#[from] realtime::Refused),
     /// The vehicle did not answer or refused control.
     #[error("control of {vehicle}: {reason}")]
     Control {
@@ -110,7 +118,10 @@ pub struct SessionSummary {
     pub guidance: u64,
     /// Video frames decoded and shown.
     pub frames_shown: u64,
-    /// Video frames older than the one shown (dropped, never shown late).
+    /// Video frames decoded but not shown, as a newer one had arrived with
+    /// them (never shown late).
+    pub frames_superseded: u64,
+    /// Video frames not newer than the one shown (dropped).
     pub frames_stale: u64,
     /// Video frames that did not decode.
     pub frames_bad: u64,
@@ -189,6 +200,14 @@ fn request(
     Err("no reply".to_owned())
 }
 
+/// Records a video sample as received and as Foxglove's `/camera`.
+fn record_video(recording: &mut Recording, r: &Received) {
+    recording.with(|rec| {
+        rec.protocol(&r.key, r.wall, &r.bytes)?;
+        rec.foxglove("/camera", r.wall, &views::video(r.wall, &r.frame))
+    });
+}
+
 /// Runs a headless session until its laps are done, the time limit passes
 /// or `stop` is set.
 pub fn run(
@@ -196,6 +215,13 @@ pub fn run(
     stop: &Arc<AtomicBool>,
 ) -> Result<SessionSummary, StationError> {
     let (line, lane_offset, right_edge, left_edge) = geometry(options)?;
+    let (sample_tx, samples) = std::sync::mpsc::channel();
+    let (event_tx, video_events) = std::sync::mpsc::channel();
+    // Started before the command path turns real-time, so it stays time-shared.
+    let video_thread = VideoThread::spawn(samples, event_tx, options.record.is_some())
+        .map_err(StationError::Decoder)?;
+    // Before Zenoh's threads start: they inherit the policy.
+    options.priority.resolve()?.apply();
     let config = options.endpoints.config().map_err(zenoh_error)?;
     let session = zenoh::open(config).wait().map_err(zenoh_error)?;
     let keys = VehicleKeys::new(&options.vehicle_id);
@@ -209,12 +235,12 @@ pub fn run(
         .map_err(zenoh_error)?;
     let video = session
         .declare_subscriber(keys.all_video())
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes().into_owned();
+            let _ = sample_tx.send((sample.key_expr().to_string(), bytes));
+        })
         .wait()
         .map_err(zenoh_error)?;
-    let mut decoder =
-        openh264::decoder::Decoder::new().map_err(|e| StationError::Decoder(e.to_string()))?;
-    let mut last_frame: Option<u64> = None;
-    let mut last_key_request: Option<Instant> = None;
     let commands = protocol::session::publisher(&session, keys.command(), Channel::Command)
         .map_err(zenoh_error)?;
     let mut station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone());
@@ -279,6 +305,7 @@ pub fn run(
         malformed: 0,
         guidance: 0,
         frames_shown: 0,
+        frames_superseded: 0,
         frames_stale: 0,
         frames_bad: 0,
         commands: 0,
@@ -295,7 +322,7 @@ pub fn run(
     let mut next_command = Instant::now();
     let mut last_status = Instant::now();
     let mut shown_since_status = 0u64;
-    let mut frames_since_status = 0u64;
+    let mut frames_at_status = 0u64;
     let mut last_claim = Instant::now();
     while !stop.load(Ordering::Relaxed)
         && summary.laps.len() < options.laps as usize
@@ -378,64 +405,24 @@ pub fn run(
                 }
             }
         }
-        while let Ok(Some(sample)) = video.try_recv() {
-            let bytes = sample.payload().to_bytes();
-            match VideoFrame::decode(&bytes) {
-                Ok(frame) => {
-                    let wall = wall_nanos();
-                    recording.with(|r| {
-                        r.protocol(sample.key_expr().as_str(), wall, &bytes)?;
-                        r.foxglove("/camera", wall, &views::video(wall, &frame))
+        for event in video_events.try_iter() {
+            match event {
+                VideoEvent::Received(r) => record_video(&mut recording, &r),
+                VideoEvent::KeyFrameWanted(camera_id) => {
+                    let action = ControlAction::RequestKeyFrame { camera_id };
+                    // Not waited for: driving must not pause for it.
+                    let sent = station.request(action).encode().map(|bytes| {
+                        recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
+                        session
+                            .get(keys.control())
+                            .payload(bytes)
+                            .timeout(REPLY_TIMEOUT)
+                            .callback(|_reply| {})
+                            .wait()
                     });
-                    if last_frame.is_some_and(|last| frame.seq <= last) {
-                        summary.frames_stale += 1;
-                        continue;
+                    if !matches!(sent, Ok(Ok(()))) {
+                        eprintln!("operator-station: key frame request not sent");
                     }
-                    let lost = last_frame.is_some_and(|last| frame.seq > last + 1);
-                    last_frame = Some(frame.seq);
-                    let decoded = match decoder.decode(&frame.payload) {
-                        Ok(Some(_picture)) => {
-                            summary.frames_shown += 1;
-                            frames_since_status += 1;
-                            true
-                        }
-                        Ok(None) => false,
-                        Err(e) => {
-                            summary.frames_bad += 1;
-                            eprintln!(
-                                "operator-station: video frame {} does not decode: {e}",
-                                frame.seq
-                            );
-                            false
-                        }
-                    };
-                    // Joined mid-stream or lost frames: ask for a key frame
-                    // (at most once a second) rather than wait for the next.
-                    let due = last_key_request
-                        .is_none_or(|t: Instant| t.elapsed() >= Duration::from_secs(1));
-                    if (!decoded || lost) && !frame.key_frame && due {
-                        last_key_request = Some(Instant::now());
-                        let action = ControlAction::RequestKeyFrame {
-                            camera_id: frame.camera_id.clone(),
-                        };
-                        // Not waited for: driving must not pause for it.
-                        let sent = station.request(action).encode().map(|bytes| {
-                            recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
-                            session
-                                .get(keys.control())
-                                .payload(bytes)
-                                .timeout(REPLY_TIMEOUT)
-                                .callback(|_reply| {})
-                                .wait()
-                        });
-                        if !matches!(sent, Ok(Ok(()))) {
-                            eprintln!("operator-station: key frame request not sent");
-                        }
-                    }
-                }
-                Err(e) => {
-                    summary.malformed += 1;
-                    eprintln!("operator-station: refused a video frame: {e}");
                 }
             }
         }
@@ -514,7 +501,8 @@ pub fn run(
         }
         if options.status && last_status.elapsed() >= Duration::from_secs(1) {
             let rate = shown_since_status as f64 / last_status.elapsed().as_secs_f64();
-            let fps = frames_since_status as f64 / last_status.elapsed().as_secs_f64();
+            let frames = VideoCounts::get(&video_thread.counts.shown);
+            let fps = (frames - frames_at_status) as f64 / last_status.elapsed().as_secs_f64();
             if let Some(s) = station.shown() {
                 eprintln!(
                     "t {:5.0} s | delay {} | {rate:4.1} states/s | video {fps:4.1} fps | {:5.1} km/h | {:?} | {:?} | lap {} {:3.0} %",
@@ -534,7 +522,7 @@ pub fn run(
             }
             last_status = Instant::now();
             shown_since_status = 0;
-            frames_since_status = 0;
+            frames_at_status = frames;
         }
     }
     // Hand control back; the vehicle stops on its own if this is lost.
@@ -547,6 +535,21 @@ pub fn run(
     ) {
         eprintln!("operator-station: release not confirmed: {e}");
     }
+    // The video thread ends once the subscriber (its samples' sender) is gone.
+    if let Err(e) = video.undeclare().wait() {
+        eprintln!("operator-station: video subscriber: {e}");
+    }
+    let counts = video_thread.join();
+    for event in video_events.try_iter() {
+        if let VideoEvent::Received(r) = event {
+            record_video(&mut recording, &r);
+        }
+    }
+    summary.frames_shown = VideoCounts::get(&counts.shown);
+    summary.frames_superseded = VideoCounts::get(&counts.superseded);
+    summary.frames_stale = VideoCounts::get(&counts.stale);
+    summary.frames_bad = VideoCounts::get(&counts.bad);
+    summary.malformed += VideoCounts::get(&counts.malformed);
     let received = station.received();
     summary.states_shown = received.shown;
     summary.states_stale = received.stale;

@@ -1,5 +1,5 @@
 //! The operator side of the PTGC teleoperation system; all but [`headless`]
-//! is sans-IO:
+//! and [`video`]'s thread is sans-IO:
 //!
 //! - [`station`]: the station core: the newest vehicle state on the screen,
 //!   commands that echo its stamp, control requests;
@@ -7,9 +7,12 @@
 //!   reaction time, neuromuscular lag, motor noise and a speed policy) and
 //!   its cohorts of participants;
 //! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules;
+//! - [`video`]: the video, decoded on its own thread; only the newest frame
+//!   is shown;
 //! - [`headless`]: a session over Zenoh with the simulated operator.
 
 pub mod headless;
 pub mod metrics;
 pub mod operator;
 pub mod station;
+pub mod video;

@@ -78,6 +78,11 @@ struct Cli {
     /// received, the pose and the predicted trajectories for Foxglove.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Scheduling of the command path and its Zenoh threads: realtime
+    /// (SCHED_FIFO) answers each state at once when video decoding and
+    /// other programs keep the cores busy; auto uses it where permitted.
+    #[arg(long, value_enum, default_value = "auto")]
+    priority: realtime::Priority,
 }
 
 fn main() -> ExitCode {
@@ -139,6 +144,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
         seed: cli.seed,
         status: !cli.quiet,
         record: cli.record,
+        priority: cli.priority,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();

@@ -37,6 +37,7 @@ fn session(camera: bool) {
         duration: Some(Duration::from_secs(60)),
         record: None,
         camera,
+        priority: realtime::Priority::Auto,
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());
@@ -61,6 +62,7 @@ fn session(camera: bool) {
         seed: 1,
         status: false,
         record: None,
+        priority: realtime::Priority::Auto,
     };
     let summary = headless::run(&station, &Arc::new(AtomicBool::new(false))).unwrap();
     stop.store(true, Ordering::Relaxed);

@@ -57,6 +57,7 @@ impl Vehicle {
             duration: Some(Duration::from_secs(170)),
             record,
             camera: false,
+            priority: realtime::Priority::Auto,
         };
         let flag = stop.clone();
         let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());
@@ -86,6 +87,7 @@ fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
         seed: 1,
         status: false,
         record: None,
+        priority: realtime::Priority::Auto,
     }
 }
 

@@ -68,6 +68,11 @@ struct RunArgs {
     /// Do not stream the camera.
     #[arg(long)]
     no_camera: bool,
+    /// Scheduling of the control loop and its Zenoh threads: realtime
+    /// (SCHED_FIFO) keeps the command path punctual when the camera and
+    /// other programs keep the cores busy; auto uses it where permitted.
+    #[arg(long, value_enum, default_value = "auto")]
+    priority: realtime::Priority,
 }
 
 #[derive(Debug, Subcommand)]
@@ -138,6 +143,7 @@ fn run(args: RunArgs) -> ExitCode {
         seconds,
         record,
         no_camera,
+        priority,
     } = args;
     let endpoints = Endpoints {
         listen: if listen.is_empty() && connect.is_empty() && zenoh_config.is_none() {
@@ -183,6 +189,7 @@ fn run(args: RunArgs) -> ExitCode {
         duration,
         record,
         camera,
+        priority,
     };
     match node::run(&options, &stop) {
         Ok(summary) => {

@@ -51,6 +51,9 @@ pub struct NodeOptions {
     pub record: Option<PathBuf>,
     /// Stream the driver's view (800 × 600, H.264, 20 Hz).
     pub camera: bool,
+    /// Scheduling of the control loop and Zenoh's threads (the camera's
+    /// rendering stays time-shared, so it yields to them).
+    pub priority: realtime::Priority,
 }
 
 /// Why the agent stopped with an error.
@@ -74,6 +77,9 @@ pub enum NodeError {
     /// The camera could not start.
     #[error("{0} (run without the camera: --no-camera)")]
     Camera(String),
+    /// Real-time scheduling was required and is not permitted.
+    #[error(transparent)]
+    Priority(#[from] realtime::Refused),
 }
 
 fn zenoh_error(e: impl std::fmt::Display) -> NodeError {
@@ -175,6 +181,10 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
     } else {
         None
     };
+    // After the camera's thread started (it stays time-shared) and before
+    // Zenoh's threads start (they inherit the loop's policy).
+    let scheduling = options.priority.resolve()?;
+    scheduling.apply();
     let mut sim = Sim::new(
         network,
         SimConfig {
@@ -222,7 +232,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         .wait()
         .map_err(zenoh_error)?;
     eprintln!(
-        "vehicle-agent {}: up, {:?}, keys {}",
+        "vehicle-agent {}: up, {:?}, keys {}, {scheduling:?} scheduling",
         options.vehicle_id,
         options.mode,
         keys.state()

@@ -8,7 +8,6 @@
 //! or two connections, so the thread count (four per TCP connection, two per UDP
 //! link plus one per UDP client) stays small.
 
-mod priority;
 mod sched;
 mod tcp;
 mod udp;
@@ -28,7 +27,7 @@ use crate::log::{LogRow, PacketLog};
 use crate::profile::{Profile, ProfileError, RawProfile};
 use crate::stats::{DirectionSnapshot, DirectionStats};
 
-pub use priority::{Priority, Scheduling};
+pub use realtime::{Priority, Scheduling};
 
 /// Transport of a link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -133,11 +132,8 @@ pub enum RelayError {
     #[error("cannot spawn thread: {0}")]
     Spawn(std::io::Error),
     /// Real-time scheduling was required and is not permitted.
-    #[error(
-        "--priority realtime: SCHED_FIFO is not permitted ({0}); run as root, grant \
-         CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r), or use --priority auto or normal"
-    )]
-    Realtime(String),
+    #[error(transparent)]
+    Realtime(#[from] realtime::Refused),
     /// Unknown link name.
     #[error("unknown link {0:?}")]
     UnknownLink(String),
@@ -522,7 +518,7 @@ impl Relay {
             })?),
             None => None,
         };
-        let scheduling = cfg.priority.resolve().map_err(RelayError::Realtime)?;
+        let scheduling = cfg.priority.resolve()?;
         let stop = Arc::new(Stop::new(scheduling));
         let mut links = Vec::new();
         let mut wake = Vec::new();

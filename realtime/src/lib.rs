@@ -1,13 +1,19 @@
-//! Scheduling of the relay's threads.
+//! # realtime — scheduling of the threads that carry time-critical work
 //!
-//! A release is only as punctual as the thread that makes it is woken. Under the
-//! default time-sharing scheduler a woken writer may wait for the running task's
-//! slice (milliseconds) when the cores are busy, as they are when the relay shares a
-//! host with the station, the vehicle and a build. Under `SCHED_FIFO` it preempts any
-//! time-sharing task at once, the way `tc netem` runs in the kernel's softirq. Every
-//! relay thread blocks (on a socket, a condition variable or a bounded sleep), so a
-//! real-time relay never spins, and the kernel's real-time throttling
-//! (`sched_rt_runtime_us`) leaves the rest of the host a share regardless.
+//! A deadline is only as punctual as the thread that meets it is woken. Under the
+//! default time-sharing scheduler a woken thread may wait for the running task's
+//! slice (milliseconds) when the cores are busy, as they are when relay, vehicle,
+//! station and camera share a host. Under `SCHED_FIFO` it preempts any time-sharing
+//! task at once. Used by netem's release threads (the way `tc netem` runs in the
+//! kernel's softirq), the vehicle's control loop and the station's command path;
+//! the camera's rendering and the video decoding stay time-shared, so they yield
+//! to those. Every thread made real-time blocks (on a socket, a channel, a
+//! condition variable or a bounded sleep) and never spins, and the kernel's
+//! real-time throttling (`sched_rt_runtime_us`) leaves the rest of the host a share
+//! regardless.
+//!
+//! A thread's policy is inherited by the threads it spawns: make a thread
+//! real-time before it starts the runtime (Zenoh's, tokio's) that should be.
 
 use serde::{Deserialize, Serialize};
 use thread_priority::{
@@ -15,11 +21,11 @@ use thread_priority::{
     set_thread_priority_and_policy, thread_native_id,
 };
 
-/// `SCHED_FIFO` priority of the relay's threads: above every time-sharing task,
-/// below the kernel's own real-time threads (watchdogs, migration at 99).
+/// `SCHED_FIFO` priority: above every time-sharing task, below the kernel's own
+/// real-time threads (watchdogs, migration at 99).
 const FIFO_PRIORITY: u8 = 50;
 
-/// What the relay asks of the scheduler.
+/// What a program asks of the scheduler.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Priority {
@@ -33,7 +39,7 @@ pub enum Priority {
     Normal,
 }
 
-/// How the relay's threads are actually scheduled.
+/// How the threads are actually scheduled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Scheduling {
@@ -58,26 +64,34 @@ fn realtime_here() -> Result<(), String> {
     .map_err(|e| format!("{e:?}"))
 }
 
+/// `--priority realtime` where real-time scheduling is not permitted.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "--priority realtime: SCHED_FIFO is not permitted ({0}); run as root, grant \
+     CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r), or use --priority auto or normal"
+)]
+pub struct Refused(String);
+
 impl Priority {
     /// Decide the scheduling by trying it on a probe thread (never on the caller's).
-    pub fn resolve(self) -> Result<Scheduling, String> {
+    pub fn resolve(self) -> Result<Scheduling, Refused> {
         if self == Self::Normal {
             return Ok(Scheduling::Normal);
         }
         let probe = std::thread::Builder::new()
             .name("netem-probe".into())
             .spawn(realtime_here)
-            .map_err(|e| format!("cannot spawn a probe thread: {e}"))?
+            .map_err(|e| Refused(format!("cannot spawn a probe thread: {e}")))?
             .join()
             .unwrap_or_else(|_| Err("the probe thread panicked".into()));
         match (probe, self) {
             (Ok(()), _) => Ok(Scheduling::Realtime),
-            (Err(e), Self::Realtime) => Err(e),
+            (Err(e), Self::Realtime) => Err(Refused(e)),
             (Err(e), _) => {
                 tracing::warn!(
-                    "real-time scheduling (SCHED_FIFO) is not permitted ({e}); releases run \
-                     time-shared and may be late when the cores are busy. Run as root, grant \
-                     CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r) for punctual releases"
+                    "real-time scheduling (SCHED_FIFO) is not permitted ({e}); running \
+                     time-shared, so deadlines may slip when the cores are busy. Run as root, \
+                     grant CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r) to be punctual"
                 );
                 Ok(Scheduling::Normal)
             }
@@ -86,15 +100,13 @@ impl Priority {
 }
 
 impl Scheduling {
-    /// Apply to the calling thread (a relay thread at its start, or a measuring
-    /// endpoint that should be woken as promptly as the relay); threads it spawns
-    /// later inherit it.
+    /// Apply to the calling thread; threads it spawns later inherit it.
     pub fn apply(self) {
         if self == Self::Realtime
             && let Err(e) = realtime_here()
         {
             // Permitted for the probe, so this is unexpected; the thread still works.
-            tracing::warn!("cannot make a relay thread real-time: {e}");
+            tracing::warn!("cannot make a thread real-time: {e}");
         }
     }
 }
@@ -115,7 +127,7 @@ mod tests {
             Ok(s) => assert_eq!((s, auto), (Scheduling::Realtime, Scheduling::Realtime)),
             Err(e) => {
                 assert_eq!(auto, Scheduling::Normal);
-                assert!(!e.is_empty());
+                assert!(e.to_string().contains("--priority normal"), "{e}");
             }
         }
     }

@@ -1,0 +1,210 @@
+//! The station's video, decoded on its own time-shared thread, off the command
+//! path: a decode takes milliseconds, and a state must be answered at once.
+//!
+//! Frames that arrived together are all decoded, oldest first (an H.264 P-frame
+//! refers to the frames before it), but only the newest is shown: a frame older
+//! than the newest is dropped, never shown late. After a frame that does not
+//! decode, or a gap in the sequence (joined mid-stream, frames lost), the station
+//! asks the camera for a key frame rather than wait for the next one.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, Sender};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use protocol::{Id, Message, VehicleStamp, VideoFrame};
+
+/// Key frames are asked for at most this often.
+const KEY_FRAME_EVERY: Duration = Duration::from_secs(1);
+
+/// What happened to the frames received.
+#[derive(Debug, Default)]
+pub struct VideoCounts {
+    /// Frames decoded and shown.
+    pub shown: AtomicU64,
+    /// Frames decoded but not shown, because a newer one had arrived with them.
+    pub superseded: AtomicU64,
+    /// Frames not newer than the one shown (late or repeated): dropped.
+    pub stale: AtomicU64,
+    /// Frames that did not decode.
+    pub bad: AtomicU64,
+    /// Samples that are not a valid `VideoFrame`.
+    pub malformed: AtomicU64,
+}
+
+impl VideoCounts {
+    fn add(counter: &AtomicU64) {
+        counter.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// A counter's value.
+    pub fn get(counter: &AtomicU64) -> u64 {
+        counter.load(Ordering::Relaxed)
+    }
+}
+
+/// What one batch of frames gave.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Batch {
+    /// The capture stamp of the frame now on the screen, if one was shown.
+    pub shown: Option<VehicleStamp>,
+    /// A camera whose stream cannot be decoded until its next key frame.
+    pub key_frame_wanted: Option<Id>,
+}
+
+/// The decoder and what it has shown, sans threads.
+pub struct VideoSink {
+    decoder: openh264::decoder::Decoder,
+    last_seq: Option<u64>,
+    counts: Arc<VideoCounts>,
+}
+
+impl std::fmt::Debug for VideoSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VideoSink")
+            .field("last_seq", &self.last_seq)
+            .field("counts", &self.counts)
+            .finish_non_exhaustive()
+    }
+}
+
+impl VideoSink {
+    /// A sink with a fresh H.264 decoder.
+    pub fn new(counts: Arc<VideoCounts>) -> Result<Self, String> {
+        Ok(Self {
+            decoder: openh264::decoder::Decoder::new().map_err(|e| e.to_string())?,
+            last_seq: None,
+            counts,
+        })
+    }
+
+    /// Takes the frames that arrived since the last call, oldest first.
+    pub fn on_frames(&mut self, frames: Vec<VideoFrame>) -> Batch {
+        let mut batch = Batch::default();
+        let newest = frames.iter().map(|f| f.seq).max();
+        for frame in frames {
+            if self.last_seq.is_some_and(|last| frame.seq <= last) {
+                VideoCounts::add(&self.counts.stale);
+                continue;
+            }
+            let lost = self.last_seq.is_some_and(|last| frame.seq > last + 1);
+            self.last_seq = Some(frame.seq);
+            let decoded = match self.decoder.decode(&frame.payload) {
+                Ok(Some(_picture)) => true,
+                Ok(None) => false,
+                Err(e) => {
+                    VideoCounts::add(&self.counts.bad);
+                    eprintln!(
+                        "operator-station: video frame {} does not decode: {e}",
+                        frame.seq
+                    );
+                    false
+                }
+            };
+            if decoded && Some(frame.seq) == newest {
+                VideoCounts::add(&self.counts.shown);
+                batch.shown = Some(frame.capture_stamp);
+            } else if decoded {
+                VideoCounts::add(&self.counts.superseded);
+            }
+            if (!decoded || lost) && !frame.key_frame {
+                batch.key_frame_wanted = Some(frame.camera_id.clone());
+            }
+        }
+        batch
+    }
+}
+
+/// A video sample for the command loop to record.
+#[derive(Debug)]
+pub struct Received {
+    /// Its key expression.
+    pub key: String,
+    /// When it arrived, wall clock.
+    pub wall: u64,
+    /// The sample as received.
+    pub bytes: Vec<u8>,
+    /// The sample decoded.
+    pub frame: VideoFrame,
+}
+
+/// What the video thread tells the command loop.
+#[derive(Debug)]
+pub enum VideoEvent {
+    /// A frame to record (only when recording).
+    Received(Box<Received>),
+    /// Ask this camera for a key frame.
+    KeyFrameWanted(Id),
+}
+
+/// The decoding thread. It ends when every sender of its samples is gone.
+#[derive(Debug)]
+pub struct VideoThread {
+    handle: JoinHandle<()>,
+    /// What it did so far.
+    pub counts: Arc<VideoCounts>,
+}
+
+impl VideoThread {
+    /// Starts decoding the `(key expression, bytes)` samples of `samples`.
+    pub fn spawn(
+        samples: Receiver<(String, Vec<u8>)>,
+        events: Sender<VideoEvent>,
+        record: bool,
+    ) -> Result<Self, String> {
+        let counts = Arc::new(VideoCounts::default());
+        let mut sink = VideoSink::new(counts.clone())?;
+        let handle = std::thread::Builder::new()
+            .name("station-video".into())
+            .spawn(move || run(&mut sink, &samples, &events, record))
+            .map_err(|e| format!("cannot spawn the video thread: {e}"))?;
+        Ok(Self { handle, counts })
+    }
+
+    /// Waits for the thread to end (after its samples' senders are gone).
+    pub fn join(self) -> Arc<VideoCounts> {
+        if self.handle.join().is_err() {
+            eprintln!("operator-station: the video thread panicked");
+        }
+        self.counts
+    }
+}
+
+fn run(
+    sink: &mut VideoSink,
+    samples: &Receiver<(String, Vec<u8>)>,
+    events: &Sender<VideoEvent>,
+    record: bool,
+) {
+    let mut last_key_request: Option<Instant> = None;
+    while let Ok(first) = samples.recv() {
+        let mut frames = Vec::new();
+        for (key, bytes) in std::iter::once(first).chain(samples.try_iter()) {
+            match VideoFrame::decode(&bytes) {
+                Ok(frame) => {
+                    if record {
+                        let received = Received {
+                            key,
+                            wall: recording::wall_nanos(),
+                            bytes,
+                            frame: frame.clone(),
+                        };
+                        let _ = events.send(VideoEvent::Received(Box::new(received)));
+                    }
+                    frames.push(frame);
+                }
+                Err(e) => {
+                    VideoCounts::add(&sink.counts.malformed);
+                    eprintln!("operator-station: refused a video frame: {e}");
+                }
+            }
+        }
+        if let Some(camera) = sink.on_frames(frames).key_frame_wanted
+            && last_key_request.is_none_or(|t| t.elapsed() >= KEY_FRAME_EVERY)
+        {
+            last_key_request = Some(Instant::now());
+            let _ = events.send(VideoEvent::KeyFrameWanted(camera));
+        }
+    }
+}

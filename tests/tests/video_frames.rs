@@ -1,0 +1,95 @@
+//! The station's video against the vehicle's camera: frames rendered and
+//! encoded by `vehicle_agent::stream::CameraStream` (lavapipe + OpenH264),
+//! decoded by `operator_station::video::VideoSink`.
+//!
+//! - Of frames that arrive together, only the newest is shown: older ones are
+//!   dropped (decoded for reference), never shown late.
+//! - A frame older than the one shown is dropped.
+//! - A station that joins mid-stream asks for a key frame; the camera makes
+//!   its next frame one, and it decodes.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: failed setup should panic"
+)]
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use operator_station::video::{VideoCounts, VideoSink};
+use protocol::{Id, VehicleStamp, VideoFrame};
+use road::RoadNetwork;
+use vehicle_agent::stream::CameraStream;
+
+fn camera() -> CameraStream {
+    CameraStream::start(
+        &RoadNetwork::paper_test_road(),
+        Id::new("front").unwrap(),
+        2_000_000,
+    )
+    .unwrap()
+}
+
+/// Captures one frame `i` metres along the x axis and waits for it.
+fn frame(camera: &CameraStream, i: u64) -> VideoFrame {
+    let pose = Isometry3::from_parts(
+        Translation3::new(i as f64, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let stamp = VehicleStamp::from_nanos(1_000_000_000 + i * 50_000_000);
+    assert!(camera.capture(stamp, pose), "camera busy");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        if let Some(f) = camera.try_frame() {
+            return f.unwrap();
+        }
+        assert!(Instant::now() < deadline, "no frame from the camera");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn counts(c: &VideoCounts) -> [u64; 4] {
+    [&c.shown, &c.superseded, &c.stale, &c.bad].map(VideoCounts::get)
+}
+
+#[test]
+fn only_the_newest_frame_is_shown_and_a_late_joiner_gets_a_key_frame() {
+    let camera = camera();
+    let frames: Vec<VideoFrame> = (0..6).map(|i| frame(&camera, i)).collect();
+    assert!(frames[0].key_frame, "a stream starts with a key frame");
+    assert!(frames[1..].iter().all(|f| !f.key_frame));
+
+    // Four frames that arrived together: all decoded, the newest shown.
+    let counted = Arc::new(VideoCounts::default());
+    let mut sink = VideoSink::new(counted.clone()).unwrap();
+    let batch = sink.on_frames(frames[..4].to_vec());
+    assert_eq!(batch.shown, Some(frames[3].capture_stamp));
+    assert_eq!(batch.key_frame_wanted, None);
+    assert_eq!(counts(&counted), [1, 3, 0, 0]);
+
+    // One that comes after a newer one was shown: dropped.
+    let batch = sink.on_frames(vec![frames[2].clone(), frames[4].clone()]);
+    assert_eq!(batch.shown, Some(frames[4].capture_stamp));
+    assert_eq!(counts(&counted), [2, 3, 1, 0]);
+
+    // A gap (frame 5 of 0..6 lost on the way): the stream is asked to restart.
+    let lost = frame(&camera, 6);
+    let batch = sink.on_frames(vec![lost]);
+    assert_eq!(batch.key_frame_wanted, Some(Id::new("front").unwrap()));
+
+    // A station that joins mid-stream cannot decode until a key frame comes.
+    let joined = Arc::new(VideoCounts::default());
+    let mut late = VideoSink::new(joined.clone()).unwrap();
+    let batch = late.on_frames(vec![frames[5].clone()]);
+    assert_eq!(batch.shown, None);
+    assert_eq!(batch.key_frame_wanted, Some(Id::new("front").unwrap()));
+    camera.request_key_frame();
+    let key = frame(&camera, 7);
+    assert!(key.key_frame, "the frame after a request is a key frame");
+    let batch = late.on_frames(vec![key.clone()]);
+    assert_eq!(batch.shown, Some(key.capture_stamp));
+    assert_eq!(batch.key_frame_wanted, None);
+    assert_eq!(VideoCounts::get(&joined.shown), 1);
+}
