@@ -217,7 +217,6 @@ pub fn run(
     let (line, lane_offset, right_edge, left_edge) = geometry(options)?;
     let (sample_tx, samples) = std::sync::mpsc::channel();
     let (event_tx, video_events) = std::sync::mpsc::channel();
-    // Started before the command path turns real-time, so it stays time-shared.
     let video_thread = VideoThread::spawn(samples, event_tx, options.record.is_some())
         .map_err(StationError::Decoder)?;
     // Before Zenoh's threads start: they inherit the policy.

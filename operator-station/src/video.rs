@@ -57,6 +57,8 @@ pub struct Batch {
 pub struct VideoSink {
     decoder: openh264::decoder::Decoder,
     last_seq: Option<u64>,
+    /// Frames do not decode until the next key frame (logged once).
+    broken: bool,
     counts: Arc<VideoCounts>,
 }
 
@@ -75,6 +77,7 @@ impl VideoSink {
         Ok(Self {
             decoder: openh264::decoder::Decoder::new().map_err(|e| e.to_string())?,
             last_seq: None,
+            broken: false,
             counts,
         })
     }
@@ -95,13 +98,17 @@ impl VideoSink {
                 Ok(None) => false,
                 Err(e) => {
                     VideoCounts::add(&self.counts.bad);
-                    eprintln!(
-                        "operator-station: video frame {} does not decode: {e}",
-                        frame.seq
-                    );
+                    if !self.broken {
+                        eprintln!(
+                            "operator-station: video frame {} does not decode ({e}); \
+                             waiting for a key frame",
+                            frame.seq
+                        );
+                    }
                     false
                 }
             };
+            self.broken = !decoded;
             if decoded && Some(frame.seq) == newest {
                 VideoCounts::add(&self.counts.shown);
                 batch.shown = Some(frame.capture_stamp);
@@ -157,7 +164,11 @@ impl VideoThread {
         let mut sink = VideoSink::new(counts.clone())?;
         let handle = std::thread::Builder::new()
             .name("station-video".into())
-            .spawn(move || run(&mut sink, &samples, &events, record))
+            .spawn(move || {
+                // Time-shared whatever spawned it: commands come first.
+                realtime::Scheduling::Normal.apply();
+                run(&mut sink, &samples, &events, record)
+            })
             .map_err(|e| format!("cannot spawn the video thread: {e}"))?;
         Ok(Self { handle, counts })
     }

@@ -17,8 +17,8 @@
 
 use serde::{Deserialize, Serialize};
 use thread_priority::{
-    RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
-    set_thread_priority_and_policy, thread_native_id,
+    NormalThreadSchedulePolicy, RealtimeThreadSchedulePolicy, ThreadPriority,
+    ThreadPriorityOsValue, ThreadSchedulePolicy, set_thread_priority_and_policy, thread_native_id,
 };
 
 /// `SCHED_FIFO` priority: above every time-sharing task, below the kernel's own
@@ -101,12 +101,24 @@ impl Priority {
 
 impl Scheduling {
     /// Apply to the calling thread; threads it spawns later inherit it.
+    ///
+    /// `Normal` returns a thread to time-sharing (nice 0) whatever its creator
+    /// was: the camera's rendering and the video decoding call it, so they
+    /// yield to the real-time threads even when spawned by one.
     pub fn apply(self) {
-        if self == Self::Realtime
-            && let Err(e) = realtime_here()
-        {
-            // Permitted for the probe, so this is unexpected; the thread still works.
-            tracing::warn!("cannot make a thread real-time: {e}");
+        let result = match self {
+            Self::Realtime => realtime_here(),
+            Self::Normal => set_thread_priority_and_policy(
+                thread_native_id(),
+                ThreadPriority::Os(ThreadPriorityOsValue::default()),
+                ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+            )
+            .map_err(|e| format!("{e:?}")),
+        };
+        if let Err(e) = result {
+            // Only a refused real-time policy or a negative nice value; the
+            // thread works either way.
+            tracing::warn!("cannot make a thread {self:?}-scheduled: {e}");
         }
     }
 }
@@ -118,6 +130,39 @@ mod tests {
     #[test]
     fn normal_is_never_refused() {
         assert_eq!(Priority::Normal.resolve(), Ok(Scheduling::Normal));
+    }
+
+    fn policy_of_a_thread_spawned_after(scheduling: Scheduling) -> ThreadSchedulePolicy {
+        std::thread::spawn(move || {
+            scheduling.apply();
+            std::thread::spawn(|| thread_priority::thread_schedule_policy().unwrap())
+                .join()
+                .unwrap()
+        })
+        .join()
+        .unwrap()
+    }
+
+    #[test]
+    fn threads_inherit_the_policy_and_normal_undoes_realtime() {
+        let time_shared = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other);
+        assert_eq!(
+            policy_of_a_thread_spawned_after(Scheduling::Normal),
+            time_shared
+        );
+        if Priority::Auto.resolve() == Ok(Scheduling::Realtime) {
+            assert_eq!(
+                policy_of_a_thread_spawned_after(Scheduling::Realtime),
+                ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo)
+            );
+            let undone = std::thread::spawn(|| {
+                Scheduling::Realtime.apply();
+                policy_of_a_thread_spawned_after(Scheduling::Normal)
+            })
+            .join()
+            .unwrap();
+            assert_eq!(undone, time_shared);
+        }
     }
 
     #[test]

@@ -181,8 +181,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
     } else {
         None
     };
-    // After the camera's thread started (it stays time-shared) and before
-    // Zenoh's threads start (they inherit the loop's policy).
+    // Before Zenoh's threads start: they inherit the loop's policy.
     let scheduling = options.priority.resolve()?;
     scheduling.apply();
     let mut sim = Sim::new(

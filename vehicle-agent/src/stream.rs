@@ -44,6 +44,9 @@ impl CameraStream {
         let thread = std::thread::Builder::new()
             .name("camera".into())
             .spawn(move || {
+                // Time-shared (and so are the renderer's workers it starts):
+                // the control loop and its Zenoh threads come first.
+                realtime::Scheduling::Normal.apply();
                 let setup = (|| {
                     let mut renderer = Renderer::new(model.clone()).map_err(|e| e.to_string())?;
                     renderer.set_scene(&scene).map_err(|e| e.to_string())?;
