@@ -22,7 +22,7 @@ use zenoh::Wait as _;
 
 use crate::metrics::{LapMetrics, LapRecorder, Sample};
 use crate::operator::{Participant, SimulatedOperator};
-use crate::station::StationCore;
+use crate::station::{EchoSource, StationCore};
 use crate::video::{Received, VideoCounts, VideoEvent, VideoThread};
 
 /// Commands per second.
@@ -65,6 +65,10 @@ pub struct HeadlessOptions {
     /// Scheduling of the command path and Zenoh's threads (the video
     /// decoding stays time-shared, so it yields to them).
     pub priority: realtime::Priority,
+    /// What the commands echo: the state the simulated operator drives by,
+    /// or the frame on the screen (the vehicle then measures the video
+    /// path's loop delay).
+    pub echo: EchoSource,
 }
 
 /// Why a session failed.
@@ -200,6 +204,14 @@ fn request(
     Err("no reply".to_owned())
 }
 
+/// What the command loop is woken by.
+enum Inbound {
+    /// A state sample.
+    State(Vec<u8>),
+    /// Something from the video thread.
+    Video(VideoEvent),
+}
+
 /// Records a video sample as received and as Foxglove's `/camera`.
 fn record_video(recording: &mut Recording, r: &Received) {
     recording.with(|rec| {
@@ -215,10 +227,19 @@ pub fn run(
     stop: &Arc<AtomicBool>,
 ) -> Result<SessionSummary, StationError> {
     let (line, lane_offset, right_edge, left_edge) = geometry(options)?;
+    // States and what the video thread tells, in one inbox: whichever comes
+    // first is answered first.
+    let (inbox_tx, inbox) = std::sync::mpsc::channel::<Inbound>();
     let (sample_tx, samples) = std::sync::mpsc::channel();
-    let (event_tx, video_events) = std::sync::mpsc::channel();
-    let video_thread = VideoThread::spawn(samples, event_tx, options.record.is_some())
-        .map_err(StationError::Decoder)?;
+    let to_inbox = inbox_tx.clone();
+    let video_thread = VideoThread::spawn(
+        samples,
+        move |event| {
+            let _ = to_inbox.send(Inbound::Video(event));
+        },
+        options.record.is_some(),
+    )
+    .map_err(StationError::Decoder)?;
     // Before Zenoh's threads start: they inherit the policy.
     options.priority.resolve()?.apply();
     let config = options.endpoints.config().map_err(zenoh_error)?;
@@ -226,6 +247,9 @@ pub fn run(
     let keys = VehicleKeys::new(&options.vehicle_id);
     let states = session
         .declare_subscriber(keys.state())
+        .callback(move |sample| {
+            let _ = inbox_tx.send(Inbound::State(sample.payload().to_bytes().into_owned()));
+        })
         .wait()
         .map_err(zenoh_error)?;
     let guidance = session
@@ -242,7 +266,8 @@ pub fn run(
         .map_err(zenoh_error)?;
     let commands = protocol::session::publisher(&session, keys.command(), Channel::Command)
         .map_err(zenoh_error)?;
-    let mut station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone());
+    let mut station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone())
+        .echoing(options.echo);
     let control_error = |reason: String| StationError::Control {
         vehicle: options.vehicle_id.clone(),
         reason,
@@ -327,25 +352,27 @@ pub fn run(
         && summary.laps.len() < options.laps as usize
         && epoch.elapsed() < options.time_limit
     {
-        // A new state is answered at once (no hold adds to the loop delay);
-        // without one, a command still goes out every 50 ms.
+        // What the commands echo (a state, or a frame) is answered at once
+        // when new (no hold adds to the loop delay); without one, a command
+        // still goes out every 50 ms.
         let wait = next_command.saturating_duration_since(Instant::now());
         let first = if wait.is_zero() {
-            states.try_recv()
+            inbox.try_recv().ok()
         } else {
-            states.recv_timeout(wait)
+            inbox.recv_timeout(wait).ok()
         };
-        let mut received = Vec::new();
-        if let Ok(Some(sample)) = first {
-            received.push(sample);
-            while let Ok(Some(sample)) = states.try_recv() {
-                received.push(sample);
-            }
-        }
+        let received: Vec<Inbound> = first.into_iter().chain(inbox.try_iter()).collect();
         let now = StationStamp::from_nanos(epoch.elapsed().as_nanos() as u64);
         let mut fresh = false;
-        for sample in received {
-            let bytes = sample.payload().to_bytes();
+        let mut video_events = Vec::new();
+        for item in received {
+            let bytes = match item {
+                Inbound::State(bytes) => bytes,
+                Inbound::Video(event) => {
+                    video_events.push(event);
+                    continue;
+                }
+            };
             match VehicleState::decode(&bytes) {
                 Ok(state) => {
                     let wall = wall_nanos();
@@ -383,7 +410,7 @@ pub fn run(
                     let delay = state.measured_delay;
                     let safety = state.safety;
                     if station.on_state(state, now) {
-                        fresh = true;
+                        fresh |= station.echo_source() == EchoSource::State;
                         shown_since_status += 1;
                         if let Some(d) = delay {
                             summary.delays_ms.push(d.as_secs_f64() * 1e3);
@@ -404,9 +431,13 @@ pub fn run(
                 }
             }
         }
-        for event in video_events.try_iter() {
+        for event in video_events {
             match event {
                 VideoEvent::Received(r) => record_video(&mut recording, &r),
+                VideoEvent::Shown(capture) => {
+                    fresh |= station.on_frame(capture, now)
+                        && station.echo_source() == EchoSource::Video;
+                }
                 VideoEvent::KeyFrameWanted(camera_id) => {
                     let action = ControlAction::RequestKeyFrame { camera_id };
                     // Not waited for: driving must not pause for it.
@@ -539,8 +570,11 @@ pub fn run(
         eprintln!("operator-station: video subscriber: {e}");
     }
     let counts = video_thread.join();
-    for event in video_events.try_iter() {
-        if let VideoEvent::Received(r) = event {
+    if let Err(e) = states.undeclare().wait() {
+        eprintln!("operator-station: state subscriber: {e}");
+    }
+    for item in inbox.try_iter() {
+        if let Inbound::Video(VideoEvent::Received(r)) = item {
             record_video(&mut recording, &r);
         }
     }

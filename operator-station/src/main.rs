@@ -11,6 +11,7 @@ use std::time::Duration;
 use clap::{Parser, ValueEnum};
 use operator_station::headless::{self, HeadlessOptions, SessionSummary};
 use operator_station::operator::Cohort;
+use operator_station::station::EchoSource;
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 
@@ -83,6 +84,17 @@ struct Cli {
     /// other programs keep the cores busy; auto uses it where permitted.
     #[arg(long, value_enum, default_value = "auto")]
     priority: realtime::Priority,
+    /// What the commands echo, so what loop delay the vehicle measures:
+    /// the state the simulated operator drives by, or the video frame on
+    /// the screen (the delay of the video path).
+    #[arg(long, value_enum, default_value = "state")]
+    echo: Echo,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Echo {
+    State,
+    Video,
 }
 
 fn main() -> ExitCode {
@@ -145,6 +157,10 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
         status: !cli.quiet,
         record: cli.record,
         priority: cli.priority,
+        echo: match cli.echo {
+            Echo::State => EchoSource::State,
+            Echo::Video => EchoSource::Video,
+        },
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();

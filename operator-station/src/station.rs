@@ -1,11 +1,15 @@
 //! The station's core, sans-IO: it keeps the newest state received (an
 //! older one is dropped, never shown late), and turns the operator's input
 //! into commands that echo the vehicle stamp of what was on the screen, so
-//! the vehicle can measure the loop delay on its own clock.
+//! the vehicle can measure the loop delay on its own clock. What is on the
+//! screen is the state, or the video frame for an operator who drives by
+//! the video ([`EchoSource`]).
 
 use std::time::Duration;
 
-use protocol::{Command, ControlAction, ControlRequest, Echo, Id, StationStamp, VehicleState};
+use protocol::{
+    Command, ControlAction, ControlRequest, Echo, Id, StationStamp, VehicleStamp, VehicleState,
+};
 
 use crate::operator::{DriverInput, View};
 
@@ -14,6 +18,17 @@ use crate::operator::{DriverInput, View};
 struct Shown {
     state: VehicleState,
     at: StationStamp,
+}
+
+/// What a command's echo refers to: what the operator reacts to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EchoSource {
+    /// The newest state (the simulated operator drives by the state).
+    #[default]
+    State,
+    /// The newest video frame shown (a person drives by the video); the
+    /// vehicle then measures the loop delay of the video path.
+    Video,
 }
 
 /// Counts of what the station received.
@@ -35,6 +50,9 @@ pub struct StationCore {
     seq: u64,
     request_id: u64,
     shown: Option<Shown>,
+    /// The capture stamp of the frame on the screen and when it was shown.
+    frame: Option<(VehicleStamp, StationStamp)>,
+    echo: EchoSource,
     received: Received,
 }
 
@@ -47,8 +65,34 @@ impl StationCore {
             seq: 0,
             request_id: 0,
             shown: None,
+            frame: None,
+            echo: EchoSource::State,
             received: Received::default(),
         }
+    }
+
+    /// The same station, echoing `source`.
+    #[must_use]
+    pub fn echoing(self, source: EchoSource) -> Self {
+        Self {
+            echo: source,
+            ..self
+        }
+    }
+
+    /// What the commands echo.
+    pub fn echo_source(&self) -> EchoSource {
+        self.echo
+    }
+
+    /// Takes a video frame (its capture stamp) shown at `now`; returns
+    /// whether it is newer than the one on the screen.
+    pub fn on_frame(&mut self, capture: VehicleStamp, now: StationStamp) -> bool {
+        if self.frame.is_some_and(|(shown, _)| capture <= shown) {
+            return false;
+        }
+        self.frame = Some((capture, now));
+        true
     }
 
     /// This station's identifier.
@@ -95,8 +139,9 @@ impl StationCore {
         })
     }
 
-    /// The command for `input` sent at `now`, echoing the state on the
-    /// screen and how long it has been there. `e_stop` latches the
+    /// The command for `input` sent at `now`, echoing the state (or the
+    /// frame) on the screen and how long it has been there; no echo before
+    /// anything was shown. `e_stop` latches the
     /// vehicle's emergency stop; `deadman` says the operator is driving.
     pub fn command(
         &mut self,
@@ -114,9 +159,13 @@ impl StationCore {
             steering: or_if_nan(input.steering, 0.0).clamp(-1.0, 1.0),
             throttle: or_if_nan(input.throttle, 0.0).clamp(0.0, 1.0),
             brake: or_if_nan(input.brake, 1.0).clamp(0.0, 1.0),
-            echo: self.shown.as_ref().map(|shown| Echo {
-                vehicle_stamp: shown.state.stamp,
-                held: now.checked_since(shown.at).unwrap_or(Duration::ZERO),
+            echo: match self.echo {
+                EchoSource::State => self.shown.as_ref().map(|s| (s.state.stamp, s.at)),
+                EchoSource::Video => self.frame,
+            }
+            .map(|(vehicle_stamp, at)| Echo {
+                vehicle_stamp,
+                held: now.checked_since(at).unwrap_or(Duration::ZERO),
             }),
             e_stop,
             deadman,
@@ -142,7 +191,7 @@ fn or_if_nan(value: f64, fallback: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::{ControlMode, Pose2, SafetyState, VehicleStamp};
+    use protocol::{ControlMode, Pose2, SafetyState};
 
     fn state(vehicle: &str, stamp_ms: u64) -> VehicleState {
         VehicleState {
@@ -198,6 +247,24 @@ mod tests {
         assert_eq!(echo.vehicle_stamp, VehicleStamp::from_nanos(100_000_000));
         assert_eq!(echo.held, Duration::from_millis(30));
         assert_eq!(c.seq, 2, "one seq per command");
+    }
+
+    #[test]
+    fn an_operator_driving_by_the_video_echoes_the_frame_on_the_screen() {
+        let mut station = StationCore::new(Id::new("s").unwrap(), Id::new("car").unwrap())
+            .echoing(EchoSource::Video);
+        assert!(station.on_state(state("car", 100), at(5_000)));
+        let c = station.command(&DriverInput::default(), at(5_001), false, true);
+        assert_eq!(c.echo, None, "no frame shown yet");
+        assert!(station.on_frame(VehicleStamp::from_nanos(50_000_000), at(5_010)));
+        assert!(
+            !station.on_frame(VehicleStamp::from_nanos(40_000_000), at(5_011)),
+            "older: not shown"
+        );
+        let c = station.command(&DriverInput::default(), at(5_030), false, true);
+        let echo = c.echo.unwrap();
+        assert_eq!(echo.vehicle_stamp, VehicleStamp::from_nanos(50_000_000));
+        assert_eq!(echo.held, Duration::from_millis(20));
     }
 
     #[test]

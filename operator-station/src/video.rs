@@ -9,7 +9,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, Sender};
+use std::sync::mpsc::Receiver;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -141,6 +141,8 @@ pub struct Received {
 pub enum VideoEvent {
     /// A frame to record (only when recording).
     Received(Box<Received>),
+    /// A frame is now on the screen: its capture stamp.
+    Shown(VehicleStamp),
     /// Ask this camera for a key frame.
     KeyFrameWanted(Id),
 }
@@ -154,10 +156,11 @@ pub struct VideoThread {
 }
 
 impl VideoThread {
-    /// Starts decoding the `(key expression, bytes)` samples of `samples`.
+    /// Starts decoding the `(key expression, bytes)` samples of `samples`,
+    /// telling `emit` what happened.
     pub fn spawn(
         samples: Receiver<(String, Vec<u8>)>,
-        events: Sender<VideoEvent>,
+        emit: impl Fn(VideoEvent) + Send + 'static,
         record: bool,
     ) -> Result<Self, String> {
         let counts = Arc::new(VideoCounts::default());
@@ -167,7 +170,7 @@ impl VideoThread {
             .spawn(move || {
                 // Time-shared whatever spawned it: commands come first.
                 realtime::Scheduling::Normal.apply();
-                run(&mut sink, &samples, &events, record)
+                run(&mut sink, &samples, &emit, record)
             })
             .map_err(|e| format!("cannot spawn the video thread: {e}"))?;
         Ok(Self { handle, counts })
@@ -185,7 +188,7 @@ impl VideoThread {
 fn run(
     sink: &mut VideoSink,
     samples: &Receiver<(String, Vec<u8>)>,
-    events: &Sender<VideoEvent>,
+    emit: &impl Fn(VideoEvent),
     record: bool,
 ) {
     let mut last_key_request: Option<Instant> = None;
@@ -201,7 +204,7 @@ fn run(
                             bytes,
                             frame: frame.clone(),
                         };
-                        let _ = events.send(VideoEvent::Received(Box::new(received)));
+                        emit(VideoEvent::Received(Box::new(received)));
                     }
                     frames.push(frame);
                 }
@@ -211,11 +214,15 @@ fn run(
                 }
             }
         }
-        if let Some(camera) = sink.on_frames(frames).key_frame_wanted
+        let batch = sink.on_frames(frames);
+        if let Some(stamp) = batch.shown {
+            emit(VideoEvent::Shown(stamp));
+        }
+        if let Some(camera) = batch.key_frame_wanted
             && last_key_request.is_none_or(|t| t.elapsed() >= KEY_FRAME_EVERY)
         {
             last_key_request = Some(Instant::now());
-            let _ = events.send(VideoEvent::KeyFrameWanted(camera));
+            emit(VideoEvent::KeyFrameWanted(camera));
         }
     }
 }

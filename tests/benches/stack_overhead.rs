@@ -1,6 +1,8 @@
-//! Stack overhead on the state/command path: the loop delay the vehicle
-//! measures minus the round trip the relay injects (constant, rtt-200), for
-//! a 20 s headless session on loopback, with the camera off and on.
+//! Stack overhead: the loop delay the vehicle measures minus the round trip
+//! the relay injects (constant, rtt-200), for a 20 s headless session on
+//! loopback. On the state/command path (commands echo the state) with the
+//! camera off and on, and on the video path (commands echo the frame on the
+//! screen: capture, render, encode, send, decode, show and answer).
 //! `cargo bench -p ptgc-tests --bench stack_overhead`.
 
 #![allow(
@@ -15,6 +17,7 @@ use std::time::Duration;
 
 use operator_station::headless::{self, HeadlessOptions};
 use operator_station::operator::Cohort;
+use operator_station::station::EchoSource;
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use ptgc_tests::{LINK, free_port, percentile, relay};
@@ -22,7 +25,7 @@ use vehicle_agent::node::{self, NodeOptions};
 
 const INJECTED_MS: f64 = 200.0;
 
-fn session(camera: bool) {
+fn session(camera: bool, echo: EchoSource) {
     let port = free_port();
     let stop = Arc::new(AtomicBool::new(false));
     let vehicle_options = NodeOptions {
@@ -63,6 +66,7 @@ fn session(camera: bool) {
         status: false,
         record: None,
         priority: realtime::Priority::Auto,
+        echo,
     };
     let summary = headless::run(&station, &Arc::new(AtomicBool::new(false))).unwrap();
     stop.store(true, Ordering::Relaxed);
@@ -75,10 +79,13 @@ fn session(camera: bool) {
         .map(|d| d - INJECTED_MS)
         .collect();
     println!(
-        "camera {}: {} states, {} frames; overhead p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms",
+        "{:?} path, camera {}: {} states, {} frames sent, {} shown, {} superseded; overhead p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms",
+        echo,
         if camera { "on " } else { "off" },
         overhead.len(),
         vehicle.frames,
+        summary.frames_shown,
+        summary.frames_superseded,
         percentile(&overhead, 0.5),
         percentile(&overhead, 0.95),
         percentile(&overhead, 1.0),
@@ -86,6 +93,7 @@ fn session(camera: bool) {
 }
 
 fn main() {
-    session(false);
-    session(true);
+    session(false, EchoSource::State);
+    session(true, EchoSource::State);
+    session(true, EchoSource::Video);
 }

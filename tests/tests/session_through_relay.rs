@@ -19,6 +19,7 @@ use std::time::Duration;
 
 use operator_station::headless::{self, HeadlessOptions, SessionSummary};
 use operator_station::operator::Cohort;
+use operator_station::station::EchoSource;
 use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
@@ -88,6 +89,7 @@ fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
         status: false,
         record: None,
         priority: realtime::Priority::Auto,
+        echo: EchoSource::State,
     }
 }
 

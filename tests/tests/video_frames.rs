@@ -32,15 +32,19 @@ fn camera() -> CameraStream {
     .unwrap()
 }
 
-/// Captures one frame `i` metres along the x axis and waits for it.
+/// Captures one frame `i` metres along the x axis and waits for it (the
+/// camera refuses a capture until it is back waiting for one).
 fn frame(camera: &CameraStream, i: u64) -> VideoFrame {
     let pose = Isometry3::from_parts(
         Translation3::new(i as f64, 0.0, 0.0),
         UnitQuaternion::identity(),
     );
     let stamp = VehicleStamp::from_nanos(1_000_000_000 + i * 50_000_000);
-    assert!(camera.capture(stamp, pose), "camera busy");
     let deadline = Instant::now() + Duration::from_secs(20);
+    while !camera.capture(stamp, pose) {
+        assert!(Instant::now() < deadline, "the camera stays busy");
+        std::thread::sleep(Duration::from_millis(1));
+    }
     loop {
         if let Some(f) = camera.try_frame() {
             return f.unwrap();
