@@ -1,5 +1,5 @@
 //! Support shared by the end-to-end tests and benches: free ports, a relay
-//! with a preset, percentiles.
+//! with a preset, the networked vehicle in a thread, percentiles.
 
 #![allow(
     clippy::unwrap_used,
@@ -8,8 +8,67 @@
 )]
 
 use std::net::{SocketAddr, TcpListener};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
 
 use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+use protocol::session::Endpoints;
+use protocol::{ControlMode, Id};
+use vehicle_agent::node::{self, NodeOptions, NodeSummary};
+
+/// The short loop the end-to-end sessions drive (`tests/roads/small-loop.toml`).
+pub fn small_loop() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/roads/small-loop.toml"
+    ))
+}
+
+/// The networked vehicle (`vehicle_agent::node`) on the small loop, in PTGC,
+/// without the camera, listening on `tcp/127.0.0.1:<port>`, in a thread.
+#[derive(Debug)]
+pub struct Vehicle {
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<NodeSummary>,
+}
+
+impl Vehicle {
+    /// Starts vehicle `id`.
+    pub fn start(id: &str, port: u16) -> Self {
+        Self::recording(id, port, None)
+    }
+
+    /// Starts vehicle `id`, recording to `record`.
+    pub fn recording(id: &str, port: u16, record: Option<PathBuf>) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let options = NodeOptions {
+            road: Some(small_loop()),
+            start_lane: 0,
+            vehicle_id: Id::new(id).unwrap(),
+            endpoints: Endpoints {
+                listen: vec![format!("tcp/127.0.0.1:{port}")],
+                ..Endpoints::default()
+            },
+            mode: ControlMode::Ptgc,
+            duration: Some(Duration::from_secs(170)),
+            record,
+            camera: false,
+            priority: realtime::Priority::Auto,
+        };
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());
+        Self { stop, thread }
+    }
+
+    /// Stops it and returns what it did.
+    pub fn stop(self) -> NodeSummary {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap()
+    }
+}
 
 /// The name of the relay's one link (see [`relay`]).
 pub const LINK: &str = "link";

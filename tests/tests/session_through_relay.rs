@@ -13,8 +13,7 @@ use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use operator_station::headless::{self, HeadlessOptions, SessionSummary};
@@ -24,52 +23,7 @@ use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
 use protocol::{ControlMode, Id, SafetyState};
-use ptgc_tests::{LINK, free_port, percentile, relay};
-use vehicle_agent::node::{self, NodeOptions, NodeSummary};
-
-fn small_loop() -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/roads/small-loop.toml"
-    ))
-}
-
-struct Vehicle {
-    stop: Arc<AtomicBool>,
-    thread: JoinHandle<NodeSummary>,
-}
-
-impl Vehicle {
-    fn start(id: &str, port: u16) -> Self {
-        Self::recording(id, port, None)
-    }
-
-    fn recording(id: &str, port: u16, record: Option<PathBuf>) -> Self {
-        let stop = Arc::new(AtomicBool::new(false));
-        let options = NodeOptions {
-            road: Some(small_loop()),
-            start_lane: 0,
-            vehicle_id: Id::new(id).unwrap(),
-            endpoints: Endpoints {
-                listen: vec![format!("tcp/127.0.0.1:{port}")],
-                ..Endpoints::default()
-            },
-            mode: ControlMode::Ptgc,
-            duration: Some(Duration::from_secs(170)),
-            record,
-            camera: false,
-            priority: realtime::Priority::Auto,
-        };
-        let flag = stop.clone();
-        let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());
-        Self { stop, thread }
-    }
-
-    fn stop(self) -> NodeSummary {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().unwrap()
-    }
-}
+use ptgc_tests::{LINK, Vehicle, free_port, percentile, relay, small_loop};
 
 fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
     HeadlessOptions {

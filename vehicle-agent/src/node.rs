@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 use protocol::keys::{Channel, VehicleKeys};
 use protocol::session::Endpoints;
 use protocol::{
-    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, Message, ReplyStatus,
-    SafetyState, VehicleStamp,
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, DecodeError, Id, Message,
+    ReplyStatus, SafetyState, VehicleStamp,
 };
 use recording::{RecordError, Recording, RecordingSummary, views, wall_nanos};
 use road::{RoadError, RoadNetwork};
@@ -148,6 +148,16 @@ impl Refusals {
             eprintln!("vehicle-agent: refused ({reason}, {count} so far): {detail}");
             self.last_logged.insert(reason.to_owned(), now);
         }
+    }
+}
+
+/// Why a sample of `what` (command, request) did not decode, as counted.
+fn decode_reason(what: &str, e: &DecodeError) -> String {
+    match e {
+        DecodeError::TooLarge { .. } => format!("oversized {what}"),
+        // Decoded, but a value is NaN, out of range or missing.
+        DecodeError::Invalid(_) => format!("invalid {what}"),
+        _ => format!("malformed {what}"),
     }
 }
 
@@ -307,7 +317,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
                         Err(e) => refusals.refuse(command_reason(&e), &e.to_string()),
                     }
                 }
-                Err(e) => refusals.refuse("malformed command", &e.to_string()),
+                Err(e) => refusals.refuse(&decode_reason("command", &e), &e.to_string()),
             }
         }
         if let Err(e) = core.record_state(now, &car) {
@@ -330,7 +340,7 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
                     core.on_request(&request, now)
                 }
                 Some(Err(e)) => {
-                    refusals.refuse("malformed request", &e.to_string());
+                    refusals.refuse(&decode_reason("request", &e), &e.to_string());
                     ControlReply {
                         request_id: 0,
                         status: ReplyStatus::Rejected,

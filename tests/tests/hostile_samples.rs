@@ -1,0 +1,166 @@
+//! Bad input from the network, end to end: a Zenoh session that holds the
+//! control lease sends the networked vehicle malformed, oversized, NaN,
+//! out-of-range, stale, duplicated, replayed and otherwise wrong commands,
+//! and an intruder without the lease sends a valid one. Each is refused and
+//! counted by its reason, the vehicle keeps running, and valid commands
+//! before and after are accepted.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a panic is the failure report"
+)]
+
+use std::time::{Duration, Instant};
+
+use protocol::keys::VehicleKeys;
+use protocol::session::Endpoints;
+use protocol::{
+    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, MAX_MESSAGE_BYTES, Message,
+    ReplyStatus, StationStamp, VehicleStamp, VehicleState,
+};
+use ptgc_tests::{Vehicle, free_port};
+use zenoh::Wait as _;
+use zenoh::qos::CongestionControl;
+
+/// Distinctive values, so their 8 bytes can be found in an encoding.
+const THROTTLE: f64 = 0.123_456_789;
+const STEERING: f64 = 0.987_654_321;
+
+fn command(station: &str, seq: u64, echo: Option<VehicleStamp>) -> Command {
+    Command {
+        station_id: Id::new(station).unwrap(),
+        seq,
+        station_stamp: StationStamp::from_nanos(seq * 1_000_000),
+        steering: STEERING,
+        throttle: THROTTLE,
+        brake: 0.0,
+        echo: echo.map(|vehicle_stamp| Echo {
+            vehicle_stamp,
+            held: Duration::ZERO,
+        }),
+        e_stop: false,
+        deadman: true,
+    }
+}
+
+/// `bytes` with the encoding of `from` replaced by that of `to`, as a peer
+/// that skips validation would send it.
+fn patched(bytes: &[u8], from: f64, to: f64) -> Vec<u8> {
+    let needle = from.to_le_bytes();
+    let at = bytes
+        .windows(8)
+        .position(|w| w == needle)
+        .expect("the value is in the encoding");
+    let mut out = bytes.to_vec();
+    out[at..at + 8].copy_from_slice(&to.to_le_bytes());
+    out
+}
+
+fn claim(session: &zenoh::Session, keys: &VehicleKeys) {
+    let request = ControlRequest {
+        station_id: Id::new("station1").unwrap(),
+        request_id: 1,
+        action: ControlAction::Claim,
+    };
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let replies = session
+            .get(keys.control())
+            .payload(request.encode().unwrap())
+            .timeout(Duration::from_secs(2))
+            .wait()
+            .unwrap();
+        if let Ok(reply) = replies.recv()
+            && let Ok(sample) = reply.result()
+        {
+            let reply = ControlReply::decode(&sample.payload().to_bytes()).unwrap();
+            assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
+            return;
+        }
+        assert!(Instant::now() < deadline, "the vehicle never answered");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_running() {
+    let port = free_port();
+    let vehicle = Vehicle::start("car1", port);
+    let session = zenoh::open(
+        Endpoints {
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            ..Endpoints::default()
+        }
+        .config()
+        .unwrap(),
+    )
+    .wait()
+    .unwrap();
+    let keys = VehicleKeys::new(&Id::new("car1").unwrap());
+    let states = session.declare_subscriber(keys.state()).wait().unwrap();
+    claim(&session, &keys);
+    let newest_state = || loop {
+        let sample = states
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .unwrap();
+        if states.is_empty() {
+            return VehicleState::decode(&sample.payload().to_bytes()).unwrap();
+        }
+    };
+    // Every sample waits its turn (nothing dropped on the way), in order.
+    let send = |bytes: Vec<u8>| {
+        session
+            .put(keys.command(), bytes)
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .unwrap();
+    };
+    let good =
+        |seq: u64, echo: VehicleStamp| command("station1", seq, Some(echo)).encode().unwrap();
+
+    let shown = newest_state().stamp;
+    send(good(1, shown));
+    send(good(1, shown)); // duplicate
+    let first = good(2, shown);
+    send(good(3, shown));
+    send(first); // replayed: older than the newest seq
+    send(b"\x08\x01 certainly not protobuf \xff\xff\xff".to_vec()); // malformed
+    send(vec![0; MAX_MESSAGE_BYTES + 1]); // oversized
+    let valid = good(4, shown);
+    send(patched(&valid, THROTTLE, f64::NAN)); // NaN
+    send(patched(&valid, STEERING, 5.0)); // out of range
+    send(command("station1", 5, None).encode().unwrap()); // no echo
+    let future = VehicleStamp::from_nanos(shown.as_nanos() + 3_600_000_000_000);
+    send(good(6, future)); // an echo the vehicle has not stamped yet
+    send(command("intruder", 1, Some(shown)).encode().unwrap()); // no lease
+    std::thread::sleep(Duration::from_millis(1600));
+    send(good(7, shown)); // answers a state 1.6 s old: stale
+    send(good(8, newest_state().stamp));
+    std::thread::sleep(Duration::from_millis(500));
+
+    let summary = vehicle.stop();
+    let refused = |reason: &str| summary.refused.get(reason).copied().unwrap_or(0);
+    assert_eq!(refused("duplicate"), 1, "{:?}", summary.refused);
+    assert_eq!(refused("out of order"), 1, "{:?}", summary.refused);
+    assert_eq!(refused("malformed command"), 1, "{:?}", summary.refused);
+    assert_eq!(refused("oversized command"), 1, "{:?}", summary.refused);
+    assert_eq!(
+        refused("invalid command"),
+        2,
+        "NaN, out of range: {:?}",
+        summary.refused
+    );
+    assert_eq!(refused("no echo"), 1, "{:?}", summary.refused);
+    assert_eq!(refused("future echo"), 1, "{:?}", summary.refused);
+    assert_eq!(refused("not in control"), 1, "{:?}", summary.refused);
+    assert_eq!(refused("stale"), 1, "{:?}", summary.refused);
+    assert_eq!(
+        summary.refused.values().sum::<u64>(),
+        10,
+        "nothing else refused: {:?}",
+        summary.refused
+    );
+    assert_eq!(summary.commands, 3, "seq 1, 3 and 8 accepted");
+}
