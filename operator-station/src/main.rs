@@ -227,8 +227,8 @@ fn print_summary(options: &HeadlessOptions, s: &SessionSummary) {
         s.states_shown, s.states_stale, s.malformed, s.guidance, s.commands, s.safety
     );
     println!(
-        "  video frames decoded {}, older than the one shown (dropped) {}, undecodable {}",
-        s.frames_shown, s.frames_stale, s.frames_bad
+        "  video frames shown {}, dropped for a newer one {}, older than the one shown {}, undecodable {}",
+        s.frames_shown, s.frames_superseded, s.frames_stale, s.frames_bad
     );
     if let Some(recording) = &s.recording {
         let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();
