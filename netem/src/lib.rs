@@ -52,7 +52,7 @@
 //! - Scheduled release: the relay's threads run under `SCHED_FIFO` where permitted
 //!   (`--priority auto`, the default; `realtime` insists, `normal` opts out; see
 //!   [`relay::Priority`]), so a release preempts whatever else runs on the host. At
-//!   20 Mbit/s the relay sends p99 0.2–0.6 ms behind schedule, idle or with every core
+//!   20 Mbit/s the relay sends p99 0.2–0.8 ms behind schedule, idle or with every core
 //!   busy; time-shared, that grows to 3–4 ms on a busy host
 //!   (`cargo bench -p netem --bench schedule`). `GET /stats` reports the relay's own
 //!   `send_lateness` and its `scheduling`, so the accuracy achieved on a host is

@@ -1,8 +1,9 @@
 //! `operator-station --headless`: a session with the simulated operator and
 //! no window. The station claims control of the vehicle, sets the framework,
 //! then answers each new state at once (at least every 50 ms) with the
-//! operator's command, echoing the state's stamp. The video is decoded on its
-//! own thread ([`crate::video`]). A status line each second; the laps' metrics
+//! operator's command, echoing the state's stamp (or, with
+//! [`EchoSource::Video`], each new frame shown, echoing its capture stamp).
+//! The video is decoded on its own thread ([`crate::video`]). A status line each second; the laps' metrics
 //! at the end, from the states the vehicle published.
 
 use std::path::PathBuf;

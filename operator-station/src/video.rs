@@ -6,6 +6,8 @@
 //! than the newest is dropped, never shown late. After a frame that does not
 //! decode, or a gap in the sequence (joined mid-stream, frames lost), the station
 //! asks the camera for a key frame rather than wait for the next one.
+//!
+//! One sink decodes one camera's stream; the vehicle streams one (`front`).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
