@@ -68,7 +68,7 @@ fn main() {
                 std::thread::spawn(move || {
                     // The endpoints are scheduled like the relay, so a real-time row
                     // is not charged for time-shared wake-ups of the sender or receiver.
-                    priority.resolve().unwrap().apply();
+                    priority.resolve().unwrap().scheduling.apply();
                     run(proto, name, &text, priority, Duration::from_secs(secs));
                 })
                 .join()

@@ -105,3 +105,43 @@ fn help_documents_control_interface_and_preset_semantics() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("300ms") && out.contains("Udp"), "{out}");
 }
+
+/// netem as a process that may not use real-time scheduling (no `CAP_SYS_NICE`,
+/// dropped with util-linux's `setpriv`, and `RLIMIT_RTPRIO` 0), ended by `timeout`
+/// after `seconds`. None when the test cannot drop them (not root, no `setpriv`).
+fn netem_without_realtime(args: &str, seconds: u32) -> Option<String> {
+    let script = format!(
+        "ulimit -r 0 && exec timeout {seconds} \
+         setpriv --bounding-set=-sys_nice --inh-caps=-sys_nice -- \"$0\" {args}"
+    );
+    let out = Command::new("bash")
+        .args(["-c", &script, env!("CARGO_BIN_EXE_netem")])
+        .env("RUST_LOG", "warn")
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .ok()?;
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (!err.contains("setpriv")).then_some(err)
+}
+
+#[test]
+fn without_real_time_permission_realtime_refuses_and_auto_warns() {
+    let link = "--link tcp/127.0.0.1:0=127.0.0.1:1";
+    let Some(err) = netem_without_realtime(&format!("{link} --priority realtime"), 5) else {
+        println!("SKIPPED: cannot drop CAP_SYS_NICE here (needs root and setpriv)");
+        return;
+    };
+    assert!(
+        err.contains("SCHED_FIFO is not permitted")
+            && err.contains("Operation not permitted")
+            && err.contains("--priority auto or normal"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    // `auto` (the default) starts anyway, time-shared, and says why.
+    let err = netem_without_realtime(link, 1).unwrap();
+    assert!(
+        err.contains("not permitted") && err.contains("running time-shared"),
+        "{err}"
+    );
+}

@@ -33,7 +33,7 @@ fn serial<F: Future<Output = ()>>(f: F) {
     // The endpoints run as the relay does: real-time where permitted. Threads inherit
     // the policy, so the runtime's workers and Zenoh's own threads do too, and the
     // host's time-sharing wake-ups are not charged to the relay (as `chrt -f` would).
-    netem::Priority::Auto.resolve().unwrap().apply();
+    netem::Priority::Auto.resolve().unwrap().scheduling.apply();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

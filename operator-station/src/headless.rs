@@ -242,7 +242,11 @@ pub fn run(
     )
     .map_err(StationError::Decoder)?;
     // Before Zenoh's threads start: they inherit the policy.
-    options.priority.resolve()?.apply();
+    let resolved = options.priority.resolve()?;
+    if let Some(warning) = &resolved.fallback {
+        eprintln!("operator-station: {warning}");
+    }
+    resolved.scheduling.apply();
     let config = options.endpoints.config().map_err(zenoh_error)?;
     let session = zenoh::open(config).wait().map_err(zenoh_error)?;
     let keys = VehicleKeys::new(&options.vehicle_id);

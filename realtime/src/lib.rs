@@ -61,7 +61,24 @@ fn realtime_here() -> Result<(), String> {
         priority,
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     )
-    .map_err(|e| format!("{e:?}"))
+    .map_err(describe)
+}
+
+/// The scheduler's refusal in words ("Operation not permitted (os error 1)").
+fn describe(e: thread_priority::Error) -> String {
+    match e {
+        thread_priority::Error::OS(code) => std::io::Error::from_raw_os_error(code).to_string(),
+        e => format!("{e:?}"),
+    }
+}
+
+/// What [`Priority::resolve`] decided.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Resolved {
+    /// How the threads will be scheduled.
+    pub scheduling: Scheduling,
+    /// Where `auto` fell back to time-sharing: why, for the program to warn with.
+    pub fallback: Option<String>,
 }
 
 /// `--priority realtime` where real-time scheduling is not permitted.
@@ -74,27 +91,31 @@ pub struct Refused(String);
 
 impl Priority {
     /// Decide the scheduling by trying it on a probe thread (never on the caller's).
-    pub fn resolve(self) -> Result<Scheduling, Refused> {
+    pub fn resolve(self) -> Result<Resolved, Refused> {
+        let resolved = |scheduling, fallback| Resolved {
+            scheduling,
+            fallback,
+        };
         if self == Self::Normal {
-            return Ok(Scheduling::Normal);
+            return Ok(resolved(Scheduling::Normal, None));
         }
         let probe = std::thread::Builder::new()
-            .name("netem-probe".into())
+            .name("realtime-probe".into())
             .spawn(realtime_here)
             .map_err(|e| Refused(format!("cannot spawn a probe thread: {e}")))?
             .join()
             .unwrap_or_else(|_| Err("the probe thread panicked".into()));
         match (probe, self) {
-            (Ok(()), _) => Ok(Scheduling::Realtime),
+            (Ok(()), _) => Ok(resolved(Scheduling::Realtime, None)),
             (Err(e), Self::Realtime) => Err(Refused(e)),
-            (Err(e), _) => {
-                tracing::warn!(
+            (Err(e), _) => Ok(resolved(
+                Scheduling::Normal,
+                Some(format!(
                     "real-time scheduling (SCHED_FIFO) is not permitted ({e}); running \
                      time-shared, so deadlines may slip when the cores are busy. Run as root, \
                      grant CAP_SYS_NICE or raise RLIMIT_RTPRIO (ulimit -r) to be punctual"
-                );
-                Ok(Scheduling::Normal)
-            }
+                )),
+            )),
         }
     }
 }
@@ -113,12 +134,12 @@ impl Scheduling {
                 ThreadPriority::Os(ThreadPriorityOsValue::default()),
                 ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
             )
-            .map_err(|e| format!("{e:?}")),
+            .map_err(describe),
         };
         if let Err(e) = result {
             // Only a refused real-time policy or a negative nice value; the
             // thread works either way.
-            tracing::warn!("cannot make a thread {self:?}-scheduled: {e}");
+            eprintln!("realtime: cannot make a thread {self:?}-scheduled: {e}");
         }
     }
 }
@@ -129,7 +150,10 @@ mod tests {
 
     #[test]
     fn normal_is_never_refused() {
-        assert_eq!(Priority::Normal.resolve(), Ok(Scheduling::Normal));
+        assert_eq!(
+            Priority::Normal.resolve().map(|r| r.scheduling),
+            Ok(Scheduling::Normal)
+        );
     }
 
     fn policy_of_a_thread_spawned_after(scheduling: Scheduling) -> ThreadSchedulePolicy {
@@ -150,7 +174,7 @@ mod tests {
             policy_of_a_thread_spawned_after(Scheduling::Normal),
             time_shared
         );
-        if Priority::Auto.resolve() == Ok(Scheduling::Realtime) {
+        if Priority::Auto.resolve().map(|r| r.scheduling) == Ok(Scheduling::Realtime) {
             assert_eq!(
                 policy_of_a_thread_spawned_after(Scheduling::Realtime),
                 ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo)
@@ -169,9 +193,13 @@ mod tests {
     fn auto_always_starts_and_realtime_agrees_with_it() {
         let auto = Priority::Auto.resolve().expect("auto never refuses");
         match Priority::Realtime.resolve() {
-            Ok(s) => assert_eq!((s, auto), (Scheduling::Realtime, Scheduling::Realtime)),
+            Ok(r) => {
+                assert_eq!(r.scheduling, Scheduling::Realtime);
+                assert_eq!(auto, r, "auto takes real-time where permitted");
+            }
             Err(e) => {
-                assert_eq!(auto, Scheduling::Normal);
+                assert_eq!(auto.scheduling, Scheduling::Normal);
+                assert!(auto.fallback.is_some_and(|w| w.contains("not permitted")));
                 assert!(e.to_string().contains("--priority normal"), "{e}");
             }
         }

@@ -192,7 +192,11 @@ pub fn run(options: &NodeOptions, stop: &Arc<AtomicBool>) -> Result<NodeSummary,
         None
     };
     // Before Zenoh's threads start: they inherit the loop's policy.
-    let scheduling = options.priority.resolve()?;
+    let resolved = options.priority.resolve()?;
+    if let Some(warning) = &resolved.fallback {
+        eprintln!("vehicle-agent: {warning}");
+    }
+    let scheduling = resolved.scheduling;
     scheduling.apply();
     let mut sim = Sim::new(
         network,

@@ -518,7 +518,11 @@ impl Relay {
             })?),
             None => None,
         };
-        let scheduling = cfg.priority.resolve()?;
+        let resolved = cfg.priority.resolve()?;
+        if let Some(warning) = &resolved.fallback {
+            tracing::warn!("{warning}");
+        }
+        let scheduling = resolved.scheduling;
         let stop = Arc::new(Stop::new(scheduling));
         let mut links = Vec::new();
         let mut wake = Vec::new();
