@@ -48,7 +48,7 @@ enum Cmd {
         participant: String,
         /// The framework.
         #[arg(long, value_enum, default_value = "ptgc")]
-        mode: Mode,
+        mode: ControlMode,
         /// Constant loop delay (round trip, split evenly), ms.
         #[arg(long, default_value_t = 400, conflicts_with = "radio")]
         delay_ms: u64,
@@ -92,10 +92,6 @@ fn main() -> anyhow::Result<()> {
             seed,
         } => {
             let participant = cohort.participant(&participant)?.clone();
-            let mode = match mode {
-                Mode::Dc => ControlMode::Dc,
-                Mode::Ptgc => ControlMode::Ptgc,
-            };
             let mut config = RunConfig {
                 network,
                 seed,

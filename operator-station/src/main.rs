@@ -15,12 +15,6 @@ use operator_station::station::EchoSource;
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum Mode {
-    Dc,
-    Ptgc,
-}
-
 #[derive(Debug, Parser)]
 #[command(version, about = "The operator side of PTGC teleoperation")]
 struct Cli {
@@ -48,7 +42,7 @@ struct Cli {
     station_id: String,
     /// DC or PTGC.
     #[arg(long, value_enum, default_value = "ptgc")]
-    mode: Mode,
+    mode: ControlMode,
     /// Laps to drive.
     #[arg(long, default_value_t = 1)]
     laps: u32,
@@ -147,10 +141,7 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
             scouting: cli.scouting,
         },
         participant,
-        mode: match cli.mode {
-            Mode::Dc => ControlMode::Dc,
-            Mode::Ptgc => ControlMode::Ptgc,
-        },
+        mode: cli.mode,
         laps: cli.laps,
         time_limit: Duration::from_secs_f64(cli.time_limit),
         seed: cli.seed,

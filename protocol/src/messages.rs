@@ -119,6 +119,7 @@ impl Command {
 
 /// Which control framework drives the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ControlMode {
     /// Direct control: the operator's delayed commands drive the vehicle.
     Dc,

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use vehicle_agent::node::{self, NodeOptions};
@@ -21,12 +21,6 @@ use vehicle_agent::preview::{self, PreviewOptions};
 struct Cli {
     #[command(subcommand)]
     command: Command,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum Mode {
-    Dc,
-    Ptgc,
 }
 
 /// `vehicle-agent run`'s flags.
@@ -44,7 +38,7 @@ struct RunArgs {
     vehicle_id: String,
     /// DC or PTGC at start (a station may switch).
     #[arg(long, value_enum, default_value = "ptgc")]
-    mode: Mode,
+    mode: ControlMode,
     /// Zenoh endpoint to listen on (repeatable).
     #[arg(long)]
     listen: Vec<String>,
@@ -182,10 +176,7 @@ fn run(args: RunArgs) -> ExitCode {
         start_lane: lane,
         vehicle_id,
         endpoints,
-        mode: match mode {
-            Mode::Dc => ControlMode::Dc,
-            Mode::Ptgc => ControlMode::Ptgc,
-        },
+        mode: mode,
         duration,
         record,
         camera,
