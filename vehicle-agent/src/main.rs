@@ -176,7 +176,7 @@ fn run(args: RunArgs) -> ExitCode {
         start_lane: lane,
         vehicle_id,
         endpoints,
-        mode: mode,
+        mode,
         duration,
         record,
         camera,
