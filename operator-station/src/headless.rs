@@ -213,6 +213,32 @@ enum Inbound {
     Video(VideoEvent),
 }
 
+/// Asks the vehicle for the key frames the video thread wants, without
+/// waiting for the replies: driving must not pause for them.
+fn ask_for_key_frames(
+    session: &zenoh::Session,
+    keys: &VehicleKeys,
+    station: &mut StationCore,
+    recording: &mut Recording,
+    wanted: &std::sync::mpsc::Receiver<Id>,
+) {
+    for camera_id in wanted.try_iter() {
+        let action = ControlAction::RequestKeyFrame { camera_id };
+        let sent = station.request(action).encode().map(|bytes| {
+            recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
+            session
+                .get(keys.control())
+                .payload(bytes)
+                .timeout(REPLY_TIMEOUT)
+                .callback(|_reply| {})
+                .wait()
+        });
+        if !matches!(sent, Ok(Ok(()))) {
+            eprintln!("operator-station: key frame request not sent");
+        }
+    }
+}
+
 /// Records a video sample as received and as Foxglove's `/camera`.
 fn record_video(recording: &mut Recording, r: &Received) {
     recording.with(|rec| {
@@ -232,11 +258,17 @@ pub fn run(
     // first is answered first.
     let (inbox_tx, inbox) = std::sync::mpsc::channel::<Inbound>();
     let (sample_tx, samples) = std::sync::mpsc::channel();
+    // Key-frame requests on their own, so they go out while control is
+    // still being claimed (a station joins a running stream).
+    let (key_tx, key_frames) = std::sync::mpsc::channel();
     let to_inbox = inbox_tx.clone();
     let video_thread = VideoThread::spawn(
         samples,
         move |event| {
             let _ = to_inbox.send(Inbound::Video(event));
+        },
+        move |camera| {
+            let _ = key_tx.send(camera);
         },
         options.record.is_some(),
     )
@@ -285,6 +317,7 @@ pub fn run(
         if stop.load(Ordering::Relaxed) {
             return Err(control_error("stopped before the vehicle answered".into()));
         }
+        ask_for_key_frames(&session, &keys, &mut station, &mut recording, &key_frames);
         match request(
             &session,
             &keys,
@@ -303,6 +336,7 @@ pub fn run(
             Err(_) => std::thread::sleep(Duration::from_millis(200)),
         }
     }
+    ask_for_key_frames(&session, &keys, &mut station, &mut recording, &key_frames);
     let reply = request(
         &session,
         &keys,
@@ -443,24 +477,9 @@ pub fn run(
                     fresh |= station.on_frame(capture, now)
                         && station.echo_source() == EchoSource::Video;
                 }
-                VideoEvent::KeyFrameWanted(camera_id) => {
-                    let action = ControlAction::RequestKeyFrame { camera_id };
-                    // Not waited for: driving must not pause for it.
-                    let sent = station.request(action).encode().map(|bytes| {
-                        recording.with(|r| r.protocol(&keys.control(), wall_nanos(), &bytes));
-                        session
-                            .get(keys.control())
-                            .payload(bytes)
-                            .timeout(REPLY_TIMEOUT)
-                            .callback(|_reply| {})
-                            .wait()
-                    });
-                    if !matches!(sent, Ok(Ok(()))) {
-                        eprintln!("operator-station: key frame request not sent");
-                    }
-                }
             }
         }
+        ask_for_key_frames(&session, &keys, &mut station, &mut recording, &key_frames);
         if !fresh && Instant::now() < next_command {
             continue;
         }

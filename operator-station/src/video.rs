@@ -145,8 +145,6 @@ pub enum VideoEvent {
     Received(Box<Received>),
     /// A frame is now on the screen: its capture stamp.
     Shown(VehicleStamp),
-    /// Ask this camera for a key frame.
-    KeyFrameWanted(Id),
 }
 
 /// The decoding thread. It ends when every sender of its samples is gone.
@@ -159,10 +157,12 @@ pub struct VideoThread {
 
 impl VideoThread {
     /// Starts decoding the `(key expression, bytes)` samples of `samples`,
-    /// telling `emit` what happened.
+    /// telling `emit` what happened and `want_key_frame` which camera to ask
+    /// for a key frame (at most once a second).
     pub fn spawn(
         samples: Receiver<(String, Vec<u8>)>,
         emit: impl Fn(VideoEvent) + Send + 'static,
+        want_key_frame: impl Fn(Id) + Send + 'static,
         record: bool,
     ) -> Result<Self, String> {
         let counts = Arc::new(VideoCounts::default());
@@ -172,7 +172,7 @@ impl VideoThread {
             .spawn(move || {
                 // Time-shared whatever spawned it: commands come first.
                 realtime::Scheduling::Normal.apply();
-                run(&mut sink, &samples, &emit, record)
+                run(&mut sink, &samples, &emit, &want_key_frame, record)
             })
             .map_err(|e| format!("cannot spawn the video thread: {e}"))?;
         Ok(Self { handle, counts })
@@ -191,6 +191,7 @@ fn run(
     sink: &mut VideoSink,
     samples: &Receiver<(String, Vec<u8>)>,
     emit: &impl Fn(VideoEvent),
+    want_key_frame: &impl Fn(Id),
     record: bool,
 ) {
     let mut last_key_request: Option<Instant> = None;
@@ -224,7 +225,7 @@ fn run(
             && last_key_request.is_none_or(|t| t.elapsed() >= KEY_FRAME_EVERY)
         {
             last_key_request = Some(Instant::now());
-            emit(VideoEvent::KeyFrameWanted(camera));
+            want_key_frame(camera);
         }
     }
 }
