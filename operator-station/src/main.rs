@@ -16,7 +16,11 @@ use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 
 #[derive(Debug, Parser)]
-#[command(version, about = "The operator side of PTGC teleoperation")]
+#[command(
+    version,
+    about = "The operator side of PTGC teleoperation",
+    after_help = "Given no --listen, --connect or --zenoh-config, it connects to tcp/127.0.0.1:7447."
+)]
 struct Cli {
     /// Drive with the simulated operator and no window (the window is not
     /// built yet, so this is required).
@@ -52,20 +56,8 @@ struct Cli {
     /// Seed of the operator's motor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Zenoh endpoint to connect to (repeatable; default
-    /// tcp/127.0.0.1:7447).
-    #[arg(long)]
-    connect: Vec<String>,
-    /// Zenoh endpoint to listen on (repeatable).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Zenoh configuration file (JSON5); --listen/--connect override its
-    /// endpoints.
-    #[arg(long)]
-    zenoh_config: Option<PathBuf>,
-    /// Find peers by multicast and gossip scouting.
-    #[arg(long)]
-    scouting: bool,
+    #[command(flatten)]
+    endpoints: Endpoints,
     /// No status line.
     #[arg(long)]
     quiet: bool,
@@ -124,22 +116,12 @@ fn run(cli: Cli) -> Result<ExitCode, String> {
     if cli.laps == 0 {
         return Err("--laps is 0; allowed: at least 1".into());
     }
-    let connect = if cli.connect.is_empty() && cli.listen.is_empty() && cli.zenoh_config.is_none() {
-        vec!["tcp/127.0.0.1:7447".to_owned()]
-    } else {
-        cli.connect
-    };
     let options = HeadlessOptions {
         road: cli.road,
         lane: cli.lane,
         vehicle_id: Id::new(&cli.vehicle_id).map_err(|e| format!("--vehicle-id: {e}"))?,
         station_id: Id::new(&cli.station_id).map_err(|e| format!("--station-id: {e}"))?,
-        endpoints: Endpoints {
-            listen: cli.listen,
-            connect,
-            config_file: cli.zenoh_config,
-            scouting: cli.scouting,
-        },
+        endpoints: cli.endpoints.or_connect_to_loopback(),
         participant,
         mode: cli.mode,
         laps: cli.laps,

@@ -8,17 +8,27 @@
 
 use std::path::PathBuf;
 
-/// Where a session listens and what it connects to.
+/// Where the binaries meet on one machine when told no endpoints.
+pub const LOOPBACK_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Where a session listens and what it connects to; with the `clap`
+/// feature, the binaries' `--listen`, `--connect`, `--zenoh-config` and
+/// `--scouting` flags.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct Endpoints {
-    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    /// Zenoh endpoint to listen on, e.g. `tcp/127.0.0.1:7447` (repeatable).
+    #[cfg_attr(feature = "clap", arg(long))]
     pub listen: Vec<String>,
-    /// Endpoints to connect to.
+    /// Zenoh endpoint to connect to (repeatable).
+    #[cfg_attr(feature = "clap", arg(long))]
     pub connect: Vec<String>,
-    /// A Zenoh configuration file (JSON5) to start from; `listen` and
-    /// `connect`, where given, replace its endpoints.
+    /// Zenoh configuration file (JSON5) for separate machines;
+    /// --listen/--connect replace its endpoints.
+    #[cfg_attr(feature = "clap", arg(long = "zenoh-config", value_name = "FILE"))]
     pub config_file: Option<PathBuf>,
-    /// Find peers by multicast (and gossip) scouting.
+    /// Find peers by multicast and gossip scouting.
+    #[cfg_attr(feature = "clap", arg(long))]
     pub scouting: bool,
 }
 
@@ -28,6 +38,31 @@ pub struct Endpoints {
 pub struct SessionError(String);
 
 impl Endpoints {
+    /// Nothing given (no endpoint, no file).
+    fn is_unset(&self) -> bool {
+        self.listen.is_empty() && self.connect.is_empty() && self.config_file.is_none()
+    }
+
+    /// These endpoints, or, where nothing was given, listening on
+    /// [`LOOPBACK_ENDPOINT`] (the vehicle).
+    #[must_use]
+    pub fn or_listen_on_loopback(mut self) -> Self {
+        if self.is_unset() {
+            self.listen = vec![LOOPBACK_ENDPOINT.to_owned()];
+        }
+        self
+    }
+
+    /// These endpoints, or, where nothing was given, connecting to
+    /// [`LOOPBACK_ENDPOINT`] (the station).
+    #[must_use]
+    pub fn or_connect_to_loopback(mut self) -> Self {
+        if self.is_unset() {
+            self.connect = vec![LOOPBACK_ENDPOINT.to_owned()];
+        }
+        self
+    }
+
     /// The Zenoh configuration for these endpoints.
     pub fn config(&self) -> Result<zenoh::Config, SessionError> {
         let mut config = match &self.config_file {
@@ -52,7 +87,7 @@ impl Endpoints {
                 let json = format!("{endpoints:?}");
                 set(&mut config, key, &json).map_err(|e| {
                     SessionError(format!(
-                        "{e} (endpoints {endpoints:?}; e.g. tcp/127.0.0.1:7447)"
+                        "{e} (endpoints {endpoints:?}; e.g. {LOOPBACK_ENDPOINT})"
                     ))
                 })?;
             }
@@ -108,5 +143,29 @@ mod tests {
             e.contains("connect/endpoints") && e.contains("nonsense"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn with_nothing_given_the_binaries_meet_on_loopback() {
+        let none = Endpoints::default();
+        assert_eq!(
+            none.clone().or_listen_on_loopback().listen,
+            [LOOPBACK_ENDPOINT]
+        );
+        assert_eq!(none.or_connect_to_loopback().connect, [LOOPBACK_ENDPOINT]);
+        let file = Endpoints {
+            config_file: Some("site.json5".into()),
+            ..Endpoints::default()
+        };
+        assert_eq!(
+            file.clone().or_listen_on_loopback(),
+            file,
+            "the file decides"
+        );
+        let given = Endpoints {
+            connect: vec!["tcp/10.0.0.2:7447".into()],
+            ..Endpoints::default()
+        };
+        assert_eq!(given.clone().or_listen_on_loopback(), given);
     }
 }

@@ -39,19 +39,8 @@ struct RunArgs {
     /// DC or PTGC at start (a station may switch).
     #[arg(long, value_enum, default_value = "ptgc")]
     mode: ControlMode,
-    /// Zenoh endpoint to listen on (repeatable).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Zenoh endpoint to connect to (repeatable).
-    #[arg(long)]
-    connect: Vec<String>,
-    /// Zenoh configuration file (JSON5) for separate machines;
-    /// --listen/--connect override its endpoints.
-    #[arg(long)]
-    zenoh_config: Option<PathBuf>,
-    /// Find peers by multicast and gossip scouting.
-    #[arg(long)]
-    scouting: bool,
+    #[command(flatten)]
+    endpoints: Endpoints,
     /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
     #[arg(long)]
     seconds: Option<f64>,
@@ -130,25 +119,13 @@ fn run(args: RunArgs) -> ExitCode {
         lane,
         vehicle_id,
         mode,
-        listen,
-        connect,
-        zenoh_config,
-        scouting,
+        endpoints,
         seconds,
         record,
         no_camera,
         priority,
     } = args;
-    let endpoints = Endpoints {
-        listen: if listen.is_empty() && connect.is_empty() && zenoh_config.is_none() {
-            vec!["tcp/127.0.0.1:7447".to_owned()]
-        } else {
-            listen
-        },
-        connect,
-        config_file: zenoh_config,
-        scouting,
-    };
+    let endpoints = endpoints.or_listen_on_loopback();
     let camera = !no_camera;
     let vehicle_id = match Id::new(&vehicle_id) {
         Ok(id) => id,
