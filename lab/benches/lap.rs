@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
-use operator_station::operator::Cohort;
 use protocol::ControlMode;
 use ptgc_lab::{RunConfig, run};
+use station_core::operator::Cohort;
 
 fn main() {
     divan::main();

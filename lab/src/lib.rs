@@ -1,31 +1,37 @@
 //! Lock-step runs of the whole loop with no networking: the vehicle's
-//! control core ([`vehicle_agent::control::agent::AgentCore`]) on the
-//! simulated car, the station's core
-//! ([`operator_station::station::StationCore`]) with the simulated operator,
+//! control core ([`vehicle_control::agent::AgentCore`]) on the
+//! simulated car ([`vehicle_sim`]), the station's core
+//! ([`station_core::station::StationCore`]) with the simulated operator,
 //! and a delay line each way (netem's delay processes, constant or
 //! variable), all stepped in simulated time. These are the cores the
 //! networked binaries use.
 //!
 //! One run is one lap of a participant in DC or PTGC at one delay, measured
-//! with the paper's metrics ([`operator_station::metrics`]). [`table`] runs
+//! with the paper's metrics ([`station_core::metrics`]). [`table`] runs
 //! a cohort over the paper's delay levels.
 
+pub mod cli;
 pub mod table;
 
 use std::collections::VecDeque;
 use std::time::Duration;
 
 use netem::delay::{DelayProcess, DelaySpec};
-use operator_station::metrics::{LapMetrics, LapRecorder, Sample};
-use operator_station::operator::{Participant, SimulatedOperator};
-use operator_station::station::StationCore;
 use protocol::{
-    Command, ControlAction, ControlMode, Id, ReplyStatus, StationStamp, VehicleStamp, VehicleState,
+    Command, ControlAction, ControlMode, Id, IdError, ReplyStatus, StationStamp, VehicleStamp,
+    VehicleState,
 };
-use road::RoadNetwork;
-use vehicle_agent::control::agent::{AgentConfig, AgentCore, CarState, CommandError};
-use vehicle_agent::control::predictor::{Ctra, TurnRate};
-use vehicle_agent::sim::{Sim, SimConfig, SimEvent, VehicleSnapshot};
+use road::{Centerline, RoadNetwork};
+use station_core::metrics::{LapMetrics, LapRecorder, Sample};
+use station_core::operator::{Participant, SimulatedOperator};
+use station_core::station::{Buttons, StationCore};
+use vehicle_control::agent::{AgentConfig, AgentCore, CommandError};
+use vehicle_control::aligner::HistoryError;
+use vehicle_control::predictor::Ctra;
+use vehicle_control::stanley::StanleyError;
+use vehicle_control::vehicle::CarState;
+use vehicle_control::vehicle_clock;
+use vehicle_sim::{Sim, SimConfig, SimError, SimEvent, VehicleSnapshot};
 
 /// One lock-step run.
 #[derive(Debug, Clone)]
@@ -81,10 +87,19 @@ impl RunConfig {
 pub enum LabError {
     /// The simulation refused the road or its configuration.
     #[error("simulation: {0}")]
-    Sim(#[from] vehicle_agent::sim::SimError),
+    Sim(#[from] SimError),
     /// The configuration is inconsistent.
     #[error("run configuration: {0}")]
     Config(String),
+    /// An identifier is not valid.
+    #[error("run configuration: {0}")]
+    Id(#[from] IdError),
+    /// The control core refused its configuration.
+    #[error("control core: {0}")]
+    Core(#[from] StanleyError),
+    /// The vehicle's state history refused a state (a broken simulation).
+    #[error("state history: {0}")]
+    History(#[from] HistoryError),
 }
 
 /// One accepted command's delays.
@@ -168,157 +183,201 @@ fn tilt(s: &VehicleSnapshot) -> f64 {
     up.z.clamp(-1.0, 1.0).acos()
 }
 
-fn id(name: &str) -> Result<Id, LabError> {
-    Id::new(name).map_err(|e| LabError::Config(e.to_string()))
-}
-
 /// Runs one lap.
 pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
-    let mut sim = Sim::new(
-        config.network.clone(),
-        SimConfig {
-            start_lane: config.lane,
-            ..SimConfig::default()
-        },
-    )?;
-    let physics_hz = sim.config().physics_hz;
-    if config.control_hz == 0 || !physics_hz.is_multiple_of(config.control_hz) {
-        return Err(LabError::Config(format!(
-            "control_hz {} must divide the physics rate {physics_hz} Hz",
-            config.control_hz
-        )));
+    let mut lap = LockStep::new(config)?;
+    lap.claim(config.mode)?;
+    while !lap.recorder.is_complete() && lap.sim.time() < config.time_limit {
+        lap.step()?;
     }
-    let params = sim.config().vehicle;
-    let line = sim.centerlines()[0].clone();
-    let lane_offset = sim.network().roads[0]
-        .cross_section
-        .forward_lane_center(config.lane);
+    Ok(RunResult {
+        metrics: lap.recorder.metrics(),
+        delays: lap.delays,
+        rejected: lap.rejected,
+        sim_time: lap.sim.time(),
+    })
+}
 
-    let vehicle_id = id("sim-car")?;
-    let mut core = AgentCore::new(
-        AgentConfig {
-            mode: config.mode,
-            ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
-        },
-        Box::new(Ctra {
-            turn_rate: TurnRate::Command {
-                max_steer: params.max_steer,
-                wheelbase: params.wheelbase,
+/// One lap in progress: the car and the vehicle's core, the station's core
+/// and operator, the two delay lines, in simulated time.
+struct LockStep {
+    sim: Sim,
+    core: AgentCore,
+    station: StationCore,
+    operator: SimulatedOperator,
+    recorder: LapRecorder,
+    down: DelayLine<VehicleState>,
+    up: DelayLine<Command>,
+    /// Which downlink delay each state had, by stamp, for the records.
+    state_delays: VecDeque<(VehicleStamp, Duration)>,
+    delays: Vec<DelayRecord>,
+    rejected: u64,
+    step: u64,
+    /// The station's clock is ahead of the vehicle's by this much, ns.
+    station_offset_ns: u64,
+    /// Physics steps per state published.
+    period: u64,
+}
+
+impl LockStep {
+    fn new(config: &RunConfig) -> Result<Self, LabError> {
+        let sim = Sim::new(
+            config.network.clone(),
+            SimConfig {
+                start_lane: config.lane,
+                ..SimConfig::default()
             },
-            ..Ctra::default()
-        }),
-    )
-    .map_err(|e| LabError::Config(e.to_string()))?;
-    let mut station = StationCore::new(id("lab-station")?, vehicle_id);
-    let mut operator = SimulatedOperator::new(
-        config.participant.clone(),
-        line.clone(),
-        lane_offset,
-        params.max_steer,
-        config.seed,
-    );
-    let mut recorder = LapRecorder::new(line, lane_offset);
-    let mut down: DelayLine<VehicleState> =
-        DelayLine::new(&config.downlink, config.seed.wrapping_mul(2));
-    let mut up: DelayLine<Command> =
-        DelayLine::new(&config.uplink, config.seed.wrapping_mul(2) + 1);
-    // Which downlink delay each state had, by stamp, for the records.
-    let mut state_delays: VecDeque<(VehicleStamp, Duration)> = VecDeque::new();
-
-    // The vehicle's clock starts at 1 s, the station's is ahead by the offset.
-    let vehicle_epoch = 1_000_000_000u64;
-    let offset = config.station_clock_offset.as_nanos() as u64;
-    let dt_ns = 1_000_000_000 / u64::from(physics_hz);
-    let dt = 1.0 / f64::from(physics_hz);
-    let period = u64::from(physics_hz / config.control_hz);
-    // The station ticks between the vehicle's publications, not with them.
-    let station_phase = period / 3;
-
-    let now0 = VehicleStamp::from_nanos(vehicle_epoch);
-    for action in [ControlAction::Claim, ControlAction::SetMode(config.mode)] {
-        let reply = core.on_request(&station.request(action), now0);
-        if reply.status != ReplyStatus::Accepted {
+        )?;
+        let physics_hz = sim.config().physics_hz;
+        if config.control_hz == 0 || !physics_hz.is_multiple_of(config.control_hz) {
             return Err(LabError::Config(format!(
-                "the vehicle refused control: {}",
-                reply.reason
+                "control_hz {} must divide the physics rate {physics_hz} Hz",
+                config.control_hz
             )));
         }
+        let params = sim.config().vehicle;
+        let line: Centerline = sim.centerlines()[0].clone();
+        let lane_offset = sim.network().roads[0]
+            .cross_section
+            .forward_lane_center(config.lane);
+        let vehicle_id = Id::new("sim-car")?;
+        let core = AgentCore::new(
+            AgentConfig {
+                mode: config.mode,
+                ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
+            },
+            Box::new(Ctra::for_vehicle(&params)),
+        )?;
+        Ok(Self {
+            core,
+            station: StationCore::new(Id::new("lab-station")?, vehicle_id),
+            operator: SimulatedOperator::new(
+                config.participant.clone(),
+                line.clone(),
+                lane_offset,
+                params.max_steer,
+                config.seed,
+            ),
+            recorder: LapRecorder::new(line, lane_offset),
+            down: DelayLine::new(&config.downlink, config.seed.wrapping_mul(2)),
+            up: DelayLine::new(&config.uplink, config.seed.wrapping_mul(2) + 1),
+            state_delays: VecDeque::new(),
+            delays: Vec::new(),
+            rejected: 0,
+            step: 0,
+            station_offset_ns: config.station_clock_offset.as_nanos() as u64,
+            period: u64::from(physics_hz / config.control_hz),
+            sim,
+        })
     }
 
-    let mut delays = Vec::new();
-    let mut rejected = 0;
-    let mut step: u64 = 0;
-    while !recorder.is_complete() && sim.time() < config.time_limit {
-        let t = step * dt_ns;
-        let now = VehicleStamp::from_nanos(vehicle_epoch + t);
-        let station_now = StationStamp::from_nanos(vehicle_epoch + t + offset);
-        let snapshot = sim.snapshot();
-        let car = CarState::of(&snapshot);
-        core.record_state(now, &car)
-            .map_err(|e| LabError::Config(e.to_string()))?;
+    /// Simulated time since the start, ns.
+    fn t_ns(&self) -> u64 {
+        self.step * (1_000_000_000 / u64::from(self.sim.config().physics_hz))
+    }
 
-        while let Some((command, uplink)) = up.receive(t) {
+    /// The station claims control and sets the framework.
+    fn claim(&mut self, mode: ControlMode) -> Result<(), LabError> {
+        let now = vehicle_clock(Duration::ZERO);
+        for action in [ControlAction::Claim, ControlAction::SetMode(mode)] {
+            let reply = self.core.on_request(&self.station.request(action), now);
+            if reply.status != ReplyStatus::Accepted {
+                return Err(LabError::Config(format!(
+                    "the vehicle refused control: {}",
+                    reply.reason
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// One physics step of the whole loop.
+    fn step(&mut self) -> Result<(), LabError> {
+        let t = self.t_ns();
+        let now = vehicle_clock(Duration::from_nanos(t));
+        // The station's clock is ahead by the offset: no clock is shared.
+        let station_now =
+            StationStamp::from_nanos(now.as_nanos().saturating_add(self.station_offset_ns));
+        let car = self.sim.snapshot().car_state();
+        self.core.record_state(now, &car)?;
+        self.vehicle_takes_commands(t, now);
+        if self.step.is_multiple_of(self.period) {
+            self.vehicle_publishes(t, now, &car);
+        }
+        while let Some((state, _)) = self.down.receive(t) {
+            self.station.on_state(state, station_now);
+        }
+        // The station ticks between the vehicle's publications, not with them.
+        if self.step % self.period == self.period / 3 {
+            self.station_commands(t, station_now);
+        }
+        let out = self
+            .core
+            .control(now, &car, 1.0 / f64::from(self.sim.config().physics_hz));
+        self.sim.step(out.controls);
+        self.record_lap();
+        self.step += 1;
+        Ok(())
+    }
+
+    fn vehicle_takes_commands(&mut self, t: u64, now: VehicleStamp) {
+        while let Some((command, uplink)) = self.up.receive(t) {
             let held = command.echo.map_or(Duration::ZERO, |e| e.held);
-            match core.on_command(&command, now, None) {
+            match self.core.on_command(&command, now, None) {
                 Ok(aligned) => {
-                    let downlink = state_delays
+                    let downlink = self
+                        .state_delays
                         .iter()
                         .find(|(stamp, _)| *stamp == aligned.anchor.stamp)
                         .map_or(Duration::ZERO, |(_, d)| *d);
-                    delays.push(DelayRecord {
+                    self.delays.push(DelayRecord {
                         measured: aligned.delay,
                         injected: downlink + uplink,
                         held,
                     });
                 }
                 // Accepted, only without a new plan.
-                Err(CommandError::Predictor(_)) => {}
-                Err(_) => rejected += 1,
+                Err(CommandError::Plan(_)) => {}
+                Err(_) => self.rejected += 1,
             }
         }
-        if step.is_multiple_of(period) {
-            let state = core.vehicle_state(now, &car);
-            let stamp = state.stamp;
-            let delay = down.send(t, state);
-            state_delays.push_back((stamp, delay));
-            while state_delays.len() > 200 {
-                state_delays.pop_front();
-            }
-        }
-        while let Some((state, _)) = down.receive(t) {
-            station.on_state(state, station_now);
-        }
-        if step % period == station_phase {
-            let view = station.view();
-            let input = operator.step(station_now.as_nanos() as f64 * 1e-9, view.as_ref());
-            // Nothing to answer before the first state is on the screen.
-            if view.is_some() {
-                let command = station.command(&input, station_now, false, true);
-                up.send(t, command);
-            }
-        }
+    }
 
-        let out = core.control(now, &car, dt);
-        sim.step(out.controls);
-        let after = sim.snapshot();
-        recorder.add(&Sample {
+    fn vehicle_publishes(&mut self, t: u64, now: VehicleStamp, car: &CarState) {
+        let state = self.core.vehicle_state(now, car);
+        let stamp = state.stamp;
+        let delay = self.down.send(t, state);
+        self.state_delays.push_back((stamp, delay));
+        while self.state_delays.len() > 200 {
+            self.state_delays.pop_front();
+        }
+    }
+
+    fn station_commands(&mut self, t: u64, station_now: StationStamp) {
+        let view = self.station.view();
+        let input = self
+            .operator
+            .step(station_now.as_nanos() as f64 * 1e-9, view.as_ref());
+        // Nothing to answer before the first state is on the screen.
+        if view.is_some() {
+            let command = self.station.command(&input, station_now, Buttons::DRIVING);
+            self.up.send(t, command);
+        }
+    }
+
+    fn record_lap(&mut self) {
+        let after = self.sim.snapshot();
+        self.recorder.add(&Sample {
             time: after.time,
             position: after.position,
             steer: after.steer,
-            on_road: sim.is_on_carriageway(&after.position),
+            on_road: self.sim.is_on_carriageway(&after.position),
             tilt: tilt(&after),
         });
-        for event in sim.take_events() {
+        for event in self.sim.take_events() {
             if matches!(event, SimEvent::Collision { .. }) {
-                recorder.collision();
+                self.recorder.collision();
             }
         }
-        step += 1;
     }
-    Ok(RunResult {
-        metrics: recorder.metrics(),
-        delays,
-        rejected,
-        sim_time: sim.time(),
-    })
 }

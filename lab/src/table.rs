@@ -7,10 +7,10 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use operator_station::metrics::{Invalid, LapMetrics};
-use operator_station::operator::Cohort;
 use protocol::ControlMode;
 use road::RoadNetwork;
+use station_core::metrics::{Invalid, LapMetrics};
+use station_core::operator::Cohort;
 
 use crate::{LabError, RunConfig, RunResult, run};
 
@@ -182,7 +182,17 @@ pub fn improvement(ptgc: f64, dc: f64, baseline: f64) -> f64 {
     }
 }
 
-/// The table as Markdown.
+/// `value` with `digits` decimals; None where it is NaN (no valid run).
+fn shown(value: f64, digits: usize) -> Option<String> {
+    (!value.is_nan()).then(|| format!("{value:.digits$}"))
+}
+
+/// `value` with `digits` decimals, "–" where no valid run gave one.
+fn cell_text(value: f64, digits: usize) -> String {
+    shown(value, digits).unwrap_or_else(|| "–".to_owned())
+}
+
+/// The table as Markdown; "–" where a level has no valid run.
 pub fn format_table(runs: &[TableRun], levels_ms: &[u64]) -> String {
     let baseline = cell(runs, ControlMode::Dc, 0);
     let mut out = String::from(
@@ -200,24 +210,18 @@ pub fn format_table(runs: &[TableRun], levels_ms: &[u64]) -> String {
                 improvement(ptgc.se, dc.se, baseline.se),
             )
         };
-        let pct = |p: f64| {
-            if p.is_nan() {
-                "–".to_owned()
-            } else {
-                format!("{:.0} %", 100.0 * p)
-            }
-        };
+        let pct = |p: f64| shown(100.0 * p, 0).map_or_else(|| "–".to_owned(), |p| p + " %");
         let _ = writeln!(
             out,
-            "| {level} | {:.0}/{:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {}/{} | {}/{} | {} | {} | {} | {} |",
-            dc.delay_ms,
-            ptgc.delay_ms,
-            dc.tct,
-            ptgc.tct,
-            dc.d2c,
-            ptgc.d2c,
-            dc.se,
-            ptgc.se,
+            "| {level} | {}/{} | {} | {} | {} | {} | {} | {} | {}/{} | {}/{} | {} | {} | {} | {} |",
+            cell_text(dc.delay_ms, 0),
+            cell_text(ptgc.delay_ms, 0),
+            cell_text(dc.tct, 1),
+            cell_text(ptgc.tct, 1),
+            cell_text(dc.d2c, 1),
+            cell_text(ptgc.d2c, 1),
+            cell_text(dc.se, 2),
+            cell_text(ptgc.se, 2),
             dc.valid,
             dc.runs,
             ptgc.valid,

@@ -7,11 +7,11 @@ use std::time::Duration;
 
 use netem::delay::DelaySpec;
 use netem::radio::RadioSpec;
-use operator_station::operator::Cohort;
 use protocol::ControlMode;
 use ptgc_lab::table::{TableConfig, TableRun, run_table};
 use ptgc_lab::{RunConfig, run};
 use road::RoadNetwork;
+use station_core::operator::Cohort;
 
 fn constant(ms: u64) -> DelaySpec {
     DelaySpec::Constant {

@@ -1,18 +1,11 @@
-//! The operator side of the PTGC teleoperation system; all but [`headless`]
-//! and [`video`]'s thread is sans-IO:
+//! The operator station of the PTGC teleoperation system: the station core
+//! and the simulated operator ([`station_core`]) over Zenoh.
 //!
-//! - [`station`]: the station core: the newest vehicle state on the screen,
-//!   commands that echo its stamp, control requests;
-//! - [`operator`]: the simulated operator (two-point visual model with
-//!   reaction time, neuromuscular lag, motor noise and a speed policy) and
-//!   its cohorts of participants;
-//! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules;
+//! - [`headless`]: a session over Zenoh with the simulated operator;
 //! - [`video`]: the video, decoded on its own thread; only the newest frame
 //!   is shown;
-//! - [`headless`]: a session over Zenoh with the simulated operator.
+//! - [`cli`]: the flags and the summary.
 
+pub mod cli;
 pub mod headless;
-pub mod metrics;
-pub mod operator;
-pub mod station;
 pub mod video;

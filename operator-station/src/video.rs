@@ -15,10 +15,22 @@ use std::sync::mpsc::Receiver;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use protocol::refusals::{Refusals, decode_reason};
 use protocol::{Id, Message, VehicleStamp, VideoFrame};
 
 /// Key frames are asked for at most this often.
 const KEY_FRAME_EVERY: Duration = Duration::from_secs(1);
+
+/// Why the video could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum VideoError {
+    /// OpenH264's decoder did not start.
+    #[error("H.264 decoder: {0}")]
+    Decoder(#[from] openh264::Error),
+    /// The decoding thread could not be spawned.
+    #[error("cannot spawn the video thread: {0}")]
+    Thread(#[from] std::io::Error),
+}
 
 /// What happened to the frames received.
 #[derive(Debug, Default)]
@@ -75,9 +87,9 @@ impl std::fmt::Debug for VideoSink {
 
 impl VideoSink {
     /// A sink with a fresh H.264 decoder.
-    pub fn new(counts: Arc<VideoCounts>) -> Result<Self, String> {
+    pub fn new(counts: Arc<VideoCounts>) -> Result<Self, VideoError> {
         Ok(Self {
-            decoder: openh264::decoder::Decoder::new().map_err(|e| e.to_string())?,
+            decoder: openh264::decoder::Decoder::new()?,
             last_seq: None,
             broken: false,
             counts,
@@ -101,9 +113,8 @@ impl VideoSink {
                 Err(e) => {
                     VideoCounts::add(&self.counts.bad);
                     if !self.broken {
-                        eprintln!(
-                            "operator-station: video frame {} does not decode ({e}); \
-                             waiting for a key frame",
+                        tracing::warn!(
+                            "video frame {} does not decode ({e}); waiting for a key frame",
                             frame.seq
                         );
                     }
@@ -164,7 +175,7 @@ impl VideoThread {
         emit: impl Fn(VideoEvent) + Send + 'static,
         want_key_frame: impl Fn(Id) + Send + 'static,
         record: bool,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, VideoError> {
         let counts = Arc::new(VideoCounts::default());
         let mut sink = VideoSink::new(counts.clone())?;
         let handle = std::thread::Builder::new()
@@ -173,15 +184,14 @@ impl VideoThread {
                 // Time-shared whatever spawned it: commands come first.
                 realtime::Scheduling::Normal.apply();
                 run(&mut sink, &samples, &emit, &want_key_frame, record)
-            })
-            .map_err(|e| format!("cannot spawn the video thread: {e}"))?;
+            })?;
         Ok(Self { handle, counts })
     }
 
     /// Waits for the thread to end (after its samples' senders are gone).
     pub fn join(self) -> Arc<VideoCounts> {
         if self.handle.join().is_err() {
-            eprintln!("operator-station: the video thread panicked");
+            tracing::error!("the video thread panicked");
         }
         self.counts
     }
@@ -195,6 +205,7 @@ fn run(
     record: bool,
 ) {
     let mut last_key_request: Option<Instant> = None;
+    let mut refusals = Refusals::default();
     while let Ok(first) = samples.recv() {
         let mut frames = Vec::new();
         for (key, bytes) in std::iter::once(first).chain(samples.try_iter()) {
@@ -213,7 +224,7 @@ fn run(
                 }
                 Err(e) => {
                     VideoCounts::add(&sink.counts.malformed);
-                    eprintln!("operator-station: refused a video frame: {e}");
+                    refusals.refuse(&decode_reason("video frame", &e), &e, Instant::now());
                 }
             }
         }

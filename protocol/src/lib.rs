@@ -37,6 +37,7 @@ mod error;
 mod id;
 pub mod keys;
 mod messages;
+pub mod refusals;
 #[cfg(feature = "zenoh")]
 pub mod session;
 mod time;

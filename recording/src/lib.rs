@@ -22,8 +22,21 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use foxglove::Encode;
+use protocol::{Guidance, Pose2, VehicleState, VideoFrame};
 
 pub mod views;
+
+/// The Foxglove views' topics.
+pub mod topics {
+    /// world → vehicle (`foxglove.FrameTransform`).
+    pub const TF: &str = "/tf";
+    /// The predicted trajectories in the world (`foxglove.SceneUpdate`).
+    pub const GUIDANCE: &str = "/guidance";
+    /// The LiDAR in the vehicle frame (`foxglove.PointCloud`).
+    pub const LIDAR: &str = "/lidar";
+    /// The driver's view (`foxglove.CompressedVideo`, h264).
+    pub const CAMERA: &str = "/camera";
+}
 
 /// Why recording failed.
 #[derive(Debug, thiserror::Error)]
@@ -249,16 +262,75 @@ impl Recording {
             return;
         };
         if let Err(e) = f(recorder) {
-            eprintln!("{}: recording stopped: {e}", self.who);
+            tracing::error!("{}: recording stopped: {e}", self.who);
             self.stop();
         }
+    }
+
+    /// A protocol message (an encoded envelope) sent or received on `key`,
+    /// now.
+    pub fn message(&mut self, key: &str, bytes: &[u8]) {
+        self.with(|r| r.protocol(key, wall_nanos(), bytes));
+    }
+
+    /// A state sent or received on `key`, now, and the pose as [`topics::TF`].
+    pub fn state(&mut self, key: &str, bytes: &[u8], state: &VehicleState) {
+        let wall = wall_nanos();
+        self.with(|r| {
+            r.protocol(key, wall, bytes)?;
+            r.foxglove(
+                topics::TF,
+                wall,
+                &views::transform(wall, &state.world_from_vehicle),
+            )
+        });
+    }
+
+    /// Guidance sent or received on `key`, now, and, where the pose it is
+    /// anchored at is known (world frame), its trajectories as
+    /// [`topics::GUIDANCE`].
+    pub fn guidance(
+        &mut self,
+        key: &str,
+        bytes: &[u8],
+        guidance: &Guidance,
+        world_from_anchor: Option<&Pose2>,
+    ) {
+        let wall = wall_nanos();
+        self.with(|r| {
+            r.protocol(key, wall, bytes)?;
+            match world_from_anchor {
+                Some(anchor) => r.foxglove(
+                    topics::GUIDANCE,
+                    wall,
+                    &views::guidance(wall, anchor, guidance),
+                ),
+                None => Ok(()),
+            }
+        });
+    }
+
+    /// A video frame sent or received on `key` at `wall` (ns since the UNIX
+    /// epoch), and as [`topics::CAMERA`].
+    pub fn video(&mut self, key: &str, wall: u64, bytes: &[u8], frame: &VideoFrame) {
+        self.with(|r| {
+            r.protocol(key, wall, bytes)?;
+            r.foxglove(topics::CAMERA, wall, &views::video(wall, frame))
+        });
+    }
+
+    /// A LiDAR frame (x, y, z in the vehicle frame, intensity), now, as
+    /// [`topics::LIDAR`].
+    pub fn lidar(&mut self, points: &[[f32; 4]]) {
+        let wall = wall_nanos();
+        self.with(|r| r.foxglove(topics::LIDAR, wall, &views::point_cloud(wall, points)));
     }
 
     fn stop(&mut self) {
         if let Some(recorder) = self.recorder.take() {
             match recorder.finish() {
                 Ok(summary) => self.finished = Some(summary),
-                Err(e) => eprintln!("{}: recording not finished: {e}", self.who),
+                Err(e) => tracing::error!("{}: recording not finished: {e}", self.who),
             }
         }
     }

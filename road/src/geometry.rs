@@ -220,3 +220,16 @@ pub fn wrap_angle(angle: f64) -> f64 {
         wrapped
     }
 }
+
+/// The corners of the box around every reference line.
+pub fn bounds(lines: &[Centerline]) -> (Point2<f64>, Point2<f64>) {
+    let mut min = Point2::new(f64::INFINITY, f64::INFINITY);
+    let mut max = Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for line in lines {
+        for p in line.sample(5.0, 0.0) {
+            min = min.inf(&p);
+            max = max.sup(&p);
+        }
+    }
+    (min, max)
+}

@@ -44,7 +44,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-pub use geometry::{Centerline, Projection, wrap_angle};
+pub use geometry::{Centerline, Projection, bounds, wrap_angle};
 
 /// How far the end of a closed road may be from its start, m.
 const CLOSURE_TOLERANCE_M: f64 = 0.05;
@@ -341,6 +341,12 @@ impl RoadNetwork {
         // The file is part of the crate and checked by the tests.
         Self::parse(include_str!("../roads/ptgc-test-road.toml"))
             .unwrap_or_else(|e| unreachable!("the shipped test road is valid: {e}"))
+    }
+
+    /// The road file at `path` if one is given, else the paper's test road:
+    /// what every program runs on by default.
+    pub fn load_or_test_road(path: Option<&Path>) -> Result<Self, RoadError> {
+        path.map_or_else(|| Ok(Self::paper_test_road()), Self::load)
     }
 
     /// Checks the rules a file cannot express in its types.

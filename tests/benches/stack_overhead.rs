@@ -16,11 +16,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use operator_station::headless::{self, HeadlessOptions};
-use operator_station::operator::Cohort;
-use operator_station::station::EchoSource;
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
-use ptgc_tests::{LINK, free_port, percentile, relay};
+use ptgc_tests::{LINK, free_port, relay};
+use station_core::metrics::percentile;
+use station_core::operator::Cohort;
+use station_core::station::EchoSource;
 use vehicle_agent::node::{self, NodeOptions};
 
 const INJECTED_MS: f64 = 200.0;
@@ -86,9 +87,9 @@ fn session(camera: bool, echo: EchoSource) {
         vehicle.frames,
         summary.frames_shown,
         summary.frames_superseded,
-        percentile(&overhead, 0.5),
-        percentile(&overhead, 0.95),
-        percentile(&overhead, 1.0),
+        percentile(&overhead, 0.5).unwrap(),
+        percentile(&overhead, 0.95).unwrap(),
+        percentile(&overhead, 1.0).unwrap(),
     );
 }
 

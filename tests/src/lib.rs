@@ -1,5 +1,5 @@
 //! Support shared by the end-to-end tests and benches: free ports, a relay
-//! with a preset, the networked vehicle in a thread, percentiles.
+//! with a preset, the networked vehicle in a thread.
 
 #![allow(
     clippy::unwrap_used,
@@ -102,11 +102,4 @@ pub fn relay(listen: SocketAddr, upstream: SocketAddr, preset: &str) -> Relay {
         ..Default::default()
     })
     .unwrap()
-}
-
-/// The `q` quantile (nearest rank) of `values`.
-pub fn percentile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
 }

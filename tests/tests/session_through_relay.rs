@@ -17,13 +17,14 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use operator_station::headless::{self, HeadlessOptions, SessionSummary};
-use operator_station::operator::Cohort;
-use operator_station::station::EchoSource;
 use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
 use protocol::{ControlMode, Id, SafetyState};
-use ptgc_tests::{LINK, Vehicle, free_port, percentile, relay, small_loop};
+use ptgc_tests::{LINK, Vehicle, free_port, relay, small_loop};
+use station_core::metrics::percentile;
+use station_core::operator::Cohort;
+use station_core::station::EchoSource;
 
 fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
     HeadlessOptions {
@@ -54,8 +55,8 @@ fn report(mode: ControlMode, s: &SessionSummary) {
             lap.tct,
             lap.d2c,
             lap.se,
-            percentile(&s.delays_ms, 0.5),
-            percentile(&s.delays_ms, 0.95)
+            percentile(&s.delays_ms, 0.5).unwrap(),
+            percentile(&s.delays_ms, 0.95).unwrap()
         );
     }
 }
@@ -143,7 +144,7 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
         assert_eq!(summary.laps.len(), 1, "{mode:?}: {summary:?}");
         assert_eq!(summary.malformed, 0);
         // The radio preset: 180–550 ms round trip, plus the station's hold.
-        let p50 = percentile(&summary.delays_ms, 0.5);
+        let p50 = percentile(&summary.delays_ms, 0.5).unwrap();
         assert!((180.0..=650.0).contains(&p50), "{mode:?}: p50 {p50} ms");
         assert!(vehicle.commands > 500, "{vehicle:?}");
         assert!(

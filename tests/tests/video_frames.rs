@@ -1,5 +1,5 @@
 //! The station's video against the vehicle's camera: frames rendered and
-//! encoded by `vehicle_agent::stream::CameraStream` (lavapipe + OpenH264),
+//! encoded by `camera::stream::CameraStream` (lavapipe + OpenH264),
 //! decoded by `operator_station::video::VideoSink`.
 //!
 //! - Of frames that arrive together, only the newest is shown: older ones are
@@ -17,19 +17,20 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use camera::stream::{CameraStream, StreamSettings};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use operator_station::video::{VideoCounts, VideoSink};
 use protocol::{Id, VehicleStamp, VideoFrame};
 use road::RoadNetwork;
-use vehicle_agent::stream::CameraStream;
+use vehicle_sim::rig::vehicle_from_camera;
 
 fn camera() -> CameraStream {
-    CameraStream::start(
-        &RoadNetwork::paper_test_road(),
-        Id::new("front").unwrap(),
-        2_000_000,
-    )
-    .unwrap()
+    let settings = StreamSettings {
+        camera_id: Id::new("front").unwrap(),
+        vehicle_from_camera: vehicle_from_camera(),
+        bitrate_bps: 2_000_000,
+    };
+    CameraStream::start(&RoadNetwork::paper_test_road(), settings).unwrap()
 }
 
 /// Captures one frame `i` metres along the x axis and waits for it (the

@@ -1,0 +1,209 @@
+//! The station's control client: claims control (waiting for a vehicle that
+//! is not up yet), sets the framework, claims back a lease that lapsed while
+//! the link was down, asks for key frames without waiting, and hands
+//! control back at the end. Every request and reply is recorded.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+
+use protocol::{
+    ControlAction, ControlMode, ControlReply, DecodeError, FieldError, Id, Message, ReplyStatus,
+};
+use recording::Recording;
+use station_core::station::StationCore;
+use zenoh::Wait as _;
+
+use super::StationError;
+
+/// How long the station waits for the vehicle to answer a control request.
+const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long the station tries to reach the vehicle before giving up.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// A lapsed lease is claimed back at most this often.
+const RECLAIM_EVERY: Duration = Duration::from_secs(1);
+
+/// Why a control request got no usable answer.
+#[derive(Debug, thiserror::Error)]
+pub enum RequestError {
+    /// The request broke the protocol's rules.
+    #[error("request does not encode: {0}")]
+    Encode(#[from] FieldError),
+    /// Zenoh did not send it.
+    #[error("zenoh: {0}")]
+    Zenoh(zenoh::Error),
+    /// The reply did not decode.
+    #[error("malformed reply: {0}")]
+    Malformed(#[from] DecodeError),
+    /// The vehicle's queryable answered with an error.
+    #[error("error reply: {0}")]
+    ErrorReply(String),
+    /// Nothing came back in time.
+    #[error("no reply within {REPLY_TIMEOUT:?}")]
+    NoReply,
+}
+
+/// The control requests of one session.
+#[derive(Debug)]
+pub(crate) struct ControlClient {
+    session: zenoh::Session,
+    key: String,
+    vehicle_id: Id,
+    station_id: Id,
+    mode: ControlMode,
+    /// Cameras the video thread wants a key frame of.
+    key_frames: Receiver<Id>,
+    last_claim: Instant,
+    /// Times control was lost and claimed back.
+    pub(crate) reclaims: u64,
+}
+
+impl ControlClient {
+    pub(crate) fn new(
+        session: zenoh::Session,
+        key: String,
+        station: &StationCore,
+        mode: ControlMode,
+        key_frames: Receiver<Id>,
+    ) -> Self {
+        Self {
+            session,
+            key,
+            vehicle_id: station.vehicle_id().clone(),
+            station_id: station.station_id().clone(),
+            mode,
+            key_frames,
+            last_claim: Instant::now(),
+            reclaims: 0,
+        }
+    }
+
+    /// Claims control, trying until the vehicle answers (it may not be up
+    /// yet) or `stop` is set, then sets the framework.
+    pub(crate) fn claim(
+        &mut self,
+        station: &mut StationCore,
+        recording: &mut Recording,
+        stop: &AtomicBool,
+        endpoints: &[String],
+    ) -> Result<(), StationError> {
+        let start = Instant::now();
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                return Err(self.error("stopped before the vehicle answered".into()));
+            }
+            // A station joining a running stream asks for a key frame at once.
+            self.ask_for_key_frames(station, recording);
+            match self.request(station, recording, ControlAction::Claim) {
+                Ok(reply) if reply.status == ReplyStatus::Accepted => break,
+                Ok(reply) => return Err(self.error(format!("claim refused: {}", reply.reason))),
+                Err(e) if start.elapsed() > CONNECT_TIMEOUT => {
+                    return Err(self.error(format!(
+                        "no answer within {CONNECT_TIMEOUT:?} ({e}); is vehicle-agent running and reachable at {endpoints:?}?"
+                    )));
+                }
+                Err(_) => std::thread::sleep(Duration::from_millis(200)),
+            }
+        }
+        self.ask_for_key_frames(station, recording);
+        let reply = self
+            .request(station, recording, ControlAction::SetMode(self.mode))
+            .map_err(|e| self.error(e.to_string()))?;
+        if reply.status != ReplyStatus::Accepted {
+            return Err(self.error(format!("mode refused: {}", reply.reason)));
+        }
+        self.last_claim = Instant::now();
+        Ok(())
+    }
+
+    /// Where the vehicle's state says someone else (or nobody) holds
+    /// control — the lease lapsed while the link was down — claims it back
+    /// and sets the framework again, at most once a second.
+    pub(crate) fn reclaim_if_lost(&mut self, station: &mut StationCore, recording: &mut Recording) {
+        let lost = station
+            .shown()
+            .is_some_and(|s| s.controller_id.as_ref() != Some(&self.station_id));
+        if !lost || self.last_claim.elapsed() < RECLAIM_EVERY {
+            return;
+        }
+        self.last_claim = Instant::now();
+        match self.request(station, recording, ControlAction::Claim) {
+            Ok(reply) if reply.status == ReplyStatus::Accepted => {
+                self.reclaims += 1;
+                tracing::info!("control claimed back");
+                if let Err(e) = self.request(station, recording, ControlAction::SetMode(self.mode))
+                {
+                    tracing::warn!("mode not set after claiming back: {e}");
+                }
+            }
+            Ok(reply) => tracing::warn!("claim refused: {}", reply.reason),
+            Err(e) => tracing::warn!("claim not answered: {e}"),
+        }
+    }
+
+    /// Asks the vehicle for the key frames the video thread wants, without
+    /// waiting for the replies: driving must not pause for them.
+    pub(crate) fn ask_for_key_frames(&self, station: &mut StationCore, recording: &mut Recording) {
+        for camera_id in self.key_frames.try_iter() {
+            let action = ControlAction::RequestKeyFrame { camera_id };
+            let sent = station.request(action).encode().map(|bytes| {
+                recording.message(&self.key, &bytes);
+                self.session
+                    .get(&self.key)
+                    .payload(bytes)
+                    .timeout(REPLY_TIMEOUT)
+                    .callback(|_reply| {})
+                    .wait()
+            });
+            if !matches!(sent, Ok(Ok(()))) {
+                tracing::warn!("key frame request not sent");
+            }
+        }
+    }
+
+    /// Hands control back; the vehicle stops on its own if this is lost.
+    pub(crate) fn release(&self, station: &mut StationCore, recording: &mut Recording) {
+        if let Err(e) = self.request(station, recording, ControlAction::Release) {
+            tracing::warn!("release not confirmed: {e}");
+        }
+    }
+
+    /// Sends `action` to the vehicle's control queryable and waits for the
+    /// reply to it.
+    fn request(
+        &self,
+        station: &mut StationCore,
+        recording: &mut Recording,
+        action: ControlAction,
+    ) -> Result<ControlReply, RequestError> {
+        let request = station.request(action);
+        let bytes = request.encode()?;
+        recording.message(&self.key, &bytes);
+        let replies = self
+            .session
+            .get(&self.key)
+            .payload(bytes)
+            .timeout(REPLY_TIMEOUT)
+            .wait()
+            .map_err(RequestError::Zenoh)?;
+        while let Ok(reply) = replies.recv() {
+            let sample = reply
+                .result()
+                .map_err(|e| RequestError::ErrorReply(format!("{e:?}")))?;
+            let bytes = sample.payload().to_bytes();
+            let reply = ControlReply::decode(&bytes)?;
+            if reply.request_id == request.request_id {
+                recording.message(&self.key, &bytes);
+                return Ok(reply);
+            }
+        }
+        Err(RequestError::NoReply)
+    }
+
+    fn error(&self, reason: String) -> StationError {
+        StationError::Control {
+            vehicle: self.vehicle_id.clone(),
+            reason,
+        }
+    }
+}

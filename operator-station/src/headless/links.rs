@@ -1,0 +1,123 @@
+//! The station's side of Zenoh: the state and video subscribers (each
+//! feeding an inbox as samples arrive), the guidance subscriber, the command
+//! publisher with its QoS from the protocol's one table.
+
+use std::sync::mpsc::Sender;
+
+use protocol::Id;
+use protocol::keys::{Channel, VehicleKeys};
+use protocol::session::{Endpoints, publisher};
+use zenoh::Wait as _;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
+
+use super::StationError;
+use crate::video::VideoEvent;
+
+/// What the command loop is woken by.
+#[derive(Debug)]
+pub(crate) enum Inbound {
+    /// A state sample.
+    State(Vec<u8>),
+    /// Something from the video thread.
+    Video(VideoEvent),
+}
+
+/// The open session and what the station declared on it.
+pub(crate) struct Links {
+    session: zenoh::Session,
+    pub(crate) keys: VehicleKeys,
+    states: Subscriber<()>,
+    guidance: Subscriber<FifoChannelHandler<Sample>>,
+    video: Subscriber<()>,
+    commands: Publisher<'static>,
+}
+
+impl std::fmt::Debug for Links {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Links")
+            .field("keys", &self.keys)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Links {
+    /// Opens the session on `endpoints` for `vehicle_id`: states go to
+    /// `inbox`, video samples (key expression, bytes) to `video`.
+    pub(crate) fn open(
+        endpoints: &Endpoints,
+        vehicle_id: &Id,
+        inbox: Sender<Inbound>,
+        video: Sender<(String, Vec<u8>)>,
+    ) -> Result<Self, StationError> {
+        let session = zenoh::open(endpoints.config()?).wait()?;
+        let keys = VehicleKeys::new(vehicle_id);
+        let states = session
+            .declare_subscriber(keys.state())
+            .callback(move |sample| {
+                let _ = inbox.send(Inbound::State(sample.payload().to_bytes().into_owned()));
+            })
+            .wait()?;
+        let video = session
+            .declare_subscriber(keys.all_video())
+            .callback(move |sample| {
+                let bytes = sample.payload().to_bytes().into_owned();
+                let _ = video.send((sample.key_expr().to_string(), bytes));
+            })
+            .wait()?;
+        Ok(Self {
+            guidance: session.declare_subscriber(keys.guidance()).wait()?,
+            commands: publisher(&session, keys.command(), Channel::Command)?,
+            states,
+            video,
+            session,
+            keys,
+        })
+    }
+
+    /// The session, for the control client's queries.
+    pub(crate) fn session(&self) -> zenoh::Session {
+        self.session.clone()
+    }
+
+    /// A guidance sample that is waiting, if any.
+    pub(crate) fn next_guidance(&self) -> Option<Sample> {
+        self.guidance.try_recv().ok().flatten()
+    }
+
+    /// Publishes an encoded command; whether Zenoh took it.
+    pub(crate) fn put_command(&self, bytes: Vec<u8>) -> bool {
+        self.commands.put(bytes).wait().is_ok()
+    }
+
+    /// Stops taking video, so the video thread (fed by the subscriber)
+    /// ends, then states.
+    pub(crate) fn stop_video(self) -> Closing {
+        if let Err(e) = self.video.undeclare().wait() {
+            tracing::warn!("video subscriber: {e}");
+        }
+        Closing {
+            session: self.session,
+            states: self.states,
+        }
+    }
+}
+
+/// A session whose video has stopped.
+pub(crate) struct Closing {
+    session: zenoh::Session,
+    states: Subscriber<()>,
+}
+
+impl Closing {
+    /// Stops taking states and closes the session.
+    pub(crate) fn close(self) {
+        if let Err(e) = self.states.undeclare().wait() {
+            tracing::warn!("state subscriber: {e}");
+        }
+        if let Err(e) = self.session.close().wait() {
+            tracing::warn!("zenoh session did not close cleanly: {e}");
+        }
+    }
+}

@@ -1,0 +1,521 @@
+//! `operator-station --headless`: a session with the simulated operator and
+//! no window. The station claims control of the vehicle, sets the framework,
+//! then answers each new state at once (at least every 50 ms) with the
+//! operator's command, echoing the state's stamp (or, with
+//! [`EchoSource::Video`], each new frame shown, echoing its capture stamp).
+//! The video is decoded on its own thread ([`crate::video`]). A status line
+//! each second; the laps' metrics at the end, from the states the vehicle
+//! published.
+//!
+//! A session is a list of named steps ([`Session::turn`]): wait for the
+//! inbox, take the states and the video's events, then — for something new
+//! on the screen, or every 50 ms — take the guidance, claim control back if
+//! it lapsed ([`control`]), send the operator's command and print the
+//! status.
+
+mod control;
+mod geometry;
+mod links;
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver};
+use std::time::{Duration, Instant};
+
+use protocol::refusals::{Refusals, decode_reason};
+use protocol::session::{Endpoints, SessionError};
+use protocol::{
+    ControlMode, Guidance, Id, Message, Pose2, SafetyState, StationStamp, VehicleStamp,
+    VehicleState,
+};
+use recording::{RecordError, Recording, RecordingSummary};
+use station_core::metrics::{LapMetrics, LapRecorder};
+use station_core::operator::{Participant, SimulatedOperator};
+use station_core::station::{Buttons, EchoSource, StationCore};
+
+use crate::video::{Received, VideoCounts, VideoError, VideoEvent, VideoThread};
+use control::ControlClient;
+pub use control::RequestError;
+use geometry::RoadGeometry;
+use links::{Inbound, Links};
+
+/// Commands per second.
+pub const COMMAND_HZ: u32 = 20;
+/// States whose poses are kept for drawing guidance (2.5 s at 20 Hz, more
+/// than the largest loop delay accepted).
+const ANCHORS_KEPT: usize = 50;
+/// The simulated car's full lock, rad: the station learns the car's real
+/// steering only as an angle.
+const MAX_STEER: f64 = 35.0 * std::f64::consts::PI / 180.0;
+
+/// How the session runs.
+#[derive(Debug, Clone)]
+pub struct HeadlessOptions {
+    /// The road the vehicle drives (None: the paper's test road).
+    pub road: Option<PathBuf>,
+    /// The forward lane the operator keeps to.
+    pub lane: u32,
+    /// The vehicle to drive.
+    pub vehicle_id: Id,
+    /// This station.
+    pub station_id: Id,
+    /// Zenoh endpoints.
+    pub endpoints: Endpoints,
+    /// Who drives.
+    pub participant: Participant,
+    /// DC or PTGC.
+    pub mode: ControlMode,
+    /// Laps to drive.
+    pub laps: u32,
+    /// Give up after this long.
+    pub time_limit: Duration,
+    /// Seeds the operator's motor noise.
+    pub seed: u64,
+    /// Print a status line each second.
+    pub status: bool,
+    /// Record the session to this MCAP file.
+    pub record: Option<PathBuf>,
+    /// Scheduling of the command path and Zenoh's threads (the video
+    /// decoding stays time-shared, so it yields to them).
+    pub priority: realtime::Priority,
+    /// What the commands echo: the state the simulated operator drives by,
+    /// or the frame on the screen (the vehicle then measures the video
+    /// path's loop delay).
+    pub echo: EchoSource,
+}
+
+/// Why a session failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StationError {
+    /// The road file.
+    #[error(transparent)]
+    Road(#[from] road::RoadError),
+    /// The Zenoh configuration is not usable.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// Zenoh could not be opened or refused a declaration.
+    #[error("zenoh: {0}")]
+    Zenoh(zenoh::Error),
+    /// The recording could not be created.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// The video decoder could not start.
+    #[error(transparent)]
+    Video(#[from] VideoError),
+    /// Real-time scheduling was required and is not permitted.
+    #[error(transparent)]
+    Priority(#[from] realtime::Refused),
+    /// The vehicle did not answer or refused control.
+    #[error("control of {vehicle}: {reason}")]
+    Control {
+        /// The vehicle.
+        vehicle: Id,
+        /// What happened.
+        reason: String,
+    },
+}
+
+impl From<zenoh::Error> for StationError {
+    fn from(e: zenoh::Error) -> Self {
+        Self::Zenoh(e)
+    }
+}
+
+/// What a session gave.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SessionSummary {
+    /// The laps completed, in order.
+    pub laps: Vec<LapMetrics>,
+    /// The lap in progress when the session ended, if any was started.
+    pub unfinished: Option<LapMetrics>,
+    /// The loop delays the vehicle reported, ms, one per state shown.
+    pub delays_ms: Vec<f64>,
+    /// States shown, and older ones dropped.
+    pub states_shown: u64,
+    /// States dropped because a newer one had been shown.
+    pub states_stale: u64,
+    /// Samples that did not decode.
+    pub malformed: u64,
+    /// Guidance messages received.
+    pub guidance: u64,
+    /// Video frames decoded and shown.
+    pub frames_shown: u64,
+    /// Video frames decoded but not shown, as a newer one had arrived with
+    /// them (never shown late).
+    pub frames_superseded: u64,
+    /// Video frames not newer than the one shown (dropped).
+    pub frames_stale: u64,
+    /// Video frames that did not decode.
+    pub frames_bad: u64,
+    /// Commands sent.
+    pub commands: u64,
+    /// Times control was lost and claimed back.
+    pub reclaims: u64,
+    /// Every safety state the vehicle reported, in order of appearance.
+    pub safety: Vec<SafetyState>,
+    /// Seconds the session ran.
+    pub seconds: f64,
+    /// The recording, when one was made and finished.
+    pub recording: Option<RecordingSummary>,
+}
+
+/// Runs a headless session until its laps are done, the time limit passes
+/// or `stop` is set.
+pub fn run(options: &HeadlessOptions, stop: &AtomicBool) -> Result<SessionSummary, StationError> {
+    let mut session = Session::start(options)?;
+    session.control.claim(
+        &mut session.station,
+        &mut session.recording,
+        stop,
+        &options.endpoints.connect,
+    )?;
+    session.begin_driving();
+    while !stop.load(Ordering::Relaxed)
+        && session.summary.laps.len() < options.laps as usize
+        && session.epoch.elapsed() < options.time_limit
+    {
+        session.turn();
+    }
+    Ok(session.finish())
+}
+
+/// A session in progress.
+struct Session<'a> {
+    options: &'a HeadlessOptions,
+    road: RoadGeometry,
+    links: Links,
+    control: ControlClient,
+    station: StationCore,
+    operator: SimulatedOperator,
+    lap: LapRecorder,
+    recording: Recording,
+    /// States and what the video thread tells, in one inbox: whichever
+    /// comes first is answered first.
+    inbox: Receiver<Inbound>,
+    video: VideoThread,
+    refusals: Refusals,
+    summary: SessionSummary,
+    /// Recent states' poses, to draw guidance from its anchor.
+    anchors: VecDeque<(VehicleStamp, Pose2)>,
+    /// The station's clock starts here.
+    epoch: Instant,
+    next_command: Instant,
+    status: StatusLine,
+}
+
+impl<'a> Session<'a> {
+    /// Starts the video thread, takes the scheduling policy (before Zenoh's
+    /// threads start: they inherit it), opens Zenoh, creates the recording.
+    fn start(options: &'a HeadlessOptions) -> Result<Self, StationError> {
+        let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
+        let (inbox_tx, inbox) = mpsc::channel::<Inbound>();
+        let (sample_tx, samples) = mpsc::channel();
+        // Key-frame requests on their own, so they go out while control is
+        // still being claimed (a station joins a running stream).
+        let (key_tx, key_frames) = mpsc::channel();
+        let to_inbox = inbox_tx.clone();
+        let video = VideoThread::spawn(
+            samples,
+            move |event| {
+                let _ = to_inbox.send(Inbound::Video(event));
+            },
+            move |camera| {
+                let _ = key_tx.send(camera);
+            },
+            options.record.is_some(),
+        )?;
+        let resolved = options.priority.resolve()?;
+        if let Some(warning) = &resolved.fallback {
+            tracing::warn!("{warning}");
+        }
+        resolved.scheduling.apply();
+        let links = Links::open(&options.endpoints, &options.vehicle_id, inbox_tx, sample_tx)?;
+        let station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone())
+            .echoing(options.echo);
+        let control = ControlClient::new(
+            links.session(),
+            links.keys.control(),
+            &station,
+            options.mode,
+            key_frames,
+        );
+        Ok(Self {
+            operator: SimulatedOperator::new(
+                options.participant.clone(),
+                road.line.clone(),
+                road.lane_offset,
+                MAX_STEER,
+                options.seed,
+            ),
+            lap: LapRecorder::new(road.line.clone(), road.lane_offset),
+            recording: Recording::new("operator-station", options.record.as_deref())?,
+            options,
+            road,
+            links,
+            control,
+            station,
+            inbox,
+            video,
+            refusals: Refusals::default(),
+            summary: SessionSummary::default(),
+            anchors: VecDeque::new(),
+            epoch: Instant::now(),
+            next_command: Instant::now(),
+            status: StatusLine::new(),
+        })
+    }
+
+    /// Starts the station's clock, the command schedule and the status
+    /// line, once control is claimed.
+    fn begin_driving(&mut self) {
+        self.epoch = Instant::now();
+        self.next_command = Instant::now();
+        self.status = StatusLine::new();
+    }
+
+    /// The station's clock now.
+    fn now(&self) -> StationStamp {
+        StationStamp::from_duration(self.epoch.elapsed())
+    }
+
+    /// One turn of the command loop. What the commands echo (a state, or a
+    /// frame) is answered at once when new (no hold adds to the loop
+    /// delay); without one, a command still goes out every 50 ms.
+    fn turn(&mut self) {
+        let wait = self.next_command.saturating_duration_since(Instant::now());
+        let first = if wait.is_zero() {
+            self.inbox.try_recv().ok()
+        } else {
+            self.inbox.recv_timeout(wait).ok()
+        };
+        let received: Vec<Inbound> = first.into_iter().chain(self.inbox.try_iter()).collect();
+        let now = self.now();
+        let (states, events): (Vec<_>, Vec<_>) = received
+            .into_iter()
+            .partition(|item| matches!(item, Inbound::State(_)));
+        let mut fresh = false;
+        for item in states.into_iter().chain(events) {
+            fresh |= match item {
+                Inbound::State(bytes) => self.on_state(&bytes, now),
+                Inbound::Video(event) => self.on_video(event, now),
+            };
+        }
+        self.control
+            .ask_for_key_frames(&mut self.station, &mut self.recording);
+        if !fresh && Instant::now() < self.next_command {
+            return;
+        }
+        self.next_command = Instant::now() + Duration::from_secs(1) / COMMAND_HZ;
+        self.take_guidance();
+        self.control
+            .reclaim_if_lost(&mut self.station, &mut self.recording);
+        self.send_command(now);
+        if self.options.status {
+            self.status.tick(
+                &self.station,
+                &self.video.counts,
+                self.epoch,
+                self.summary.laps.len() + 1,
+                self.lap.metrics().lap_fraction,
+            );
+        }
+    }
+
+    /// Takes a state sample; whether it is a new one that the commands
+    /// echo.
+    fn on_state(&mut self, bytes: &[u8], now: StationStamp) -> bool {
+        let state = match VehicleState::decode(bytes) {
+            Ok(state) => state,
+            Err(e) => {
+                self.summary.malformed += 1;
+                let reason = decode_reason("state", &e);
+                self.refusals.refuse(&reason, &e, Instant::now());
+                return false;
+            }
+        };
+        self.recording
+            .state(&self.links.keys.state(), bytes, &state);
+        self.anchors
+            .push_back((state.stamp, state.world_from_vehicle));
+        if self.anchors.len() > ANCHORS_KEPT {
+            self.anchors.pop_front();
+        }
+        let sample = self.road.sample(&state);
+        let delay = state.measured_delay;
+        let safety = state.safety;
+        if !self.station.on_state(state, now) {
+            return false;
+        }
+        self.status.shown += 1;
+        if let Some(d) = delay {
+            self.summary.delays_ms.push(d.as_secs_f64() * 1e3);
+        }
+        if self.summary.safety.last() != Some(&safety) {
+            self.summary.safety.push(safety);
+        }
+        self.lap.add(&sample);
+        if self.lap.is_complete() {
+            self.summary.laps.push(self.lap.metrics());
+            self.lap = LapRecorder::new(self.road.line.clone(), self.road.lane_offset);
+        }
+        self.station.echo_source() == EchoSource::State
+    }
+
+    /// Takes an event of the video thread; whether a new frame is on the
+    /// screen and the commands echo it.
+    fn on_video(&mut self, event: VideoEvent, now: StationStamp) -> bool {
+        match event {
+            VideoEvent::Received(r) => {
+                record_video(&mut self.recording, &r);
+                false
+            }
+            VideoEvent::Shown(capture) => {
+                self.station.on_frame(capture, now)
+                    && self.station.echo_source() == EchoSource::Video
+            }
+        }
+    }
+
+    /// Records the guidance that arrived, drawn from its anchor's pose
+    /// where that state is still known.
+    fn take_guidance(&mut self) {
+        while let Some(sample) = self.links.next_guidance() {
+            let bytes = sample.payload().to_bytes();
+            match Guidance::decode(&bytes) {
+                Ok(g) => {
+                    self.summary.guidance += 1;
+                    let anchor = self
+                        .anchors
+                        .iter()
+                        .find(|(stamp, _)| *stamp == g.anchor)
+                        .map(|(_, p)| *p);
+                    self.recording.guidance(
+                        &self.links.keys.guidance(),
+                        &bytes,
+                        &g,
+                        anchor.as_ref(),
+                    );
+                }
+                Err(e) => {
+                    self.summary.malformed += 1;
+                    let reason = decode_reason("guidance", &e);
+                    self.refusals.refuse(&reason, &e, Instant::now());
+                }
+            }
+        }
+    }
+
+    /// The operator's command for what is on the screen, once something is.
+    fn send_command(&mut self, now: StationStamp) {
+        let view = self.station.view();
+        let input = self
+            .operator
+            .step(now.as_nanos() as f64 * 1e-9, view.as_ref());
+        if view.is_none() {
+            return;
+        }
+        let command = self.station.command(&input, now, Buttons::DRIVING);
+        match command.encode() {
+            Ok(bytes) => {
+                self.recording.message(&self.links.keys.command(), &bytes);
+                if self.links.put_command(bytes) {
+                    self.summary.commands += 1;
+                }
+            }
+            Err(e) => tracing::error!("command does not encode: {e}"),
+        }
+    }
+
+    /// Hands control back, stops the video thread, records what it still
+    /// sent, closes the session and sums up.
+    fn finish(mut self) -> SessionSummary {
+        self.control.release(&mut self.station, &mut self.recording);
+        // The video thread ends once the subscriber (its samples' sender) is gone.
+        let closing = self.links.stop_video();
+        let counts = self.video.join();
+        closing.close();
+        for item in self.inbox.try_iter() {
+            if let Inbound::Video(VideoEvent::Received(r)) = item {
+                record_video(&mut self.recording, &r);
+            }
+        }
+        let mut summary = self.summary;
+        summary.frames_shown = VideoCounts::get(&counts.shown);
+        summary.frames_superseded = VideoCounts::get(&counts.superseded);
+        summary.frames_stale = VideoCounts::get(&counts.stale);
+        summary.frames_bad = VideoCounts::get(&counts.bad);
+        summary.malformed += VideoCounts::get(&counts.malformed);
+        let received = self.station.received();
+        summary.states_shown = received.shown;
+        summary.states_stale = received.stale;
+        summary.reclaims = self.control.reclaims;
+        let progress = self.lap.metrics();
+        if progress.lap_fraction > 0.0 && summary.laps.len() < self.options.laps as usize {
+            summary.unfinished = Some(progress);
+        }
+        summary.seconds = self.epoch.elapsed().as_secs_f64();
+        summary.recording = self.recording.finish();
+        summary
+    }
+}
+
+/// Records a video sample as received, with its Foxglove view.
+fn record_video(recording: &mut Recording, r: &Received) {
+    recording.video(&r.key, r.wall, &r.bytes, &r.frame);
+}
+
+/// The status line, once a second: delay, state rate, video rate, speed,
+/// mode, safety, lap progress.
+#[derive(Debug)]
+struct StatusLine {
+    last: Instant,
+    /// States shown since the last line.
+    shown: u64,
+    frames_at_last: u64,
+}
+
+impl StatusLine {
+    fn new() -> Self {
+        Self {
+            last: Instant::now(),
+            shown: 0,
+            frames_at_last: 0,
+        }
+    }
+
+    fn tick(
+        &mut self,
+        station: &StationCore,
+        video: &VideoCounts,
+        epoch: Instant,
+        lap: usize,
+        lap_fraction: f64,
+    ) {
+        let elapsed = self.last.elapsed();
+        if elapsed < Duration::from_secs(1) {
+            return;
+        }
+        let rate = self.shown as f64 / elapsed.as_secs_f64();
+        let frames = VideoCounts::get(&video.shown);
+        let fps = (frames - self.frames_at_last) as f64 / elapsed.as_secs_f64();
+        let t = epoch.elapsed().as_secs_f64();
+        match station.shown() {
+            Some(s) => tracing::info!(
+                "t {t:5.0} s | delay {} | {rate:4.1} states/s | video {fps:4.1} fps | {:5.1} km/h | {:?} | {:?} | lap {lap} {:3.0} %",
+                s.measured_delay.map_or("–".to_owned(), |d| format!(
+                    "{:.0} ms",
+                    d.as_secs_f64() * 1e3
+                )),
+                s.speed * 3.6,
+                s.mode,
+                s.safety,
+                100.0 * lap_fraction,
+            ),
+            None => tracing::info!("t {t:5.0} s | no state yet"),
+        }
+        self.last = Instant::now();
+        self.shown = 0;
+        self.frames_at_last = frames;
+    }
+}

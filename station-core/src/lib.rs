@@ -1,0 +1,14 @@
+//! The operator side of the PTGC teleoperation system, sans-IO: nothing
+//! here reads a clock, sleeps or touches a socket, so the same code runs in
+//! the networked station, in lock-step experiments and in tests.
+//!
+//! - [`station`]: the station core: the newest vehicle state on the screen,
+//!   commands that echo its stamp, control requests;
+//! - [`operator`]: the simulated operator (two-point visual model with
+//!   reaction time, neuromuscular lag, motor noise and a speed policy) and
+//!   its cohorts of participants;
+//! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules.
+
+pub mod metrics;
+pub mod operator;
+pub mod station;

@@ -1,0 +1,204 @@
+//! `vehicle-agent`'s command line: the flags, turned into the options of
+//! [`crate::node`] and [`crate::preview`], and what each prints at the end.
+//!
+//! - `vehicle-agent run`: the networked vehicle (simulated car, control
+//!   core, Zenoh);
+//! - `vehicle-agent sim`: a preview of the simulated world and its sensors.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context as _, bail};
+use clap::{Args, Parser, Subcommand};
+use protocol::session::Endpoints;
+use protocol::{ControlMode, Id};
+
+use crate::node::{self, NodeOptions, NodeSummary};
+use crate::preview::{self, PreviewOptions, PreviewSummary};
+
+/// `vehicle-agent`'s flags.
+#[derive(Debug, Parser)]
+#[command(version, about = "The vehicle side of PTGC teleoperation")]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// `vehicle-agent run`'s flags.
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// Road file (TOML; format in road/src/lib.rs). Default: the paper's
+    /// test road.
+    #[arg(long)]
+    road: Option<PathBuf>,
+    /// The forward lane to start in (0: next to the centre line).
+    #[arg(long, default_value_t = 0)]
+    lane: u32,
+    /// The vehicle's identifier in key expressions.
+    #[arg(long, default_value = "car1")]
+    vehicle_id: String,
+    /// DC or PTGC at start (a station may switch).
+    #[arg(long, value_enum, default_value = "ptgc")]
+    mode: ControlMode,
+    #[command(flatten)]
+    endpoints: Endpoints,
+    /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Record the session to this MCAP file: every protocol message, the
+    /// pose, the predicted trajectories and the LiDAR for Foxglove.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Do not stream the camera.
+    #[arg(long)]
+    no_camera: bool,
+    /// Scheduling of the control loop and its Zenoh threads: realtime
+    /// (SCHED_FIFO) keeps the command path punctual when the camera and
+    /// other programs keep the cores busy; auto uses it where permitted.
+    #[arg(long, value_enum, default_value = "auto")]
+    priority: realtime::Priority,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the networked vehicle: the simulated car in real time, the control
+    /// core (DC or PTGC behind the safety gate) and Zenoh. Peer mode; listens
+    /// on tcp/127.0.0.1:7447 unless told otherwise; multicast scouting off
+    /// unless --scouting.
+    Run(RunArgs),
+    /// Drive the simulated car along a road with a scripted lane follower and
+    /// write its sensors' output: camera PNGs, BEV PNGs, the H.264 stream and
+    /// the trajectory (CSV).
+    Sim(SimArgs),
+}
+
+/// `vehicle-agent sim`'s flags.
+#[derive(Debug, Args)]
+struct SimArgs {
+    /// Road file (TOML; format in road/src/lib.rs), e.g.
+    /// road/roads/ptgc-test-road.toml.
+    #[arg(long)]
+    road: PathBuf,
+    /// Simulated seconds.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Cruising speed of the scripted driver, m/s.
+    #[arg(long, default_value_t = 10.0)]
+    speed: f64,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// H.264 bitrate, bit/s.
+    #[arg(long, default_value_t = 2_000_000)]
+    bitrate: u32,
+}
+
+/// Runs what the flags ask for.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Run(args) => {
+            let options = node_options(args)?;
+            let stop = stop_on_signal()?;
+            let summary = node::run(&options, &stop).context("vehicle-agent run")?;
+            print_node_summary(&summary);
+        }
+        Command::Sim(args) => {
+            let out = args.out.clone();
+            let summary = preview::run(&preview_options(args)).context("vehicle-agent sim")?;
+            print_preview_summary(&summary, &out);
+        }
+    }
+    Ok(())
+}
+
+/// Logs to standard error, at `info` unless `RUST_LOG` says otherwise.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let log = tracing_subscriber::fmt().with_env_filter(filter);
+    log.with_writer(std::io::stderr).with_target(false).init();
+}
+
+/// A flag set on Ctrl-C and SIGTERM.
+fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("cannot handle Ctrl-C")?;
+    Ok(stop)
+}
+
+fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {
+    let vehicle_id = Id::new(&args.vehicle_id).context("--vehicle-id")?;
+    let duration = match args.seconds {
+        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => bail!("--seconds is {s}; allowed: more than 0"),
+        None => None,
+    };
+    Ok(NodeOptions {
+        road: args.road,
+        start_lane: args.lane,
+        vehicle_id,
+        endpoints: args.endpoints.or_listen_on_loopback(),
+        mode: args.mode,
+        duration,
+        record: args.record,
+        camera: !args.no_camera,
+        priority: args.priority,
+    })
+}
+
+fn preview_options(args: SimArgs) -> PreviewOptions {
+    PreviewOptions {
+        road: args.road,
+        seconds: args.seconds,
+        out: args.out,
+        speed: args.speed,
+        seed: args.seed,
+        bitrate_bps: args.bitrate,
+    }
+}
+
+fn print_node_summary(summary: &NodeSummary) {
+    let mut refused: Vec<_> = summary.refused.iter().collect();
+    refused.sort();
+    println!(
+        "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states and {} video frames ({} not made while busy), accepted {} commands, refused {:?}, {} late physics steps",
+        summary.seconds,
+        summary.distance,
+        summary.states,
+        summary.frames,
+        summary.frames_dropped,
+        summary.commands,
+        refused,
+        summary.late_steps
+    );
+    if let Some(recording) = &summary.recording {
+        let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();
+        println!(
+            "vehicle-agent: recorded {total} messages to {} ({:?})",
+            recording.path.display(),
+            recording.messages
+        );
+    }
+}
+
+fn print_preview_summary(summary: &PreviewSummary, out: &std::path::Path) {
+    println!(
+        "wrote {} camera and {} BEV frames, {} KiB of H.264 and the trajectory to {}; \
+         drove {:.0} m",
+        summary.frames,
+        summary.frames,
+        summary.h264_bytes / 1024,
+        out.display(),
+        summary.distance_m
+    );
+    for event in &summary.events {
+        println!("event: {event:?}");
+    }
+}

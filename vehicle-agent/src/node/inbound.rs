@@ -1,0 +1,111 @@
+//! What arrives at the vehicle: commands (decoded, recorded, given to the
+//! core, refusals counted by reason) and control requests (answered by the
+//! core; a key-frame request also reaches the camera).
+
+use std::time::Instant;
+
+use protocol::{
+    Command, ControlAction, ControlReply, ControlRequest, Message, ReplyStatus, VehicleStamp,
+};
+use vehicle_control::agent::CommandError;
+use vehicle_sim::VehicleSnapshot;
+use zenoh::Wait as _;
+use zenoh::query::Query;
+use zenoh::sample::Sample;
+
+use super::Node;
+use protocol::refusals::decode_reason;
+
+use super::refusals::command_reason;
+
+impl Node {
+    /// Gives the commands that arrived to the core, each stamped with the
+    /// vehicle clock at its arrival.
+    pub(super) fn take_commands(
+        &mut self,
+        arrived: Vec<(Instant, Sample)>,
+        snapshot: &VehicleSnapshot,
+    ) {
+        for (at, sample) in arrived {
+            let bytes = sample.payload().to_bytes();
+            match Command::decode(&bytes) {
+                Ok(command) => {
+                    self.recording.message(&self.links.keys.command(), &bytes);
+                    self.on_command(&command, self.clock.stamp(at), snapshot);
+                }
+                Err(e) => self.refuse(&decode_reason("command", &e), &e),
+            }
+        }
+    }
+
+    fn on_command(&mut self, command: &Command, at: VehicleStamp, snapshot: &VehicleSnapshot) {
+        match self.core.on_command(command, at, None) {
+            Ok(_) => self.accepted(snapshot),
+            Err(CommandError::Plan(e)) => {
+                // The command drives the car all the same.
+                self.accepted(snapshot);
+                self.refuse("no plan", &e);
+            }
+            Err(e) => self.refuse(command_reason(&e), &e),
+        }
+    }
+
+    fn accepted(&mut self, snapshot: &VehicleSnapshot) {
+        self.summary.commands += 1;
+        self.stops.last_command = Some((snapshot.position, snapshot.speed));
+    }
+
+    /// Answers every control request that is waiting.
+    pub(super) fn answer_requests(&mut self, now: VehicleStamp) {
+        while let Some(query) = self.links.next_request() {
+            if let Some(reply) = self.on_request(&query, now) {
+                self.reply(&query, &reply);
+            }
+        }
+    }
+
+    /// The reply to one request; None (no answer) for a request with no
+    /// payload at all.
+    fn on_request(&mut self, query: &Query, now: VehicleStamp) -> Option<ControlReply> {
+        let Some(payload) = query.payload().map(|p| p.to_bytes()) else {
+            self.refuse("malformed request", &"no payload");
+            return None;
+        };
+        match ControlRequest::decode(&payload) {
+            Ok(request) => {
+                self.recording.message(&self.links.keys.control(), &payload);
+                if let (ControlAction::RequestKeyFrame { camera_id }, Some(camera)) =
+                    (&request.action, &self.camera)
+                    && *camera_id == self.links.camera_id
+                {
+                    camera.request_key_frame();
+                }
+                Some(self.core.on_request(&request, now))
+            }
+            Err(e) => {
+                self.refuse(&decode_reason("request", &e), &e);
+                Some(ControlReply {
+                    request_id: 0,
+                    status: ReplyStatus::Rejected,
+                    reason: format!("malformed request: {e}"),
+                    controller_id: None,
+                    mode: self.core.mode(),
+                    safety: self.core.safety(now),
+                })
+            }
+        }
+    }
+
+    fn reply(&mut self, query: &Query, reply: &ControlReply) {
+        let key = self.links.keys.control();
+        match reply.encode() {
+            Ok(bytes) => {
+                self.recording.message(&key, &bytes);
+                if let Err(e) = query.reply(key, bytes).wait() {
+                    tracing::warn!("could not answer a control request: {e}");
+                }
+            }
+            Err(e) => tracing::error!("control reply does not encode: {e}"),
+        }
+    }
+}

@@ -1,0 +1,364 @@
+//! `vehicle-agent run`: the networked vehicle. The simulated car runs in
+//! real time at the physics rate; the control core ([`AgentCore`]) takes the
+//! commands and control requests that arrive over Zenoh; the state (20 Hz)
+//! and the guidance go out; a liveliness token says the vehicle is up.
+//!
+//! Nothing from the network can panic the agent: every sample is decoded
+//! and validated by `protocol`, and whatever is refused is counted and
+//! logged (at most once a second per kind, so a flood cannot flood the log).
+//!
+//! One physics step is a list of named steps ([`Node::step`]): take the
+//! commands that arrived ([`inbound`]), record the state history, answer
+//! control requests, run the core and the car, and at 20 Hz publish and
+//! record ([`outbound`]).
+
+mod inbound;
+mod links;
+mod outbound;
+mod refusals;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use camera::stream::{CameraStream, StreamError, StreamSettings};
+use nalgebra::Point2;
+use protocol::refusals::Refusals;
+use protocol::session::{Endpoints, SessionError};
+use protocol::{ControlMode, Id, SafetyState, VehicleStamp};
+use recording::{RecordError, Recording, RecordingSummary};
+use road::{RoadError, RoadNetwork};
+use vehicle_control::agent::{AgentConfig, AgentCore, Step};
+use vehicle_control::gate::GateConfig;
+use vehicle_control::predictor::Ctra;
+use vehicle_control::stanley::StanleyError;
+use vehicle_control::vehicle_clock;
+use vehicle_sim::lidar::{Lidar, LidarConfig};
+use vehicle_sim::rig::vehicle_from_camera;
+use vehicle_sim::{Sim, SimConfig, SimError, SimEvent};
+
+use links::Links;
+
+/// States published per second.
+pub const STATE_HZ: u32 = 20;
+/// The camera's name.
+const CAMERA_ID: &str = "front";
+/// The camera's target bitrate, bit/s.
+const CAMERA_BITRATE_BPS: u32 = 2_000_000;
+
+/// How the agent runs.
+#[derive(Debug, Clone)]
+pub struct NodeOptions {
+    /// The road file (None: the paper's test road).
+    pub road: Option<PathBuf>,
+    /// The forward lane the car starts in.
+    pub start_lane: u32,
+    /// The vehicle's identifier (key expressions, states).
+    pub vehicle_id: Id,
+    /// Zenoh endpoints.
+    pub endpoints: Endpoints,
+    /// DC or PTGC at start (a station may switch).
+    pub mode: ControlMode,
+    /// Stop after this long (None: until stopped).
+    pub duration: Option<Duration>,
+    /// Record the session to this MCAP file (with the LiDAR at 20 Hz).
+    pub record: Option<PathBuf>,
+    /// Stream the driver's view (800 × 600, H.264, 20 Hz).
+    pub camera: bool,
+    /// Scheduling of the control loop and Zenoh's threads (the camera's
+    /// rendering stays time-shared, so it yields to them).
+    pub priority: realtime::Priority,
+}
+
+/// Why the agent stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// The road file.
+    #[error(transparent)]
+    Road(#[from] RoadError),
+    /// The simulation refused the road.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The Zenoh configuration is not usable.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// Zenoh could not be opened or refused a declaration.
+    #[error("zenoh: {0}")]
+    Zenoh(zenoh::Error),
+    /// The recording could not be created.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// The control core refused its configuration.
+    #[error("control core: {0}")]
+    Core(#[from] StanleyError),
+    /// The camera could not start.
+    #[error("{0} (run without the camera: --no-camera)")]
+    Camera(#[from] StreamError),
+    /// Real-time scheduling was required and is not permitted.
+    #[error(transparent)]
+    Priority(#[from] realtime::Refused),
+}
+
+impl From<zenoh::Error> for NodeError {
+    fn from(e: zenoh::Error) -> Self {
+        Self::Zenoh(e)
+    }
+}
+
+/// What the agent did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NodeSummary {
+    /// Simulated (= wall) seconds run.
+    pub seconds: f64,
+    /// States published.
+    pub states: u64,
+    /// Commands accepted.
+    pub commands: u64,
+    /// Samples and requests refused, by reason.
+    pub refused: HashMap<String, u64>,
+    /// Distance driven, m.
+    pub distance: f64,
+    /// How many physics steps started late by more than one step.
+    pub late_steps: u64,
+    /// Every time commands stopped and the car came to rest.
+    pub stops: Vec<StopRecord>,
+    /// Video frames published.
+    pub frames: u64,
+    /// Frames not made because the previous one was still being made.
+    pub frames_dropped: u64,
+    /// The recording, when one was made and finished.
+    pub recording: Option<RecordingSummary>,
+}
+
+/// The car brought to rest after commands stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopRecord {
+    /// Speed when the last command arrived, m/s.
+    pub speed: f64,
+    /// Distance from there to rest, m.
+    pub distance: f64,
+    /// The gate's bound for that speed, m.
+    pub bound: f64,
+}
+
+/// Runs the agent until `stop` is set or the duration has passed.
+pub fn run(options: &NodeOptions, stop: &AtomicBool) -> Result<NodeSummary, NodeError> {
+    let mut node = Node::start(options)?;
+    while !stop.load(Ordering::Relaxed) && !node.is_over(options.duration) {
+        node.step();
+    }
+    Ok(node.finish())
+}
+
+/// The vehicle's clock (from 1 s at the start, [`vehicle_clock`]) and the
+/// physics steps' schedule on it.
+#[derive(Debug, Clone, Copy)]
+struct Clock {
+    start: Instant,
+    dt: Duration,
+}
+
+impl Clock {
+    fn stamp(&self, at: Instant) -> VehicleStamp {
+        vehicle_clock(at.duration_since(self.start))
+    }
+
+    /// When physics step `step` is due.
+    fn due(&self, step: u64) -> Instant {
+        self.start + Duration::from_nanos(step.saturating_mul(self.dt.as_nanos() as u64))
+    }
+}
+
+/// Where and how fast the car was at the last accepted command, until the
+/// car comes to rest after commands stopped.
+#[derive(Debug)]
+struct StopWatch {
+    gate: GateConfig,
+    last_command: Option<(Point2<f64>, f64)>,
+}
+
+/// The running agent: the car, the core, the links and what it counts.
+struct Node {
+    sim: Sim,
+    core: AgentCore,
+    links: Links,
+    camera: Option<CameraStream>,
+    recording: Recording,
+    /// The LiDAR, scanned only for the recording.
+    lidar: Option<Lidar>,
+    refusals: Refusals,
+    summary: NodeSummary,
+    clock: Clock,
+    step: u64,
+    per_state: u64,
+    last_position: Point2<f64>,
+    last_safety: SafetyState,
+    stops: StopWatch,
+}
+
+impl Node {
+    /// Loads the road, starts the camera, takes the scheduling policy
+    /// (before Zenoh's threads start: they inherit it), builds the car and
+    /// the core, opens Zenoh, then creates the recording (so a failed start
+    /// leaves no empty file).
+    fn start(options: &NodeOptions) -> Result<Self, NodeError> {
+        let network = RoadNetwork::load_or_test_road(options.road.as_deref())?;
+        let camera_id = Id::new(CAMERA_ID).unwrap_or_else(|e| unreachable!("{CAMERA_ID}: {e}"));
+        let camera = if options.camera {
+            let settings = StreamSettings {
+                camera_id: camera_id.clone(),
+                vehicle_from_camera: vehicle_from_camera(),
+                bitrate_bps: CAMERA_BITRATE_BPS,
+            };
+            Some(CameraStream::start(&network, settings)?)
+        } else {
+            None
+        };
+        let resolved = options.priority.resolve()?;
+        if let Some(warning) = &resolved.fallback {
+            tracing::warn!("{warning}");
+        }
+        resolved.scheduling.apply();
+        let sim = Sim::new(
+            network,
+            SimConfig {
+                start_lane: options.start_lane,
+                ..SimConfig::default()
+            },
+        )?;
+        let params = sim.config().vehicle;
+        let physics_hz = sim.config().physics_hz;
+        let core = AgentCore::new(
+            AgentConfig {
+                mode: options.mode,
+                ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
+            },
+            Box::new(Ctra::for_vehicle(&params)),
+        )?;
+        let links = Links::open(&options.endpoints, &options.vehicle_id, &camera_id)?;
+        tracing::info!(
+            "vehicle {}: up, {:?}, keys {}, {:?} scheduling",
+            options.vehicle_id,
+            options.mode,
+            links.keys.state(),
+            resolved.scheduling
+        );
+        let recording = Recording::new("vehicle-agent", options.record.as_deref())?;
+        let lidar = recording
+            .is_on()
+            .then(|| Lidar::new(LidarConfig::hdl32e(), 1));
+        Ok(Self {
+            last_position: sim.snapshot().position,
+            stops: StopWatch {
+                gate: GateConfig::for_vehicle(&params),
+                last_command: None,
+            },
+            sim,
+            core,
+            links,
+            camera,
+            recording,
+            lidar,
+            refusals: Refusals::default(),
+            summary: NodeSummary::default(),
+            clock: Clock {
+                start: Instant::now(),
+                dt: Duration::from_secs(1) / physics_hz,
+            },
+            step: 0,
+            per_state: u64::from(physics_hz / STATE_HZ),
+            last_safety: SafetyState::Idle,
+        })
+    }
+
+    /// Whether the next step is due after the run's duration.
+    fn is_over(&self, duration: Option<Duration>) -> bool {
+        let due = self.clock.due(self.step);
+        duration.is_some_and(|d| due.duration_since(self.clock.start) >= d)
+    }
+
+    /// One physics step, as named steps.
+    fn step(&mut self) {
+        let due = self.clock.due(self.step);
+        let arrived = self.links.commands_until(due);
+        if Instant::now().duration_since(due) > self.clock.dt {
+            self.summary.late_steps += 1;
+        }
+        let now = self.clock.stamp(Instant::now());
+        let snapshot = self.sim.snapshot();
+        let car = snapshot.car_state();
+        self.take_commands(arrived, &snapshot);
+        if let Err(e) = self.core.record_state(now, &car) {
+            // Only a clock that went backwards or a broken simulation.
+            self.refuse("state history", &e);
+        }
+        self.answer_requests(now);
+        let out = self.core.control(now, &car, self.clock.dt.as_secs_f64());
+        self.drive(&out);
+        if self.step.is_multiple_of(self.per_state) {
+            self.publish_state(now, &car);
+            self.publish_guidance();
+            self.capture(now, &snapshot);
+            self.record_lidar();
+        }
+        self.publish_frames();
+        self.step += 1;
+    }
+
+    /// Applies the core's controls to the car for one step; logs safety
+    /// changes, collisions and leaving the road; counts the distance and
+    /// every stop after commands ended.
+    fn drive(&mut self, out: &Step) {
+        if out.safety != self.last_safety {
+            tracing::info!("safety {:?} -> {:?}", self.last_safety, out.safety);
+            self.last_safety = out.safety;
+        }
+        self.sim.step(out.controls);
+        for event in self.sim.take_events() {
+            if matches!(
+                event,
+                SimEvent::Collision { .. } | SimEvent::LeftRoad { .. }
+            ) {
+                tracing::warn!("{event:?}");
+            }
+        }
+        let after = self.sim.snapshot();
+        self.summary.distance += (after.position - self.last_position).norm();
+        self.last_position = after.position;
+        let stopping = matches!(out.safety, SafetyState::MinimalRiskStop | SafetyState::Idle);
+        if stopping
+            && after.speed.abs() < 0.1
+            && let Some((from, speed)) = self.stops.last_command.take()
+        {
+            let stop = StopRecord {
+                speed,
+                distance: (after.position - from).norm(),
+                bound: self.stops.gate.stop_distance(speed),
+            };
+            tracing::info!(
+                "at rest {:.1} m after the last command at {:.1} m/s (bound {:.1} m)",
+                stop.distance,
+                stop.speed,
+                stop.bound
+            );
+            self.summary.stops.push(stop);
+        }
+    }
+
+    /// Counts and (rate-limited) logs a refusal.
+    fn refuse(&mut self, reason: &str, detail: &dyn std::fmt::Display) {
+        self.refusals.refuse(reason, detail, Instant::now());
+    }
+
+    /// Ends the run: the counts, the finished recording, the session closed.
+    fn finish(mut self) -> NodeSummary {
+        self.summary.seconds = self.clock.start.elapsed().as_secs_f64();
+        self.summary.refused = self.refusals.into_counts();
+        self.summary.recording = self.recording.finish();
+        // The camera thread ends before the session closes.
+        drop(self.camera);
+        self.links.close();
+        self.summary
+    }
+}

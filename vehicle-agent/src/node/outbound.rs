@@ -1,0 +1,102 @@
+//! What the vehicle sends, at 20 Hz: the state, the guidance (the plan for
+//! the station's overlay), the camera's frames; each recorded with its
+//! Foxglove view, and the LiDAR into the recording only.
+
+use protocol::{Message, Pose2, VehicleStamp};
+use vehicle_control::vehicle::CarState;
+use vehicle_sim::VehicleSnapshot;
+
+use super::Node;
+
+impl Node {
+    /// Publishes and records the state at `now`.
+    pub(super) fn publish_state(&mut self, now: VehicleStamp, car: &CarState) {
+        let state = self.core.vehicle_state(now, car);
+        match state.encode() {
+            Ok(bytes) => {
+                self.recording
+                    .state(&self.links.keys.state(), &bytes, &state);
+                if self.links.put_state(bytes) {
+                    self.summary.states += 1;
+                }
+            }
+            Err(e) => tracing::error!("state does not encode: {e}"),
+        }
+    }
+
+    /// Publishes and records a plan not yet published.
+    pub(super) fn publish_guidance(&mut self) {
+        let Some(guidance) = self.core.guidance() else {
+            return;
+        };
+        match guidance.encode() {
+            Ok(bytes) => {
+                let world_from_anchor = self.core.state_at(guidance.anchor).map(|a| Pose2 {
+                    x: a.x,
+                    y: a.y,
+                    yaw: a.yaw,
+                });
+                self.recording.guidance(
+                    &self.links.keys.guidance(),
+                    &bytes,
+                    &guidance,
+                    world_from_anchor.as_ref(),
+                );
+                // Guidance is for the overlay: a lost one is replaced by the next.
+                let _ = self.links.put_guidance(bytes);
+            }
+            Err(e) => tracing::error!("guidance does not encode: {e}"),
+        }
+    }
+
+    /// Asks the camera for a frame of the car as it is at `now`.
+    pub(super) fn capture(&mut self, now: VehicleStamp, snapshot: &VehicleSnapshot) {
+        if let Some(camera) = &self.camera
+            && !camera.capture(now, snapshot.world_from_vehicle)
+        {
+            self.summary.frames_dropped += 1;
+        }
+    }
+
+    /// Records a LiDAR frame, when recording.
+    pub(super) fn record_lidar(&mut self) {
+        if let Some(lidar) = self.lidar.as_mut() {
+            let points: Vec<[f32; 4]> = lidar
+                .scan(&self.sim)
+                .iter()
+                .map(|p| {
+                    let v = p.point_in_vehicle;
+                    [v.x, v.y, v.z, p.intensity]
+                })
+                .collect();
+            self.recording.lidar(&points);
+        }
+    }
+
+    /// Publishes and records the frames the camera has finished.
+    pub(super) fn publish_frames(&mut self) {
+        while let Some(frame) = self.camera.as_ref().and_then(|c| c.try_frame()) {
+            let frame = match frame {
+                Ok(frame) => frame,
+                Err(e) => {
+                    self.refuse("camera", &e);
+                    continue;
+                }
+            };
+            match frame.encode() {
+                Ok(bytes) => {
+                    self.recording.video(
+                        &self.links.video_key,
+                        recording::wall_nanos(),
+                        &bytes,
+                        &frame,
+                    );
+                    if self.links.put_video(bytes) {
+                        self.summary.frames += 1;
+                    }
+                }
+                Err(e) => tracing::error!("video frame does not encode: {e}"),
+            }
+        }
+    }
+}

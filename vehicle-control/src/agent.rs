@@ -1,0 +1,509 @@
+//! The vehicle's control core: DC or PTGC (switchable at run time) behind
+//! the safety gate, sans-IO. The networked agent and the lock-step runner
+//! drive the same core:
+//!
+//! - [`AgentCore::record_state`] at every control step, with the car's state;
+//! - [`AgentCore::on_command`] for every command received: the lease is
+//!   checked, the aligner measures t_d and pairs it with s(t − t_d), the
+//!   predictor plans from there;
+//! - [`AgentCore::on_request`] for control requests (claim, release, mode,
+//!   e-stop);
+//! - [`AgentCore::control`] at every control step: DC applies the newest
+//!   command, PTGC tracks the newest plan from its preview point at
+//!   t_d = now − anchor (eq. 11–15); the gate limits either;
+//! - [`AgentCore::vehicle_state`] and [`AgentCore::guidance`] give what the
+//!   vehicle publishes.
+
+use std::time::Duration;
+
+use protocol::{
+    Command, ControlMode, ControlReply, ControlRequest, FieldError, Guidance, Id, Pose2,
+    SafetyState, Trajectory, VehicleStamp, VehicleState,
+};
+
+use crate::PlanarState;
+use crate::aligner::{
+    AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts, StateSample,
+};
+use crate::bev::Bev;
+use crate::gate::{GateConfig, SafetyGate};
+use crate::predictor::{CommandInput, Horizon, PredictError, Predictor};
+use crate::stanley::{Stanley, StanleyConfig, StanleyError, sample};
+use crate::vehicle::{CarState, Controls, VehicleParams};
+
+/// How the core is set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentConfig {
+    /// The vehicle's identifier, in every state published.
+    pub vehicle_id: Id,
+    /// The framework at start.
+    pub mode: ControlMode,
+    /// Delay measurement, rejection limits and the predictor's history.
+    pub aligner: AlignerConfig,
+    /// Lease, watchdog and limits.
+    pub gate: GateConfig,
+    /// The tracker.
+    pub stanley: StanleyConfig,
+    /// The predictor's horizon (default 2 s at 0.1 s).
+    pub horizon: Horizon,
+}
+
+impl AgentConfig {
+    /// Defaults for `params`' car, starting in PTGC.
+    pub fn for_vehicle(vehicle_id: Id, params: &VehicleParams) -> Self {
+        Self {
+            vehicle_id,
+            mode: ControlMode::Ptgc,
+            aligner: AlignerConfig::default(),
+            gate: GateConfig::for_vehicle(params),
+            stanley: StanleyConfig::for_vehicle(params),
+            horizon: Horizon::default(),
+        }
+    }
+}
+
+/// Why a received command does not drive the car.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CommandError {
+    /// Its station does not hold the control lease.
+    #[error("station {station} does not hold the control lease (held by {})", holder.as_ref().map_or("nobody".to_owned(), Id::to_string))]
+    NotInControl {
+        /// The sender.
+        station: Id,
+        /// Who holds the lease.
+        holder: Option<Id>,
+    },
+    /// The aligner rejected it.
+    #[error(transparent)]
+    Rejected(#[from] Rejection),
+    /// The predictor failed or gave an invalid plan; the command still
+    /// counts (DC applies it), the previous plan stays.
+    #[error("no plan from this command: {0}")]
+    Plan(#[from] PlanError),
+}
+
+/// Why a command gave no plan.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The predictor failed.
+    #[error(transparent)]
+    Predictor(#[from] PredictError),
+    /// The predictor's trajectories break the protocol's rules for guidance
+    /// (not finite, not ordered in time, probabilities that do not sum to one).
+    #[error("invalid prediction: {0}")]
+    Invalid(#[from] FieldError),
+}
+
+/// A plan: the predictor's trajectories from an anchor, in its frame.
+#[derive(Debug, Clone, PartialEq)]
+struct Plan {
+    anchor: StateSample,
+    trajectories: Vec<Trajectory>,
+    chosen: usize,
+}
+
+/// What one control step decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The controls for the car.
+    pub controls: Controls,
+    /// The gate's state.
+    pub safety: SafetyState,
+    /// The framework in use.
+    pub mode: ControlMode,
+}
+
+/// The core.
+pub struct AgentCore {
+    config: AgentConfig,
+    aligner: Aligner,
+    gate: SafetyGate,
+    stanley: Stanley,
+    predictor: Box<dyn Predictor + Send>,
+    latest: Option<AlignedCommand>,
+    plan: Option<Plan>,
+    plan_published: bool,
+    not_in_control: u64,
+    plan_failures: u64,
+    state_seq: u64,
+    guidance_seq: u64,
+}
+
+impl std::fmt::Debug for AgentCore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AgentCore")
+            .field("config", &self.config)
+            .field("gate", &self.gate)
+            .field("latest", &self.latest)
+            .finish_non_exhaustive()
+    }
+}
+
+impl AgentCore {
+    /// A core with nobody in control.
+    pub fn new(
+        config: AgentConfig,
+        predictor: Box<dyn Predictor + Send>,
+    ) -> Result<Self, StanleyError> {
+        Ok(Self {
+            aligner: Aligner::new(config.aligner),
+            gate: SafetyGate::new(config.gate, config.mode),
+            stanley: Stanley::new(config.stanley)?,
+            config,
+            predictor,
+            latest: None,
+            plan: None,
+            plan_published: true,
+            not_in_control: 0,
+            plan_failures: 0,
+            state_seq: 0,
+            guidance_seq: 0,
+        })
+    }
+
+    /// The framework in use.
+    pub fn mode(&self) -> ControlMode {
+        self.gate.mode()
+    }
+
+    /// The gate's state at `now`.
+    pub fn safety(&self, now: VehicleStamp) -> SafetyState {
+        self.gate.state(now)
+    }
+
+    /// The newest command that drives the car.
+    pub fn latest_command(&self) -> Option<&AlignedCommand> {
+        self.latest.as_ref()
+    }
+
+    /// Commands the aligner rejected, by kind.
+    pub fn rejections(&self) -> &RejectionCounts {
+        self.aligner.rejections()
+    }
+
+    /// Commands ignored because their station did not hold the lease.
+    pub fn not_in_control(&self) -> u64 {
+        self.not_in_control
+    }
+
+    /// Commands after which the predictor gave no usable plan.
+    pub fn plan_failures(&self) -> u64 {
+        self.plan_failures
+    }
+
+    /// The car's recorded state at `stamp` (interpolated), if the history
+    /// covers it: where a plan's anchor was, for example.
+    pub fn state_at(&self, stamp: VehicleStamp) -> Option<PlanarState> {
+        self.aligner.state_at(stamp)
+    }
+
+    /// Records the car's state at `now` (every control step).
+    pub fn record_state(&mut self, now: VehicleStamp, car: &CarState) -> Result<(), HistoryError> {
+        self.aligner.record_state(StateSample {
+            stamp: now,
+            world: car.world,
+        })
+    }
+
+    /// Takes a command received at `now`; `bev` is the BEV the predictor
+    /// may use. An accepted command drives the car from the next
+    /// [`Self::control`] on; so does one that fails only with
+    /// [`CommandError::Predictor`].
+    pub fn on_command(
+        &mut self,
+        command: &Command,
+        now: VehicleStamp,
+        bev: Option<&Bev>,
+    ) -> Result<AlignedCommand, CommandError> {
+        if !self.gate.admits(&command.station_id, now) {
+            // Anyone may stop the car; nothing else counts.
+            self.gate.on_command(command, now);
+            self.not_in_control += 1;
+            return Err(CommandError::NotInControl {
+                station: command.station_id.clone(),
+                holder: self.gate.controller(now).cloned(),
+            });
+        }
+        let aligned = self.aligner.on_command(command, now)?;
+        self.gate.on_command(command, now);
+        let planned = self.plan(&aligned, bev);
+        self.latest = Some(aligned.clone());
+        match planned {
+            Ok(()) => Ok(aligned),
+            Err(reason) => {
+                self.plan_failures += 1;
+                Err(CommandError::Plan(reason))
+            }
+        }
+    }
+
+    fn plan(&mut self, aligned: &AlignedCommand, bev: Option<&Bev>) -> Result<(), PlanError> {
+        let input = self.aligner.predictor_input(aligned);
+        let trajectories = self.predictor.predict(&input, bev, &self.config.horizon)?;
+        let chosen = trajectories
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.probability.total_cmp(&b.1.probability))
+            .map_or(0, |(i, _)| i);
+        // The protocol's rules for guidance are the plan's rules: finite,
+        // ordered in time, probabilities that sum to one.
+        let candidate = Guidance {
+            seq: 0,
+            anchor: aligned.anchor.stamp,
+            trajectories,
+            chosen,
+            preview_point: protocol::Point2 { x: 0.0, y: 0.0 },
+            delay: aligned.delay,
+        };
+        candidate.validate()?;
+        self.plan = Some(Plan {
+            anchor: aligned.anchor,
+            trajectories: candidate.trajectories,
+            chosen,
+        });
+        self.plan_published = false;
+        Ok(())
+    }
+
+    /// Answers a control request received at `now`.
+    pub fn on_request(&mut self, request: &ControlRequest, now: VehicleStamp) -> ControlReply {
+        let reply = self.gate.on_request(request, now);
+        if self.gate.controller(now).is_none() {
+            // Nobody drives: forget the last driver's command and plan.
+            self.latest = None;
+            self.plan = None;
+        }
+        reply
+    }
+
+    /// One control step of `dt` seconds at `now` for the car in `car`.
+    pub fn control(&mut self, now: VehicleStamp, car: &CarState, dt: f64) -> Step {
+        let mode = self.gate.mode();
+        let wanted = match (&self.latest, mode) {
+            (None, _) => Controls {
+                brake: 1.0,
+                ..Controls::default()
+            },
+            (Some(latest), ControlMode::Dc) => controls(&latest.input),
+            (Some(latest), ControlMode::Ptgc) => self.track(now, car, &latest.input),
+        };
+        let out = self.gate.apply(now, wanted, car.world.speed, car.accel, dt);
+        Step {
+            controls: out.controls,
+            safety: out.state,
+            mode,
+        }
+    }
+
+    /// PTGC: the plan from its preview point at t_d = now − anchor; past
+    /// the horizon (only in a minimal-risk stop) its last point.
+    fn track(&self, now: VehicleStamp, car: &CarState, pedals: &CommandInput) -> Controls {
+        let Some(plan) = &self.plan else {
+            // No plan yet (the predictor failed on every command so far).
+            return Controls {
+                steering: 0.0,
+                throttle: 0.0,
+                brake: 1.0,
+            };
+        };
+        let t_d = now
+            .checked_since(plan.anchor.stamp)
+            .unwrap_or(Duration::ZERO)
+            .min(self.config.horizon.duration());
+        let current = car.world.in_frame_of(&plan.anchor.world);
+        let trajectory = &plan.trajectories[plan.chosen];
+        match self.stanley.track(trajectory, t_d, &current, pedals) {
+            Ok(tracking) => tracking.controls,
+            // A validated plan within its horizon always tracks; should it
+            // not, stop rather than guess.
+            Err(_) => Controls {
+                steering: 0.0,
+                throttle: 0.0,
+                brake: 1.0,
+            },
+        }
+    }
+
+    /// The state to publish at `now` for the car in `car`.
+    pub fn vehicle_state(&mut self, now: VehicleStamp, car: &CarState) -> VehicleState {
+        self.state_seq += 1;
+        VehicleState {
+            vehicle_id: self.config.vehicle_id.clone(),
+            seq: self.state_seq,
+            stamp: now,
+            world_from_vehicle: Pose2 {
+                x: car.world.x,
+                y: car.world.y,
+                yaw: car.world.yaw,
+            },
+            speed: car.world.speed.clamp(-100.0, 100.0),
+            yaw_rate: car.yaw_rate.clamp(-10.0, 10.0),
+            accel: car.accel.clamp(-100.0, 100.0),
+            steering_angle: car.steer.clamp(-1.5, 1.5),
+            mode: self.gate.mode(),
+            safety: self.gate.state(now),
+            measured_delay: self.latest.as_ref().map(|c| c.delay),
+            controller_id: self.gate.controller(now).cloned(),
+        }
+    }
+
+    /// The newest plan, once: `None` when it has been published already.
+    pub fn guidance(&mut self) -> Option<Guidance> {
+        if self.plan_published {
+            return None;
+        }
+        let plan = self.plan.as_ref()?;
+        let delay = self.latest.as_ref().map_or(Duration::ZERO, |c| c.delay);
+        self.plan_published = true;
+        self.guidance_seq += 1;
+        let (preview, _) = sample(
+            &plan.trajectories[plan.chosen].points,
+            delay.min(self.config.horizon.duration()),
+        )
+        .ok()?;
+        Some(Guidance {
+            seq: self.guidance_seq,
+            anchor: plan.anchor.stamp,
+            trajectories: plan.trajectories.clone(),
+            chosen: plan.chosen,
+            preview_point: protocol::Point2 {
+                x: preview.x,
+                y: preview.y,
+            },
+            delay,
+        })
+    }
+}
+
+fn controls(input: &CommandInput) -> Controls {
+    Controls {
+        steering: input.steering,
+        throttle: input.throttle,
+        brake: input.brake,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predictor::Ctra;
+    use protocol::{ControlAction, Echo, StationStamp};
+
+    fn at(ms: u64) -> VehicleStamp {
+        VehicleStamp::from_nanos(ms * 1_000_000)
+    }
+
+    fn car(x: f64) -> CarState {
+        CarState {
+            world: PlanarState {
+                x,
+                y: 0.0,
+                yaw: 0.0,
+                speed: 5.0,
+            },
+            yaw_rate: 0.0,
+            accel: 0.0,
+            steer: 0.0,
+        }
+    }
+
+    fn command(station: &str, seq: u64, echo_ms: u64, steering: f64, e_stop: bool) -> Command {
+        Command {
+            station_id: Id::new(station).unwrap(),
+            seq,
+            station_stamp: StationStamp::from_nanos(9_000_000_000 + seq),
+            steering,
+            throttle: 0.2,
+            brake: 0.0,
+            echo: Some(Echo {
+                vehicle_stamp: at(echo_ms),
+                held: Duration::ZERO,
+            }),
+            e_stop,
+            deadman: true,
+        }
+    }
+
+    fn request(station: &str, action: ControlAction) -> ControlRequest {
+        ControlRequest {
+            station_id: Id::new(station).unwrap(),
+            request_id: 1,
+            action,
+        }
+    }
+
+    /// A core with `station` in control and a second of states at 20 Hz,
+    /// the car at 5 m/s along x.
+    fn core_with(station: &str) -> AgentCore {
+        let params = VehicleParams::default();
+        let mut core = AgentCore::new(
+            AgentConfig::for_vehicle(Id::new("car").unwrap(), &params),
+            Box::new(Ctra::default()),
+        )
+        .unwrap();
+        for k in 0..=20 {
+            core.record_state(at(k * 50), &car(0.25 * k as f64))
+                .unwrap();
+        }
+        let reply = core.on_request(&request(station, ControlAction::Claim), at(1000));
+        assert_eq!(reply.status, protocol::ReplyStatus::Accepted);
+        core
+    }
+
+    #[test]
+    fn commands_from_a_station_without_the_lease_are_ignored_but_may_stop_the_car() {
+        let mut core = core_with("holder");
+        let e = core
+            .on_command(&command("intruder", 1, 600, 1.0, false), at(1000), None)
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "station intruder does not hold the control lease (held by holder)"
+        );
+        assert_eq!(core.not_in_control(), 1);
+        assert!(core.latest_command().is_none());
+        core.on_command(&command("holder", 1, 600, 0.0, false), at(1000), None)
+            .unwrap();
+        assert_eq!(core.safety(at(1000)), SafetyState::Nominal);
+        let _ = core.on_command(&command("intruder", 2, 600, 0.0, true), at(1000), None);
+        assert_eq!(core.safety(at(1000)), SafetyState::EStop, "latched");
+        let step = core.control(at(1000), &car(5.0), 0.05);
+        assert_eq!((step.controls.throttle, step.controls.brake), (0.0, 1.0));
+    }
+
+    #[test]
+    fn dc_and_ptgc_switch_at_run_time() {
+        let mut core = core_with("s");
+        let aligned = core
+            .on_command(&command("s", 1, 600, 0.5, false), at(1000), None)
+            .unwrap();
+        assert_eq!(aligned.delay, Duration::from_millis(400));
+        // PTGC: the car is on the predicted straight line, so no steering.
+        let ptgc = core.control(at(1000), &car(5.0), 0.05);
+        assert_eq!(ptgc.mode, ControlMode::Ptgc);
+        assert!(ptgc.controls.steering.abs() < 1e-6, "{ptgc:?}");
+        let guidance = core.guidance().unwrap();
+        assert_eq!(guidance.anchor, at(600));
+        assert_eq!(guidance.delay, Duration::from_millis(400));
+        assert!(
+            (guidance.preview_point.x - 2.0).abs() < 1e-6,
+            "{guidance:?}"
+        );
+        assert!(core.guidance().is_none(), "each plan is published once");
+        let reply = core.on_request(
+            &request("s", ControlAction::SetMode(ControlMode::Dc)),
+            at(1000),
+        );
+        assert_eq!(reply.mode, ControlMode::Dc);
+        // DC: the operator's steering, limited by the gate's steering rate.
+        let dc = core.control(at(1050), &car(5.25), 0.05);
+        assert_eq!(dc.mode, ControlMode::Dc);
+        assert!((dc.controls.steering - 0.1).abs() < 1e-9, "{dc:?}");
+        assert_eq!(dc.controls.throttle, 0.2);
+        let state = core.vehicle_state(at(1050), &car(5.25));
+        assert_eq!(state.mode, ControlMode::Dc);
+        assert_eq!(state.measured_delay, Some(Duration::from_millis(400)));
+        assert_eq!(state.controller_id, Some(Id::new("s").unwrap()));
+        state.validate().unwrap();
+    }
+}

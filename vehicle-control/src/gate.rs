@@ -1,0 +1,462 @@
+//! The safety gate between the controllers and the car: who may drive (a
+//! lease held by one station at a time), what happens when commands stop (a
+//! watchdog: degraded with a speed cap, then a minimal-risk stop), a latched
+//! emergency stop that only a deliberate release clears, and steering-rate
+//! and acceleration limits on whatever DC or PTGC asks for.
+//!
+//! Sans-IO: every call takes `now` on the vehicle's clock. The state it
+//! reports ([`SafetyGate::state`]) is what the vehicle publishes in
+//! `VehicleState.safety`, so every transition is visible at the station.
+//!
+//! In the minimal-risk stop the gate brakes; what it does with steering is
+//! the caller's: in PTGC the tracker keeps following the rest of the last
+//! predicted path ([`GateOutput::follow_path`]), in DC the last steering is
+//! held.
+
+use std::time::Duration;
+
+use protocol::{
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, ReplyStatus,
+    SafetyState, VehicleStamp,
+};
+
+use crate::vehicle::{Controls, VehicleParams};
+
+/// Below this speed the car counts as at rest, m/s.
+const AT_REST: f64 = 0.1;
+/// Extra brake pedal per m/s² the minimal-risk stop falls short of its
+/// deceleration.
+const STOP_BRAKE_GAIN: f64 = 0.15;
+
+/// The gate's limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GateConfig {
+    /// Without a fresh command for this long the link is degraded.
+    pub degraded_after: Duration,
+    /// Without a fresh command for this long the car stops.
+    pub stop_after: Duration,
+    /// The lease lapses after this long without a command or request from
+    /// its holder; another station may then claim control.
+    pub lease_timeout: Duration,
+    /// Speed cap while degraded, m/s.
+    pub degraded_speed: f64,
+    /// Deceleration of the minimal-risk stop, m/s².
+    pub stop_decel: f64,
+    /// Brake pedal that should give [`Self::stop_decel`] (the gate presses
+    /// harder when the car decelerates less).
+    pub stop_brake: f64,
+    /// Fastest change of normalised steering, 1/s.
+    pub max_steering_rate: f64,
+    /// Largest acceleration the throttle may cause, m/s².
+    pub max_accel: f64,
+}
+
+impl GateConfig {
+    /// Defaults for `params`' car: degraded after 250 ms (five commands at
+    /// 20 Hz), stop after 1 s, 5 m/s cap, 4 m/s² stop, full lock in 0.5 s,
+    /// 3 m/s² at most.
+    pub fn for_vehicle(params: &VehicleParams) -> Self {
+        let stop_decel = 4.0;
+        Self {
+            degraded_after: Duration::from_millis(250),
+            stop_after: Duration::from_secs(1),
+            lease_timeout: Duration::from_secs(5),
+            degraded_speed: 5.0,
+            stop_decel,
+            stop_brake: (stop_decel * params.mass / params.max_brake_force).clamp(0.0, 1.0),
+            max_steering_rate: 2.0,
+            max_accel: 3.0,
+        }
+    }
+
+    /// The furthest the car travels from `speed` after the last command
+    /// before it is at rest: at most `speed` until the stop begins, then the
+    /// braking distance at [`Self::stop_decel`], plus 20 % for the brake's lag.
+    pub fn stop_distance(&self, speed: f64) -> f64 {
+        let v = speed.abs();
+        1.2 * (v * self.stop_after.as_secs_f64() + v * v / (2.0 * self.stop_decel))
+    }
+}
+
+/// What the gate lets through.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GateOutput {
+    /// The gate's state.
+    pub state: SafetyState,
+    /// The controls to apply to the car.
+    pub controls: Controls,
+    /// In the minimal-risk stop: keep steering along the last predicted path
+    /// (PTGC) rather than holding the last steering (DC).
+    pub follow_path: bool,
+}
+
+/// Who holds control, since when it was last heard of.
+#[derive(Debug, Clone, PartialEq)]
+struct Lease {
+    holder: Id,
+    last_heard: VehicleStamp,
+}
+
+/// The gate.
+#[derive(Debug, Clone)]
+pub struct SafetyGate {
+    config: GateConfig,
+    mode: ControlMode,
+    lease: Option<Lease>,
+    last_command: Option<VehicleStamp>,
+    e_stop: bool,
+    applied: Controls,
+}
+
+impl SafetyGate {
+    /// A gate with no station in control, in `mode`.
+    pub fn new(config: GateConfig, mode: ControlMode) -> Self {
+        Self {
+            config,
+            mode,
+            lease: None,
+            last_command: None,
+            e_stop: false,
+            applied: Controls {
+                brake: 1.0,
+                ..Controls::default()
+            },
+        }
+    }
+
+    /// The control framework in use.
+    pub fn mode(&self) -> ControlMode {
+        self.mode
+    }
+
+    /// The station holding control, if its lease has not lapsed at `now`.
+    pub fn controller(&self, now: VehicleStamp) -> Option<&Id> {
+        self.live_lease(now).map(|lease| &lease.holder)
+    }
+
+    fn live_lease(&self, now: VehicleStamp) -> Option<&Lease> {
+        self.lease.as_ref().filter(|lease| {
+            now.checked_since(lease.last_heard)
+                .is_none_or(|quiet| quiet <= self.config.lease_timeout)
+        })
+    }
+
+    /// Whether commands from `station` may drive the car at `now`.
+    pub fn admits(&self, station: &Id, now: VehicleStamp) -> bool {
+        self.controller(now) == Some(station)
+    }
+
+    /// Takes an accepted (aligned) command from the lease holder: it keeps
+    /// the watchdog and the lease alive while the operator holds the dead-man
+    /// switch, and its e-stop flag latches the emergency stop. Commands from
+    /// any other station change nothing.
+    pub fn on_command(&mut self, command: &Command, now: VehicleStamp) {
+        if command.e_stop {
+            self.e_stop = true;
+        }
+        if !self.admits(&command.station_id, now) {
+            return;
+        }
+        if let Some(lease) = self.lease.as_mut() {
+            lease.last_heard = now;
+        }
+        if command.deadman {
+            self.last_command = Some(now);
+        }
+    }
+
+    /// Answers a control request.
+    pub fn on_request(&mut self, request: &ControlRequest, now: VehicleStamp) -> ControlReply {
+        let station = &request.station_id;
+        let holder = self.controller(now).cloned();
+        let is_holder = holder.as_ref() == Some(station);
+        let outcome: Result<(), String> = match &request.action {
+            ControlAction::Claim => match &holder {
+                Some(other) if other != station => Err(format!("{other} holds control")),
+                _ => {
+                    self.lease = Some(Lease {
+                        holder: station.clone(),
+                        last_heard: now,
+                    });
+                    // A new lease starts without a command: the car holds still
+                    // until the first one arrives.
+                    self.last_command = None;
+                    Ok(())
+                }
+            },
+            ControlAction::Release if is_holder => {
+                self.lease = None;
+                self.last_command = None;
+                Ok(())
+            }
+            ControlAction::SetMode(mode) if is_holder => {
+                self.mode = *mode;
+                Ok(())
+            }
+            // Anyone may stop the car.
+            ControlAction::EngageEStop => {
+                self.e_stop = true;
+                Ok(())
+            }
+            ControlAction::ReleaseEStop if is_holder => {
+                self.e_stop = false;
+                Ok(())
+            }
+            ControlAction::RequestKeyFrame { .. } => Ok(()),
+            ControlAction::Release | ControlAction::SetMode(_) | ControlAction::ReleaseEStop => {
+                Err(match &holder {
+                    Some(other) => format!("{other} holds control"),
+                    None => "claim control first".to_owned(),
+                })
+            }
+        };
+        if is_holder && let Some(lease) = self.lease.as_mut() {
+            lease.last_heard = now;
+        }
+        let (status, reason) = match outcome {
+            Ok(()) => (ReplyStatus::Accepted, String::new()),
+            Err(reason) => (ReplyStatus::Rejected, reason),
+        };
+        ControlReply {
+            request_id: request.request_id,
+            status,
+            reason,
+            controller_id: self.controller(now).cloned(),
+            mode: self.mode,
+            safety: self.state(now),
+        }
+    }
+
+    /// The gate's state at `now`.
+    pub fn state(&self, now: VehicleStamp) -> SafetyState {
+        if self.e_stop {
+            return SafetyState::EStop;
+        }
+        if self.live_lease(now).is_none() {
+            return SafetyState::Idle;
+        }
+        let Some(last) = self.last_command else {
+            // Control claimed, no command yet: nothing to follow.
+            return SafetyState::Idle;
+        };
+        match now.checked_since(last) {
+            Some(quiet) if quiet > self.config.stop_after => SafetyState::MinimalRiskStop,
+            Some(quiet) if quiet > self.config.degraded_after => SafetyState::Degraded,
+            _ => SafetyState::Nominal,
+        }
+    }
+
+    /// Limits `wanted` (what DC or PTGC asks for) for the car at `speed`
+    /// and `accel` over a step of `dt` seconds.
+    pub fn apply(
+        &mut self,
+        now: VehicleStamp,
+        wanted: Controls,
+        speed: f64,
+        accel: f64,
+        dt: f64,
+    ) -> GateOutput {
+        let state = self.state(now);
+        let wanted = wanted.sanitized();
+        let c = self.config;
+        let hold = Controls {
+            steering: self.applied.steering,
+            throttle: 0.0,
+            brake: 1.0,
+        };
+        let mut controls = match state {
+            SafetyState::EStop | SafetyState::Idle => hold,
+            SafetyState::MinimalRiskStop => Controls {
+                steering: if self.mode == ControlMode::Ptgc {
+                    wanted.steering
+                } else {
+                    self.applied.steering
+                },
+                throttle: 0.0,
+                brake: if speed.abs() < AT_REST {
+                    1.0
+                } else {
+                    // Press harder while the car decelerates less than asked.
+                    let shortfall = c.stop_decel + accel;
+                    (c.stop_brake + STOP_BRAKE_GAIN * shortfall).clamp(c.stop_brake / 2.0, 1.0)
+                },
+            },
+            SafetyState::Degraded if speed > c.degraded_speed => Controls {
+                throttle: 0.0,
+                brake: wanted
+                    .brake
+                    .max((0.25 * (speed - c.degraded_speed)).min(c.stop_brake)),
+                ..wanted
+            },
+            SafetyState::Degraded | SafetyState::Nominal => wanted,
+        };
+        if accel > c.max_accel && controls.throttle > 0.0 {
+            controls.throttle *= c.max_accel / accel;
+        }
+        let step = c.max_steering_rate * dt;
+        controls.steering =
+            self.applied.steering + (controls.steering - self.applied.steering).clamp(-step, step);
+        self.applied = controls;
+        GateOutput {
+            state,
+            controls,
+            follow_path: state == SafetyState::MinimalRiskStop && self.mode == ControlMode::Ptgc,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::StationStamp;
+
+    fn id(name: &str) -> Id {
+        Id::new(name).unwrap()
+    }
+
+    fn at(ms: u64) -> VehicleStamp {
+        VehicleStamp::from_nanos(ms * 1_000_000)
+    }
+
+    fn request(station: &str, action: ControlAction) -> ControlRequest {
+        ControlRequest {
+            station_id: id(station),
+            request_id: 1,
+            action,
+        }
+    }
+
+    fn command(station: &str, e_stop: bool) -> Command {
+        Command {
+            station_id: id(station),
+            seq: 1,
+            station_stamp: StationStamp::from_nanos(0),
+            steering: 0.5,
+            throttle: 0.6,
+            brake: 0.0,
+            echo: None,
+            e_stop,
+            deadman: true,
+        }
+    }
+
+    fn gate() -> SafetyGate {
+        SafetyGate::new(
+            GateConfig::for_vehicle(&VehicleParams::default()),
+            ControlMode::Ptgc,
+        )
+    }
+
+    #[test]
+    fn one_station_holds_the_lease_until_it_releases_or_lapses() {
+        let mut gate = gate();
+        let reply = gate.on_request(&request("a", ControlAction::Claim), at(0));
+        assert_eq!(reply.status, ReplyStatus::Accepted);
+        let reply = gate.on_request(&request("b", ControlAction::Claim), at(100));
+        assert_eq!(
+            (reply.status, reply.reason.as_str()),
+            (ReplyStatus::Rejected, "a holds control")
+        );
+        assert!(gate.admits(&id("a"), at(100)) && !gate.admits(&id("b"), at(100)));
+        let reply = gate.on_request(
+            &request("b", ControlAction::SetMode(ControlMode::Dc)),
+            at(200),
+        );
+        assert_eq!(reply.status, ReplyStatus::Rejected);
+        assert_eq!(gate.mode(), ControlMode::Ptgc);
+        // Silent for longer than the lease: another station may take over.
+        let reply = gate.on_request(&request("b", ControlAction::Claim), at(5_300));
+        assert_eq!(reply.status, ReplyStatus::Accepted);
+        assert_eq!(reply.controller_id, Some(id("b")));
+        let reply = gate.on_request(&request("b", ControlAction::Release), at(5_400));
+        assert_eq!(
+            (reply.status, reply.controller_id),
+            (ReplyStatus::Accepted, None)
+        );
+        assert_eq!(gate.state(at(5_400)), SafetyState::Idle);
+    }
+
+    #[test]
+    fn the_watchdog_degrades_then_stops() {
+        let mut gate = gate();
+        gate.on_request(&request("a", ControlAction::Claim), at(0));
+        assert_eq!(gate.state(at(10)), SafetyState::Idle, "no command yet");
+        gate.on_command(&command("a", false), at(50));
+        assert_eq!(gate.state(at(100)), SafetyState::Nominal);
+        assert_eq!(gate.state(at(400)), SafetyState::Degraded);
+        assert_eq!(gate.state(at(1_100)), SafetyState::MinimalRiskStop);
+        gate.on_command(&command("a", false), at(1_150));
+        assert_eq!(
+            gate.state(at(1_160)),
+            SafetyState::Nominal,
+            "commands are back"
+        );
+        // Commands from another station do not feed the watchdog.
+        gate.on_command(&command("b", false), at(1_500));
+        assert_eq!(gate.state(at(1_500)), SafetyState::Degraded);
+        // Nor do commands without the dead-man switch held.
+        let mut loose = command("a", false);
+        loose.deadman = false;
+        gate.on_command(&loose, at(2_100));
+        assert_eq!(gate.state(at(2_200)), SafetyState::MinimalRiskStop);
+    }
+
+    #[test]
+    fn the_e_stop_latches_until_a_deliberate_release_by_the_holder() {
+        let mut gate = gate();
+        gate.on_request(&request("a", ControlAction::Claim), at(0));
+        gate.on_command(&command("a", false), at(10));
+        gate.on_command(&command("b", true), at(20));
+        assert_eq!(
+            gate.state(at(20)),
+            SafetyState::EStop,
+            "anyone may stop the car"
+        );
+        gate.on_command(&command("a", false), at(30));
+        assert_eq!(
+            gate.state(at(30)),
+            SafetyState::EStop,
+            "commands do not clear it"
+        );
+        let out = gate.apply(at(30), command_controls(), 3.0, 0.0, 0.01);
+        assert_eq!((out.controls.throttle, out.controls.brake), (0.0, 1.0));
+        let reply = gate.on_request(&request("b", ControlAction::ReleaseEStop), at(40));
+        assert_eq!(reply.status, ReplyStatus::Rejected);
+        let reply = gate.on_request(&request("a", ControlAction::ReleaseEStop), at(50));
+        assert_eq!(
+            (reply.status, reply.safety),
+            (ReplyStatus::Accepted, SafetyState::Nominal)
+        );
+    }
+
+    fn command_controls() -> Controls {
+        Controls {
+            steering: 1.0,
+            throttle: 1.0,
+            brake: 0.0,
+        }
+    }
+
+    #[test]
+    fn steering_rate_acceleration_and_degraded_speed_are_limited() {
+        let mut gate = gate();
+        gate.on_request(&request("a", ControlAction::Claim), at(0));
+        gate.on_command(&command("a", false), at(0));
+        let out = gate.apply(at(10), command_controls(), 2.0, 0.0, 0.01);
+        assert!(
+            (out.controls.steering - 0.02).abs() < 1e-12,
+            "2/s over 10 ms"
+        );
+        let out = gate.apply(at(20), command_controls(), 2.0, 6.0, 0.01);
+        assert!(
+            (out.controls.throttle - 0.5).abs() < 1e-12,
+            "6 m/s² halved to 3"
+        );
+        let out = gate.apply(at(400), command_controls(), 9.0, 0.0, 0.01);
+        assert_eq!(out.state, SafetyState::Degraded);
+        assert_eq!(out.controls.throttle, 0.0);
+        assert!(out.controls.brake > 0.0, "brakes down to the cap");
+        let out = gate.apply(at(1_200), command_controls(), 9.0, 0.0, 0.01);
+        assert!(out.follow_path && out.controls.brake > 0.4);
+    }
+}
