@@ -1,5 +1,5 @@
-//! Live control: a tiny HTTP/1.1 server on a loopback address (one request per
-//! connection, `Connection: close`, JSON responses).
+//! Live control: an HTTP/1.1 server on a loopback address, served by the
+//! [`tiny_http`] crate, with JSON responses.
 //!
 //! | request | effect |
 //! |---|---|
@@ -8,97 +8,126 @@
 //! | `PUT` or `POST /links/<link>/<forward\|reverse\|both>/profile` | body: a direction profile in TOML, or JSON if it starts with `{`; the next packet uses it |
 //! | `POST /links/<link>/<forward\|reverse\|both>/outage?duration_ms=N` | silence the direction(s) from now for N ms |
 //!
-//! Errors: `400` with `{"error": "..."}` naming the field and the allowed values,
-//! `404` for unknown links or paths, `405` for wrong methods.
+//! Errors carry `{"error": "..."}` naming what was wrong: `400` for a bad field (with
+//! the allowed values), a body that is not UTF-8 or a `Content-Length` that is not a
+//! number; `404` for unknown links or paths; `405` for wrong methods; `413` for a body
+//! over 1 MiB (tiny_http then reads and discards the rest of it as it arrives); `431`
+//! for headers over 16 KiB (checked once tiny_http has read them: it buffers headers of
+//! any size). A request that is not HTTP at all (no request line, a header without a
+//! colon) is answered by tiny_http itself: `400` with an empty body, and the connection
+//! is closed. A request declaring a body over 64 MiB is left unanswered: tiny_http
+//! would allocate the whole declared length to discard it, and abort the process.
+//!
+//! The serving thread waits for requests in slices of 50 ms and returns once the relay
+//! stops. Each request is handled on a short-lived thread of its own: tiny_http has no
+//! socket timeouts, so a client that stalls mid-body holds that thread only, never the
+//! server or the relay's shutdown.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+use tiny_http::{Header, Request, Response, Server};
 
 use crate::profile::RawProfile;
 use crate::relay::{DirSel, RelayError, Shared, Stop};
 
 const MAX_HEADER: usize = 16 * 1024;
 const MAX_BODY: usize = 1024 * 1024;
+/// Above this declared body length a request is never dropped: tiny_http 0.12 discards
+/// an unread body on drop into one buffer of the whole remaining length (tiny-http
+/// issue #252), and an allocation that large fails and aborts the process.
+const MAX_DISCARD: usize = 64 * 1024 * 1024;
+/// How long the serving thread waits for a request before it looks at the stop flag.
+const POLL: Duration = Duration::from_millis(50);
+/// Pause before serving again after tiny_http's accept thread gave up (e.g. `EMFILE`).
+const RESTART_AFTER: Duration = Duration::from_secs(1);
 
 pub(crate) fn serve(listener: TcpListener, shared: Arc<Shared>, stop: Arc<Stop>) {
-    for conn in listener.incoming() {
-        if stop.stopped() {
-            return;
+    while !stop.stopped() {
+        // tiny_http takes the listener; a clone keeps the socket for a restart.
+        match listener.try_clone() {
+            Ok(l) => match Server::from_listener(l, None) {
+                Ok(server) => serve_until_error(&server, &shared, &stop),
+                Err(e) => tracing::warn!("control: cannot serve: {e}"),
+            },
+            Err(e) => tracing::warn!("control: cannot serve: {e}"),
         }
-        match conn {
-            Ok(s) => {
-                if let Err(e) = handle(s, &shared) {
-                    tracing::debug!("control connection: {e}");
+        stop.sleep_until(Instant::now() + RESTART_AFTER);
+    }
+}
+
+/// Hand each request to a thread of its own until the relay stops or accepting fails.
+fn serve_until_error(server: &Server, shared: &Arc<Shared>, stop: &Stop) {
+    while !stop.stopped() {
+        match server.recv_timeout(POLL) {
+            Ok(Some(req)) => {
+                if let Some(n) = req.body_length()
+                    && n > MAX_DISCARD
+                {
+                    tracing::warn!("control: a request declares a {n}-byte body; left unanswered");
+                    // Leaks the connection (its descriptors, and the tiny_http thread of
+                    // a keep-alive one) rather than risk the abort; no honest client
+                    // sends this.
+                    std::mem::forget(req);
+                    continue;
+                }
+                let shared = shared.clone();
+                let spawned = std::thread::Builder::new()
+                    .name("netem-control-request".into())
+                    .spawn(move || handle(req, &shared));
+                if let Err(e) = spawned {
+                    tracing::warn!("control: cannot spawn a request thread: {e}");
                 }
             }
-            Err(e) => tracing::warn!("control accept: {e}"),
+            Ok(None) => {}
+            Err(e) => {
+                tracing::warn!("control accept: {e}; serving again in {RESTART_AFTER:?}");
+                return;
+            }
         }
     }
 }
 
-struct Request {
-    method: String,
-    path: String,
-    query: String,
-    body: Vec<u8>,
-}
-
-fn read_request(stream: &TcpStream) -> Result<Request, (u16, String)> {
-    let bad = |m: &str| (400, m.to_string());
-    let mut r = BufReader::new(stream.take((MAX_HEADER + MAX_BODY) as u64));
-    let mut line = String::new();
-    r.read_line(&mut line).map_err(|e| bad(&e.to_string()))?;
-    let mut parts = line.split_whitespace();
-    let (Some(method), Some(target)) = (parts.next(), parts.next()) else {
-        return Err(bad(
-            "malformed request line; expected `METHOD /path HTTP/1.1`",
-        ));
-    };
-    let (path, query) = target.split_once('?').unwrap_or((target, ""));
-    let mut content_length = 0usize;
-    let mut header_bytes = line.len();
-    loop {
-        let mut h = String::new();
-        let n = r.read_line(&mut h).map_err(|e| bad(&e.to_string()))?;
-        header_bytes += n;
-        if header_bytes > MAX_HEADER {
-            return Err((431, "headers too large".into()));
-        }
-        if n == 0 || h == "\r\n" || h == "\n" {
-            break;
-        }
-        if let Some((k, v)) = h.split_once(':')
-            && k.trim().eq_ignore_ascii_case("content-length")
-        {
-            content_length = v
-                .trim()
-                .parse()
-                .map_err(|_| bad("Content-Length is not a number"))?;
-        }
+/// The body, at most [`MAX_BODY`] bytes, or the status and message to refuse it with.
+fn read_body(req: &mut Request) -> Result<Vec<u8>, (u16, String)> {
+    let header_bytes: usize = req.url().len()
+        + req
+            .headers()
+            .iter()
+            .map(|h| h.field.as_str().len() + h.value.len() + 4)
+            .sum::<usize>();
+    if header_bytes > MAX_HEADER {
+        return Err((431, format!("headers larger than {MAX_HEADER} bytes")));
     }
-    if content_length > MAX_BODY {
-        return Err((413, format!("body larger than {MAX_BODY} bytes")));
+    // tiny_http treats an unparsable Content-Length as "no body".
+    let has = |name| req.headers().iter().any(|h| h.field.equiv(name));
+    if req.body_length().is_none() && has("Content-Length") && !has("Transfer-Encoding") {
+        return Err((400, "Content-Length is not a number".into()));
     }
-    let mut body = vec![0; content_length];
-    r.read_exact(&mut body)
-        .map_err(|e| bad(&format!("short body: {e}")))?;
-    Ok(Request {
-        method: method.to_string(),
-        path: path.to_string(),
-        query: query.to_string(),
-        body,
-    })
+    let too_large = || (413, format!("body larger than {MAX_BODY} bytes"));
+    if req.body_length().is_some_and(|n| n > MAX_BODY) {
+        return Err(too_large());
+    }
+    let mut body = Vec::new();
+    req.as_reader()
+        .take(MAX_BODY as u64 + 1)
+        .read_to_end(&mut body)
+        .map_err(|e| (400, format!("cannot read the body: {e}")))?;
+    if body.len() > MAX_BODY {
+        return Err(too_large());
+    }
+    Ok(body)
 }
 
 fn json_error(msg: &str) -> String {
     serde_json::json!({ "error": msg }).to_string()
 }
 
-fn route(req: &Request, shared: &Shared) -> (u16, String) {
-    let segs: Vec<&str> = req.path.trim_matches('/').split('/').collect();
-    let m = req.method.as_str();
+fn route(m: &str, target: &str, body: &[u8], shared: &Shared) -> (u16, String) {
+    let (path, query) = target.split_once('?').unwrap_or((target, ""));
+    let segs: Vec<&str> = path.trim_matches('/').split('/').collect();
     match (m, segs.as_slice()) {
         ("GET", ["stats"]) => match serde_json::to_string_pretty(&shared.stats()) {
             Ok(s) => (200, s),
@@ -119,7 +148,7 @@ fn route(req: &Request, shared: &Shared) -> (u16, String) {
             };
             let result = match (m, *action) {
                 ("PUT" | "POST", "profile") => {
-                    let text = match std::str::from_utf8(&req.body) {
+                    let text = match std::str::from_utf8(body) {
                         Ok(t) => t,
                         Err(_) => return (400, json_error("body is not UTF-8")),
                     };
@@ -131,8 +160,7 @@ fn route(req: &Request, shared: &Shared) -> (u16, String) {
                     }
                 }
                 ("POST", "outage") => {
-                    let ms = req
-                        .query
+                    let ms = query
                         .split('&')
                         .find_map(|kv| kv.strip_prefix("duration_ms="))
                         .map(str::parse::<u64>);
@@ -178,29 +206,21 @@ fn route(req: &Request, shared: &Shared) -> (u16, String) {
     }
 }
 
-fn handle(mut stream: TcpStream, shared: &Shared) -> std::io::Result<()> {
-    stream.set_read_timeout(Some(Duration::from_secs(2)))?;
-    stream.set_write_timeout(Some(Duration::from_secs(2)))?;
-    let (status, body) = match read_request(&stream) {
-        Ok(req) => route(&req, shared),
+fn handle(mut req: Request, shared: &Shared) {
+    let (status, body) = match read_body(&mut req) {
+        Ok(body) => route(req.method().as_str(), req.url(), &body, shared),
         Err((s, m)) => (s, json_error(&m)),
     };
-    let reason = match status {
-        200 => "OK",
-        400 => "Bad Request",
-        404 => "Not Found",
-        405 => "Method Not Allowed",
-        413 => "Payload Too Large",
-        431 => "Request Header Fields Too Large",
-        _ => "Internal Server Error",
-    };
-    let head = format!(
-        "HTTP/1.1 {status} {reason}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    stream.write_all(head.as_bytes())?;
-    stream.write_all(body.as_bytes())?;
-    stream.flush()
+    let mut response = Response::from_string(body)
+        .with_status_code(status)
+        // Always `Content-Length`, never chunked, however large `/stats` grows.
+        .with_chunked_threshold(usize::MAX);
+    if let Ok(h) = Header::from_bytes("Content-Type", "application/json") {
+        response.add_header(h);
+    }
+    if let Err(e) = req.respond(response) {
+        tracing::debug!("control response: {e}");
+    }
 }
 
 /// Minimal blocking HTTP client for the control interface (used by tests and tools).

@@ -34,7 +34,7 @@
 //!
 //! ## Live control: HTTP/1.1 on loopback
 //! `--control 127.0.0.1:9901` (or `control = "…"` in the file; loopback only) serves,
-//! see [`control`]:
+//! with the [`tiny_http`] crate, see [`control`]:
 //! ```text
 //! GET  /stats
 //! GET  /links

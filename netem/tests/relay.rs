@@ -443,6 +443,152 @@ fn control_reports_stats_and_rejects_bad_requests() {
     );
 }
 
+/// Send `raw` bytes to the control address and read the whole answer.
+fn raw_exchange(ctl: std::net::SocketAddr, raw: &[u8]) -> String {
+    let mut s = TcpStream::connect_timeout(&ctl, T).unwrap();
+    s.set_read_timeout(Some(T)).unwrap();
+    s.write_all(raw).unwrap();
+    let mut resp = Vec::new();
+    s.read_to_end(&mut resp).unwrap();
+    String::from_utf8_lossy(&resp).into_owned()
+}
+
+#[test]
+fn control_limits_bodies_and_headers_and_survives_malformed_requests() {
+    let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut relay = Relay::start(RelayConfig {
+        links: vec![link("s", Proto::Udp, sink.local_addr().unwrap(), "", "")],
+        control: Some("127.0.0.1:0".parse().unwrap()),
+        ..Default::default()
+    })
+    .unwrap();
+    let ctl = relay.control_addr().unwrap();
+    let path = "/links/s/forward/profile";
+
+    // A body over 1 MiB: declared and sent, declared only, or chunked.
+    let big = "#".repeat(2 * 1024 * 1024);
+    let (status, resp) = request(ctl, "PUT", path, &big).unwrap();
+    assert_eq!(status, 413, "{resp}");
+    assert!(
+        resp.contains("\"error\"") && resp.contains("1048576"),
+        "{resp}"
+    );
+    let resp = raw_exchange(
+        ctl,
+        format!("PUT {path} HTTP/1.1\r\nContent-Length: 2000000\r\nConnection: close\r\n\r\n")
+            .as_bytes(),
+    );
+    assert!(resp.starts_with("HTTP/1.1 413"), "{resp}");
+    let chunk = "#".repeat(64 * 1024);
+    let mut chunked =
+        format!("PUT {path} HTTP/1.1\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n");
+    for _ in 0..20 {
+        chunked.push_str(&format!("{:x}\r\n{chunk}\r\n", chunk.len()));
+    }
+    chunked.push_str("0\r\n\r\n");
+    let resp = raw_exchange(ctl, chunked.as_bytes());
+    assert!(
+        resp.starts_with("HTTP/1.1 413") && resp.contains("1048576"),
+        "{resp}"
+    );
+
+    // A chunked body within the limit is read like any other.
+    let resp = raw_exchange(
+        ctl,
+        format!(
+            "PUT {path} HTTP/1.1\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n\
+             12\r\npreset = \"rtt-200\"\r\n0\r\n\r\n"
+        )
+        .as_bytes(),
+    );
+    assert!(
+        resp.starts_with("HTTP/1.1 200") && resp.contains("constant 100 ms"),
+        "{resp}"
+    );
+
+    // Headers over 16 KiB.
+    let resp = raw_exchange(
+        ctl,
+        format!(
+            "GET /links HTTP/1.1\r\nX-Padding: {}\r\nConnection: close\r\n\r\n",
+            "p".repeat(20 * 1024)
+        )
+        .as_bytes(),
+    );
+    assert!(
+        resp.starts_with("HTTP/1.1 431") && resp.contains("16384"),
+        "{resp}"
+    );
+
+    // A Content-Length that is not a number, a body that is not UTF-8.
+    let resp = raw_exchange(
+        ctl,
+        format!("PUT {path} HTTP/1.1\r\nContent-Length: lots\r\nConnection: close\r\n\r\n")
+            .as_bytes(),
+    );
+    assert!(
+        resp.starts_with("HTTP/1.1 400") && resp.contains("Content-Length"),
+        "{resp}"
+    );
+    let mut raw = format!("PUT {path} HTTP/1.1\r\nContent-Length: 2\r\nConnection: close\r\n\r\n")
+        .into_bytes();
+    raw.extend_from_slice(&[0xff, 0xfe]);
+    let resp = raw_exchange(ctl, &raw);
+    assert!(
+        resp.starts_with("HTTP/1.1 400") && resp.contains("UTF-8"),
+        "{resp}"
+    );
+
+    // Not HTTP: a request line without a version, a header without a colon.
+    for raw in [
+        "GET /links\r\n\r\n",
+        "GET /links HTTP/1.1\r\nno colon here\r\n\r\n",
+    ] {
+        let resp = raw_exchange(ctl, raw.as_bytes());
+        assert!(resp.starts_with("HTTP/1.1 400"), "{raw:?}: {resp}");
+    }
+    assert_eq!(request(ctl, "GET", "/links", "").unwrap().0, 200);
+
+    // A body declared absurdly large is left unanswered (tiny_http would abort the
+    // process allocating a buffer to discard it), and the server goes on.
+    let mut absurd = TcpStream::connect_timeout(&ctl, T).unwrap();
+    absurd
+        .write_all(
+            format!(
+                "PUT {path} HTTP/1.1\r\nContent-Length: 99999999999999999\r\nConnection: close\r\n\r\n"
+            )
+            .as_bytes(),
+        )
+        .unwrap();
+    absurd
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    assert!(absurd.read(&mut [0u8; 64]).is_err(), "an answer came back");
+    assert_eq!(request(ctl, "GET", "/links", "").unwrap().0, 200);
+
+    // A client stalled mid-body holds neither the server nor the shutdown.
+    let mut stalled = TcpStream::connect_timeout(&ctl, T).unwrap();
+    stalled
+        .write_all(
+            format!(
+                "PUT {path} HTTP/1.1\r\nContent-Length: 5000\r\n\r\n{}",
+                "#".repeat(2000)
+            )
+            .as_bytes(),
+        )
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(request(ctl, "GET", "/links", "").unwrap().0, 200);
+    let t = Instant::now();
+    relay.shutdown();
+    assert!(
+        t.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t.elapsed()
+    );
+    drop(stalled);
+}
+
 #[test]
 fn udp_outage_silences_link_for_its_duration() {
     let echo = UdpEcho::start();

@@ -588,7 +588,6 @@ impl Relay {
                 let a = listener
                     .local_addr()
                     .map_err(|error| RelayError::Control { addr, error })?;
-                wake.push(a);
                 let (sh, st) = (shared.clone(), stop.clone());
                 stop.spawn("netem-control".into(), move || {
                     crate::control::serve(listener, sh, st)
