@@ -46,16 +46,24 @@ fn cargo(args: &[&str]) -> String {
 
 /// Whether `name` is one of `crates` or one of their parts (`zenoh-ext`, `wgpu-core`, …).
 fn is_one_of(name: &str, crates: &[&str]) -> bool {
-    crates
-        .iter()
-        .any(|c| name == *c || name.starts_with(&format!("{c}-")) || name.starts_with(&format!("{c}_")))
+    crates.iter().any(|c| {
+        name == *c || name.starts_with(&format!("{c}-")) || name.starts_with(&format!("{c}_"))
+    })
 }
 
 /// The packages `package` builds with (normal and build dependencies,
 /// transitively), with the features a build of `package` alone enables.
 fn dependency_closure(package: &str) -> BTreeSet<String> {
     cargo(&[
-        "tree", "--frozen", "-p", package, "-e", "normal,build", "--prefix", "none", "--format",
+        "tree",
+        "--frozen",
+        "-p",
+        package,
+        "-e",
+        "normal,build",
+        "--prefix",
+        "none",
+        "--format",
         "{p}",
     ])
     .lines()

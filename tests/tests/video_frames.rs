@@ -20,8 +20,9 @@ use std::time::{Duration, Instant};
 use camera::stream::{CameraStream, StreamSettings};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use operator_station::video::{VideoCounts, VideoSink};
-use protocol::{Id, VehicleStamp, VideoFrame};
+use protocol::{Id, VideoFrame};
 use road::RoadNetwork;
+use vehicle_control::vehicle_clock;
 use vehicle_sim::rig::vehicle_from_camera;
 
 fn camera() -> CameraStream {
@@ -40,7 +41,8 @@ fn frame(camera: &CameraStream, i: u64) -> VideoFrame {
         Translation3::new(i as f64, 0.0, 0.0),
         UnitQuaternion::identity(),
     );
-    let stamp = VehicleStamp::from_nanos(1_000_000_000 + i * 50_000_000);
+    // The vehicle clock at 20 Hz.
+    let stamp = vehicle_clock(Duration::from_millis(50 * i));
     let deadline = Instant::now() + Duration::from_secs(20);
     while !camera.capture(stamp, pose) {
         assert!(Instant::now() < deadline, "the camera stays busy");

@@ -102,8 +102,8 @@ struct SimArgs {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => {
-            let options = node_options(args)?;
-            let stop = stop_on_signal()?;
+            let options = node_options(args).context("vehicle-agent run")?;
+            let stop = stop_on_signal().context("vehicle-agent run")?;
             let summary = node::run(&options, &stop).context("vehicle-agent run")?;
             print_node_summary(&summary);
         }

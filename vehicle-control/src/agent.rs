@@ -208,7 +208,7 @@ impl AgentCore {
     /// Takes a command received at `now`; `bev` is the BEV the predictor
     /// may use. An accepted command drives the car from the next
     /// [`Self::control`] on; so does one that fails only with
-    /// [`CommandError::Predictor`].
+    /// [`CommandError::Plan`].
     pub fn on_command(
         &mut self,
         command: &Command,

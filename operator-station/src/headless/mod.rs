@@ -7,10 +7,10 @@
 //! each second; the laps' metrics at the end, from the states the vehicle
 //! published.
 //!
-//! A session is a list of named steps ([`Session::turn`]): wait for the
+//! A session is a list of named steps (`Session::turn`): wait for the
 //! inbox, take the states and the video's events, then — for something new
 //! on the screen, or every 50 ms — take the guidance, claim control back if
-//! it lapsed ([`control`]), send the operator's command and print the
+//! it lapsed (the control client), send the operator's command and print the
 //! status.
 
 mod control;

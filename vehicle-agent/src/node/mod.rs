@@ -7,10 +7,10 @@
 //! and validated by `protocol`, and whatever is refused is counted and
 //! logged (at most once a second per kind, so a flood cannot flood the log).
 //!
-//! One physics step is a list of named steps ([`Node::step`]): take the
-//! commands that arrived ([`inbound`]), record the state history, answer
+//! One physics step is a list of named steps (`Node::step`): take the
+//! commands that arrived (`inbound`), record the state history, answer
 //! control requests, run the core and the car, and at 20 Hz publish and
-//! record ([`outbound`]).
+//! record (`outbound`).
 
 mod inbound;
 mod links;
