@@ -213,73 +213,65 @@ fn anchor_paths(p: &mut Option<RawProfile>, base: &Path) {
     }
 }
 
+/// Origin named in errors about flags.
+const COMMAND_LINE: &str = "command line";
+
 impl Args {
     /// The impairment given by flags (None if no impairment flag was used).
     fn flag_profile(&self) -> Result<Option<RawProfile>, ConfigError> {
-        let o = "command line";
-        let mut p = RawProfile {
+        let p = RawProfile {
             preset: self.preset.clone(),
+            delay: self.flag_delay()?,
+            loss: self.loss_pct.map(|l| RawLoss::Bernoulli { p: l / 100.0 }),
+            duplicate: self.duplicate_pct.map(|d| d / 100.0),
+            rate_kbit: self.rate_kbit,
+            queue_bytes: self.queue_bytes,
+            reorder: self.reorder.then_some(true),
             ..Default::default()
         };
-        let mut any = self.preset.is_some();
-        if let Some(path) = &self.trace {
-            p.delay = Some(RawDelay::Trace {
+        // Every field set above comes from an impairment flag.
+        let any = p != RawProfile::default();
+        Ok(any.then_some(p))
+    }
+
+    /// The delay given by `--trace` or `--delay-ms`/`--jitter-ms` (None if neither).
+    fn flag_delay(&self) -> Result<Option<RawDelay>, ConfigError> {
+        let o = COMMAND_LINE;
+        match (self.delay_ms, self.jitter_ms) {
+            (None, Some(_)) => Err(invalid(o, "--jitter-ms", "needs --delay-ms")),
+            (Some(_), _) if self.trace.is_some() => {
+                Err(invalid(o, "--delay-ms", "cannot be combined with --trace"))
+            }
+            (Some(d), None) => Ok(Some(RawDelay::Constant { ms: d })),
+            (Some(d), Some(j)) => Ok(Some(self.jittered_delay(d, j))),
+            (None, None) => Ok(self.trace.as_ref().map(|path| RawDelay::Trace {
                 path: path.clone(),
                 looping: true,
                 period_ms: None,
-            });
-            any = true;
+            })),
         }
-        match (self.delay_ms, self.jitter_ms) {
-            (None, Some(_)) => return Err(invalid(o, "--jitter-ms", "needs --delay-ms")),
-            (Some(_), _) if self.trace.is_some() => {
-                return Err(invalid(o, "--delay-ms", "cannot be combined with --trace"));
-            }
-            (Some(d), None) => {
-                p.delay = Some(RawDelay::Constant { ms: d });
-                any = true;
-            }
-            (Some(d), Some(j)) => {
-                let c = self.correlation;
-                p.delay = Some(match self.distribution {
-                    Distribution::Uniform => RawDelay::Uniform {
-                        min_ms: d - j,
-                        max_ms: d + j,
-                        correlation: c,
-                    },
-                    Distribution::Normal => RawDelay::Normal {
-                        mean_ms: d,
-                        jitter_ms: j,
-                        correlation: c,
-                    },
-                    Distribution::ParetoNormal => RawDelay::ParetoNormal {
-                        mean_ms: d,
-                        jitter_ms: j,
-                        correlation: c,
-                    },
-                });
-                any = true;
-            }
-            (None, None) => {}
+    }
+
+    /// A delay of mean `d` and jitter `j` ms in the `--distribution` chosen.
+    fn jittered_delay(&self, d: f64, j: f64) -> RawDelay {
+        let c = self.correlation;
+        match self.distribution {
+            Distribution::Uniform => RawDelay::Uniform {
+                min_ms: d - j,
+                max_ms: d + j,
+                correlation: c,
+            },
+            Distribution::Normal => RawDelay::Normal {
+                mean_ms: d,
+                jitter_ms: j,
+                correlation: c,
+            },
+            Distribution::ParetoNormal => RawDelay::ParetoNormal {
+                mean_ms: d,
+                jitter_ms: j,
+                correlation: c,
+            },
         }
-        if let Some(l) = self.loss_pct {
-            p.loss = Some(RawLoss::Bernoulli { p: l / 100.0 });
-            any = true;
-        }
-        if let Some(d) = self.duplicate_pct {
-            p.duplicate = Some(d / 100.0);
-            any = true;
-        }
-        if self.rate_kbit.is_some() || self.queue_bytes.is_some() {
-            p.rate_kbit = self.rate_kbit;
-            p.queue_bytes = self.queue_bytes;
-            any = true;
-        }
-        if self.reorder {
-            p.reorder = Some(true);
-            any = true;
-        }
-        Ok(any.then_some(p))
     }
 
     /// Turn flags (and the profile file they name) into a validated configuration.
@@ -288,49 +280,18 @@ impl Args {
             Some(path) => load_file(path, self.seed)?,
             None => RelayConfig::default(),
         };
-        let o = "command line";
+        let o = COMMAND_LINE;
         let flags = self.flag_profile()?;
         if let Some(p) = &flags
             && self.links.is_empty()
         {
-            // Flags override every link of the file.
-            for (i, l) in cfg.links.iter_mut().enumerate() {
-                l.forward = p.validate(&format!("link[{i}] (flags)")).map_err(|error| {
-                    ConfigError::Invalid {
-                        origin: o.into(),
-                        error,
-                    }
-                })?;
-                l.reverse = l.forward.clone();
-            }
+            override_links(&mut cfg, p)?;
         }
         let profile = flags.unwrap_or_default();
         let base = cfg.links.len();
         for (i, spec) in self.links.iter().enumerate() {
-            let field = format!("--link {spec}");
-            let (name, rest) = match spec.split_once('@') {
-                Some((n, r)) => (n.to_string(), r),
-                None => (format!("link{}", base + i), spec.as_str()),
-            };
-            let Some((proto, addrs)) = rest.split_once('/') else {
-                return Err(invalid(o, field, "expected [NAME@]tcp|udp/LISTEN=UPSTREAM"));
-            };
-            let Some((listen, upstream)) = addrs.split_once('=') else {
-                return Err(invalid(o, field, "expected [NAME@]tcp|udp/LISTEN=UPSTREAM"));
-            };
-            let valid = profile.validate("").map_err(|error| ConfigError::Invalid {
-                origin: o.into(),
-                error,
-            })?;
-            cfg.links.push(LinkConfig {
-                name,
-                proto: parse_proto(o, &field, proto)?,
-                listen: parse_addr(o, &field, listen)?,
-                upstream: parse_addr(o, &field, upstream)?,
-                forward: valid.clone(),
-                reverse: valid,
-                seed: self.seed.wrapping_add(1000 * (base + i) as u64),
-            });
+            let link = self.flag_link(spec, base + i, &profile)?;
+            cfg.links.push(link);
         }
         if let Some(c) = &self.control {
             cfg.control = Some(parse_control(o, c)?);
@@ -347,6 +308,54 @@ impl Args {
         }
         Ok(cfg)
     }
+
+    /// The link of a `--link [NAME@]tcp|udp/LISTEN=UPSTREAM` flag, the `index`-th link.
+    fn flag_link(
+        &self,
+        spec: &str,
+        index: usize,
+        profile: &RawProfile,
+    ) -> Result<LinkConfig, ConfigError> {
+        let o = COMMAND_LINE;
+        let field = format!("--link {spec}");
+        let (name, rest) = match spec.split_once('@') {
+            Some((n, r)) => (n.to_string(), r),
+            None => (format!("link{index}"), spec),
+        };
+        let Some((proto, addrs)) = rest.split_once('/') else {
+            return Err(invalid(o, field, "expected [NAME@]tcp|udp/LISTEN=UPSTREAM"));
+        };
+        let Some((listen, upstream)) = addrs.split_once('=') else {
+            return Err(invalid(o, field, "expected [NAME@]tcp|udp/LISTEN=UPSTREAM"));
+        };
+        let valid = profile.validate("").map_err(|error| ConfigError::Invalid {
+            origin: o.into(),
+            error,
+        })?;
+        Ok(LinkConfig {
+            name,
+            proto: parse_proto(o, &field, proto)?,
+            listen: parse_addr(o, &field, listen)?,
+            upstream: parse_addr(o, &field, upstream)?,
+            forward: valid.clone(),
+            reverse: valid,
+            seed: self.seed.wrapping_add(1000 * index as u64),
+        })
+    }
+}
+
+/// Replace both directions' profiles of every link of the file with the flags' one.
+fn override_links(cfg: &mut RelayConfig, p: &RawProfile) -> Result<(), ConfigError> {
+    for (i, l) in cfg.links.iter_mut().enumerate() {
+        l.forward =
+            p.validate(&format!("link[{i}] (flags)"))
+                .map_err(|error| ConfigError::Invalid {
+                    origin: COMMAND_LINE.into(),
+                    error,
+                })?;
+        l.reverse = l.forward.clone();
+    }
+    Ok(())
 }
 
 fn check_names(origin: &str, cfg: &RelayConfig) -> Result<(), ConfigError> {

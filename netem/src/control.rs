@@ -125,77 +125,18 @@ fn json_error(msg: &str) -> String {
     serde_json::json!({ "error": msg }).to_string()
 }
 
+/// Answer a request: its status and JSON body.
 fn route(m: &str, target: &str, body: &[u8], shared: &Shared) -> (u16, String) {
     let (path, query) = target.split_once('?').unwrap_or((target, ""));
     let segs: Vec<&str> = path.trim_matches('/').split('/').collect();
     match (m, segs.as_slice()) {
-        ("GET", ["stats"]) => match serde_json::to_string_pretty(&shared.stats()) {
-            Ok(s) => (200, s),
-            Err(e) => (500, json_error(&e.to_string())),
-        },
+        ("GET", ["stats"]) => get_stats(shared),
         ("GET", ["links"]) => (
             200,
             serde_json::json!({ "links": shared.link_names() }).to_string(),
         ),
         (_, ["links", link, dir, action @ ("profile" | "outage")]) => {
-            let Some(dirs) = DirSel::parse(dir) else {
-                return (
-                    400,
-                    json_error(&format!(
-                        "direction {dir:?}; allowed: forward, reverse, both"
-                    )),
-                );
-            };
-            let result = match (m, *action) {
-                ("PUT" | "POST", "profile") => {
-                    let text = match std::str::from_utf8(body) {
-                        Ok(t) => t,
-                        Err(_) => return (400, json_error("body is not UTF-8")),
-                    };
-                    match RawProfile::parse(text) {
-                        Ok(raw) => shared
-                            .set_profile(link, dirs, &raw)
-                            .map(|d| serde_json::json!({ "ok": true, "profile": d })),
-                        Err(e) => Err(RelayError::Profile(e)),
-                    }
-                }
-                ("POST", "outage") => {
-                    let ms = query
-                        .split('&')
-                        .find_map(|kv| kv.strip_prefix("duration_ms="))
-                        .map(str::parse::<u64>);
-                    match ms {
-                        Some(Ok(ms)) if (1..=86_400_000).contains(&ms) => shared
-                            .outage_now(link, dirs, Duration::from_millis(ms))
-                            .map(|()| serde_json::json!({ "ok": true, "outage_ms": ms })),
-                        _ => {
-                            return (
-                                400,
-                                json_error(
-                                    "query `duration_ms` required; allowed: integer 1..=86400000",
-                                ),
-                            );
-                        }
-                    }
-                }
-                _ => {
-                    return (
-                        405,
-                        json_error("method not allowed; profile: PUT or POST, outage: POST"),
-                    );
-                }
-            };
-            match result {
-                Ok(v) => (200, v.to_string()),
-                Err(e @ RelayError::UnknownLink(_)) => (
-                    404,
-                    json_error(&format!(
-                        "{e}; known links: {}",
-                        shared.link_names().join(", ")
-                    )),
-                ),
-                Err(e) => (400, json_error(&e.to_string())),
-            }
+            link_request(m, link, dir, action, query, body, shared)
         }
         _ => (
             404,
@@ -203,6 +144,87 @@ fn route(m: &str, target: &str, body: &[u8], shared: &Shared) -> (u16, String) {
                 "unknown path; see GET /stats, GET /links, PUT /links/<link>/<dir>/profile, POST /links/<link>/<dir>/outage?duration_ms=N",
             ),
         ),
+    }
+}
+
+/// `GET /stats`: the relay's stats as pretty JSON.
+fn get_stats(shared: &Shared) -> (u16, String) {
+    match serde_json::to_string_pretty(&shared.stats()) {
+        Ok(s) => (200, s),
+        Err(e) => (500, json_error(&e.to_string())),
+    }
+}
+
+/// `/links/<link>/<dir>/<action>`: check the direction and method, then act.
+fn link_request(
+    m: &str,
+    link: &str,
+    dir: &str,
+    action: &str,
+    query: &str,
+    body: &[u8],
+    shared: &Shared,
+) -> (u16, String) {
+    let Some(dirs) = DirSel::parse(dir) else {
+        return (
+            400,
+            json_error(&format!(
+                "direction {dir:?}; allowed: forward, reverse, both"
+            )),
+        );
+    };
+    match (m, action) {
+        ("PUT" | "POST", "profile") => put_profile(link, dirs, body, shared),
+        ("POST", "outage") => post_outage(link, dirs, query, shared),
+        _ => (
+            405,
+            json_error("method not allowed; profile: PUT or POST, outage: POST"),
+        ),
+    }
+}
+
+/// `PUT`/`POST /links/<link>/<dir>/profile`: replace the profile with the body's.
+fn put_profile(link: &str, dirs: DirSel, body: &[u8], shared: &Shared) -> (u16, String) {
+    let Ok(text) = std::str::from_utf8(body) else {
+        return (400, json_error("body is not UTF-8"));
+    };
+    let result = RawProfile::parse(text)
+        .map_err(RelayError::Profile)
+        .and_then(|raw| shared.set_profile(link, dirs, &raw))
+        .map(|d| serde_json::json!({ "ok": true, "profile": d }));
+    link_reply(result, shared)
+}
+
+/// `POST /links/<link>/<dir>/outage?duration_ms=N`: silence the link from now.
+fn post_outage(link: &str, dirs: DirSel, query: &str, shared: &Shared) -> (u16, String) {
+    let ms = query
+        .split('&')
+        .find_map(|kv| kv.strip_prefix("duration_ms="))
+        .map(str::parse::<u64>);
+    let Some(Ok(ms @ 1..=86_400_000)) = ms else {
+        return (
+            400,
+            json_error("query `duration_ms` required; allowed: integer 1..=86400000"),
+        );
+    };
+    let result = shared
+        .outage_now(link, dirs, Duration::from_millis(ms))
+        .map(|()| serde_json::json!({ "ok": true, "outage_ms": ms }));
+    link_reply(result, shared)
+}
+
+/// The response to a link request: `404` listing the known links for an unknown one.
+fn link_reply(result: Result<serde_json::Value, RelayError>, shared: &Shared) -> (u16, String) {
+    match result {
+        Ok(v) => (200, v.to_string()),
+        Err(e @ RelayError::UnknownLink(_)) => (
+            404,
+            json_error(&format!(
+                "{e}; known links: {}",
+                shared.link_names().join(", ")
+            )),
+        ),
+        Err(e) => (400, json_error(&e.to_string())),
     }
 }
 

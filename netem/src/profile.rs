@@ -361,202 +361,41 @@ fn secs(field: &str, v: f64, allow_zero: bool) -> Result<Duration, ProfileError>
     .map(Duration::from_secs_f64)
 }
 
+/// Dotted path of a field under a prefix, as named in errors.
+#[derive(Debug, Clone)]
+struct FieldPath(String);
+
+impl FieldPath {
+    /// The path of `name` under this prefix.
+    fn of(&self, name: &str) -> String {
+        if self.0.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.0)
+        }
+    }
+
+    /// The prefix of the fields inside `name`.
+    fn sub(&self, name: &str) -> Self {
+        Self(self.of(name))
+    }
+}
+
 impl RawProfile {
     /// Validate; `at` is the field path prefix used in errors (e.g. `link[0].forward`).
     pub fn validate(&self, at: &str) -> Result<Profile, ProfileError> {
-        let f = |name: &str| {
-            if at.is_empty() {
-                name.to_string()
-            } else {
-                format!("{at}.{name}")
-            }
-        };
-        let base = match &self.preset {
-            Some(p) => preset(p).ok_or_else(|| {
-                ProfileError::new(
-                    f("preset"),
-                    format!("unknown preset {p:?}; allowed: {}", PRESETS.join(", ")),
-                )
-            })?,
-            None => RawProfile::default(),
-        };
-        let raw = base.overlay(&RawProfile {
-            preset: None,
-            ..self.clone()
-        });
-        let d = |n: &str| f(&format!("delay.{n}"));
-        let delay = match raw.delay.clone().unwrap_or(RawDelay::Constant { ms: 0.0 }) {
-            RawDelay::Constant { ms: v } => DelaySpec::Constant {
-                delay: ms(&d("ms"), v)?,
-            },
-            RawDelay::Uniform {
-                min_ms,
-                max_ms,
-                correlation,
-            } => {
-                let min = ms(&d("min_ms"), min_ms)?;
-                let max = ms(&d("max_ms"), max_ms)?;
-                if max < min {
-                    return Err(ProfileError::new(
-                        d("max_ms"),
-                        format!("{max_ms} must be ≥ min_ms ({min_ms})"),
-                    ));
-                }
-                DelaySpec::Uniform {
-                    min,
-                    max,
-                    correlation: corr(&d("correlation"), correlation)?,
-                }
-            }
-            RawDelay::Normal {
-                mean_ms,
-                jitter_ms,
-                correlation,
-            } => DelaySpec::Normal {
-                mean: ms(&d("mean_ms"), mean_ms)?,
-                jitter: ms(&d("jitter_ms"), jitter_ms)?,
-                correlation: corr(&d("correlation"), correlation)?,
-            },
-            RawDelay::ParetoNormal {
-                mean_ms,
-                jitter_ms,
-                correlation,
-            } => DelaySpec::ParetoNormal {
-                mean: ms(&d("mean_ms"), mean_ms)?,
-                jitter: ms(&d("jitter_ms"), jitter_ms)?,
-                correlation: corr(&d("correlation"), correlation)?,
-            },
-            RawDelay::Radio {
-                min_ms,
-                max_ms,
-                median_ms,
-                correlation_time_s,
-                spikes_per_min,
-            } => {
-                let def = RadioSpec::paper_one_way();
-                let min = min_ms.unwrap_or(def.min_ms);
-                let max = max_ms.unwrap_or(def.max_ms);
-                ms(&d("min_ms"), min)?;
-                ms(&d("max_ms"), max)?;
-                if max <= min {
-                    return Err(ProfileError::new(
-                        d("max_ms"),
-                        format!("{max} must be > min_ms ({min})"),
-                    ));
-                }
-                let median = median_ms.unwrap_or(min + 0.325 * (max - min));
-                check(
-                    &d("median_ms"),
-                    median,
-                    median > min && median < max,
-                    "min_ms < median_ms < max_ms",
-                )?;
-                let tau = correlation_time_s.unwrap_or(def.correlation_time_s);
-                check(
-                    &d("correlation_time_s"),
-                    tau,
-                    (0.05..=3600.0).contains(&tau),
-                    "0.05 ≤ seconds ≤ 3600",
-                )?;
-                let spikes = spikes_per_min.unwrap_or(def.spikes_per_min);
-                check(
-                    &d("spikes_per_min"),
-                    spikes,
-                    (0.0..=600.0).contains(&spikes),
-                    "0 ≤ spikes_per_min ≤ 600",
-                )?;
-                DelaySpec::Radio(RadioSpec {
-                    min_ms: min,
-                    max_ms: max,
-                    median_ms: median,
-                    correlation_time_s: tau,
-                    spikes_per_min: spikes,
-                })
-            }
-            RawDelay::Trace {
-                path,
-                looping,
-                period_ms,
-            } => {
-                let t = Trace::load(&path, looping, period_ms)
-                    .map_err(|e| ProfileError::new(d("path"), e.to_string()))?;
-                DelaySpec::Trace(t)
-            }
-        };
-        let l = |n: &str| f(&format!("loss.{n}"));
-        let loss = match raw.loss.clone().unwrap_or(RawLoss::None) {
-            RawLoss::None => LossSpec::None,
-            RawLoss::Bernoulli { p } => LossSpec::Bernoulli {
-                p: prob(&l("p"), p)?,
-            },
-            RawLoss::GilbertElliott {
-                p,
-                r,
-                loss_good,
-                loss_bad,
-            } => LossSpec::GilbertElliott {
-                p: prob(&l("p"), p)?,
-                r: prob(&l("r"), r)?,
-                loss_good: prob(&l("loss_good"), loss_good)?,
-                loss_bad: prob(&l("loss_bad"), loss_bad)?,
-            },
-        };
-        let duplicate = prob(&f("duplicate"), raw.duplicate.unwrap_or(0.0))?;
-        let queue_bytes = raw.queue_bytes.unwrap_or(DEFAULT_QUEUE_BYTES);
-        if queue_bytes < 1500 {
-            return Err(ProfileError::new(
-                f("queue_bytes"),
-                format!("{queue_bytes} is too small; allowed: ≥ 1500"),
-            ));
-        }
-        let rate = match raw.rate_kbit {
-            None => None,
-            Some(k) => {
-                check(
-                    &f("rate_kbit"),
-                    k,
-                    (1.0..=100_000_000.0).contains(&k),
-                    "1 ≤ kbit/s ≤ 100000000",
-                )?;
-                Some(RateSpec {
-                    bits_per_s: k * 1e3,
-                    queue_bytes,
-                })
-            }
-        };
-        let limit_bytes = raw.limit_bytes.unwrap_or(DEFAULT_LIMIT_BYTES);
-        if !(65_536..=1 << 34).contains(&limit_bytes) {
-            return Err(ProfileError::new(
-                f("limit_bytes"),
-                format!("{limit_bytes} is out of range; allowed: 65536 ≤ bytes ≤ 17179869184"),
-            ));
-        }
-        let mut once = Vec::new();
-        for (i, o) in raw.outages.clone().unwrap_or_default().iter().enumerate() {
-            once.push(Outage {
-                at: secs(&f(&format!("outages[{i}].at_s")), o.at_s, true)?,
-                duration: secs(&f(&format!("outages[{i}].duration_s")), o.duration_s, false)?,
-            });
-        }
-        let periodic = match &raw.periodic_outage {
-            None => None,
-            Some(p) => {
-                let period = secs(&f("periodic_outage.period_s"), p.period_s, false)?;
-                let duration = secs(&f("periodic_outage.duration_s"), p.duration_s, false)?;
-                if duration >= period {
-                    return Err(ProfileError::new(
-                        f("periodic_outage.duration_s"),
-                        format!("{} must be < period_s ({})", p.duration_s, p.period_s),
-                    ));
-                }
-                let offset = secs(&f("periodic_outage.offset_s"), p.offset_s, true)?;
-                Some(PeriodicOutage {
-                    period,
-                    duration,
-                    offset,
-                })
-            }
-        };
+        let at = FieldPath(at.to_string());
+        let raw = self.on_preset(&at)?;
+        let delay = validate_delay(
+            raw.delay.unwrap_or(RawDelay::Constant { ms: 0.0 }),
+            &at.sub("delay"),
+        )?;
+        let loss = validate_loss(raw.loss.unwrap_or(RawLoss::None), &at.sub("loss"))?;
+        let duplicate = prob(&at.of("duplicate"), raw.duplicate.unwrap_or(0.0))?;
+        let rate = validate_rate(raw.rate_kbit, raw.queue_bytes, &at)?;
+        let limit_bytes = validate_limit(raw.limit_bytes, &at)?;
+        let once = validate_outages(raw.outages.as_deref().unwrap_or_default(), &at)?;
+        let periodic = validate_periodic_outage(raw.periodic_outage.as_ref(), &at)?;
         Ok(Profile {
             delay,
             loss,
@@ -568,6 +407,252 @@ impl RawProfile {
             seed: raw.seed,
         })
     }
+
+    /// This profile's fields on top of its preset (if any), without the preset name.
+    fn on_preset(&self, at: &FieldPath) -> Result<RawProfile, ProfileError> {
+        let base = match &self.preset {
+            Some(p) => preset(p).ok_or_else(|| {
+                ProfileError::new(
+                    at.of("preset"),
+                    format!("unknown preset {p:?}; allowed: {}", PRESETS.join(", ")),
+                )
+            })?,
+            None => RawProfile::default(),
+        };
+        Ok(base.overlay(&RawProfile {
+            preset: None,
+            ..self.clone()
+        }))
+    }
+}
+
+/// Validate a delay process; `d` is the path of the `delay` table.
+fn validate_delay(raw: RawDelay, d: &FieldPath) -> Result<DelaySpec, ProfileError> {
+    Ok(match raw {
+        RawDelay::Constant { ms: v } => DelaySpec::Constant {
+            delay: ms(&d.of("ms"), v)?,
+        },
+        RawDelay::Uniform {
+            min_ms,
+            max_ms,
+            correlation,
+        } => validate_uniform(min_ms, max_ms, correlation, d)?,
+        RawDelay::Normal {
+            mean_ms,
+            jitter_ms,
+            correlation,
+        } => DelaySpec::Normal {
+            mean: ms(&d.of("mean_ms"), mean_ms)?,
+            jitter: ms(&d.of("jitter_ms"), jitter_ms)?,
+            correlation: corr(&d.of("correlation"), correlation)?,
+        },
+        RawDelay::ParetoNormal {
+            mean_ms,
+            jitter_ms,
+            correlation,
+        } => DelaySpec::ParetoNormal {
+            mean: ms(&d.of("mean_ms"), mean_ms)?,
+            jitter: ms(&d.of("jitter_ms"), jitter_ms)?,
+            correlation: corr(&d.of("correlation"), correlation)?,
+        },
+        RawDelay::Radio {
+            min_ms,
+            max_ms,
+            median_ms,
+            correlation_time_s,
+            spikes_per_min,
+        } => DelaySpec::Radio(validate_radio(
+            min_ms,
+            max_ms,
+            median_ms,
+            correlation_time_s,
+            spikes_per_min,
+            d,
+        )?),
+        RawDelay::Trace {
+            path,
+            looping,
+            period_ms,
+        } => DelaySpec::Trace(
+            Trace::load(&path, looping, period_ms)
+                .map_err(|e| ProfileError::new(d.of("path"), e.to_string()))?,
+        ),
+    })
+}
+
+/// Validate a uniform delay: both bounds in range, `max_ms ≥ min_ms`.
+fn validate_uniform(
+    min_ms: f64,
+    max_ms: f64,
+    correlation: f64,
+    d: &FieldPath,
+) -> Result<DelaySpec, ProfileError> {
+    let min = ms(&d.of("min_ms"), min_ms)?;
+    let max = ms(&d.of("max_ms"), max_ms)?;
+    if max < min {
+        return Err(ProfileError::new(
+            d.of("max_ms"),
+            format!("{max_ms} must be ≥ min_ms ({min_ms})"),
+        ));
+    }
+    Ok(DelaySpec::Uniform {
+        min,
+        max,
+        correlation: corr(&d.of("correlation"), correlation)?,
+    })
+}
+
+/// Validate a radio delay, filling unset fields from the paper's one-way defaults.
+fn validate_radio(
+    min_ms: Option<f64>,
+    max_ms: Option<f64>,
+    median_ms: Option<f64>,
+    correlation_time_s: Option<f64>,
+    spikes_per_min: Option<f64>,
+    d: &FieldPath,
+) -> Result<RadioSpec, ProfileError> {
+    let def = RadioSpec::paper_one_way();
+    let min = min_ms.unwrap_or(def.min_ms);
+    let max = max_ms.unwrap_or(def.max_ms);
+    ms(&d.of("min_ms"), min)?;
+    ms(&d.of("max_ms"), max)?;
+    if max <= min {
+        return Err(ProfileError::new(
+            d.of("max_ms"),
+            format!("{max} must be > min_ms ({min})"),
+        ));
+    }
+    let median = median_ms.unwrap_or(min + 0.325 * (max - min));
+    check(
+        &d.of("median_ms"),
+        median,
+        median > min && median < max,
+        "min_ms < median_ms < max_ms",
+    )?;
+    let tau = correlation_time_s.unwrap_or(def.correlation_time_s);
+    check(
+        &d.of("correlation_time_s"),
+        tau,
+        (0.05..=3600.0).contains(&tau),
+        "0.05 ≤ seconds ≤ 3600",
+    )?;
+    let spikes = spikes_per_min.unwrap_or(def.spikes_per_min);
+    check(
+        &d.of("spikes_per_min"),
+        spikes,
+        (0.0..=600.0).contains(&spikes),
+        "0 ≤ spikes_per_min ≤ 600",
+    )?;
+    Ok(RadioSpec {
+        min_ms: min,
+        max_ms: max,
+        median_ms: median,
+        correlation_time_s: tau,
+        spikes_per_min: spikes,
+    })
+}
+
+/// Validate a loss model; `l` is the path of the `loss` table.
+fn validate_loss(raw: RawLoss, l: &FieldPath) -> Result<LossSpec, ProfileError> {
+    Ok(match raw {
+        RawLoss::None => LossSpec::None,
+        RawLoss::Bernoulli { p } => LossSpec::Bernoulli {
+            p: prob(&l.of("p"), p)?,
+        },
+        RawLoss::GilbertElliott {
+            p,
+            r,
+            loss_good,
+            loss_bad,
+        } => LossSpec::GilbertElliott {
+            p: prob(&l.of("p"), p)?,
+            r: prob(&l.of("r"), r)?,
+            loss_good: prob(&l.of("loss_good"), loss_good)?,
+            loss_bad: prob(&l.of("loss_bad"), loss_bad)?,
+        },
+    })
+}
+
+/// Validate the queue (checked even without a rate) and the optional rate limit.
+fn validate_rate(
+    rate_kbit: Option<f64>,
+    queue_bytes: Option<u64>,
+    at: &FieldPath,
+) -> Result<Option<RateSpec>, ProfileError> {
+    let queue_bytes = queue_bytes.unwrap_or(DEFAULT_QUEUE_BYTES);
+    if queue_bytes < 1500 {
+        return Err(ProfileError::new(
+            at.of("queue_bytes"),
+            format!("{queue_bytes} is too small; allowed: ≥ 1500"),
+        ));
+    }
+    let Some(k) = rate_kbit else {
+        return Ok(None);
+    };
+    check(
+        &at.of("rate_kbit"),
+        k,
+        (1.0..=100_000_000.0).contains(&k),
+        "1 ≤ kbit/s ≤ 100000000",
+    )?;
+    Ok(Some(RateSpec {
+        bits_per_s: k * 1e3,
+        queue_bytes,
+    }))
+}
+
+/// Validate the cap on bytes in flight, defaulting to [`DEFAULT_LIMIT_BYTES`].
+fn validate_limit(limit_bytes: Option<u64>, at: &FieldPath) -> Result<u64, ProfileError> {
+    let limit_bytes = limit_bytes.unwrap_or(DEFAULT_LIMIT_BYTES);
+    if !(65_536..=1 << 34).contains(&limit_bytes) {
+        return Err(ProfileError::new(
+            at.of("limit_bytes"),
+            format!("{limit_bytes} is out of range; allowed: 65536 ≤ bytes ≤ 17179869184"),
+        ));
+    }
+    Ok(limit_bytes)
+}
+
+/// Validate the one-shot outages.
+fn validate_outages(outages: &[RawOutage], at: &FieldPath) -> Result<Vec<Outage>, ProfileError> {
+    outages
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            Ok(Outage {
+                at: secs(&at.of(&format!("outages[{i}].at_s")), o.at_s, true)?,
+                duration: secs(
+                    &at.of(&format!("outages[{i}].duration_s")),
+                    o.duration_s,
+                    false,
+                )?,
+            })
+        })
+        .collect()
+}
+
+/// Validate the repeating outage: it must be shorter than its period.
+fn validate_periodic_outage(
+    raw: Option<&RawPeriodicOutage>,
+    at: &FieldPath,
+) -> Result<Option<PeriodicOutage>, ProfileError> {
+    let Some(p) = raw else {
+        return Ok(None);
+    };
+    let period = secs(&at.of("periodic_outage.period_s"), p.period_s, false)?;
+    let duration = secs(&at.of("periodic_outage.duration_s"), p.duration_s, false)?;
+    if duration >= period {
+        return Err(ProfileError::new(
+            at.of("periodic_outage.duration_s"),
+            format!("{} must be < period_s ({})", p.duration_s, p.period_s),
+        ));
+    }
+    let offset = secs(&at.of("periodic_outage.offset_s"), p.offset_s, true)?;
+    Ok(Some(PeriodicOutage {
+        period,
+        duration,
+        offset,
+    }))
 }
 
 /// Shared, immutable validated profile.

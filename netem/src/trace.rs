@@ -87,80 +87,20 @@ impl Trace {
                 "empty trace; expected a header `t_ms,delay_ms[,loss]`".into(),
             )
         })?;
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-        let find = |c: &str| cols.iter().position(|x| *x == c);
-        let (Some(ti), Some(di)) = (find("t_ms"), find("delay_ms")) else {
-            return Err(err(
-                hl + 1,
-                format!(
-                    "header {header:?} must name columns `t_ms` and `delay_ms` (optional `loss`)"
-                ),
-            ));
-        };
-        let li = find("loss");
+        let cols = Columns::parse(header).map_err(|msg| err(hl + 1, msg))?;
         let mut rows: Vec<Row> = Vec::new();
         for (i, line) in lines {
-            let f: Vec<&str> = line.split(',').map(str::trim).collect();
-            let num = |idx: usize, col: &str| -> Result<f64, TraceError> {
-                let s = f
-                    .get(idx)
-                    .ok_or_else(|| err(i + 1, format!("missing column `{col}`")))?;
-                s.parse::<f64>()
-                    .map_err(|_| err(i + 1, format!("`{col}` = {s:?} is not a number")))
-            };
-            let t = num(ti, "t_ms")?;
-            let d = num(di, "delay_ms")?;
-            let loss = match li {
-                Some(l) => num(l, "loss")?,
-                None => 0.0,
-            };
-            if !(t.is_finite() && t >= 0.0) {
-                return Err(err(i + 1, format!("`t_ms` = {t} must be ≥ 0")));
-            }
-            if !(d.is_finite() && (0.0..=3_600_000.0).contains(&d)) {
-                return Err(err(
-                    i + 1,
-                    format!("`delay_ms` = {d} must be in 0..=3600000"),
-                ));
-            }
-            if !(0.0..=1.0).contains(&loss) {
-                return Err(err(i + 1, format!("`loss` = {loss} must be in 0..=1")));
-            }
-            let t = Duration::from_secs_f64(t / 1e3);
-            if rows.is_empty() && !t.is_zero() {
-                return Err(err(i + 1, "the first row must have `t_ms` = 0".into()));
-            }
-            if let Some(last) = rows.last()
-                && t <= last.t
-            {
-                return Err(err(i + 1, "`t_ms` must strictly increase".into()));
-            }
-            rows.push(Row {
-                t,
-                delay: Duration::from_secs_f64(d / 1e3),
-                loss,
-            });
+            let row = cols
+                .row(line)
+                .and_then(|row| row.follows(rows.last()).map(|()| row))
+                .map_err(|msg| err(i + 1, msg))?;
+            rows.push(row);
         }
-        let Some(last) = rows.last() else {
+        if rows.is_empty() {
             return Err(err(hl + 1, "the trace has a header but no rows".into()));
-        };
-        let period = if !looping {
-            None
-        } else if let Some(p) = period_ms {
-            let p = Duration::from_secs_f64(p / 1e3);
-            if p <= last.t {
-                return Err(err(
-                    hl + 1,
-                    format!(
-                        "`period_ms` must be greater than the last `t_ms` ({:?})",
-                        last.t
-                    ),
-                ));
-            }
-            Some(p)
-        } else if rows.len() >= 2 {
-            let gap = last.t - rows[rows.len() - 2].t;
-            Some(last.t + gap)
+        }
+        let period = if looping {
+            loop_period(&rows, period_ms).map_err(|msg| err(hl + 1, msg))?
         } else {
             None
         };
@@ -175,6 +115,94 @@ impl Trace {
     /// Whether the trace has no rows (never true for a parsed trace).
     pub fn is_empty(&self) -> bool {
         self.rows.is_empty()
+    }
+}
+
+/// Positions of the columns in a trace's header.
+#[derive(Debug, Clone, Copy)]
+struct Columns {
+    t: usize,
+    delay: usize,
+    loss: Option<usize>,
+}
+
+impl Columns {
+    /// Find the columns in a header line.
+    fn parse(header: &str) -> Result<Self, String> {
+        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+        let find = |c: &str| cols.iter().position(|x| *x == c);
+        let (Some(t), Some(delay)) = (find("t_ms"), find("delay_ms")) else {
+            return Err(format!(
+                "header {header:?} must name columns `t_ms` and `delay_ms` (optional `loss`)"
+            ));
+        };
+        Ok(Self {
+            t,
+            delay,
+            loss: find("loss"),
+        })
+    }
+
+    /// Read one data line into a row whose values are in range.
+    fn row(&self, line: &str) -> Result<Row, String> {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let num = |idx: usize, col: &str| -> Result<f64, String> {
+            let s = f
+                .get(idx)
+                .ok_or_else(|| format!("missing column `{col}`"))?;
+            s.parse::<f64>()
+                .map_err(|_| format!("`{col}` = {s:?} is not a number"))
+        };
+        let t = num(self.t, "t_ms")?;
+        let d = num(self.delay, "delay_ms")?;
+        let loss = match self.loss {
+            Some(l) => num(l, "loss")?,
+            None => 0.0,
+        };
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(format!("`t_ms` = {t} must be ≥ 0"));
+        }
+        if !(d.is_finite() && (0.0..=3_600_000.0).contains(&d)) {
+            return Err(format!("`delay_ms` = {d} must be in 0..=3600000"));
+        }
+        if !(0.0..=1.0).contains(&loss) {
+            return Err(format!("`loss` = {loss} must be in 0..=1"));
+        }
+        Ok(Row {
+            t: Duration::from_secs_f64(t / 1e3),
+            delay: Duration::from_secs_f64(d / 1e3),
+            loss,
+        })
+    }
+}
+
+impl Row {
+    /// Check that this row may come after `prev` (`None`: it is the first row).
+    fn follows(&self, prev: Option<&Row>) -> Result<(), String> {
+        match prev {
+            None if !self.t.is_zero() => Err("the first row must have `t_ms` = 0".into()),
+            Some(last) if self.t <= last.t => Err("`t_ms` must strictly increase".into()),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The period of a looping trace: `period_ms` when given, else the last `t_ms` plus
+/// the spacing of the last two rows (`None` for a single row).
+fn loop_period(rows: &[Row], period_ms: Option<f64>) -> Result<Option<Duration>, String> {
+    match (period_ms, rows) {
+        (Some(p), [.., last]) => {
+            let p = Duration::from_secs_f64(p / 1e3);
+            if p <= last.t {
+                return Err(format!(
+                    "`period_ms` must be greater than the last `t_ms` ({:?})",
+                    last.t
+                ));
+            }
+            Ok(Some(p))
+        }
+        (None, [.., prev, last]) => Ok(Some(last.t + (last.t - prev.t))),
+        _ => Ok(None),
     }
 }
 

@@ -14,7 +14,7 @@ mod udp;
 
 use std::collections::HashMap;
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -511,97 +511,27 @@ impl Relay {
     /// Bind every link (and the control interface) and start relaying.
     pub fn start(cfg: RelayConfig) -> Result<Self, RelayError> {
         let epoch = Instant::now();
-        let log = match &cfg.log {
-            Some(p) => Some(PacketLog::create(p).map_err(|error| RelayError::Log {
-                path: p.display().to_string(),
-                error,
-            })?),
-            None => None,
-        };
-        let resolved = cfg.priority.resolve()?;
-        if let Some(warning) = &resolved.fallback {
-            tracing::warn!("{warning}");
-        }
-        let scheduling = resolved.scheduling;
+        let log = open_log(cfg.log.as_deref())?;
+        let scheduling = resolve_scheduling(cfg.priority)?;
         let stop = Arc::new(Stop::new(scheduling));
-        let mut links = Vec::new();
-        let mut wake = Vec::new();
-        enum Sock {
-            Tcp(TcpListener),
-            Udp(UdpSocket),
-        }
-        let mut socks = Vec::new();
-        for l in &cfg.links {
-            let bind_err = |error| RelayError::Bind {
-                link: l.name.clone(),
-                addr: l.listen,
-                error,
-            };
-            let (sock, addr) = match l.proto {
-                Proto::Tcp => {
-                    let s = TcpListener::bind(l.listen).map_err(bind_err)?;
-                    let a = s.local_addr().map_err(bind_err)?;
-                    wake.push(a);
-                    (Sock::Tcp(s), a)
-                }
-                Proto::Udp => {
-                    let s = UdpSocket::bind(l.listen).map_err(bind_err)?;
-                    let a = s.local_addr().map_err(bind_err)?;
-                    (Sock::Udp(s), a)
-                }
-            };
-            let mk = |dir: Dir, p: &Profile| Direction {
-                seed: l.seed.wrapping_mul(2).wrapping_add(dir as u64),
-                state: Mutex::new(DirState {
-                    imp: Impairment::new(
-                        p.clone(),
-                        l.proto.transport(),
-                        l.seed.wrapping_mul(2).wrapping_add(dir as u64),
-                        Duration::ZERO,
-                    ),
-                    stats: DirectionStats::default(),
-                    seq: 0,
-                }),
-            };
-            let link = Arc::new(Link {
-                name: l.name.as_str().into(),
-                proto: l.proto,
-                listen: addr,
-                upstream: l.upstream,
-                epoch,
-                dirs: [mk(Dir::Forward, &l.forward), mk(Dir::Reverse, &l.reverse)],
-                log: log.clone(),
-            });
-            links.push(link.clone());
-            socks.push((link, sock));
-        }
+        let bound = cfg
+            .links
+            .iter()
+            .map(|l| BoundLink::bind(l, epoch, log.as_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let wake = bound.iter().filter_map(BoundLink::wake_addr).collect();
         let shared = Arc::new(Shared {
             epoch,
             scheduling,
-            links,
+            links: bound.iter().map(|b| b.link.clone()).collect(),
             log,
         });
         let control = match cfg.control {
-            Some(addr) => {
-                let listener =
-                    TcpListener::bind(addr).map_err(|error| RelayError::Control { addr, error })?;
-                let a = listener
-                    .local_addr()
-                    .map_err(|error| RelayError::Control { addr, error })?;
-                let (sh, st) = (shared.clone(), stop.clone());
-                stop.spawn("netem-control".into(), move || {
-                    crate::control::serve(listener, sh, st)
-                })
-                .map_err(RelayError::Spawn)?;
-                Some(a)
-            }
+            Some(addr) => Some(start_control(addr, &shared, &stop)?),
             None => None,
         };
-        for (link, sock) in socks {
-            match sock {
-                Sock::Tcp(s) => tcp::spawn(link, s, stop.clone()).map_err(RelayError::Spawn)?,
-                Sock::Udp(s) => udp::spawn(link, s, stop.clone()).map_err(RelayError::Spawn)?,
-            }
+        for b in bound {
+            b.spawn(&stop)?;
         }
         tracing::info!(
             links = shared.links.len(),
@@ -685,6 +615,123 @@ impl Relay {
                 }
                 None => break,
             }
+        }
+    }
+}
+
+/// Create the per-packet log, if one is configured.
+fn open_log(path: Option<&Path>) -> Result<Option<PacketLog>, RelayError> {
+    path.map(|p| {
+        PacketLog::create(p).map_err(|error| RelayError::Log {
+            path: p.display().to_string(),
+            error,
+        })
+    })
+    .transpose()
+}
+
+/// How the relay's threads are scheduled, warning when it fell back from real-time.
+fn resolve_scheduling(priority: Priority) -> Result<Scheduling, RelayError> {
+    let resolved = priority.resolve()?;
+    if let Some(warning) = &resolved.fallback {
+        tracing::warn!("{warning}");
+    }
+    Ok(resolved.scheduling)
+}
+
+/// Bind the control interface and spawn the thread serving it; returns its bound address.
+fn start_control(
+    addr: SocketAddr,
+    shared: &Arc<Shared>,
+    stop: &Arc<Stop>,
+) -> Result<SocketAddr, RelayError> {
+    let listener = TcpListener::bind(addr).map_err(|error| RelayError::Control { addr, error })?;
+    let bound = listener
+        .local_addr()
+        .map_err(|error| RelayError::Control { addr, error })?;
+    let (sh, st) = (shared.clone(), stop.clone());
+    stop.spawn("netem-control".into(), move || {
+        crate::control::serve(listener, sh, st)
+    })
+    .map_err(RelayError::Spawn)?;
+    Ok(bound)
+}
+
+/// A link's listen socket, bound but not yet served.
+#[derive(Debug)]
+enum Listener {
+    Tcp(TcpListener),
+    Udp(UdpSocket),
+}
+
+/// A link with its bound listen socket, before its threads run.
+#[derive(Debug)]
+struct BoundLink {
+    link: Arc<Link>,
+    listener: Listener,
+}
+
+impl BoundLink {
+    /// Bind the link's listen address and set up its shared state.
+    fn bind(l: &LinkConfig, epoch: Instant, log: Option<&PacketLog>) -> Result<Self, RelayError> {
+        let bind_err = |error| RelayError::Bind {
+            link: l.name.clone(),
+            addr: l.listen,
+            error,
+        };
+        let (listener, addr) = match l.proto {
+            Proto::Tcp => {
+                let s = TcpListener::bind(l.listen).map_err(bind_err)?;
+                let a = s.local_addr().map_err(bind_err)?;
+                (Listener::Tcp(s), a)
+            }
+            Proto::Udp => {
+                let s = UdpSocket::bind(l.listen).map_err(bind_err)?;
+                let a = s.local_addr().map_err(bind_err)?;
+                (Listener::Udp(s), a)
+            }
+        };
+        let link = Arc::new(Link {
+            name: l.name.as_str().into(),
+            proto: l.proto,
+            listen: addr,
+            upstream: l.upstream,
+            epoch,
+            dirs: [
+                Direction::new(l, Dir::Forward, &l.forward),
+                Direction::new(l, Dir::Reverse, &l.reverse),
+            ],
+            log: log.cloned(),
+        });
+        Ok(Self { link, listener })
+    }
+
+    /// The address to connect to on shutdown to wake a blocked `accept` (TCP only).
+    fn wake_addr(&self) -> Option<SocketAddr> {
+        matches!(self.listener, Listener::Tcp(_)).then_some(self.link.listen)
+    }
+
+    /// Spawn the link's relay threads.
+    fn spawn(self, stop: &Arc<Stop>) -> Result<(), RelayError> {
+        match self.listener {
+            Listener::Tcp(s) => tcp::spawn(self.link, s, stop.clone()),
+            Listener::Udp(s) => udp::spawn(self.link, s, stop.clone()),
+        }
+        .map_err(RelayError::Spawn)
+    }
+}
+
+impl Direction {
+    /// One direction of link `l` with profile `p`, seeded from the link's seed.
+    fn new(l: &LinkConfig, dir: Dir, p: &Profile) -> Self {
+        let seed = l.seed.wrapping_mul(2).wrapping_add(dir as u64);
+        Self {
+            seed,
+            state: Mutex::new(DirState {
+                imp: Impairment::new(p.clone(), l.proto.transport(), seed, Duration::ZERO),
+                stats: DirectionStats::default(),
+                seq: 0,
+            }),
         }
     }
 }
