@@ -169,7 +169,8 @@ impl Columns {
             return Err(format!("`loss` = {loss} must be in 0..=1"));
         }
         Ok(Row {
-            t: Duration::from_secs_f64(t / 1e3),
+            t: Duration::try_from_secs_f64(t / 1e3)
+                .map_err(|_| format!("`t_ms` = {t} is too large"))?,
             delay: Duration::from_secs_f64(d / 1e3),
             loss,
         })
@@ -191,8 +192,9 @@ impl Row {
 /// the spacing of the last two rows (`None` for a single row).
 fn loop_period(rows: &[Row], period_ms: Option<f64>) -> Result<Option<Duration>, String> {
     match (period_ms, rows) {
-        (Some(p), [.., last]) => {
-            let p = Duration::from_secs_f64(p / 1e3);
+        (Some(ms), [.., last]) => {
+            let p = Duration::try_from_secs_f64(ms / 1e3)
+                .map_err(|_| format!("`period_ms` = {ms} must be a number of milliseconds ≥ 0"))?;
             if p <= last.t {
                 return Err(format!(
                     "`period_ms` must be greater than the last `t_ms` ({:?})",
@@ -298,5 +300,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("not a number"), "{e}");
+    }
+
+    #[test]
+    fn times_out_of_range_are_errors_not_panics() {
+        let e = Trace::parse("t_ms,delay_ms\n0,1\n1e30,2\n", "f.csv", true, None).unwrap_err();
+        assert!(e.to_string().contains("too large"), "{e}");
+        for period in [-5.0, f64::NAN, 1e30] {
+            let e = Trace::parse("t_ms,delay_ms\n0,1\n10,2\n", "f.csv", true, Some(period))
+                .unwrap_err();
+            assert!(e.to_string().contains("period_ms"), "{period}: {e}");
+        }
     }
 }
