@@ -25,7 +25,7 @@ use road::{Centerline, RoadNetwork};
 use station_core::metrics::{LapMetrics, LapRecorder, Sample};
 use station_core::operator::{Participant, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
-use vehicle_control::agent::{AgentConfig, AgentCore, CommandError};
+use vehicle_control::agent::{AgentConfig, AgentCore, Boot, CommandError};
 use vehicle_control::aligner::HistoryError;
 use vehicle_control::predictor::Ctra;
 use vehicle_control::stanley::StanleyError;
@@ -247,6 +247,11 @@ impl LockStep {
                 ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
             },
             Box::new(Ctra::for_vehicle(&params)),
+            // Lock-step runs are reproducible: a fixed boot.
+            Boot {
+                id: 1,
+                lease_seed: [0x5e; 32],
+            },
         )?;
         Ok(Self {
             core,
@@ -281,6 +286,7 @@ impl LockStep {
         let now = vehicle_clock(Duration::ZERO);
         for action in [ControlAction::Claim, ControlAction::SetMode(mode)] {
             let reply = self.core.on_request(&self.station.request(action), now);
+            self.station.on_reply(&reply);
             if reply.status != ReplyStatus::Accepted {
                 return Err(LabError::Config(format!(
                     "the vehicle refused control: {}",

@@ -199,6 +199,18 @@ fn print_summary(options: &HeadlessOptions, s: &SessionSummary) {
         "  video frames shown {}, dropped for a newer one {}, older than the one shown {}, undecodable {}",
         s.frames_shown, s.frames_superseded, s.frames_stale, s.frames_bad
     );
+    println!(
+        "  link losses {}, control claimed back {} times, refused by the vehicle {}; vehicle restarts {} (laps cut {}, driving again after {:?} ms)",
+        s.link_losses,
+        s.reclaims,
+        s.refused_by_vehicle,
+        s.restarts,
+        s.laps_cut,
+        s.resumed_after_restart_ms
+            .iter()
+            .map(|ms| ms.round())
+            .collect::<Vec<_>>()
+    );
     if let Some(recording) = &s.recording {
         let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();
         println!(

@@ -8,6 +8,8 @@
 //! asks the camera for a key frame rather than wait for the next one.
 //!
 //! One sink decodes one camera's stream; the vehicle streams one (`front`).
+//! A camera's first frame is key frame 1; seeing it again means the camera
+//! restarted, and the sink follows the new stream.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -101,6 +103,12 @@ impl VideoSink {
         let mut batch = Batch::default();
         let newest = frames.iter().map(|f| f.seq).max();
         for frame in frames {
+            // The first frame a camera makes (after a restart of the
+            // vehicle's software, too) is key frame 1: a new stream.
+            if frame.seq == 1 && frame.key_frame && self.last_seq.is_some() {
+                tracing::info!("the video stream starts again (the camera restarted)");
+                self.last_seq = None;
+            }
             if self.last_seq.is_some_and(|last| frame.seq <= last) {
                 VideoCounts::add(&self.counts.stale);
                 continue;

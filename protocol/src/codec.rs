@@ -11,7 +11,7 @@ use crate::{
 /// The protocol's major version: decoders reject any other.
 pub const VERSION_MAJOR: u32 = 1;
 /// The protocol's minor version: minor versions only add fields.
-pub const VERSION_MINOR: u32 = 0;
+pub const VERSION_MINOR: u32 = 1;
 /// The largest video payload, in bytes.
 pub const MAX_VIDEO_PAYLOAD_BYTES: usize = 4 << 20;
 /// The largest encoded message, in bytes: a full video payload plus headroom.
@@ -127,6 +127,7 @@ mod tests {
             echo: None,
             e_stop: false,
             deadman: true,
+            lease: None,
         }
     }
 
@@ -148,7 +149,7 @@ mod tests {
         let message = Command::decode(&bytes).unwrap_err().to_string();
         assert_eq!(
             message,
-            "protocol version 2.3 is not supported (this build speaks 1.0)"
+            "protocol version 2.3 is not supported (this build speaks 1.1)"
         );
     }
 

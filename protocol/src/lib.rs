@@ -19,6 +19,7 @@
 //!     echo: None,
 //!     e_stop: false,
 //!     deadman: true,
+//!     lease: None,
 //! };
 //! let bytes = command.encode()?;
 //! assert_eq!(Command::decode(&bytes)?, command);
@@ -59,7 +60,7 @@ pub use error::{DecodeError, FieldError};
 pub use id::{Id, IdError};
 pub use messages::{
     CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
-    Guidance, Heartbeat, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState, Trajectory,
-    TrajectoryPoint, VehicleState, VideoCodec, VideoFrame,
+    Guidance, Heartbeat, LeaseToken, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState,
+    Trajectory, TrajectoryPoint, VehicleState, VideoCodec, VideoFrame,
 };
 pub use time::{StationStamp, VehicleStamp};

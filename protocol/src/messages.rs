@@ -32,6 +32,34 @@ fn nanos(duration: Duration) -> u64 {
     u64::try_from(duration.as_nanos()).unwrap_or(u64::MAX)
 }
 
+/// A control lease's token: random per lease, given only to the station
+/// whose claim was accepted, and carried by every command and request of
+/// that lease. Its `Debug` form hides the value, so logs do not leak it.
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct LeaseToken(std::num::NonZeroU64);
+
+impl LeaseToken {
+    /// The token `raw`; None for 0, which means "no token" on the wire.
+    pub fn new(raw: u64) -> Option<Self> {
+        std::num::NonZeroU64::new(raw).map(Self)
+    }
+
+    /// The token's value.
+    pub fn get(self) -> u64 {
+        self.0.get()
+    }
+}
+
+impl std::fmt::Debug for LeaseToken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LeaseToken(…)")
+    }
+}
+
+fn token_to_wire(token: Option<LeaseToken>) -> u64 {
+    token.map_or(0, LeaseToken::get)
+}
+
 /// The station's command to the vehicle, sampled at >= 20 Hz.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Command {
@@ -53,6 +81,8 @@ pub struct Command {
     pub e_stop: bool,
     /// The operator's dead-man switch is held.
     pub deadman: bool,
+    /// The token of the lease the station holds; `None` before a claim.
+    pub lease: Option<LeaseToken>,
 }
 
 /// What the station had shown when it sampled a command.
@@ -79,6 +109,7 @@ impl Command {
             }),
             e_stop: raw.e_stop,
             deadman: raw.deadman,
+            lease: LeaseToken::new(raw.lease_token),
         })
     }
 
@@ -113,6 +144,7 @@ impl Command {
             }),
             e_stop: self.e_stop,
             deadman: self.deadman,
+            lease_token: token_to_wire(self.lease),
         }
     }
 }
@@ -242,6 +274,13 @@ pub struct VehicleState {
     pub measured_delay: Option<Duration>,
     /// Which station holds the control lease.
     pub controller_id: Option<Id>,
+    /// Random per start of the vehicle's software (0: not given): a new one
+    /// means a new vehicle clock and a new session.
+    pub boot_id: u64,
+    /// The lease holder's commands and requests refused in this lease.
+    pub holder_refusals: u64,
+    /// Why the last of them was refused (at most 256 bytes; empty: none).
+    pub holder_refusal: String,
 }
 
 impl VehicleState {
@@ -264,6 +303,9 @@ impl VehicleState {
             safety: SafetyState::from_wire("vehicle_state.safety", raw.safety)?,
             measured_delay: raw.measured_delay_ns.map(Duration::from_nanos),
             controller_id: optional_id("vehicle_state.controller_id", raw.controller_id)?,
+            boot_id: raw.boot_id,
+            holder_refusals: raw.holder_refusals,
+            holder_refusal: raw.holder_refusal,
         })
     }
 
@@ -280,6 +322,11 @@ impl VehicleState {
             self.steering_angle,
             -1.5,
             1.5,
+        )?;
+        at_most(
+            "vehicle_state.holder_refusal",
+            self.holder_refusal.len(),
+            MAX_REASON_BYTES,
         )
     }
 
@@ -305,6 +352,9 @@ impl VehicleState {
                 .as_ref()
                 .map(Id::to_string)
                 .unwrap_or_default(),
+            boot_id: self.boot_id,
+            holder_refusals: self.holder_refusals,
+            holder_refusal: self.holder_refusal.clone(),
         }
     }
 }
@@ -700,6 +750,8 @@ pub struct ControlRequest {
     pub request_id: u64,
     /// What is asked.
     pub action: ControlAction,
+    /// The token of the lease the station holds; `None` before a claim.
+    pub lease: Option<LeaseToken>,
 }
 
 impl ControlRequest {
@@ -722,6 +774,7 @@ impl ControlRequest {
             station_id: id("control_request.station_id", raw.station_id)?,
             request_id: raw.request_id,
             action,
+            lease: LeaseToken::new(raw.lease_token),
         })
     }
 
@@ -745,6 +798,7 @@ impl ControlRequest {
             station_id: self.station_id.to_string(),
             request_id: self.request_id,
             action: Some(action),
+            lease_token: token_to_wire(self.lease),
         }
     }
 }
@@ -773,6 +827,8 @@ pub struct ControlReply {
     pub mode: ControlMode,
     /// The safety gate's state after the request.
     pub safety: SafetyState,
+    /// To the station whose claim was accepted: its lease's token.
+    pub lease: Option<LeaseToken>,
 }
 
 impl ControlReply {
@@ -789,6 +845,7 @@ impl ControlReply {
             controller_id: optional_id("control_reply.controller_id", raw.controller_id)?,
             mode: ControlMode::from_wire("control_reply.mode", raw.mode)?,
             safety: SafetyState::from_wire("control_reply.safety", raw.safety)?,
+            lease: LeaseToken::new(raw.lease_token),
         })
     }
 
@@ -814,6 +871,7 @@ impl ControlReply {
                 .unwrap_or_default(),
             mode: self.mode.to_wire(),
             safety: self.safety.to_wire(),
+            lease_token: token_to_wire(self.lease),
         }
     }
 }

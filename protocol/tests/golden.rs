@@ -46,6 +46,11 @@ fn command() {
 }
 
 #[test]
+fn granted_claim() {
+    check("granted_claim", &common::granted_claim());
+}
+
+#[test]
 fn vehicle_state() {
     check("vehicle_state", &common::vehicle_state());
 }

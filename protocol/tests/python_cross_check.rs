@@ -14,7 +14,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command as Process;
 
-use protocol::{Command, Message};
+use protocol::{Command, LeaseToken, Message, VERSION_MAJOR, VERSION_MINOR};
 use serde_json::{Value, json};
 
 fn manifest_dir() -> PathBuf {
@@ -64,6 +64,7 @@ fn fields(command: &Command) -> Value {
         })),
         "e_stop": command.e_stop,
         "deadman": command.deadman,
+        "lease_token": command.lease.map_or(0, LeaseToken::get),
     })
 }
 
@@ -75,7 +76,7 @@ fn python_decodes_our_commands_from_the_schema_alone() {
         std::fs::write(&path, command.encode().unwrap()).unwrap();
         let decoded: Value =
             serde_json::from_str(&cross_check(&[Path::new("decode"), &path])).unwrap();
-        assert_eq!(decoded["version"], json!([1, 0]));
+        assert_eq!(decoded["version"], json!([VERSION_MAJOR, VERSION_MINOR]));
         assert_eq!(decoded["command"], fields(&command));
     }
 }

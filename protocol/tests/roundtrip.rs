@@ -17,8 +17,8 @@ use proptest::prelude::*;
 use prost::Message as _;
 use protocol::{
     Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Guidance, Heartbeat,
-    Id, Message, Point2, Pose2, ReplyStatus, Role, SafetyState, StationStamp, Trajectory,
-    TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, wire,
+    Id, LeaseToken, Message, Point2, Pose2, ReplyStatus, Role, SafetyState, StationStamp,
+    Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, wire,
 };
 
 fn ids() -> impl Strategy<Value = Id> {
@@ -50,6 +50,7 @@ prop_compose! {
         echo in proptest::option::of((any::<u64>(), 0..=60_000_000_000u64)),
         e_stop in any::<bool>(),
         deadman in any::<bool>(),
+        lease in any::<u64>(),
     ) -> Command {
         Command {
             station_id,
@@ -64,6 +65,7 @@ prop_compose! {
             }),
             e_stop,
             deadman,
+            lease: LeaseToken::new(lease),
         }
     }
 }
@@ -84,6 +86,9 @@ prop_compose! {
         safety in safety_states(),
         delay in proptest::option::of(any::<u64>()),
         controller_id in proptest::option::of(ids()),
+        boot_id in any::<u64>(),
+        holder_refusals in any::<u64>(),
+        holder_refusal in "[ -~]{0,64}",
     ) -> VehicleState {
         VehicleState {
             vehicle_id,
@@ -98,6 +103,9 @@ prop_compose! {
             safety,
             measured_delay: delay.map(Duration::from_nanos),
             controller_id,
+            boot_id,
+            holder_refusals,
+            holder_refusal,
         }
     }
 }
@@ -169,11 +177,14 @@ fn control_requests() -> impl Strategy<Value = ControlRequest> {
         Just(ControlAction::ReleaseEStop),
         ids().prop_map(|camera_id| ControlAction::RequestKeyFrame { camera_id }),
     ];
-    (ids(), any::<u64>(), actions).prop_map(|(station_id, request_id, action)| ControlRequest {
-        station_id,
-        request_id,
-        action,
-    })
+    (ids(), any::<u64>(), actions, any::<u64>()).prop_map(
+        |(station_id, request_id, action, lease)| ControlRequest {
+            station_id,
+            request_id,
+            action,
+            lease: LeaseToken::new(lease),
+        },
+    )
 }
 
 prop_compose! {
@@ -184,6 +195,7 @@ prop_compose! {
         controller_id in proptest::option::of(ids()),
         mode in modes(),
         safety in safety_states(),
+        lease in any::<u64>(),
     ) -> ControlReply {
         ControlReply {
             request_id,
@@ -192,6 +204,7 @@ prop_compose! {
             controller_id,
             mode,
             safety,
+            lease: LeaseToken::new(lease),
         }
     }
 }

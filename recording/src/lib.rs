@@ -363,6 +363,7 @@ mod tests {
             echo: None,
             e_stop: false,
             deadman: true,
+            lease: None,
         };
         for i in 0..3 {
             recorder

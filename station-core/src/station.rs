@@ -8,7 +8,8 @@
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlAction, ControlRequest, Echo, Id, StationStamp, VehicleStamp, VehicleState,
+    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, LeaseToken, StationStamp,
+    VehicleStamp, VehicleState,
 };
 
 use crate::operator::{DriverInput, View};
@@ -59,6 +60,8 @@ pub struct Received {
     pub stale: u64,
     /// States from another vehicle (ignored).
     pub foreign: u64,
+    /// Times the vehicle's software started anew (a new boot id).
+    pub boots: u64,
 }
 
 /// The station core for one vehicle.
@@ -73,6 +76,32 @@ pub struct StationCore {
     frame: Option<(VehicleStamp, StationStamp)>,
     echo: EchoSource,
     received: Received,
+    /// The token of the lease this station holds, from the vehicle's reply
+    /// to its claim.
+    lease: Option<LeaseToken>,
+    /// The vehicle's software start whose states are shown.
+    boot_id: Option<u64>,
+}
+
+/// What a received state was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateOutcome {
+    /// Newer than the one shown: now shown.
+    Shown,
+    /// The first of a new start of the vehicle's software (a restart): now
+    /// shown, and everything of the old session (the state shown, the
+    /// frame, the lease) forgotten. Its clock is not compared with the old
+    /// one's.
+    NewBoot,
+    /// Not newer than the one shown, or from another vehicle: dropped.
+    Dropped,
+}
+
+impl StateOutcome {
+    /// Whether the state is now on the screen.
+    pub fn is_shown(self) -> bool {
+        self != Self::Dropped
+    }
 }
 
 impl StationCore {
@@ -87,6 +116,8 @@ impl StationCore {
             frame: None,
             echo: EchoSource::State,
             received: Received::default(),
+            lease: None,
+            boot_id: None,
         }
     }
 
@@ -129,23 +160,49 @@ impl StationCore {
         self.received
     }
 
-    /// Takes a state received at `now`; returns whether it is now shown.
-    pub fn on_state(&mut self, state: VehicleState, now: StationStamp) -> bool {
+    /// Takes a state received at `now`. A state of another software start
+    /// than the one shown begins a new session: stamps are compared only
+    /// within one.
+    pub fn on_state(&mut self, state: VehicleState, now: StationStamp) -> StateOutcome {
         if state.vehicle_id != self.vehicle_id {
             self.received.foreign += 1;
-            return false;
+            return StateOutcome::Dropped;
         }
+        let outcome = if self.boot_id.is_some_and(|boot| boot != state.boot_id) {
+            self.shown = None;
+            self.frame = None;
+            self.lease = None;
+            self.received.boots += 1;
+            StateOutcome::NewBoot
+        } else {
+            StateOutcome::Shown
+        };
         if self
             .shown
             .as_ref()
             .is_some_and(|shown| state.stamp <= shown.state.stamp)
         {
             self.received.stale += 1;
-            return false;
+            return StateOutcome::Dropped;
         }
+        self.boot_id = Some(state.boot_id);
         self.received.shown += 1;
         self.shown = Some(Shown { state, at: now });
-        true
+        outcome
+    }
+
+    /// Takes the vehicle's reply to one of this station's requests: a
+    /// granted claim gives the lease's token.
+    pub fn on_reply(&mut self, reply: &ControlReply) {
+        if reply.lease.is_some() {
+            self.lease = reply.lease;
+        }
+    }
+
+    /// Whether the station holds a lease token (claimed, not lost to a
+    /// restart).
+    pub fn has_lease(&self) -> bool {
+        self.lease.is_some()
     }
 
     /// The state on the screen.
@@ -187,6 +244,7 @@ impl StationCore {
             }),
             e_stop: buttons.e_stop,
             deadman: buttons.deadman,
+            lease: self.lease,
         }
     }
 
@@ -197,6 +255,7 @@ impl StationCore {
             station_id: self.station_id.clone(),
             request_id: self.request_id,
             action,
+            lease: self.lease,
         }
     }
 }
@@ -229,6 +288,9 @@ mod tests {
             safety: SafetyState::Nominal,
             measured_delay: Some(Duration::from_millis(400)),
             controller_id: None,
+            boot_id: 0,
+            holder_refusals: 0,
+            holder_refusal: String::new(),
         }
     }
 
@@ -241,18 +303,19 @@ mod tests {
         let mut station = StationCore::new(Id::new("s").unwrap(), Id::new("car").unwrap());
         let none = station.command(&DriverInput::default(), at(10), Buttons::DRIVING);
         assert_eq!(none.echo, None, "nothing shown yet");
-        assert!(station.on_state(state("car", 100), at(5_000)));
+        assert!(station.on_state(state("car", 100), at(5_000)).is_shown());
         assert!(
-            !station.on_state(state("car", 50), at(5_010)),
+            !station.on_state(state("car", 50), at(5_010)).is_shown(),
             "older: dropped"
         );
-        assert!(!station.on_state(state("other", 200), at(5_020)));
+        assert!(!station.on_state(state("other", 200), at(5_020)).is_shown());
         assert_eq!(
             station.received(),
             Received {
                 shown: 1,
                 stale: 1,
-                foreign: 1
+                foreign: 1,
+                boots: 0,
             }
         );
         let view = station.view().unwrap();
@@ -271,7 +334,7 @@ mod tests {
     fn an_operator_driving_by_the_video_echoes_the_frame_on_the_screen() {
         let mut station = StationCore::new(Id::new("s").unwrap(), Id::new("car").unwrap())
             .echoing(EchoSource::Video);
-        assert!(station.on_state(state("car", 100), at(5_000)));
+        assert!(station.on_state(state("car", 100), at(5_000)).is_shown());
         let c = station.command(&DriverInput::default(), at(5_001), Buttons::DRIVING);
         assert_eq!(c.echo, None, "no frame shown yet");
         assert!(station.on_frame(VehicleStamp::from_nanos(50_000_000), at(5_010)));
@@ -302,5 +365,38 @@ mod tests {
         };
         let c = station.command(&wild, at(1), Buttons::DRIVING);
         assert_eq!((c.steering, c.throttle, c.brake), (-1.0, 1.0, 0.0));
+    }
+
+    #[test]
+    fn a_new_boot_starts_a_new_session_and_forgets_the_lease() {
+        let mut station = StationCore::new(Id::new("s").unwrap(), Id::new("car").unwrap());
+        let claim = station.request(ControlAction::Claim);
+        assert_eq!(claim.lease, None, "no token before the claim");
+        station.on_reply(&ControlReply {
+            request_id: claim.request_id,
+            status: protocol::ReplyStatus::Accepted,
+            reason: String::new(),
+            controller_id: Some(Id::new("s").unwrap()),
+            mode: ControlMode::Ptgc,
+            safety: SafetyState::Idle,
+            lease: LeaseToken::new(42),
+        });
+        let mut old = state("car", 40_000);
+        old.boot_id = 1;
+        assert_eq!(station.on_state(old, at(0)), StateOutcome::Shown);
+        let c = station.command(&DriverInput::default(), at(1), Buttons::DRIVING);
+        assert_eq!(c.lease, LeaseToken::new(42), "commands carry the token");
+        // The vehicle restarted: its clock starts again, far behind.
+        let mut new = state("car", 1_000);
+        new.boot_id = 2;
+        assert_eq!(station.on_state(new.clone(), at(2)), StateOutcome::NewBoot);
+        assert_eq!(station.shown().map(|s| s.stamp), Some(new.stamp));
+        assert!(!station.has_lease(), "a restarted vehicle knows no lease");
+        let c = station.command(&DriverInput::default(), at(3), Buttons::DRIVING);
+        assert_eq!(c.lease, None);
+        assert_eq!(station.received().boots, 1);
+        // Within the new session, stamps are compared as before.
+        new.stamp = VehicleStamp::from_nanos(500_000_000);
+        assert_eq!(station.on_state(new, at(4)), StateOutcome::Dropped);
     }
 }

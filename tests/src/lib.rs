@@ -103,3 +103,17 @@ pub fn relay(listen: SocketAddr, upstream: SocketAddr, preset: &str) -> Relay {
     })
     .unwrap()
 }
+
+/// The workspace binary `name`, next to the running test's `deps/`
+/// directory (`cargo test --workspace` builds it).
+pub fn binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap();
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: run `cargo build --workspace` (cargo test --workspace builds it)",
+        path.display()
+    );
+    path
+}

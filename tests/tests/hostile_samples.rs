@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 use protocol::keys::VehicleKeys;
 use protocol::session::Endpoints;
 use protocol::{
-    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, MAX_MESSAGE_BYTES, Message,
-    ReplyStatus, StationStamp, VehicleStamp, VehicleState,
+    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, LeaseToken, MAX_MESSAGE_BYTES,
+    Message, ReplyStatus, StationStamp, VehicleStamp, VehicleState,
 };
 use ptgc_tests::{Vehicle, free_port};
 use zenoh::Wait as _;
@@ -27,11 +27,16 @@ use zenoh::qos::CongestionControl;
 const THROTTLE: f64 = 0.123_456_789;
 const STEERING: f64 = 0.987_654_321;
 
-fn command(station: &str, seq: u64, echo: Option<VehicleStamp>) -> Command {
+fn command(
+    station: &str,
+    seq: u64,
+    echo: Option<VehicleStamp>,
+    lease: Option<LeaseToken>,
+) -> Command {
     Command {
         station_id: Id::new(station).unwrap(),
         seq,
-        station_stamp: StationStamp::from_nanos(seq * 1_000_000),
+        station_stamp: StationStamp::from_nanos(seq.saturating_mul(1_000_000)),
         steering: STEERING,
         throttle: THROTTLE,
         brake: 0.0,
@@ -41,6 +46,7 @@ fn command(station: &str, seq: u64, echo: Option<VehicleStamp>) -> Command {
         }),
         e_stop: false,
         deadman: true,
+        lease,
     }
 }
 
@@ -57,11 +63,13 @@ fn patched(bytes: &[u8], from: f64, to: f64) -> Vec<u8> {
     out
 }
 
-fn claim(session: &zenoh::Session, keys: &VehicleKeys) {
+/// Claims control as station1; the lease token.
+fn claim(session: &zenoh::Session, keys: &VehicleKeys) -> Option<LeaseToken> {
     let request = ControlRequest {
         station_id: Id::new("station1").unwrap(),
         request_id: 1,
         action: ControlAction::Claim,
+        lease: None,
     };
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
@@ -76,7 +84,8 @@ fn claim(session: &zenoh::Session, keys: &VehicleKeys) {
         {
             let reply = ControlReply::decode(&sample.payload().to_bytes()).unwrap();
             assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
-            return;
+            assert!(reply.lease.is_some(), "a granted claim carries the token");
+            return reply.lease;
         }
         assert!(Instant::now() < deadline, "the vehicle never answered");
         std::thread::sleep(Duration::from_millis(200));
@@ -99,7 +108,7 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
     .unwrap();
     let keys = VehicleKeys::new(&Id::new("car1").unwrap());
     let states = session.declare_subscriber(keys.state()).wait().unwrap();
-    claim(&session, &keys);
+    let lease = claim(&session, &keys);
     let newest_state = || loop {
         let sample = states
             .recv_timeout(Duration::from_secs(5))
@@ -117,8 +126,11 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
             .wait()
             .unwrap();
     };
-    let good =
-        |seq: u64, echo: VehicleStamp| command("station1", seq, Some(echo)).encode().unwrap();
+    let good = |seq: u64, echo: VehicleStamp| {
+        command("station1", seq, Some(echo), lease)
+            .encode()
+            .unwrap()
+    };
 
     let shown = newest_state().stamp;
     send(good(1, shown));
@@ -131,10 +143,16 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
     let valid = good(4, shown);
     send(patched(&valid, THROTTLE, f64::NAN)); // NaN
     send(patched(&valid, STEERING, 5.0)); // out of range
-    send(command("station1", 5, None).encode().unwrap()); // no echo
+    send(command("station1", 5, None, lease).encode().unwrap()); // no echo
     let future = VehicleStamp::from_nanos(shown.as_nanos() + 3_600_000_000_000);
     send(good(6, future)); // an echo the vehicle has not stamped yet
-    send(command("intruder", 1, Some(shown)).encode().unwrap()); // no lease
+    send(command("intruder", 1, Some(shown), None).encode().unwrap()); // no lease
+    // The holder's name without its token, and the largest seq: once, this
+    // locked the holder out until the vehicle restarted.
+    let forged = command("station1", u64::MAX, Some(shown), None);
+    send(forged.encode().unwrap());
+    // The holder's own token, but a seq far ahead: refused, not adopted.
+    send(good(5_000, shown));
     std::thread::sleep(Duration::from_millis(1600));
     send(good(7, shown)); // answers a state 1.6 s old: stale
     send(good(8, newest_state().stamp));
@@ -154,11 +172,17 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
     );
     assert_eq!(refused("no echo"), 1, "{:?}", summary.refused);
     assert_eq!(refused("future echo"), 1, "{:?}", summary.refused);
-    assert_eq!(refused("not in control"), 1, "{:?}", summary.refused);
+    assert_eq!(
+        refused("not in control"),
+        2,
+        "intruder, forged: {:?}",
+        summary.refused
+    );
+    assert_eq!(refused("seq jump"), 1, "{:?}", summary.refused);
     assert_eq!(refused("stale"), 1, "{:?}", summary.refused);
     assert_eq!(
         summary.refused.values().sum::<u64>(),
-        10,
+        12,
         "nothing else refused: {:?}",
         summary.refused
     );

@@ -46,6 +46,7 @@ fn command(seq: u64) -> Command {
         echo: None,
         e_stop: false,
         deadman: true,
+        lease: None,
     }
 }
 
@@ -117,6 +118,9 @@ async fn commands_and_states_cross_a_zenoh_link_with_their_qos() {
         safety: SafetyState::Nominal,
         measured_delay: None,
         controller_id: Some(received.station_id.clone()),
+        boot_id: 0,
+        holder_refusals: 0,
+        holder_refusal: String::new(),
     };
     let qos = Channel::State.qos();
     vehicle

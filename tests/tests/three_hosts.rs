@@ -9,21 +9,9 @@
     reason = "test code: a panic is the failure report"
 )]
 
-use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
-/// The workspace's binaries, next to this test's `deps/` directory.
-fn binary(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().unwrap().parent().unwrap();
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} is not built: run `cargo build --workspace` (cargo test --workspace builds it)",
-        path.display()
-    );
-    path
-}
+use ptgc_tests::binary;
 
 fn ip(args: &[&str]) {
     let status = Command::new("ip").args(args).status().unwrap();
@@ -80,7 +68,7 @@ impl Hosts {
         hosts
     }
 
-    fn spawn(&self, host: usize, program: &PathBuf, args: &[&str]) -> Child {
+    fn spawn(&self, host: usize, program: &std::path::Path, args: &[&str]) -> Child {
         Command::new("ip")
             .args(["netns", "exec", &self.names[host]])
             .arg(program)

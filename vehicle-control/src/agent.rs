@@ -17,19 +17,41 @@
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlMode, ControlReply, ControlRequest, FieldError, Guidance, Id, Pose2,
-    SafetyState, Trajectory, VehicleStamp, VehicleState,
+    Command, ControlMode, ControlReply, ControlRequest, FieldError, Guidance, Id, LeaseToken,
+    Pose2, SafetyState, Trajectory, VehicleStamp, VehicleState,
 };
+use rand::rngs::StdRng;
+use rand::{Rng as _, SeedableRng as _};
 
 use crate::PlanarState;
 use crate::aligner::{
     AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts, StateSample,
 };
 use crate::bev::Bev;
-use crate::gate::{GateConfig, SafetyGate};
+use crate::gate::{GateConfig, LeaseChange, SafetyGate};
 use crate::predictor::{CommandInput, Horizon, PredictError, Predictor};
 use crate::stanley::{Stanley, StanleyConfig, StanleyError, sample};
 use crate::vehicle::{CarState, Controls, VehicleParams};
+
+/// What is new at every start of the vehicle's software. The caller draws
+/// both from the operating system's randomness (the lock-step lab uses
+/// fixed ones); nothing here reads it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Boot {
+    /// Published in every state: a station that sees another one knows the
+    /// vehicle restarted (a new clock, a new session). Not 0.
+    pub id: u64,
+    /// Seeds the lease tokens (ChaCha, [`rand::rngs::StdRng`]).
+    pub lease_seed: [u8; 32],
+}
+
+impl std::fmt::Debug for Boot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Boot")
+            .field("id", &self.id)
+            .finish_non_exhaustive()
+    }
+}
 
 /// How the core is set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,6 +142,8 @@ pub struct AgentCore {
     gate: SafetyGate,
     stanley: Stanley,
     predictor: Box<dyn Predictor + Send>,
+    boot_id: u64,
+    tokens: StdRng,
     latest: Option<AlignedCommand>,
     plan: Option<Plan>,
     plan_published: bool,
@@ -140,12 +164,15 @@ impl std::fmt::Debug for AgentCore {
 }
 
 impl AgentCore {
-    /// A core with nobody in control.
+    /// A core with nobody in control, for the software start `boot`.
     pub fn new(
         config: AgentConfig,
         predictor: Box<dyn Predictor + Send>,
+        boot: Boot,
     ) -> Result<Self, StanleyError> {
         Ok(Self {
+            boot_id: boot.id,
+            tokens: StdRng::from_seed(boot.lease_seed),
             aligner: Aligner::new(config.aligner),
             gate: SafetyGate::new(config.gate, config.mode),
             stanley: Stanley::new(config.stanley)?,
@@ -215,7 +242,7 @@ impl AgentCore {
         now: VehicleStamp,
         bev: Option<&Bev>,
     ) -> Result<AlignedCommand, CommandError> {
-        if !self.gate.admits(&command.station_id, now) {
+        if !self.gate.admits(command, now) {
             // Anyone may stop the car; nothing else counts.
             self.gate.on_command(command, now);
             self.not_in_control += 1;
@@ -224,7 +251,12 @@ impl AgentCore {
                 holder: self.gate.controller(now).cloned(),
             });
         }
-        let aligned = self.aligner.on_command(command, now)?;
+        let aligned = self
+            .aligner
+            .on_command(command, now)
+            .inspect_err(|rejection| {
+                self.gate.note_holder_refusal(now, &rejection.to_string());
+            })?;
         self.gate.on_command(command, now);
         let planned = self.plan(&aligned, bev);
         self.latest = Some(aligned.clone());
@@ -267,13 +299,29 @@ impl AgentCore {
 
     /// Answers a control request received at `now`.
     pub fn on_request(&mut self, request: &ControlRequest, now: VehicleStamp) -> ControlReply {
-        let reply = self.gate.on_request(request, now);
+        let fresh = self.fresh_token();
+        let (reply, change) = self.gate.on_request(request, now, fresh);
+        if let LeaseChange::Granted(station) = change {
+            // A new lease: its commands count afresh, from no plan.
+            self.aligner.start_lease(&station);
+            self.latest = None;
+            self.plan = None;
+        }
         if self.gate.controller(now).is_none() {
             // Nobody drives: forget the last driver's command and plan.
             self.latest = None;
             self.plan = None;
         }
         reply
+    }
+
+    /// A token for a new lease: random, never 0.
+    fn fresh_token(&mut self) -> LeaseToken {
+        loop {
+            if let Some(token) = LeaseToken::new(self.tokens.next_u64()) {
+                return token;
+            }
+        }
     }
 
     /// One control step of `dt` seconds at `now` for the car in `car`.
@@ -344,6 +392,9 @@ impl AgentCore {
             safety: self.gate.state(now),
             measured_delay: self.latest.as_ref().map(|c| c.delay),
             controller_id: self.gate.controller(now).cloned(),
+            boot_id: self.boot_id,
+            holder_refusals: self.gate.holder_refusals(now).0,
+            holder_refusal: self.gate.holder_refusals(now).1.to_owned(),
         }
     }
 
@@ -407,7 +458,13 @@ mod tests {
         }
     }
 
-    fn command(station: &str, seq: u64, echo_ms: u64, steering: f64, e_stop: bool) -> Command {
+    fn command(
+        (station, lease): (&str, Option<LeaseToken>),
+        seq: u64,
+        echo_ms: u64,
+        steering: f64,
+        e_stop: bool,
+    ) -> Command {
         Command {
             station_id: Id::new(station).unwrap(),
             seq,
@@ -421,40 +478,55 @@ mod tests {
             }),
             e_stop,
             deadman: true,
+            lease,
         }
     }
 
-    fn request(station: &str, action: ControlAction) -> ControlRequest {
+    fn request(
+        (station, lease): (&str, Option<LeaseToken>),
+        action: ControlAction,
+    ) -> ControlRequest {
         ControlRequest {
             station_id: Id::new(station).unwrap(),
             request_id: 1,
             action,
+            lease,
         }
     }
 
     /// A core with `station` in control and a second of states at 20 Hz,
-    /// the car at 5 m/s along x.
-    fn core_with(station: &str) -> AgentCore {
+    /// the car at 5 m/s along x; the station and its lease token.
+    fn core_with(station: &str) -> (AgentCore, (&str, Option<LeaseToken>)) {
         let params = VehicleParams::default();
+        let boot = Boot {
+            id: 7,
+            lease_seed: [3; 32],
+        };
         let mut core = AgentCore::new(
             AgentConfig::for_vehicle(Id::new("car").unwrap(), &params),
             Box::new(Ctra::default()),
+            boot,
         )
         .unwrap();
         for k in 0..=20 {
             core.record_state(at(k * 50), &car(0.25 * k as f64))
                 .unwrap();
         }
-        let reply = core.on_request(&request(station, ControlAction::Claim), at(1000));
+        let reply = core.on_request(&request((station, None), ControlAction::Claim), at(1000));
         assert_eq!(reply.status, protocol::ReplyStatus::Accepted);
-        core
+        assert!(reply.lease.is_some());
+        (core, (station, reply.lease))
     }
 
     #[test]
     fn commands_from_a_station_without_the_lease_are_ignored_but_may_stop_the_car() {
-        let mut core = core_with("holder");
+        let (mut core, holder) = core_with("holder");
         let e = core
-            .on_command(&command("intruder", 1, 600, 1.0, false), at(1000), None)
+            .on_command(
+                &command(("intruder", None), 1, 600, 1.0, false),
+                at(1000),
+                None,
+            )
             .unwrap_err();
         assert_eq!(
             e.to_string(),
@@ -462,10 +534,14 @@ mod tests {
         );
         assert_eq!(core.not_in_control(), 1);
         assert!(core.latest_command().is_none());
-        core.on_command(&command("holder", 1, 600, 0.0, false), at(1000), None)
+        core.on_command(&command(holder, 1, 600, 0.0, false), at(1000), None)
             .unwrap();
         assert_eq!(core.safety(at(1000)), SafetyState::Nominal);
-        let _ = core.on_command(&command("intruder", 2, 600, 0.0, true), at(1000), None);
+        let _ = core.on_command(
+            &command(("intruder", None), 2, 600, 0.0, true),
+            at(1000),
+            None,
+        );
         assert_eq!(core.safety(at(1000)), SafetyState::EStop, "latched");
         let step = core.control(at(1000), &car(5.0), 0.05);
         assert_eq!((step.controls.throttle, step.controls.brake), (0.0, 1.0));
@@ -473,9 +549,9 @@ mod tests {
 
     #[test]
     fn dc_and_ptgc_switch_at_run_time() {
-        let mut core = core_with("s");
+        let (mut core, s) = core_with("s");
         let aligned = core
-            .on_command(&command("s", 1, 600, 0.5, false), at(1000), None)
+            .on_command(&command(s, 1, 600, 0.5, false), at(1000), None)
             .unwrap();
         assert_eq!(aligned.delay, Duration::from_millis(400));
         // PTGC: the car is on the predicted straight line, so no steering.
@@ -491,7 +567,7 @@ mod tests {
         );
         assert!(core.guidance().is_none(), "each plan is published once");
         let reply = core.on_request(
-            &request("s", ControlAction::SetMode(ControlMode::Dc)),
+            &request(s, ControlAction::SetMode(ControlMode::Dc)),
             at(1000),
         );
         assert_eq!(reply.mode, ControlMode::Dc);
@@ -504,6 +580,47 @@ mod tests {
         assert_eq!(state.mode, ControlMode::Dc);
         assert_eq!(state.measured_delay, Some(Duration::from_millis(400)));
         assert_eq!(state.controller_id, Some(Id::new("s").unwrap()));
+        state.validate().unwrap();
+    }
+
+    #[test]
+    fn one_forged_packet_cannot_lock_the_holder_out() {
+        let (mut core, holder) = core_with("station1");
+        core.on_command(&command(holder, 1, 600, 0.0, false), at(1000), None)
+            .unwrap();
+        // The holder's name, the largest seq, no token: refused before any
+        // seq is looked at.
+        let mut forged = command(("station1", None), 2, 600, 1.0, false);
+        forged.seq = u64::MAX;
+        let e = core.on_command(&forged, at(1000), None).unwrap_err();
+        assert!(matches!(e, CommandError::NotInControl { .. }), "{e}");
+        core.on_command(&command(holder, 2, 650, 0.0, false), at(1010), None)
+            .unwrap();
+        // Nor does a forged mode switch or e-stop release do anything.
+        let reply = core.on_request(
+            &request(("station1", None), ControlAction::SetMode(ControlMode::Dc)),
+            at(1020),
+        );
+        assert_eq!(reply.status, protocol::ReplyStatus::Rejected);
+        assert_eq!(core.mode(), ControlMode::Ptgc);
+    }
+
+    #[test]
+    fn the_holder_learns_from_the_state_why_its_commands_are_refused() {
+        let (mut core, holder) = core_with("s");
+        // Echoes a state 1.6 s old: stale.
+        let e = core
+            .on_command(&command(holder, 1, 0, 0.0, false), at(1600), None)
+            .unwrap_err();
+        assert!(matches!(e, CommandError::Rejected(_)), "{e}");
+        let state = core.vehicle_state(at(1600), &car(5.0));
+        assert_eq!(state.holder_refusals, 1);
+        assert!(
+            state.holder_refusal.contains("stale"),
+            "{}",
+            state.holder_refusal
+        );
+        assert_eq!(state.boot_id, 7);
         state.validate().unwrap();
     }
 }

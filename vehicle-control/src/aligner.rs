@@ -7,10 +7,12 @@
 //! station's own stamp ([`Command::station_stamp`]) is never looked at.
 //!
 //! Checks, in this order:
-//! 1. seq, per station: equal to the last new one → [`Rejection::Duplicate`];
-//!    below it → [`Rejection::OutOfOrder`]. A new seq is remembered even when a
-//!    later check rejects the command, so an older command arriving after it
-//!    is still out of order.
+//! 1. seq, per station and lease ([`Aligner::start_lease`] forgets the
+//!    station's): equal to the last new one → [`Rejection::Duplicate`];
+//!    below it → [`Rejection::OutOfOrder`]; more than [`MAX_SEQ_JUMP`] above
+//!    it → [`Rejection::SeqJump`], and not remembered. A new seq is
+//!    remembered even when a later check rejects the command, so an older
+//!    command arriving after it is still out of order.
 //! 2. no echo → [`Rejection::NoEcho`]; echo after `now` →
 //!    [`Rejection::FutureEcho`].
 //! 3. t_d above [`AlignerConfig::max_delay`] → [`Rejection::Stale`].
@@ -23,6 +25,12 @@ use protocol::{Command, Id, VehicleStamp};
 
 use crate::predictor::{CommandInput, HistorySample, PredictorInput};
 use crate::{PlanarState, lerp_state};
+
+/// The furthest a station's seq may move on in one command: 50 s of
+/// commands at 20 Hz lost in a row, ten times the lease timeout. A command
+/// further ahead is refused and does not move the station's seq, so a
+/// forged seq near `u64::MAX` cannot lock the station out.
+pub const MAX_SEQ_JUMP: u64 = 1_000;
 
 /// How the aligner works.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,6 +110,16 @@ pub enum Rejection {
         /// The station's newest seq.
         last: u64,
     },
+    /// Further ahead of the station's last new seq than [`MAX_SEQ_JUMP`].
+    #[error("seq {seq} from station {station} jumps more than {MAX_SEQ_JUMP} past {last}")]
+    SeqJump {
+        /// The station.
+        station: Id,
+        /// The command's seq.
+        seq: u64,
+        /// The station's newest seq.
+        last: u64,
+    },
     /// The station had shown nothing yet.
     #[error("no echo: the station had not shown a state yet")]
     NoEcho,
@@ -127,6 +145,8 @@ pub enum RejectionKind {
     Duplicate,
     /// [`Rejection::OutOfOrder`].
     OutOfOrder,
+    /// [`Rejection::SeqJump`].
+    SeqJump,
     /// [`Rejection::NoEcho`].
     NoEcho,
     /// [`Rejection::FutureEcho`].
@@ -142,6 +162,7 @@ impl Rejection {
             Self::Stale { .. } => RejectionKind::Stale,
             Self::Duplicate { .. } => RejectionKind::Duplicate,
             Self::OutOfOrder { .. } => RejectionKind::OutOfOrder,
+            Self::SeqJump { .. } => RejectionKind::SeqJump,
             Self::NoEcho => RejectionKind::NoEcho,
             Self::FutureEcho { .. } => RejectionKind::FutureEcho,
             Self::UnknownEcho(_) => RejectionKind::UnknownEcho,
@@ -313,6 +334,11 @@ impl Aligner {
         &self.rejections
     }
 
+    /// A new lease for `station`: its seq starts afresh.
+    pub fn start_lease(&mut self, station: &Id) {
+        self.last_seq.remove(station);
+    }
+
     /// Checks a received command, measures its loop delay and pairs it with
     /// the state it responds to. `now` is when it was received.
     pub fn on_command(
@@ -337,6 +363,13 @@ impl Aligner {
             }
             Some(&last) if command.seq < last => {
                 return Err(Rejection::OutOfOrder {
+                    station: command.station_id.clone(),
+                    seq: command.seq,
+                    last,
+                });
+            }
+            Some(&last) if command.seq - last > MAX_SEQ_JUMP => {
+                return Err(Rejection::SeqJump {
                     station: command.station_id.clone(),
                     seq: command.seq,
                     last,
@@ -467,6 +500,7 @@ mod tests {
             }),
             e_stop: false,
             deadman: true,
+            lease: None,
         }
     }
 
@@ -692,6 +726,7 @@ mod tests {
                 echo,
                 e_stop: false,
                 deadman: true,
+                lease: None,
             };
             commands.push((sampled + down(sampled), cmd, injected));
         }
@@ -782,5 +817,41 @@ mod tests {
             rejections.total(),
             rejections.get(RejectionKind::NoEcho) + rejections.get(RejectionKind::OutOfOrder)
         );
+    }
+
+    #[test]
+    fn a_seq_far_ahead_is_refused_and_not_adopted_and_a_lease_starts_afresh() {
+        let mut aligner = Aligner::new(AlignerConfig::default());
+        for k in 0..=40 {
+            aligner
+                .record_state(StateSample {
+                    stamp: stamp_ms(1000 + 50 * k),
+                    world: PlanarState {
+                        x: 0.0,
+                        y: 0.0,
+                        yaw: 0.0,
+                        speed: 0.0,
+                    },
+                })
+                .unwrap();
+        }
+        let now = stamp_ms(3000);
+        let echo = Some(stamp_ms(2500));
+        aligner
+            .on_command(&command("s", 5, echo, 0.0), now)
+            .unwrap();
+        let mut forged = command("s", 7, echo, 0.0);
+        forged.seq = u64::MAX;
+        let jump = aligner.on_command(&forged, now);
+        assert_eq!(jump.unwrap_err().kind(), RejectionKind::SeqJump);
+        // Not adopted: the station's next command still counts.
+        aligner
+            .on_command(&command("s", 6, echo, 0.0), now)
+            .unwrap();
+        // A new lease forgets the old seq: starting low again is fine.
+        aligner.start_lease(&Id::new("s").unwrap());
+        aligner
+            .on_command(&command("s", 1, echo, 0.0), now)
+            .unwrap();
     }
 }

@@ -8,6 +8,20 @@
 //! reports ([`SafetyGate::state`]) is what the vehicle publishes in
 //! `VehicleState.safety`, so every transition is visible at the station.
 //!
+//! Who may do what (the station identity alone is never a credential):
+//! - a claim of a vehicle nobody holds (or whose lease lapsed) is granted
+//!   with a fresh random [`LeaseToken`], told only in the reply to that
+//!   claim; a claim while a lease is live is granted only to its holder
+//!   presenting its token (a renewal);
+//! - commands drive the car, and release, mode changes and the release of
+//!   the emergency stop are granted, only with the holder's identity *and*
+//!   its lease's token;
+//! - anyone whose samples reach the vehicle may *engage* the emergency stop
+//!   (by request or a command's flag): stopping is always safe. Which peers
+//!   can reach it at all is the link's policy — in the secure mode only
+//!   authenticated station principals (Zenoh's access control);
+//! - anyone may ask for a key frame.
+//!
 //! In the minimal-risk stop the gate brakes; what it does with steering is
 //! the caller's: in PTGC the tracker keeps following the rest of the last
 //! predicted path ([`GateOutput::follow_path`]), in DC the last steering is
@@ -16,7 +30,7 @@
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, ReplyStatus,
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, LeaseToken, ReplyStatus,
     SafetyState, VehicleStamp,
 };
 
@@ -90,11 +104,30 @@ pub struct GateOutput {
     pub follow_path: bool,
 }
 
-/// Who holds control, since when it was last heard of.
+/// Who holds control, with which token, since when it was last heard of,
+/// and what of its was refused.
 #[derive(Debug, Clone, PartialEq)]
 struct Lease {
     holder: Id,
+    token: LeaseToken,
     last_heard: VehicleStamp,
+    refusals: u64,
+    last_refusal: String,
+}
+
+impl Lease {
+    fn is(&self, station: &Id, token: Option<LeaseToken>) -> bool {
+        self.holder == *station && token == Some(self.token)
+    }
+}
+
+/// What a control request did to the lease.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LeaseChange {
+    /// Nothing.
+    None,
+    /// A new lease was granted to this station.
+    Granted(Id),
 }
 
 /// The gate.
@@ -141,9 +174,33 @@ impl SafetyGate {
         })
     }
 
-    /// Whether commands from `station` may drive the car at `now`.
-    pub fn admits(&self, station: &Id, now: VehicleStamp) -> bool {
-        self.controller(now) == Some(station)
+    /// Whether `command` may drive the car at `now`: its station holds the
+    /// live lease and the command carries that lease's token.
+    pub fn admits(&self, command: &Command, now: VehicleStamp) -> bool {
+        self.holds(&command.station_id, command.lease, now)
+    }
+
+    fn holds(&self, station: &Id, token: Option<LeaseToken>, now: VehicleStamp) -> bool {
+        self.live_lease(now)
+            .is_some_and(|lease| lease.is(station, token))
+    }
+
+    /// The live lease holder's refusals in this lease and why the last one
+    /// was refused, for the state the vehicle publishes.
+    pub fn holder_refusals(&self, now: VehicleStamp) -> (u64, &str) {
+        self.live_lease(now).map_or((0, ""), |lease| {
+            (lease.refusals, lease.last_refusal.as_str())
+        })
+    }
+
+    /// Counts a refusal of something the live lease holder sent (with its
+    /// token), so the holder learns from the state why it does not drive.
+    pub fn note_holder_refusal(&mut self, now: VehicleStamp, reason: &str) {
+        let live = self.live_lease(now).is_some();
+        if let Some(lease) = self.lease.as_mut().filter(|_| live) {
+            lease.refusals += 1;
+            lease.last_refusal = truncated(reason, 256);
+        }
     }
 
     /// Takes an accepted (aligned) command from the lease holder: it keeps
@@ -154,7 +211,7 @@ impl SafetyGate {
         if command.e_stop {
             self.e_stop = true;
         }
-        if !self.admits(&command.station_id, now) {
+        if !self.admits(command, now) {
             return;
         }
         if let Some(lease) = self.lease.as_mut() {
@@ -165,25 +222,27 @@ impl SafetyGate {
         }
     }
 
-    /// Answers a control request.
-    pub fn on_request(&mut self, request: &ControlRequest, now: VehicleStamp) -> ControlReply {
+    /// Answers a control request; `fresh` is the token a new lease gets
+    /// (random, from the caller). The reply to a granted claim carries the
+    /// lease's token; no other reply does.
+    pub fn on_request(
+        &mut self,
+        request: &ControlRequest,
+        now: VehicleStamp,
+        fresh: LeaseToken,
+    ) -> (ControlReply, LeaseChange) {
         let station = &request.station_id;
         let holder = self.controller(now).cloned();
-        let is_holder = holder.as_ref() == Some(station);
+        let is_holder = self.holds(station, request.lease, now);
+        let mut change = LeaseChange::None;
         let outcome: Result<(), String> = match &request.action {
-            ControlAction::Claim => match &holder {
-                Some(other) if other != station => Err(format!("{other} holds control")),
-                _ => {
-                    self.lease = Some(Lease {
-                        holder: station.clone(),
-                        last_heard: now,
-                    });
-                    // A new lease starts without a command: the car holds still
-                    // until the first one arrives.
-                    self.last_command = None;
-                    Ok(())
-                }
-            },
+            ControlAction::Claim => self
+                .claim(station, request.lease, now, fresh)
+                .map(|granted| {
+                    if granted {
+                        change = LeaseChange::Granted(station.clone());
+                    }
+                }),
             ControlAction::Release if is_holder => {
                 self.lease = None;
                 self.last_command = None;
@@ -204,10 +263,7 @@ impl SafetyGate {
             }
             ControlAction::RequestKeyFrame { .. } => Ok(()),
             ControlAction::Release | ControlAction::SetMode(_) | ControlAction::ReleaseEStop => {
-                Err(match &holder {
-                    Some(other) => format!("{other} holds control"),
-                    None => "claim control first".to_owned(),
-                })
+                Err(not_the_holder(holder.as_ref(), station))
             }
         };
         if is_holder && let Some(lease) = self.lease.as_mut() {
@@ -217,13 +273,55 @@ impl SafetyGate {
             Ok(()) => (ReplyStatus::Accepted, String::new()),
             Err(reason) => (ReplyStatus::Rejected, reason),
         };
-        ControlReply {
+        if status == ReplyStatus::Rejected && is_holder {
+            self.note_holder_refusal(now, &reason);
+        }
+        let granted_claim =
+            status == ReplyStatus::Accepted && request.action == ControlAction::Claim;
+        let reply = ControlReply {
             request_id: request.request_id,
             status,
             reason,
             controller_id: self.controller(now).cloned(),
             mode: self.mode,
             safety: self.state(now),
+            lease: self
+                .lease
+                .as_ref()
+                .filter(|_| granted_claim)
+                .map(|lease| lease.token),
+        };
+        (reply, change)
+    }
+
+    /// A claim by `station` with `token`: a new lease (true) where none is
+    /// live, a renewal (false) by the holder with its token, else refused.
+    fn claim(
+        &mut self,
+        station: &Id,
+        token: Option<LeaseToken>,
+        now: VehicleStamp,
+        fresh: LeaseToken,
+    ) -> Result<bool, String> {
+        match self.live_lease(now) {
+            Some(lease) if lease.is(station, token) => Ok(false),
+            Some(lease) if lease.holder == *station => Err(format!(
+                "{station} holds control; claiming it again needs that lease's token"
+            )),
+            Some(lease) => Err(format!("{} holds control", lease.holder)),
+            None => {
+                self.lease = Some(Lease {
+                    holder: station.clone(),
+                    token: fresh,
+                    last_heard: now,
+                    refusals: 0,
+                    last_refusal: String::new(),
+                });
+                // A new lease starts without a command: the car holds still
+                // until the first one arrives.
+                self.last_command = None;
+                Ok(true)
+            }
         }
     }
 
@@ -305,8 +403,28 @@ impl SafetyGate {
     }
 }
 
+/// Why a request that needs the lease is refused.
+fn not_the_holder(holder: Option<&Id>, station: &Id) -> String {
+    match holder {
+        Some(holder) if holder == station => "no valid lease token".to_owned(),
+        Some(holder) => format!("{holder} holds control"),
+        None => "claim control first".to_owned(),
+    }
+}
+
+/// `text` cut to at most `max` bytes, at a character boundary.
+fn truncated(text: &str, max: usize) -> String {
+    let mut end = text.len().min(max);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    text[..end].to_owned()
+}
+
 #[cfg(test)]
 mod tests {
+    use std::collections::HashMap;
+
     use super::*;
     use protocol::StationStamp;
 
@@ -318,111 +436,185 @@ mod tests {
         VehicleStamp::from_nanos(ms * 1_000_000)
     }
 
-    fn request(station: &str, action: ControlAction) -> ControlRequest {
-        ControlRequest {
-            station_id: id(station),
-            request_id: 1,
-            action,
-        }
+    /// The gate and the lease tokens stations were given.
+    struct Bench {
+        gate: SafetyGate,
+        tokens: HashMap<String, LeaseToken>,
+        next_token: u64,
     }
 
-    fn command(station: &str, e_stop: bool) -> Command {
-        Command {
-            station_id: id(station),
-            seq: 1,
-            station_stamp: StationStamp::from_nanos(0),
-            steering: 0.5,
-            throttle: 0.6,
-            brake: 0.0,
-            echo: None,
-            e_stop,
-            deadman: true,
+    impl Bench {
+        fn new() -> Self {
+            Self {
+                gate: SafetyGate::new(
+                    GateConfig::for_vehicle(&VehicleParams::default()),
+                    ControlMode::Ptgc,
+                ),
+                tokens: HashMap::new(),
+                next_token: 0xC0FFEE,
+            }
         }
-    }
 
-    fn gate() -> SafetyGate {
-        SafetyGate::new(
-            GateConfig::for_vehicle(&VehicleParams::default()),
-            ControlMode::Ptgc,
-        )
+        /// `station` asks for `action` with the token it was given, if any.
+        fn ask(&mut self, station: &str, action: ControlAction, now: u64) -> ControlReply {
+            let lease = self.tokens.get(station).copied();
+            self.send(station, action, lease, now)
+        }
+
+        /// Someone asks for `action` in `station`'s name, with `lease`.
+        fn send(
+            &mut self,
+            station: &str,
+            action: ControlAction,
+            lease: Option<LeaseToken>,
+            now: u64,
+        ) -> ControlReply {
+            self.next_token += 1;
+            let request = ControlRequest {
+                station_id: id(station),
+                request_id: 1,
+                action,
+                lease,
+            };
+            let fresh = LeaseToken::new(self.next_token).unwrap();
+            let (reply, _) = self.gate.on_request(&request, at(now), fresh);
+            if let Some(token) = reply.lease {
+                self.tokens.insert(station.to_owned(), token);
+            }
+            reply
+        }
+
+        /// `station`'s command, with the token it was given, if any.
+        fn command(&self, station: &str, e_stop: bool) -> Command {
+            Command {
+                station_id: id(station),
+                seq: 1,
+                station_stamp: StationStamp::from_nanos(0),
+                steering: 0.5,
+                throttle: 0.6,
+                brake: 0.0,
+                echo: None,
+                e_stop,
+                deadman: true,
+                lease: self.tokens.get(station).copied(),
+            }
+        }
     }
 
     #[test]
     fn one_station_holds_the_lease_until_it_releases_or_lapses() {
-        let mut gate = gate();
-        let reply = gate.on_request(&request("a", ControlAction::Claim), at(0));
+        let mut b = Bench::new();
+        let reply = b.ask("a", ControlAction::Claim, 0);
         assert_eq!(reply.status, ReplyStatus::Accepted);
-        let reply = gate.on_request(&request("b", ControlAction::Claim), at(100));
+        assert!(reply.lease.is_some(), "the claimer gets its token");
+        let reply = b.ask("b", ControlAction::Claim, 100);
         assert_eq!(
-            (reply.status, reply.reason.as_str()),
-            (ReplyStatus::Rejected, "a holds control")
+            (reply.status, reply.reason.as_str(), reply.lease),
+            (ReplyStatus::Rejected, "a holds control", None)
         );
-        assert!(gate.admits(&id("a"), at(100)) && !gate.admits(&id("b"), at(100)));
-        let reply = gate.on_request(
-            &request("b", ControlAction::SetMode(ControlMode::Dc)),
-            at(200),
-        );
+        assert!(b.gate.admits(&b.command("a", false), at(100)));
+        assert!(!b.gate.admits(&b.command("b", false), at(100)));
+        let reply = b.ask("b", ControlAction::SetMode(ControlMode::Dc), 200);
         assert_eq!(reply.status, ReplyStatus::Rejected);
-        assert_eq!(gate.mode(), ControlMode::Ptgc);
+        assert_eq!(b.gate.mode(), ControlMode::Ptgc);
         // Silent for longer than the lease: another station may take over.
-        let reply = gate.on_request(&request("b", ControlAction::Claim), at(5_300));
+        let reply = b.ask("b", ControlAction::Claim, 5_300);
         assert_eq!(reply.status, ReplyStatus::Accepted);
         assert_eq!(reply.controller_id, Some(id("b")));
-        let reply = gate.on_request(&request("b", ControlAction::Release), at(5_400));
+        let reply = b.ask("b", ControlAction::Release, 5_400);
         assert_eq!(
             (reply.status, reply.controller_id),
             (ReplyStatus::Accepted, None)
         );
-        assert_eq!(gate.state(at(5_400)), SafetyState::Idle);
+        assert_eq!(b.gate.state(at(5_400)), SafetyState::Idle);
+    }
+
+    #[test]
+    fn the_holder_identity_without_its_token_is_no_credential() {
+        let mut b = Bench::new();
+        b.ask("a", ControlAction::Claim, 0);
+        b.gate.on_command(&b.command("a", false), at(10));
+        let real = b.tokens["a"];
+        // A forger says "a" but has no token, or a guessed one.
+        for lease in [None, LeaseToken::new(real.get() ^ 1)] {
+            for action in [
+                ControlAction::SetMode(ControlMode::Dc),
+                ControlAction::Release,
+                ControlAction::Claim,
+            ] {
+                let reply = b.send("a", action.clone(), lease, 20);
+                assert_eq!(reply.status, ReplyStatus::Rejected, "{action:?}");
+                assert_eq!(reply.lease, None);
+            }
+            let mut forged = b.command("a", false);
+            forged.lease = lease;
+            assert!(!b.gate.admits(&forged, at(20)));
+        }
+        assert_eq!(b.gate.mode(), ControlMode::Ptgc);
+        assert_eq!(b.gate.controller(at(20)), Some(&id("a")));
+        assert_eq!(b.tokens["a"], real);
+        // The holder renews its claim with its token and keeps it.
+        let reply = b.ask("a", ControlAction::Claim, 30);
+        assert_eq!(
+            (reply.status, reply.lease),
+            (ReplyStatus::Accepted, Some(real))
+        );
+        // What the holder sends and is refused is reported to it.
+        b.gate.note_holder_refusal(at(40), "stale");
+        assert_eq!(b.gate.holder_refusals(at(40)), (1, "stale"));
     }
 
     #[test]
     fn the_watchdog_degrades_then_stops() {
-        let mut gate = gate();
-        gate.on_request(&request("a", ControlAction::Claim), at(0));
-        assert_eq!(gate.state(at(10)), SafetyState::Idle, "no command yet");
-        gate.on_command(&command("a", false), at(50));
-        assert_eq!(gate.state(at(100)), SafetyState::Nominal);
-        assert_eq!(gate.state(at(400)), SafetyState::Degraded);
-        assert_eq!(gate.state(at(1_100)), SafetyState::MinimalRiskStop);
-        gate.on_command(&command("a", false), at(1_150));
+        let mut b = Bench::new();
+        b.ask("a", ControlAction::Claim, 0);
+        assert_eq!(b.gate.state(at(10)), SafetyState::Idle, "no command yet");
+        b.gate.on_command(&b.command("a", false), at(50));
+        assert_eq!(b.gate.state(at(100)), SafetyState::Nominal);
+        assert_eq!(b.gate.state(at(400)), SafetyState::Degraded);
+        assert_eq!(b.gate.state(at(1_100)), SafetyState::MinimalRiskStop);
+        b.gate.on_command(&b.command("a", false), at(1_150));
         assert_eq!(
-            gate.state(at(1_160)),
+            b.gate.state(at(1_160)),
             SafetyState::Nominal,
             "commands are back"
         );
         // Commands from another station do not feed the watchdog.
-        gate.on_command(&command("b", false), at(1_500));
-        assert_eq!(gate.state(at(1_500)), SafetyState::Degraded);
+        b.gate.on_command(&b.command("b", false), at(1_500));
+        assert_eq!(b.gate.state(at(1_500)), SafetyState::Degraded);
         // Nor do commands without the dead-man switch held.
-        let mut loose = command("a", false);
+        let mut loose = b.command("a", false);
         loose.deadman = false;
-        gate.on_command(&loose, at(2_100));
-        assert_eq!(gate.state(at(2_200)), SafetyState::MinimalRiskStop);
+        b.gate.on_command(&loose, at(2_100));
+        assert_eq!(b.gate.state(at(2_200)), SafetyState::MinimalRiskStop);
     }
 
     #[test]
     fn the_e_stop_latches_until_a_deliberate_release_by_the_holder() {
-        let mut gate = gate();
-        gate.on_request(&request("a", ControlAction::Claim), at(0));
-        gate.on_command(&command("a", false), at(10));
-        gate.on_command(&command("b", true), at(20));
+        let mut b = Bench::new();
+        b.ask("a", ControlAction::Claim, 0);
+        b.gate.on_command(&b.command("a", false), at(10));
+        b.gate.on_command(&b.command("b", true), at(20));
         assert_eq!(
-            gate.state(at(20)),
+            b.gate.state(at(20)),
             SafetyState::EStop,
             "anyone may stop the car"
         );
-        gate.on_command(&command("a", false), at(30));
+        b.gate.on_command(&b.command("a", false), at(30));
         assert_eq!(
-            gate.state(at(30)),
+            b.gate.state(at(30)),
             SafetyState::EStop,
             "commands do not clear it"
         );
-        let out = gate.apply(at(30), command_controls(), 3.0, 0.0, 0.01);
+        let out = b.gate.apply(at(30), command_controls(), 3.0, 0.0, 0.01);
         assert_eq!((out.controls.throttle, out.controls.brake), (0.0, 1.0));
-        let reply = gate.on_request(&request("b", ControlAction::ReleaseEStop), at(40));
+        let reply = b.ask("b", ControlAction::ReleaseEStop, 40);
         assert_eq!(reply.status, ReplyStatus::Rejected);
-        let reply = gate.on_request(&request("a", ControlAction::ReleaseEStop), at(50));
+        // Nor may anyone who only says it is the holder.
+        let reply = b.send("a", ControlAction::ReleaseEStop, None, 45);
+        assert_eq!(reply.status, ReplyStatus::Rejected);
+        assert_eq!(b.gate.state(at(45)), SafetyState::EStop);
+        let reply = b.ask("a", ControlAction::ReleaseEStop, 50);
         assert_eq!(
             (reply.status, reply.safety),
             (ReplyStatus::Accepted, SafetyState::Nominal)
@@ -439,9 +631,10 @@ mod tests {
 
     #[test]
     fn steering_rate_acceleration_and_degraded_speed_are_limited() {
-        let mut gate = gate();
-        gate.on_request(&request("a", ControlAction::Claim), at(0));
-        gate.on_command(&command("a", false), at(0));
+        let mut b = Bench::new();
+        b.ask("a", ControlAction::Claim, 0);
+        b.gate.on_command(&b.command("a", false), at(0));
+        let gate = &mut b.gate;
         let out = gate.apply(at(10), command_controls(), 2.0, 0.0, 0.01);
         assert!(
             (out.controls.steering - 0.02).abs() < 1e-12,

@@ -419,6 +419,7 @@ fn teleoperate(ptgc: bool, one_way: Duration, duration: f64) -> (f64, f64, f64, 
                     }),
                     e_stop: false,
                     deadman: true,
+                    lease: None,
                 },
             ));
         }
@@ -505,7 +506,7 @@ fn stop_when_commands_end(
     mode: protocol::ControlMode,
     cut_at: f64,
 ) -> (f64, f64, Vec<protocol::SafetyState>, bool) {
-    use protocol::{Command, ControlAction, ControlRequest, Id, StationStamp};
+    use protocol::{Command, ControlAction, ControlRequest, Id, LeaseToken, StationStamp};
     use vehicle_control::gate::{GateConfig, SafetyGate};
     use vehicle_sim::driver::LaneFollower;
 
@@ -522,14 +523,17 @@ fn stop_when_commands_end(
     let config = GateConfig::for_vehicle(&params);
     let mut gate = SafetyGate::new(config, mode);
     let station = Id::new("station").unwrap();
-    gate.on_request(
+    let (reply, _) = gate.on_request(
         &ControlRequest {
             station_id: station.clone(),
             request_id: 1,
             action: ControlAction::Claim,
+            lease: None,
         },
         stamp(0.0),
+        LeaseToken::new(0x1ea5e).unwrap(),
     );
+    let lease = reply.lease;
     let dt = 1.0 / f64::from(sim.config().physics_hz);
     let mut cut = None;
     let mut states = Vec::new();
@@ -551,6 +555,7 @@ fn stop_when_commands_end(
                         echo: None,
                         e_stop: false,
                         deadman: true,
+                        lease,
                     },
                     now,
                 );

@@ -1,7 +1,9 @@
 //! The station's control client: claims control (waiting for a vehicle that
-//! is not up yet), sets the framework, claims back a lease that lapsed while
-//! the link was down, asks for key frames without waiting, and hands
-//! control back at the end. Every request and reply is recorded.
+//! is not up yet) and keeps the lease token the vehicle answers with, sets
+//! the framework, claims back a lease that lapsed while the link was down
+//! or was lost to a restart of the vehicle, asks for key frames without
+//! waiting, and hands control back at the end. Every request and reply is
+//! recorded.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Receiver;
@@ -53,7 +55,8 @@ pub(crate) struct ControlClient {
     mode: ControlMode,
     /// Cameras the video thread wants a key frame of.
     key_frames: Receiver<Id>,
-    last_claim: Instant,
+    /// When control was last claimed (None: a claim may go out at once).
+    last_claim: Option<Instant>,
     /// Times control was lost and claimed back.
     pub(crate) reclaims: u64,
 }
@@ -73,7 +76,7 @@ impl ControlClient {
             station_id: station.station_id().clone(),
             mode,
             key_frames,
-            last_claim: Instant::now(),
+            last_claim: None,
             reclaims: 0,
         }
     }
@@ -112,8 +115,14 @@ impl ControlClient {
         if reply.status != ReplyStatus::Accepted {
             return Err(self.error(format!("mode refused: {}", reply.reason)));
         }
-        self.last_claim = Instant::now();
+        self.last_claim = Some(Instant::now());
         Ok(())
+    }
+
+    /// The vehicle restarted: claim it at the next chance, not a second
+    /// later.
+    pub(crate) fn claim_at_once(&mut self) {
+        self.last_claim = None;
     }
 
     /// Where the vehicle's state says someone else (or nobody) holds
@@ -123,10 +132,10 @@ impl ControlClient {
         let lost = station
             .shown()
             .is_some_and(|s| s.controller_id.as_ref() != Some(&self.station_id));
-        if !lost || self.last_claim.elapsed() < RECLAIM_EVERY {
+        if !lost || self.last_claim.is_some_and(|t| t.elapsed() < RECLAIM_EVERY) {
             return;
         }
-        self.last_claim = Instant::now();
+        self.last_claim = Some(Instant::now());
         match self.request(station, recording, ControlAction::Claim) {
             Ok(reply) if reply.status == ReplyStatus::Accepted => {
                 self.reclaims += 1;
@@ -194,6 +203,8 @@ impl ControlClient {
             let reply = ControlReply::decode(&bytes)?;
             if reply.request_id == request.request_id {
                 recording.message(&self.key, &bytes);
+                // A granted claim's reply carries the lease token.
+                station.on_reply(&reply);
                 return Ok(reply);
             }
         }

@@ -32,7 +32,7 @@ use protocol::{
 use recording::{RecordError, Recording, RecordingSummary};
 use station_core::metrics::{LapMetrics, LapRecorder};
 use station_core::operator::{Participant, SimulatedOperator};
-use station_core::station::{Buttons, EchoSource, StationCore};
+use station_core::station::{Buttons, EchoSource, StateOutcome, StationCore};
 
 use crate::video::{Received, VideoCounts, VideoError, VideoEvent, VideoThread};
 use control::ControlClient;
@@ -45,6 +45,9 @@ pub const COMMAND_HZ: u32 = 20;
 /// States whose poses are kept for drawing guidance (2.5 s at 20 Hz, more
 /// than the largest loop delay accepted).
 const ANCHORS_KEPT: usize = 50;
+/// Without a state for this long the link counts as lost, and the status
+/// says so (checked at least every command period, so within 250 ms).
+pub const LINK_LOST_AFTER: Duration = Duration::from_millis(200);
 /// The simulated car's full lock, rad: the station learns the car's real
 /// steering only as an angle.
 const MAX_STEER: f64 = 35.0 * std::f64::consts::PI / 180.0;
@@ -152,6 +155,19 @@ pub struct SessionSummary {
     pub commands: u64,
     /// Times control was lost and claimed back.
     pub reclaims: u64,
+    /// Times no state came for [`LINK_LOST_AFTER`] (the link was lost).
+    pub link_losses: u64,
+    /// Times the vehicle's software started anew (a new boot id).
+    pub restarts: u64,
+    /// Laps in progress when the vehicle restarted: dropped, never stitched
+    /// to what came after.
+    pub laps_cut: u64,
+    /// After each restart, how long from the new vehicle's first state until
+    /// this station drove it again (in control, nominal), ms.
+    pub resumed_after_restart_ms: Vec<f64>,
+    /// This station's commands and requests that the vehicle refused while
+    /// it held the lease, as the vehicle reported them.
+    pub refused_by_vehicle: u64,
     /// Every safety state the vehicle reported, in order of appearance.
     pub safety: Vec<SafetyState>,
     /// Seconds the session ran.
@@ -202,6 +218,19 @@ struct Session<'a> {
     epoch: Instant,
     next_command: Instant,
     status: StatusLine,
+    link: LinkWatch,
+}
+
+/// When the last state came, whether the link is counted as lost, and what
+/// of the vehicle's own reports the station has seen.
+#[derive(Debug, Default)]
+struct LinkWatch {
+    last_state: Option<Instant>,
+    lost: bool,
+    /// When the vehicle was seen to restart, until this station drives again.
+    restarted_at: Option<Instant>,
+    /// The holder refusals the vehicle last reported for this station.
+    refusals_seen: u64,
 }
 
 impl<'a> Session<'a> {
@@ -263,6 +292,7 @@ impl<'a> Session<'a> {
             epoch: Instant::now(),
             next_command: Instant::now(),
             status: StatusLine::new(),
+            link: LinkWatch::default(),
         })
     }
 
@@ -303,6 +333,7 @@ impl<'a> Session<'a> {
         }
         self.control
             .ask_for_key_frames(&mut self.station, &mut self.recording);
+        self.watch_link();
         if !fresh && Instant::now() < self.next_command {
             return;
         }
@@ -312,12 +343,17 @@ impl<'a> Session<'a> {
             .reclaim_if_lost(&mut self.station, &mut self.recording);
         self.send_command(now);
         if self.options.status {
+            let silent = self
+                .link
+                .last_state
+                .map(|t| t.elapsed())
+                .filter(|_| self.link.lost);
             self.status.tick(
                 &self.station,
                 &self.video.counts,
                 self.epoch,
-                self.summary.laps.len() + 1,
-                self.lap.metrics().lap_fraction,
+                (self.summary.laps.len() + 1, self.lap.metrics().lap_fraction),
+                silent,
             );
         }
     }
@@ -344,8 +380,23 @@ impl<'a> Session<'a> {
         let sample = self.road.sample(&state);
         let delay = state.measured_delay;
         let safety = state.safety;
-        if !self.station.on_state(state, now) {
-            return false;
+        let ours = state.controller_id.as_ref() == Some(self.station.station_id());
+        let (refusals, refusal) = (state.holder_refusals, state.holder_refusal.clone());
+        match self.station.on_state(state, now) {
+            StateOutcome::Dropped => return false,
+            StateOutcome::NewBoot => self.on_restart(),
+            StateOutcome::Shown => {}
+        }
+        self.on_link_alive();
+        if ours {
+            self.watch_refusals(refusals, &refusal);
+            if safety == SafetyState::Nominal
+                && let Some(at) = self.link.restarted_at.take()
+            {
+                let ms = at.elapsed().as_secs_f64() * 1e3;
+                tracing::info!("driving the restarted vehicle again after {ms:.0} ms");
+                self.summary.resumed_after_restart_ms.push(ms);
+            }
         }
         self.status.shown += 1;
         if let Some(d) = delay {
@@ -360,6 +411,63 @@ impl<'a> Session<'a> {
             self.lap = LapRecorder::new(self.road.line.clone(), self.road.lane_offset);
         }
         self.station.echo_source() == EchoSource::State
+    }
+
+    /// The vehicle restarted: a new session. The lap in progress is dropped
+    /// (its metrics would stitch two sessions), the old anchors forgotten,
+    /// and control claimed again at once.
+    fn on_restart(&mut self) {
+        tracing::warn!(
+            "the vehicle restarted (a new boot id): new session, claiming control again"
+        );
+        self.summary.restarts += 1;
+        if self.lap.metrics().lap_fraction > 0.0 {
+            self.summary.laps_cut += 1;
+        }
+        self.lap = LapRecorder::new(self.road.line.clone(), self.road.lane_offset);
+        self.anchors.clear();
+        self.control.claim_at_once();
+        self.link.restarted_at = Some(Instant::now());
+        self.link.refusals_seen = 0;
+    }
+
+    /// A state came: the link is alive (again).
+    fn on_link_alive(&mut self) {
+        if self.link.lost
+            && let Some(last) = self.link.last_state
+        {
+            tracing::info!(
+                "link back after {} ms without a state",
+                last.elapsed().as_millis()
+            );
+        }
+        self.link.lost = false;
+        self.link.last_state = Some(Instant::now());
+    }
+
+    /// Counts the link as lost once no state came for [`LINK_LOST_AFTER`].
+    fn watch_link(&mut self) {
+        let Some(last) = self.link.last_state else {
+            return;
+        };
+        if !self.link.lost && last.elapsed() >= LINK_LOST_AFTER {
+            self.link.lost = true;
+            self.summary.link_losses += 1;
+            tracing::warn!("link lost: no state for {} ms", last.elapsed().as_millis());
+        }
+    }
+
+    /// The vehicle reports `count` refusals of this station's commands and
+    /// requests in its lease, the last for `reason`: say so (rate-limited)
+    /// rather than drive on as if they counted.
+    fn watch_refusals(&mut self, count: u64, reason: &str) {
+        if count > self.link.refusals_seen {
+            self.summary.refused_by_vehicle += count - self.link.refusals_seen;
+            let detail = format!("{count} in this lease, the last: {reason}");
+            self.refusals
+                .refuse("refused by the vehicle", &detail, Instant::now());
+        }
+        self.link.refusals_seen = count;
     }
 
     /// Takes an event of the video thread; whether a new frame is on the
@@ -484,16 +592,27 @@ impl StatusLine {
         }
     }
 
+    /// Prints the line if a second has passed; `silent`: how long no state
+    /// has come, when the link is lost.
     fn tick(
         &mut self,
         station: &StationCore,
         video: &VideoCounts,
         epoch: Instant,
-        lap: usize,
-        lap_fraction: f64,
+        (lap, lap_fraction): (usize, f64),
+        silent: Option<Duration>,
     ) {
         let elapsed = self.last.elapsed();
         if elapsed < Duration::from_secs(1) {
+            return;
+        }
+        if let Some(silent) = silent {
+            tracing::warn!(
+                "t {:5.0} s | LINK LOST: no state for {} ms",
+                epoch.elapsed().as_secs_f64(),
+                silent.as_millis()
+            );
+            self.last = Instant::now();
             return;
         }
         let rate = self.shown as f64 / elapsed.as_secs_f64();

@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use protocol::{
     CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
-    Guidance, Heartbeat, Id, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState, StationStamp,
-    Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoCodec, VideoFrame,
+    Guidance, Heartbeat, Id, LeaseToken, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState,
+    StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoCodec, VideoFrame,
 };
 
 pub fn id(name: &str) -> Id {
@@ -33,6 +33,7 @@ pub fn command() -> Command {
         }),
         e_stop: false,
         deadman: true,
+        lease: LeaseToken::new(0x0123_4567_89ab_cdef),
     }
 }
 
@@ -47,6 +48,7 @@ pub fn first_command() -> Command {
         echo: None,
         e_stop: true,
         deadman: false,
+        lease: None,
     }
 }
 
@@ -68,6 +70,9 @@ pub fn vehicle_state() -> VehicleState {
         safety: SafetyState::Nominal,
         measured_delay: Some(Duration::from_millis(412)),
         controller_id: Some(id("station-1")),
+        boot_id: 0xfeed_f00d_dead_beef,
+        holder_refusals: 3,
+        holder_refusal: "stale: loop delay 1.6s is above 1.5s".to_owned(),
     }
 }
 
@@ -149,8 +154,23 @@ pub fn control_requests() -> Vec<ControlRequest> {
         station_id: id("station-1"),
         request_id: i as u64 + 1,
         action,
+        // The claim of a free vehicle carries no token; the others do.
+        lease: LeaseToken::new(i as u64 * 0x1111),
     })
     .collect()
+}
+
+/// The reply that grants a claim: the only one with a token.
+pub fn granted_claim() -> ControlReply {
+    ControlReply {
+        request_id: 1,
+        status: ReplyStatus::Accepted,
+        reason: String::new(),
+        controller_id: Some(id("station-1")),
+        mode: ControlMode::Ptgc,
+        safety: SafetyState::Idle,
+        lease: LeaseToken::new(0x0123_4567_89ab_cdef),
+    }
 }
 
 pub fn control_reply() -> ControlReply {
@@ -161,6 +181,7 @@ pub fn control_reply() -> ControlReply {
         controller_id: Some(id("station-2")),
         mode: ControlMode::Dc,
         safety: SafetyState::Idle,
+        lease: None,
     }
 }
 

@@ -91,6 +91,7 @@ impl Node {
                     controller_id: None,
                     mode: self.core.mode(),
                     safety: self.core.safety(now),
+                    lease: None,
                 })
             }
         }

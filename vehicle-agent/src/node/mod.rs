@@ -29,7 +29,7 @@ use protocol::session::{Endpoints, SessionError};
 use protocol::{ControlMode, Id, SafetyState, VehicleStamp};
 use recording::{RecordError, Recording, RecordingSummary};
 use road::{RoadError, RoadNetwork};
-use vehicle_control::agent::{AgentConfig, AgentCore, Step};
+use vehicle_control::agent::{AgentConfig, AgentCore, Boot, Step};
 use vehicle_control::gate::GateConfig;
 use vehicle_control::predictor::Ctra;
 use vehicle_control::stanley::StanleyError;
@@ -151,6 +151,15 @@ pub fn run(options: &NodeOptions, stop: &AtomicBool) -> Result<NodeSummary, Node
     Ok(node.finish())
 }
 
+/// This start's boot id and lease seed, from the operating system's
+/// randomness.
+fn fresh_boot() -> Boot {
+    Boot {
+        id: rand::random::<u64>().max(1),
+        lease_seed: rand::random(),
+    }
+}
+
 /// The vehicle's clock (from 1 s at the start, [`vehicle_clock`]) and the
 /// physics steps' schedule on it.
 #[derive(Debug, Clone, Copy)]
@@ -235,6 +244,7 @@ impl Node {
                 ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
             },
             Box::new(Ctra::for_vehicle(&params)),
+            fresh_boot(),
         )?;
         let links = Links::open(&options.endpoints, &options.vehicle_id, &camera_id)?;
         tracing::info!(

@@ -13,6 +13,7 @@ pub(crate) fn command_reason(e: &CommandError) -> &'static str {
             RejectionKind::Stale => "stale",
             RejectionKind::Duplicate => "duplicate",
             RejectionKind::OutOfOrder => "out of order",
+            RejectionKind::SeqJump => "seq jump",
             RejectionKind::NoEcho => "no echo",
             RejectionKind::FutureEcho => "future echo",
             RejectionKind::UnknownEcho => "unknown echo",
