@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 use protocol::keys::VehicleKeys;
 use protocol::session::Endpoints;
 use protocol::{
-    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, LeaseToken, MAX_MESSAGE_BYTES,
-    Message, ReplyStatus, StationStamp, VehicleStamp, VehicleState,
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Id, LeaseToken,
+    MAX_MESSAGE_BYTES, Message, ReplyStatus, SafetyState, StationStamp, VehicleStamp, VehicleState,
 };
 use ptgc_tests::{Vehicle, free_port};
 use zenoh::Wait as _;
@@ -64,6 +64,29 @@ fn patched(bytes: &[u8], from: f64, to: f64) -> Vec<u8> {
 }
 
 /// Claims control as station1; the lease token.
+/// Sends `action` as station1 with `lease`; the vehicle's reply.
+fn ask(
+    session: &zenoh::Session,
+    keys: &VehicleKeys,
+    action: ControlAction,
+    lease: Option<LeaseToken>,
+) -> ControlReply {
+    let request = ControlRequest {
+        station_id: Id::new("station1").unwrap(),
+        request_id: 7,
+        action,
+        lease,
+    };
+    let replies = session
+        .get(keys.control())
+        .payload(request.encode().unwrap())
+        .timeout(Duration::from_secs(2))
+        .wait()
+        .unwrap();
+    let sample = replies.recv().unwrap().into_result().unwrap();
+    ControlReply::decode(&sample.payload().to_bytes()).unwrap()
+}
+
 fn claim(session: &zenoh::Session, keys: &VehicleKeys) -> Option<LeaseToken> {
     let request = ControlRequest {
         station_id: Id::new("station1").unwrap(),
@@ -157,6 +180,33 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
     send(good(7, shown)); // answers a state 1.6 s old: stale
     send(good(8, newest_state().stamp));
     std::thread::sleep(Duration::from_millis(500));
+
+    // Anyone may stop the car (the documented policy); only the holder,
+    // with its token, may release the stop or switch the mode.
+    let engaged = ask(&session, &keys, ControlAction::EngageEStop, None);
+    assert_eq!(engaged.status, ReplyStatus::Accepted);
+    let forged = ask(&session, &keys, ControlAction::ReleaseEStop, None);
+    assert_eq!(
+        (forged.status, forged.safety, forged.reason.as_str()),
+        (
+            ReplyStatus::Rejected,
+            SafetyState::EStop,
+            "no valid lease token"
+        )
+    );
+    let forged = ask(
+        &session,
+        &keys,
+        ControlAction::SetMode(ControlMode::Dc),
+        None,
+    );
+    assert_eq!(
+        (forged.status, forged.mode),
+        (ReplyStatus::Rejected, ControlMode::Ptgc)
+    );
+    let released = ask(&session, &keys, ControlAction::ReleaseEStop, lease);
+    assert_eq!(released.status, ReplyStatus::Accepted);
+    assert_ne!(released.safety, SafetyState::EStop);
 
     let summary = vehicle.stop();
     let refused = |reason: &str| summary.refused.get(reason).copied().unwrap_or(0);
