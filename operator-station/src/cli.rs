@@ -137,7 +137,10 @@ fn options(cli: Cli) -> anyhow::Result<HeadlessOptions> {
         lane: cli.lane,
         vehicle_id: Id::new(&cli.vehicle_id).context("--vehicle-id")?,
         station_id: Id::new(&cli.station_id).context("--station-id")?,
-        endpoints: cli.endpoints.or_connect_to_loopback(),
+        endpoints: cli
+            .endpoints
+            .or_connect_to_loopback()
+            .or_principal(&cli.station_id),
         participant,
         mode: cli.mode,
         laps: cli.laps,

@@ -5,11 +5,21 @@
 //! endpoints it is given. That keeps a station and a vehicle that meet
 //! through a relay (netem) from finding each other's direct addresses and
 //! bypassing it.
+//!
+//! The secure mode (`--secure DIR`) makes every link mutual TLS: a peer
+//! presents the certificate of its principal (`DIR/<principal>.pem`, its
+//! common name the principal) and accepts only peers whose certificates the
+//! project's CA (`DIR/ca.pem`) signed; `scripts/make-test-pki.sh` makes a
+//! test set. On the vehicle, [`vehicle_access_control`] then lets only the
+//! station principals named put commands, query `control` and read the
+//! vehicle's keys: anyone else's samples never reach the agent.
 
 use std::path::PathBuf;
 
 /// Where the binaries meet on one machine when told no endpoints.
 pub const LOOPBACK_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+/// The same, in the secure mode.
+pub const SECURE_LOOPBACK_ENDPOINT: &str = "tls/127.0.0.1:7447";
 
 /// Where a session listens and what it connects to; with the `clap`
 /// feature, the binaries' `--listen`, `--connect`, `--zenoh-config` and
@@ -30,6 +40,16 @@ pub struct Endpoints {
     /// Find peers by multicast and gossip scouting.
     #[cfg_attr(feature = "clap", arg(long))]
     pub scouting: bool,
+    /// Authenticate and encrypt every link with mutual TLS, with the
+    /// certificates in DIR: `ca.pem` and `<principal>.pem`/`.key`
+    /// (`scripts/make-test-pki.sh DIR` makes a test set). Endpoints are
+    /// then `tls/…`.
+    #[cfg_attr(feature = "clap", arg(long, value_name = "DIR"))]
+    pub secure: Option<PathBuf>,
+    /// Whose certificate in --secure's directory this peer presents
+    /// (default: the vehicle's or the station's id).
+    #[cfg_attr(feature = "clap", arg(long, requires = "secure"))]
+    pub principal: Option<String>,
 }
 
 /// Why a session could not be configured.
@@ -48,7 +68,25 @@ impl Endpoints {
     #[must_use]
     pub fn or_listen_on_loopback(mut self) -> Self {
         if self.is_unset() {
-            self.listen = vec![LOOPBACK_ENDPOINT.to_owned()];
+            self.listen = vec![self.loopback().to_owned()];
+        }
+        self
+    }
+
+    fn loopback(&self) -> &'static str {
+        if self.secure.is_some() {
+            SECURE_LOOPBACK_ENDPOINT
+        } else {
+            LOOPBACK_ENDPOINT
+        }
+    }
+
+    /// These endpoints presenting `principal`'s certificate in the secure
+    /// mode, unless a principal was given.
+    #[must_use]
+    pub fn or_principal(mut self, principal: &str) -> Self {
+        if self.secure.is_some() && self.principal.is_none() {
+            self.principal = Some(principal.to_owned());
         }
         self
     }
@@ -58,7 +96,7 @@ impl Endpoints {
     #[must_use]
     pub fn or_connect_to_loopback(mut self) -> Self {
         if self.is_unset() {
-            self.connect = vec![LOOPBACK_ENDPOINT.to_owned()];
+            self.connect = vec![self.loopback().to_owned()];
         }
         self
     }
@@ -92,8 +130,89 @@ impl Endpoints {
                 })?;
             }
         }
+        if let Some(dir) = &self.secure {
+            self.mutual_tls(&mut config, dir)?;
+        }
         Ok(config)
     }
+
+    /// Mutual TLS on every link, with `dir`'s certificates.
+    fn mutual_tls(
+        &self,
+        config: &mut zenoh::Config,
+        dir: &std::path::Path,
+    ) -> Result<(), SessionError> {
+        let principal = self.principal.as_deref().ok_or_else(|| {
+            SessionError("--secure needs --principal: whose certificate this peer presents".into())
+        })?;
+        for endpoint in self.listen.iter().chain(&self.connect) {
+            if !endpoint.starts_with("tls/") {
+                return Err(SessionError(format!(
+                    "endpoint {endpoint} is not tls/…; the secure mode authenticates every link"
+                )));
+            }
+        }
+        let file = |name: String| -> Result<String, SessionError> {
+            let path = dir.join(&name);
+            if !path.is_file() {
+                return Err(SessionError(format!(
+                    "{} is missing (scripts/make-test-pki.sh {} {principal} makes a test set)",
+                    path.display(),
+                    dir.display()
+                )));
+            }
+            Ok(path.display().to_string())
+        };
+        let (ca, cert, key) = (
+            file("ca.pem".into())?,
+            file(format!("{principal}.pem"))?,
+            file(format!("{principal}.key"))?,
+        );
+        let tls = serde_json::json!({
+            "root_ca_certificate": ca,
+            "listen_certificate": cert,
+            "listen_private_key": key,
+            "connect_certificate": cert,
+            "connect_private_key": key,
+            "enable_mtls": true,
+            "verify_name_on_connect": true,
+        });
+        set(config, "transport/link/tls", &tls.to_string())
+    }
+}
+
+/// Zenoh's access control for vehicle `vehicle` in the secure mode: only the
+/// authenticated principals in `stations` (certificate common names) may
+/// put commands on its keys, query its `control` and read its state,
+/// guidance and video; everything from anyone else is denied before it
+/// reaches the agent.
+pub fn vehicle_access_control(
+    config: &mut zenoh::Config,
+    vehicle: &crate::Id,
+    stations: &[String],
+) -> Result<(), SessionError> {
+    if stations.is_empty() {
+        return Err(SessionError(
+            "the secure mode needs at least one station principal that may drive".into(),
+        ));
+    }
+    let acl = serde_json::json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": [{
+            "id": "drive",
+            "permission": "allow",
+            "flows": ["ingress", "egress"],
+            "messages": [
+                "put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query",
+            ],
+            "key_exprs": [format!("teleop/{vehicle}/**"), "teleop/station/**".to_owned()],
+        }],
+        "subjects": [{ "id": "stations", "cert_common_names": stations }],
+        "policies": [{ "rules": ["drive"], "subjects": ["stations"] }],
+    });
+    set(config, "access_control", &acl.to_string())
 }
 
 /// A publisher on `key` with `channel`'s QoS (the one table,
@@ -127,9 +246,7 @@ mod tests {
     fn endpoints_and_scouting_go_into_the_config() {
         let endpoints = Endpoints {
             listen: vec!["tcp/127.0.0.1:7447".into()],
-            connect: vec![],
-            config_file: None,
-            scouting: false,
+            ..Endpoints::default()
         };
         let config = endpoints.config().unwrap();
         let json = format!("{config}");
@@ -167,5 +284,45 @@ mod tests {
             ..Endpoints::default()
         };
         assert_eq!(given.clone().or_listen_on_loopback(), given);
+    }
+
+    #[test]
+    fn the_secure_mode_needs_tls_endpoints_and_the_certificates() {
+        let dir = tempfile::tempdir().unwrap();
+        let secure = Endpoints {
+            listen: vec!["tls/127.0.0.1:7447".into()],
+            secure: Some(dir.path().to_owned()),
+            ..Endpoints::default()
+        };
+        let e = secure.config().unwrap_err().to_string();
+        assert!(e.contains("--principal"), "{e}");
+        let secure = secure.or_principal("vehicle");
+        let e = secure.config().unwrap_err().to_string();
+        assert!(
+            e.contains("ca.pem is missing") && e.contains("make-test-pki"),
+            "{e}"
+        );
+        for name in ["ca.pem", "vehicle.pem", "vehicle.key"] {
+            std::fs::write(dir.path().join(name), "x").unwrap();
+        }
+        let json = format!("{}", secure.config().unwrap());
+        assert!(
+            json.contains("enable_mtls") && json.contains("vehicle.pem"),
+            "{json}"
+        );
+        let plain = Endpoints {
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            ..secure
+        };
+        let e = plain.config().unwrap_err().to_string();
+        assert!(e.contains("not tls/"), "{e}");
+        let defaults = Endpoints {
+            secure: Some(dir.path().to_owned()),
+            ..Endpoints::default()
+        };
+        assert_eq!(
+            defaults.or_listen_on_loopback().listen,
+            [SECURE_LOOPBACK_ENDPOINT]
+        );
     }
 }

@@ -42,6 +42,7 @@ fn session(camera: bool, echo: EchoSource) {
         record: None,
         camera,
         priority: realtime::Priority::Auto,
+        stations: Vec::new(),
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());

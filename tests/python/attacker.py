@@ -2,9 +2,16 @@
 own Python client and the schema file: it forges the holder's identity,
 fuzzes `cmd` and `control`, and floods `cmd`, then prints what it saw as JSON.
 
-    attacker.py PROTO_DIR ENDPOINT VEHICLE_ID [FUZZ_COUNT] [FLOOD_HZ] [FLOOD_SECONDS]
+    attacker.py PROTO_DIR ENDPOINT VEHICLE_ID [--fuzz N] [--flood-hz HZ]
+        [--flood-seconds S] [--tls-dir DIR [--principal NAME]] [--blind]
+
+With --tls-dir it speaks TLS, trusting DIR/ca.pem and, given --principal,
+presenting DIR/<principal>.pem (a valid certificate, but not a station's).
+--blind attacks without first seeing a state (it may see none) and forges
+station1's identity.
 """
 
+import argparse
 import json
 import pathlib
 import random
@@ -29,16 +36,32 @@ def envelope(schema, **body):
 
 
 class Attacker:
-    def __init__(self, schema, endpoint, vehicle):
+    def __init__(self, schema, endpoint, vehicle, tls_dir=None, principal=None):
         config = zenoh.Config()
         config.insert_json5("mode", json.dumps("peer"))
         config.insert_json5("connect/endpoints", json.dumps([endpoint]))
         config.insert_json5("scouting/multicast/enabled", "false")
+        if tls_dir is not None:
+            tls = {"root_ca_certificate": f"{tls_dir}/ca.pem", "verify_name_on_connect": True}
+            if principal is not None:
+                tls.update({
+                    "connect_certificate": f"{tls_dir}/{principal}.pem",
+                    "connect_private_key": f"{tls_dir}/{principal}.key",
+                    "enable_mtls": True,
+                })
+            config.insert_json5("transport/link/tls", json.dumps(tls))
         self.schema = schema
         self.session = zenoh.open(config)
         self.cmd = f"teleop/{vehicle}/cmd"
         self.control = f"teleop/{vehicle}/control"
         self.states = self.session.declare_subscriber(f"teleop/{vehicle}/state")
+
+    def states_seen(self):
+        """How many states arrived and were not read yet."""
+        seen = 0
+        while self.states.try_recv() is not None:
+            seen += 1
+        return seen
 
     def state(self, timeout=5.0):
         """The newest state the vehicle published."""
@@ -74,9 +97,10 @@ class Attacker:
             })
         return replies
 
-    def forge(self, holder):
+    def forge(self, holder, echo_ns):
         """The holder's identity without its token: mode, release, e-stop
-        release and a claim, then the one-packet lockout command."""
+        release and a claim, then the one-packet lockout command echoing
+        `echo_ns`."""
         s = self.schema
         actions = {
             "set_mode": {"set_mode": s.SetMode(mode=s.CONTROL_MODE_DC)},
@@ -88,10 +112,9 @@ class Attacker:
         for i, (name, action) in enumerate(actions.items()):
             request = s.ControlRequest(station_id=holder, request_id=900 + i, **action)
             forged[name] = self.ask(request)
-        shown = self.state()
         lockout = s.Command(
             station_id=holder, seq=U64_MAX, station_stamp_ns=1, steering=1.0, throttle=1.0,
-            echo=s.Echo(vehicle_stamp_ns=shown.vehicle_stamp_ns, held_ns=0), deadman=True,
+            echo=s.Echo(vehicle_stamp_ns=echo_ns, held_ns=0), deadman=True,
         )
         self.session.put(self.cmd, envelope(s, command=lockout))
         forged["lockout_sent"] = True
@@ -141,26 +164,50 @@ class Attacker:
 
 
 def main():
-    proto_dir, endpoint, vehicle = sys.argv[1:4]
-    fuzz_count = int(sys.argv[4]) if len(sys.argv) > 4 else 20_000
-    flood_hz = float(sys.argv[5]) if len(sys.argv) > 5 else 10_000.0
-    flood_seconds = float(sys.argv[6]) if len(sys.argv) > 6 else 5.0
-    attacker = Attacker(load_schema(proto_dir), endpoint, vehicle)
-    before = attacker.state(timeout=30.0)
-    forged = attacker.forge(before.controller_id)
-    fuzzed = attacker.fuzz(fuzz_count)
-    flooded, rate = attacker.flood(flood_hz, flood_seconds)
-    after = attacker.state()
-    print(json.dumps({
-        "holder_before": before.controller_id,
+    parser = argparse.ArgumentParser()
+    parser.add_argument("proto_dir")
+    parser.add_argument("endpoint")
+    parser.add_argument("vehicle")
+    parser.add_argument("--fuzz", type=int, default=20_000)
+    parser.add_argument("--flood-hz", type=float, default=10_000.0)
+    parser.add_argument("--flood-seconds", type=float, default=5.0)
+    parser.add_argument("--tls-dir")
+    parser.add_argument("--principal")
+    parser.add_argument("--blind", action="store_true")
+    args = parser.parse_args()
+    try:
+        attacker = Attacker(load_schema(args.proto_dir), args.endpoint, args.vehicle,
+                            args.tls_dir, args.principal)
+    except zenoh.ZError as e:
+        print(json.dumps({"connected": False, "error": str(e)}))
+        return
+    if args.blind:
+        time.sleep(2.0)
+        holder, echo_ns = "station1", 10**9
+    else:
+        before = attacker.state(timeout=30.0)
+        holder, echo_ns = before.controller_id, before.vehicle_stamp_ns
+    forged = attacker.forge(holder, echo_ns)
+    fuzzed = attacker.fuzz(args.fuzz)
+    flooded, rate = attacker.flood(args.flood_hz, args.flood_seconds)
+    report = {
+        "connected": True,
+        "holder_before": holder,
         "forged": forged,
         "fuzzed": fuzzed,
         "flooded": flooded,
         "flood_rate_hz": rate,
-        "holder_after": after.controller_id,
-        "mode_after": attacker.schema.ControlMode.Name(after.mode),
-        "safety_after": attacker.schema.SafetyState.Name(after.safety),
-    }))
+    }
+    if args.blind:
+        report["states_seen"] = attacker.states_seen()
+    else:
+        after = attacker.state()
+        report.update({
+            "holder_after": after.controller_id,
+            "mode_after": attacker.schema.ControlMode.Name(after.mode),
+            "safety_after": attacker.schema.SafetyState.Name(after.safety),
+        })
+    print(json.dumps(report))
     attacker.session.close()
 
 

@@ -43,8 +43,15 @@ impl Vehicle {
 
     /// Starts vehicle `id`, recording to `record`.
     pub fn recording(id: &str, port: u16, record: Option<PathBuf>) -> Self {
-        let stop = Arc::new(AtomicBool::new(false));
-        let options = NodeOptions {
+        Self::with(NodeOptions {
+            record,
+            ..Self::options(id, port)
+        })
+    }
+
+    /// The options of vehicle `id` listening on `tcp/127.0.0.1:<port>`.
+    pub fn options(id: &str, port: u16) -> NodeOptions {
+        NodeOptions {
             road: Some(small_loop()),
             start_lane: 0,
             vehicle_id: Id::new(id).unwrap(),
@@ -54,10 +61,16 @@ impl Vehicle {
             },
             mode: ControlMode::Ptgc,
             duration: Some(Duration::from_secs(170)),
-            record,
+            record: None,
             camera: false,
             priority: realtime::Priority::Auto,
-        };
+            stations: vec!["station1".to_owned()],
+        }
+    }
+
+    /// Starts a vehicle with `options`.
+    pub fn with(options: NodeOptions) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let thread = std::thread::spawn(move || node::run(&options, &flag).unwrap());
         Self { stop, thread }

@@ -35,7 +35,7 @@ fn attack(endpoint: &str) -> Value {
     let output = std::process::Command::new(python())
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/attacker.py"))
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../protocol/proto"))
-        .args([endpoint, "car1", "20000", "10000", "5"])
+        .args([endpoint, "car1", "--fuzz", "20000", "--flood-hz", "10000"])
         .output()
         .unwrap_or_else(|e| panic!("{}: {e}; run scripts/setup.sh", python().display()));
     assert!(

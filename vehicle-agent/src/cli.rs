@@ -59,6 +59,11 @@ struct RunArgs {
     /// other programs keep the cores busy; auto uses it where permitted.
     #[arg(long, value_enum, default_value = "auto")]
     priority: realtime::Priority,
+    /// In the secure mode (--secure), a station principal (its certificate's
+    /// common name) that may drive (repeatable); nobody else's samples reach
+    /// the vehicle.
+    #[arg(long = "station-principal", default_value = "station1")]
+    stations: Vec<String>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -144,12 +149,16 @@ fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {
         road: args.road,
         start_lane: args.lane,
         vehicle_id,
-        endpoints: args.endpoints.or_listen_on_loopback(),
+        endpoints: args
+            .endpoints
+            .or_listen_on_loopback()
+            .or_principal(&args.vehicle_id),
         mode: args.mode,
         duration,
         record: args.record,
         camera: !args.no_camera,
         priority: args.priority,
+        stations: args.stations,
     })
 }
 

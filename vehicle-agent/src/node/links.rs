@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use protocol::Id;
 use protocol::keys::{Channel, VehicleKeys};
-use protocol::session::{Endpoints, publisher};
+use protocol::session::{publisher, vehicle_access_control};
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
@@ -14,7 +14,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
-use super::NodeError;
+use super::{NodeError, NodeOptions};
 
 /// The open session and what the vehicle declared on it.
 pub(crate) struct Links {
@@ -40,14 +40,16 @@ impl std::fmt::Debug for Links {
 }
 
 impl Links {
-    /// Opens the session on `endpoints` and declares everything for
-    /// `vehicle_id` (video on `camera_id`).
-    pub(crate) fn open(
-        endpoints: &Endpoints,
-        vehicle_id: &Id,
-        camera_id: &Id,
-    ) -> Result<Self, NodeError> {
-        let session = zenoh::open(endpoints.config()?).wait()?;
+    /// Opens the session on the options' endpoints (in the secure mode with
+    /// access for the options' stations only) and declares everything for
+    /// the vehicle (video on `camera_id`).
+    pub(crate) fn open(options: &NodeOptions, camera_id: &Id) -> Result<Self, NodeError> {
+        let vehicle_id = &options.vehicle_id;
+        let mut config = options.endpoints.config()?;
+        if options.endpoints.secure.is_some() {
+            vehicle_access_control(&mut config, vehicle_id, &options.stations)?;
+        }
+        let session = zenoh::open(config).wait()?;
         let keys = VehicleKeys::new(vehicle_id);
         let video_key = keys.video(camera_id);
         Ok(Self {

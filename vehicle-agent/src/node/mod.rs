@@ -69,6 +69,9 @@ pub struct NodeOptions {
     /// Scheduling of the control loop and Zenoh's threads (the camera's
     /// rendering stays time-shared, so it yields to them).
     pub priority: realtime::Priority,
+    /// In the secure mode, the station principals (certificate common
+    /// names) that may drive; nobody else reaches the agent.
+    pub stations: Vec<String>,
 }
 
 /// Why the agent stopped with an error.
@@ -246,7 +249,7 @@ impl Node {
             Box::new(Ctra::for_vehicle(&params)),
             fresh_boot(),
         )?;
-        let links = Links::open(&options.endpoints, &options.vehicle_id, &camera_id)?;
+        let links = Links::open(options, &camera_id)?;
         tracing::info!(
             "vehicle {}: up, {:?}, keys {}, {:?} scheduling",
             options.vehicle_id,

@@ -1,0 +1,190 @@
+//! The secure mode, tried as an attacker on the same network would with
+//! Zenoh's own Python client (`tests/python/attacker.py`): every link is
+//! mutual TLS with certificates from the project's test CA
+//! (`scripts/make-test-pki.sh`), and the vehicle's access control lets only
+//! the station principal drive. Without a certificate the attacker reaches
+//! nothing; with a valid certificate that is not a station's it can neither
+//! claim, command, switch the mode nor release an e-stop, and forged
+//! identities and seq numbers never reach the agent; the authorised station
+//! drives its lap throughout.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: a panic is the failure report"
+)]
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use operator_station::headless::{self, HeadlessOptions};
+use protocol::session::Endpoints;
+use protocol::{ControlMode, Id, SafetyState};
+use ptgc_tests::{Vehicle, free_port, small_loop};
+use serde_json::Value;
+use station_core::operator::Cohort;
+use station_core::station::EchoSource;
+
+fn python() -> PathBuf {
+    std::env::var_os("PTGC_PYTHON").map_or_else(
+        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python")),
+        PathBuf::from,
+    )
+}
+
+fn make_pki(dir: &Path) {
+    let status = std::process::Command::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scripts/make-test-pki.sh"
+    ))
+    .arg(dir)
+    .args(["car1", "station1", "rogue"])
+    .status()
+    .unwrap();
+    assert!(status.success());
+}
+
+/// The attacker on vehicle `vehicle`, blind (it may never see a state),
+/// with `tls` arguments.
+fn attack(endpoint: &str, vehicle: &str, tls: &[&str]) -> Value {
+    let output = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/attacker.py"))
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../protocol/proto"))
+        .args([
+            endpoint,
+            vehicle,
+            "--blind",
+            "--fuzz",
+            "2000",
+            "--flood-hz",
+            "2000",
+        ])
+        .args(["--flood-seconds", "2"])
+        .args(tls)
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}; run scripts/setup.sh", python().display()));
+    assert!(
+        output.status.success(),
+        "attacker.py: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
+/// No reply of any kind to any forged request, and no state seen.
+fn reached_nothing(report: &Value) -> bool {
+    let forged = &report["forged"];
+    let no_replies = ["set_mode", "release", "release_e_stop", "claim"]
+        .iter()
+        .all(|a| forged[a].as_array().is_some_and(Vec::is_empty));
+    report["connected"] == false || (no_replies && report["states_seen"] == 0)
+}
+
+#[test]
+fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
+    let pki = tempfile::tempdir().unwrap();
+    make_pki(pki.path());
+    let port = free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let mut options = Vehicle::options("car1", port);
+    options.endpoints = Endpoints {
+        listen: vec![endpoint.clone()],
+        secure: Some(pki.path().to_owned()),
+        principal: Some("car1".into()),
+        ..Endpoints::default()
+    };
+    let vehicle = Vehicle::with(options);
+    let station_options = HeadlessOptions {
+        road: Some(small_loop()),
+        lane: 0,
+        vehicle_id: Id::new("car1").unwrap(),
+        station_id: Id::new("station1").unwrap(),
+        endpoints: Endpoints {
+            connect: vec![endpoint.clone()],
+            secure: Some(pki.path().to_owned()),
+            principal: Some("station1".into()),
+            ..Endpoints::default()
+        },
+        participant: Cohort::default_cohort().participants[0].clone(),
+        mode: ControlMode::Ptgc,
+        laps: 1,
+        time_limit: Duration::from_secs(120),
+        seed: 1,
+        status: false,
+        record: None,
+        priority: realtime::Priority::Auto,
+        echo: EchoSource::State,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let station = std::thread::spawn(move || headless::run(&station_options, &flag).unwrap());
+    std::thread::sleep(Duration::from_secs(5));
+
+    let dir = pki.path().to_str().unwrap();
+    let anonymous = attack(&endpoint, "car1", &["--tls-dir", dir]);
+    let rogue = attack(
+        &endpoint,
+        "car1",
+        &["--tls-dir", dir, "--principal", "rogue"],
+    );
+    let summary = station.join().unwrap();
+    let vehicle = vehicle.stop();
+    eprintln!("without a certificate: {anonymous}");
+    eprintln!("with the rogue's certificate: {rogue}");
+    eprintln!(
+        "station: {} laps, {} states in {:.1} s, reclaims {}; vehicle accepted {} commands, refused {:?}",
+        summary.laps.len(),
+        summary.states_shown,
+        summary.seconds,
+        summary.reclaims,
+        vehicle.commands,
+        vehicle.refused
+    );
+    assert!(reached_nothing(&anonymous), "{anonymous}");
+    assert_eq!(rogue["connected"], true, "a valid certificate connects");
+    assert!(reached_nothing(&rogue), "{rogue}");
+    // Nothing of theirs reached the agent: not even a refusal was counted.
+    assert!(vehicle.refused.is_empty(), "{:?}", vehicle.refused);
+    assert_eq!(summary.laps.len(), 1, "the station drove its lap");
+    assert_eq!(summary.reclaims, 0);
+    assert!(!summary.safety.contains(&SafetyState::EStop));
+}
+
+/// The control: the same certificate on a vehicle whose access control
+/// names it as a station does reach the agent, so it is the access control,
+/// not a broken handshake, that kept it out above.
+#[test]
+fn the_same_certificate_reaches_a_vehicle_that_lets_it_drive() {
+    let pki = tempfile::tempdir().unwrap();
+    make_pki(pki.path());
+    let port = free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let mut options = Vehicle::options("car2", port);
+    options.endpoints = Endpoints {
+        listen: vec![endpoint.clone()],
+        secure: Some(pki.path().to_owned()),
+        principal: Some("car1".into()),
+        ..Endpoints::default()
+    };
+    options.stations = vec!["rogue".into()];
+    let vehicle = Vehicle::with(options);
+    let dir = pki.path().to_str().unwrap();
+    let report = attack(
+        &endpoint,
+        "car2",
+        &["--tls-dir", dir, "--principal", "rogue"],
+    );
+    let refused = vehicle.stop().refused;
+    eprintln!("allowed: {report}; the vehicle refused {refused:?}");
+    assert_eq!(
+        report["forged"]["claim"][0]["status"],
+        "REPLY_STATUS_ACCEPTED"
+    );
+    assert!(report["states_seen"].as_u64().unwrap() > 0, "{report}");
+    assert!(
+        refused.get("malformed command").is_some_and(|n| *n > 0),
+        "{refused:?}"
+    );
+}
