@@ -50,6 +50,11 @@ pub struct Endpoints {
     /// (default: the vehicle's or the station's id).
     #[cfg_attr(feature = "clap", arg(long, requires = "secure"))]
     pub principal: Option<String>,
+    /// Join as a Zenoh client of a router (given with --connect) rather
+    /// than as a peer: for deployments with a router at the operator
+    /// centre or in the cloud, where station and vehicle both reach it.
+    #[cfg_attr(feature = "clap", arg(long))]
+    pub client: bool,
 }
 
 /// Why a session could not be configured.
@@ -106,12 +111,16 @@ impl Endpoints {
         let mut config = match &self.config_file {
             Some(path) => zenoh::Config::from_file(path)
                 .map_err(|e| SessionError(format!("{}: {e}", path.display())))?,
-            None => {
-                let mut config = zenoh::Config::default();
-                set(&mut config, "mode", r#""peer""#)?;
-                config
-            }
+            None => zenoh::Config::default(),
         };
+        if self.config_file.is_none() || self.client {
+            let mode = if self.client {
+                r#""client""#
+            } else {
+                r#""peer""#
+            };
+            set(&mut config, "mode", mode)?;
+        }
         let scouting = if self.scouting { "true" } else { "false" };
         if self.config_file.is_none() || self.scouting {
             set(&mut config, "scouting/multicast/enabled", scouting)?;

@@ -22,10 +22,11 @@ use std::time::Duration;
 use operator_station::headless::{self, HeadlessOptions};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id, SafetyState};
-use ptgc_tests::{Vehicle, free_port, small_loop};
+use ptgc_tests::{LINK, Vehicle, free_port, relay, small_loop};
 use serde_json::Value;
 use station_core::operator::Cohort;
 use station_core::station::EchoSource;
+use zenoh::Wait as _;
 
 fn python() -> PathBuf {
     std::env::var_os("PTGC_PYTHON").map_or_else(
@@ -40,7 +41,7 @@ fn make_pki(dir: &Path) {
         "/../scripts/make-test-pki.sh"
     ))
     .arg(dir)
-    .args(["car1", "station1", "rogue"])
+    .args(["car1", "station1", "rogue", "router"])
     .status()
     .unwrap();
     assert!(status.success());
@@ -73,6 +74,39 @@ fn attack(endpoint: &str, vehicle: &str, tls: &[&str]) -> Value {
     serde_json::from_slice(&output.stdout).unwrap()
 }
 
+/// Station1 driving a lap of car1 through `endpoint` (as a Zenoh client of
+/// a router there with `client`), in a thread.
+fn station(
+    endpoint: &str,
+    pki: &Path,
+    client: bool,
+) -> std::thread::JoinHandle<headless::SessionSummary> {
+    let options = HeadlessOptions {
+        road: Some(small_loop()),
+        lane: 0,
+        vehicle_id: Id::new("car1").unwrap(),
+        station_id: Id::new("station1").unwrap(),
+        endpoints: Endpoints {
+            connect: vec![endpoint.to_owned()],
+            secure: Some(pki.to_owned()),
+            principal: Some("station1".into()),
+            client,
+            ..Endpoints::default()
+        },
+        participant: Cohort::default_cohort().participants[0].clone(),
+        mode: ControlMode::Ptgc,
+        laps: 1,
+        time_limit: Duration::from_secs(150),
+        seed: 1,
+        status: false,
+        record: None,
+        priority: realtime::Priority::Auto,
+        echo: EchoSource::State,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    std::thread::spawn(move || headless::run(&options, &stop).unwrap())
+}
+
 /// No reply of any kind to any forged request, and no state seen.
 fn reached_nothing(report: &Value) -> bool {
     let forged = &report["forged"];
@@ -96,30 +130,7 @@ fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
         ..Endpoints::default()
     };
     let vehicle = Vehicle::with(options);
-    let station_options = HeadlessOptions {
-        road: Some(small_loop()),
-        lane: 0,
-        vehicle_id: Id::new("car1").unwrap(),
-        station_id: Id::new("station1").unwrap(),
-        endpoints: Endpoints {
-            connect: vec![endpoint.clone()],
-            secure: Some(pki.path().to_owned()),
-            principal: Some("station1".into()),
-            ..Endpoints::default()
-        },
-        participant: Cohort::default_cohort().participants[0].clone(),
-        mode: ControlMode::Ptgc,
-        laps: 1,
-        time_limit: Duration::from_secs(120),
-        seed: 1,
-        status: false,
-        record: None,
-        priority: realtime::Priority::Auto,
-        echo: EchoSource::State,
-    };
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let station = std::thread::spawn(move || headless::run(&station_options, &flag).unwrap());
+    let station = station(&endpoint, pki.path(), false);
     std::thread::sleep(Duration::from_secs(5));
 
     let dir = pki.path().to_str().unwrap();
@@ -186,5 +197,83 @@ fn the_same_certificate_reaches_a_vehicle_that_lets_it_drive() {
     assert!(
         refused.get("malformed command").is_some_and(|n| *n > 0),
         "{refused:?}"
+    );
+}
+
+/// A deployment with a router at the operator centre: station → router →
+/// radio relay (netem, relaying the TLS bytes untouched) → vehicle, every
+/// link mutual TLS, station and vehicle Zenoh clients of the router (the
+/// vehicle dials out through the radio). The vehicle lets only the router
+/// (its one neighbour) in; the router lets only the station and the vehicle
+/// in, so a rogue that reaches the router reaches nothing beyond it.
+#[test]
+fn a_station_drives_through_a_router_and_the_radio_relay_over_mutual_tls() {
+    let pki = tempfile::tempdir().unwrap();
+    make_pki(pki.path());
+    let secure = |principal: &str| Endpoints {
+        secure: Some(pki.path().to_owned()),
+        principal: Some(principal.into()),
+        ..Endpoints::default()
+    };
+    let (station_side, vehicle_side) = (free_port(), free_port());
+    let mut config = Endpoints {
+        listen: vec![
+            format!("tls/127.0.0.1:{station_side}"),
+            format!("tls/127.0.0.1:{vehicle_side}"),
+        ],
+        ..secure("router")
+    }
+    .config()
+    .unwrap();
+    config.insert_json5("mode", r#""router""#).unwrap();
+    let car1 = Id::new("car1").unwrap();
+    protocol::session::vehicle_access_control(
+        &mut config,
+        &car1,
+        &["station1".into(), "car1".into()],
+    )
+    .unwrap();
+    let router = zenoh::open(config).wait().unwrap();
+    let radio = relay(
+        "127.0.0.1:0".parse().unwrap(),
+        format!("127.0.0.1:{vehicle_side}").parse().unwrap(),
+        "rtt-200",
+    );
+    let mut options = Vehicle::options("car1", 0);
+    options.endpoints = Endpoints {
+        connect: vec![format!("tls/{}", radio.listen_addr(LINK).unwrap())],
+        client: true,
+        ..secure("car1")
+    };
+    options.stations = vec!["router".into()];
+    let vehicle = Vehicle::with(options);
+    let endpoint = format!("tls/127.0.0.1:{station_side}");
+    let station = station(&endpoint, pki.path(), true);
+    std::thread::sleep(Duration::from_secs(5));
+    let dir = pki.path().to_str().unwrap();
+    let rogue = attack(
+        &endpoint,
+        "car1",
+        &["--tls-dir", dir, "--principal", "rogue"],
+    );
+    let summary = station.join().unwrap();
+    let vehicle = vehicle.stop();
+    router.close().wait().unwrap();
+    let p50 = station_core::metrics::percentile(&summary.delays_ms, 0.5);
+    eprintln!("rogue at the router: {rogue}");
+    eprintln!(
+        "station through the router: {} laps, {} states in {:.1} s, loop delay p50 {p50:?} ms; vehicle refused {:?}",
+        summary.laps.len(),
+        summary.states_shown,
+        summary.seconds,
+        vehicle.refused
+    );
+    assert!(reached_nothing(&rogue), "{rogue}");
+    assert!(vehicle.refused.is_empty(), "{:?}", vehicle.refused);
+    assert_eq!(summary.laps.len(), 1, "the station drove its lap");
+    let p50 = p50.unwrap();
+    assert!(
+        (200.0..300.0).contains(&p50),
+        "through the relay: p50 {p50} ms"
     );
 }
