@@ -2,7 +2,9 @@
 //! the relay injects (constant, rtt-200), for a 20 s headless session on
 //! loopback. On the state/command path (commands echo the state) with the
 //! camera off and on, and on the video path (commands echo the frame on the
-//! screen: capture, render, encode, send, decode, show and answer).
+//! screen: capture, render, encode, send, decode, show and answer); and the
+//! state/command path again in the secure mode (mutual TLS on both links,
+//! the vehicle's access control on), to give what TLS costs.
 //! `cargo bench -p ptgc-tests --bench stack_overhead`.
 
 #![allow(
@@ -26,23 +28,33 @@ use vehicle_agent::node::{self, NodeOptions};
 
 const INJECTED_MS: f64 = 200.0;
 
-fn session(camera: bool, echo: EchoSource) {
+/// The secure mode's test certificates, or none.
+fn secure(pki: Option<&std::path::Path>, principal: &str) -> Endpoints {
+    Endpoints {
+        secure: pki.map(std::path::Path::to_owned),
+        principal: pki.map(|_| principal.to_owned()),
+        ..Endpoints::default()
+    }
+}
+
+fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
     let port = free_port();
+    let scheme = if pki.is_some() { "tls" } else { "tcp" };
     let stop = Arc::new(AtomicBool::new(false));
     let vehicle_options = NodeOptions {
         road: None,
         start_lane: 0,
         vehicle_id: Id::new("bench-car").unwrap(),
         endpoints: Endpoints {
-            listen: vec![format!("tcp/127.0.0.1:{port}")],
-            ..Endpoints::default()
+            listen: vec![format!("{scheme}/127.0.0.1:{port}")],
+            ..secure(pki, "car1")
         },
         mode: ControlMode::Ptgc,
         duration: Some(Duration::from_secs(60)),
         record: None,
         camera,
         priority: realtime::Priority::Auto,
-        stations: Vec::new(),
+        stations: vec!["station1".to_owned()],
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());
@@ -55,10 +67,10 @@ fn session(camera: bool, echo: EchoSource) {
         road: None,
         lane: 0,
         vehicle_id: Id::new("bench-car").unwrap(),
-        station_id: Id::new("bench-station").unwrap(),
+        station_id: Id::new("station1").unwrap(),
         endpoints: Endpoints {
-            connect: vec![format!("tcp/{}", relay.listen_addr(LINK).unwrap())],
-            ..Endpoints::default()
+            connect: vec![format!("{scheme}/{}", relay.listen_addr(LINK).unwrap())],
+            ..secure(pki, "station1")
         },
         participant: Cohort::default_cohort().participants[0].clone(),
         mode: ControlMode::Ptgc,
@@ -81,7 +93,8 @@ fn session(camera: bool, echo: EchoSource) {
         .map(|d| d - INJECTED_MS)
         .collect();
     println!(
-        "{:?} path, camera {}: {} states, {} frames sent, {} shown, {} superseded; overhead p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms",
+        "{} {:?} path, camera {}: {} states, {} frames sent, {} shown, {} superseded; overhead p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms",
+        scheme,
         echo,
         if camera { "on " } else { "off" },
         overhead.len(),
@@ -95,7 +108,19 @@ fn session(camera: bool, echo: EchoSource) {
 }
 
 fn main() {
-    session(false, EchoSource::State);
-    session(true, EchoSource::State);
-    session(true, EchoSource::Video);
+    session(false, EchoSource::State, None);
+    session(true, EchoSource::State, None);
+    session(true, EchoSource::Video, None);
+    let pki = tempfile::tempdir().unwrap();
+    let made = std::process::Command::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scripts/make-test-pki.sh"
+    ))
+    .arg(pki.path())
+    .args(["car1", "station1"])
+    .status()
+    .unwrap();
+    assert!(made.success());
+    session(false, EchoSource::State, Some(pki.path()));
+    session(false, EchoSource::State, None);
 }
