@@ -1,5 +1,6 @@
 //! Support shared by the end-to-end tests and benches: free ports, a relay
-//! with a preset, the networked vehicle in a thread.
+//! with a preset, the networked vehicle in a thread, a headless station's
+//! options, the binaries and the Python of the independent tools.
 
 #![allow(
     clippy::unwrap_used,
@@ -15,8 +16,11 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+use operator_station::headless::HeadlessOptions;
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
+use station_core::operator::Cohort;
+use station_core::station::EchoSource;
 use vehicle_agent::node::{self, NodeOptions, NodeSummary};
 
 /// The short loop the end-to-end sessions drive (`tests/roads/small-loop.toml`).
@@ -129,4 +133,34 @@ pub fn binary(name: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// Station1 driving one lap of `vehicle` on the small loop in PTGC, as
+/// participant P1, through `endpoints`; give up after 150 s.
+pub fn station_options(vehicle: &str, endpoints: Endpoints) -> HeadlessOptions {
+    HeadlessOptions {
+        road: Some(small_loop()),
+        lane: 0,
+        vehicle_id: Id::new(vehicle).unwrap(),
+        station_id: Id::new("station1").unwrap(),
+        endpoints,
+        participant: Cohort::default_cohort().participants[0].clone(),
+        mode: ControlMode::Ptgc,
+        laps: 1,
+        time_limit: Duration::from_secs(150),
+        seed: 1,
+        status: false,
+        record: None,
+        priority: realtime::Priority::Auto,
+        echo: EchoSource::State,
+    }
+}
+
+/// The Python of the project's virtual environment, with the independent
+/// tools of `scripts/requirements-test.txt` (`PTGC_PYTHON` names another).
+pub fn python() -> PathBuf {
+    std::env::var_os("PTGC_PYTHON").map_or_else(
+        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python")),
+        PathBuf::from,
+    )
 }

@@ -11,25 +11,15 @@
     reason = "test code: a panic is the failure report"
 )]
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use operator_station::headless::{self, HeadlessOptions};
+use operator_station::headless;
+use protocol::SafetyState;
 use protocol::session::Endpoints;
-use protocol::{ControlMode, Id, SafetyState};
-use ptgc_tests::{Vehicle, free_port, small_loop};
+use ptgc_tests::{Vehicle, free_port, python, station_options};
 use serde_json::Value;
-use station_core::operator::Cohort;
-use station_core::station::EchoSource;
-
-fn python() -> PathBuf {
-    std::env::var_os("PTGC_PYTHON").map_or_else(
-        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python")),
-        PathBuf::from,
-    )
-}
 
 fn attack(endpoint: &str) -> Value {
     let output = std::process::Command::new(python())
@@ -51,25 +41,13 @@ fn forged_fuzzed_and_flooded_samples_change_nothing_and_the_station_drives_throu
     let port = free_port();
     let vehicle = Vehicle::start("car1", port);
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let options = HeadlessOptions {
-        road: Some(small_loop()),
-        lane: 0,
-        vehicle_id: Id::new("car1").unwrap(),
-        station_id: Id::new("station1").unwrap(),
-        endpoints: Endpoints {
+    let options = station_options(
+        "car1",
+        Endpoints {
             connect: vec![endpoint.clone()],
             ..Endpoints::default()
         },
-        participant: Cohort::default_cohort().participants[0].clone(),
-        mode: ControlMode::Ptgc,
-        laps: 1,
-        time_limit: Duration::from_secs(120),
-        seed: 1,
-        status: false,
-        record: None,
-        priority: realtime::Priority::Auto,
-        echo: EchoSource::State,
-    };
+    );
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let station = std::thread::spawn(move || headless::run(&options, &flag).unwrap());

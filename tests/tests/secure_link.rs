@@ -14,26 +14,17 @@
     reason = "test code: a panic is the failure report"
 )]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use operator_station::headless::{self, HeadlessOptions};
+use operator_station::headless;
 use protocol::session::Endpoints;
-use protocol::{ControlMode, Id, SafetyState};
-use ptgc_tests::{LINK, Vehicle, free_port, relay, small_loop};
+use protocol::{Id, SafetyState};
+use ptgc_tests::{LINK, Vehicle, free_port, python, relay, station_options};
 use serde_json::Value;
-use station_core::operator::Cohort;
-use station_core::station::EchoSource;
 use zenoh::Wait as _;
-
-fn python() -> PathBuf {
-    std::env::var_os("PTGC_PYTHON").map_or_else(
-        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python")),
-        PathBuf::from,
-    )
-}
 
 fn make_pki(dir: &Path) {
     let status = std::process::Command::new(concat!(
@@ -81,30 +72,35 @@ fn station(
     pki: &Path,
     client: bool,
 ) -> std::thread::JoinHandle<headless::SessionSummary> {
-    let options = HeadlessOptions {
-        road: Some(small_loop()),
-        lane: 0,
-        vehicle_id: Id::new("car1").unwrap(),
-        station_id: Id::new("station1").unwrap(),
-        endpoints: Endpoints {
+    let options = station_options(
+        "car1",
+        Endpoints {
             connect: vec![endpoint.to_owned()],
             secure: Some(pki.to_owned()),
             principal: Some("station1".into()),
             client,
             ..Endpoints::default()
         },
-        participant: Cohort::default_cohort().participants[0].clone(),
-        mode: ControlMode::Ptgc,
-        laps: 1,
-        time_limit: Duration::from_secs(150),
-        seed: 1,
-        status: false,
-        record: None,
-        priority: realtime::Priority::Auto,
-        echo: EchoSource::State,
-    };
+    );
     let stop = Arc::new(AtomicBool::new(false));
     std::thread::spawn(move || headless::run(&options, &stop).unwrap())
+}
+
+/// Vehicle `id` in the secure mode (presenting car1's certificate),
+/// listening on a free TLS port, letting only `station` drive; and that
+/// endpoint.
+fn secure_vehicle(id: &str, pki: &Path, station: &str) -> (Vehicle, String) {
+    let port = free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let mut options = Vehicle::options(id, port);
+    options.endpoints = Endpoints {
+        listen: vec![endpoint.clone()],
+        secure: Some(pki.to_owned()),
+        principal: Some("car1".into()),
+        ..Endpoints::default()
+    };
+    options.stations = vec![station.to_owned()];
+    (Vehicle::with(options), endpoint)
 }
 
 /// No reply of any kind to any forged request, and no state seen.
@@ -120,16 +116,7 @@ fn reached_nothing(report: &Value) -> bool {
 fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
     let pki = tempfile::tempdir().unwrap();
     make_pki(pki.path());
-    let port = free_port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
-    let mut options = Vehicle::options("car1", port);
-    options.endpoints = Endpoints {
-        listen: vec![endpoint.clone()],
-        secure: Some(pki.path().to_owned()),
-        principal: Some("car1".into()),
-        ..Endpoints::default()
-    };
-    let vehicle = Vehicle::with(options);
+    let (vehicle, endpoint) = secure_vehicle("car1", pki.path(), "station1");
     let station = station(&endpoint, pki.path(), false);
     std::thread::sleep(Duration::from_secs(5));
 
@@ -170,17 +157,7 @@ fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
 fn the_same_certificate_reaches_a_vehicle_that_lets_it_drive() {
     let pki = tempfile::tempdir().unwrap();
     make_pki(pki.path());
-    let port = free_port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
-    let mut options = Vehicle::options("car2", port);
-    options.endpoints = Endpoints {
-        listen: vec![endpoint.clone()],
-        secure: Some(pki.path().to_owned()),
-        principal: Some("car1".into()),
-        ..Endpoints::default()
-    };
-    options.stations = vec!["rogue".into()];
-    let vehicle = Vehicle::with(options);
+    let (vehicle, endpoint) = secure_vehicle("car2", pki.path(), "rogue");
     let dir = pki.path().to_str().unwrap();
     let report = attack(
         &endpoint,

@@ -11,7 +11,6 @@
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
@@ -20,31 +19,21 @@ use operator_station::headless::{self, HeadlessOptions, SessionSummary};
 use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
-use protocol::{ControlMode, Id, SafetyState};
-use ptgc_tests::{LINK, Vehicle, free_port, relay, small_loop};
+use protocol::{ControlMode, SafetyState};
+use ptgc_tests::{LINK, Vehicle, free_port, python, relay, station_options};
 use station_core::metrics::percentile;
-use station_core::operator::Cohort;
-use station_core::station::EchoSource;
 
 fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
     HeadlessOptions {
-        road: Some(small_loop()),
-        lane: 0,
-        vehicle_id: Id::new(id).unwrap(),
-        station_id: Id::new("station1").unwrap(),
-        endpoints: Endpoints {
-            connect: vec![format!("tcp/{relay}")],
-            ..Endpoints::default()
-        },
-        participant: Cohort::default_cohort().participants[0].clone(),
         mode,
-        laps: 1,
         time_limit: Duration::from_secs(120),
-        seed: 1,
-        status: false,
-        record: None,
-        priority: realtime::Priority::Auto,
-        echo: EchoSource::State,
+        ..station_options(
+            id,
+            Endpoints {
+                connect: vec![format!("tcp/{relay}")],
+                ..Endpoints::default()
+            },
+        )
     }
 }
 
@@ -88,10 +77,7 @@ fn read_back(path: &std::path::Path) -> BTreeMap<String, u64> {
 /// The same, read by Foxglove's Python reader decoding every message by the
 /// schema in the file.
 fn read_back_in_python(path: &std::path::Path) -> BTreeMap<String, u64> {
-    let python = std::env::var_os("PTGC_PYTHON").map_or_else(
-        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.venv/bin/python")),
-        PathBuf::from,
-    );
+    let python = python();
     let output = std::process::Command::new(&python)
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/read_mcap.py"))
         .arg(path)

@@ -17,10 +17,7 @@ use std::time::{Duration, Instant};
 
 use operator_station::headless::{self, HeadlessOptions};
 use protocol::session::Endpoints;
-use protocol::{ControlMode, Id};
-use ptgc_tests::{binary, free_port, small_loop};
-use station_core::operator::Cohort;
-use station_core::station::EchoSource;
+use ptgc_tests::{binary, free_port, small_loop, station_options};
 
 /// The vehicle binary on the small loop, without the camera.
 fn vehicle(port: u16) -> Child {
@@ -40,23 +37,14 @@ fn a_station_drives_a_restarted_vehicle_again_within_two_seconds_and_stitches_no
     let port = free_port();
     let mut first = vehicle(port);
     let options = HeadlessOptions {
-        road: Some(small_loop()),
-        lane: 0,
-        vehicle_id: Id::new("car1").unwrap(),
-        station_id: Id::new("station1").unwrap(),
-        endpoints: Endpoints {
-            connect: vec![format!("tcp/127.0.0.1:{port}")],
-            ..Endpoints::default()
-        },
-        participant: Cohort::default_cohort().participants[0].clone(),
-        mode: ControlMode::Ptgc,
-        laps: 1,
         time_limit: Duration::from_secs(80),
-        seed: 1,
-        status: false,
-        record: None,
-        priority: realtime::Priority::Auto,
-        echo: EchoSource::State,
+        ..station_options(
+            "car1",
+            Endpoints {
+                connect: vec![format!("tcp/127.0.0.1:{port}")],
+                ..Endpoints::default()
+            },
+        )
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
