@@ -164,3 +164,21 @@ pub fn python() -> PathBuf {
         PathBuf::from,
     )
 }
+
+/// Runs the attacker (`tests/python/attacker.py`: Zenoh's Python client
+/// and the schema alone) with `args` (endpoint, vehicle, options); what it
+/// reports.
+pub fn attacker(args: &[&str]) -> serde_json::Value {
+    let output = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/attacker.py"))
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../protocol/proto"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}; run scripts/setup.sh", python().display()));
+    assert!(
+        output.status.success(),
+        "attacker.py: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
+}

@@ -18,23 +18,7 @@ use std::time::Duration;
 use operator_station::headless;
 use protocol::SafetyState;
 use protocol::session::Endpoints;
-use ptgc_tests::{Vehicle, free_port, python, station_options};
-use serde_json::Value;
-
-fn attack(endpoint: &str) -> Value {
-    let output = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/attacker.py"))
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../protocol/proto"))
-        .args([endpoint, "car1", "--fuzz", "20000", "--flood-hz", "10000"])
-        .output()
-        .unwrap_or_else(|e| panic!("{}: {e}; run scripts/setup.sh", python().display()));
-    assert!(
-        output.status.success(),
-        "attacker.py: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).unwrap()
-}
+use ptgc_tests::{Vehicle, attacker, free_port, station_options};
 
 #[test]
 fn forged_fuzzed_and_flooded_samples_change_nothing_and_the_station_drives_throughout() {
@@ -53,7 +37,7 @@ fn forged_fuzzed_and_flooded_samples_change_nothing_and_the_station_drives_throu
     let station = std::thread::spawn(move || headless::run(&options, &flag).unwrap());
     // The station holds control and drives before the attack begins.
     std::thread::sleep(Duration::from_secs(5));
-    let report = attack(&endpoint);
+    let report = attacker(&[&endpoint, "car1", "--fuzz", "20000", "--flood-hz", "10000"]);
     let summary = station.join().unwrap();
     let vehicle = vehicle.stop();
     eprintln!("attacker: {report}");

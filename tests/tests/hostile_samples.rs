@@ -63,14 +63,14 @@ fn patched(bytes: &[u8], from: f64, to: f64) -> Vec<u8> {
     out
 }
 
-/// Claims control as station1; the lease token.
-/// Sends `action` as station1 with `lease`; the vehicle's reply.
-fn ask(
+/// Sends `action` as station1 with `lease`; the vehicle's reply, if one
+/// came within 2 s.
+fn query(
     session: &zenoh::Session,
     keys: &VehicleKeys,
     action: ControlAction,
     lease: Option<LeaseToken>,
-) -> ControlReply {
+) -> Option<ControlReply> {
     let request = ControlRequest {
         station_id: Id::new("station1").unwrap(),
         request_id: 7,
@@ -83,29 +83,26 @@ fn ask(
         .timeout(Duration::from_secs(2))
         .wait()
         .unwrap();
-    let sample = replies.recv().unwrap().into_result().unwrap();
-    ControlReply::decode(&sample.payload().to_bytes()).unwrap()
+    let sample = replies.recv().ok()?.into_result().ok()?;
+    Some(ControlReply::decode(&sample.payload().to_bytes()).unwrap())
 }
 
+/// The same, where the vehicle must answer.
+fn ask(
+    session: &zenoh::Session,
+    keys: &VehicleKeys,
+    action: ControlAction,
+    lease: Option<LeaseToken>,
+) -> ControlReply {
+    query(session, keys, action, lease).expect("the vehicle answers")
+}
+
+/// Claims control as station1 (waiting for the vehicle to come up); the
+/// lease token.
 fn claim(session: &zenoh::Session, keys: &VehicleKeys) -> Option<LeaseToken> {
-    let request = ControlRequest {
-        station_id: Id::new("station1").unwrap(),
-        request_id: 1,
-        action: ControlAction::Claim,
-        lease: None,
-    };
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
-        let replies = session
-            .get(keys.control())
-            .payload(request.encode().unwrap())
-            .timeout(Duration::from_secs(2))
-            .wait()
-            .unwrap();
-        if let Ok(reply) = replies.recv()
-            && let Ok(sample) = reply.result()
-        {
-            let reply = ControlReply::decode(&sample.payload().to_bytes()).unwrap();
+        if let Some(reply) = query(session, keys, ControlAction::Claim, None) {
             assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
             assert!(reply.lease.is_some(), "a granted claim carries the token");
             return reply.lease;

@@ -30,7 +30,7 @@ use std::time::Duration;
 use operator_station::headless;
 use protocol::session::Endpoints;
 use protocol::{Id, SafetyState};
-use ptgc_tests::{LINK, Vehicle, free_port, python, relay, station_options};
+use ptgc_tests::{LINK, Vehicle, attacker, free_port, relay, station_options};
 use serde_json::Value;
 use zenoh::Wait as _;
 
@@ -49,28 +49,10 @@ fn make_pki(dir: &Path) {
 /// The attacker on vehicle `vehicle`, blind (it may never see a state),
 /// with `tls` arguments.
 fn attack(endpoint: &str, vehicle: &str, tls: &[&str]) -> Value {
-    let output = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/attacker.py"))
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../protocol/proto"))
-        .args([
-            endpoint,
-            vehicle,
-            "--blind",
-            "--fuzz",
-            "2000",
-            "--flood-hz",
-            "2000",
-        ])
-        .args(["--flood-seconds", "2"])
-        .args(tls)
-        .output()
-        .unwrap_or_else(|e| panic!("{}: {e}; run scripts/setup.sh", python().display()));
-    assert!(
-        output.status.success(),
-        "attacker.py: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).unwrap()
+    let mut args = vec![endpoint, vehicle, "--blind", "--fuzz", "2000"];
+    args.extend(["--flood-hz", "2000", "--flood-seconds", "2"]);
+    args.extend(tls);
+    attacker(&args)
 }
 
 /// Station1 driving a lap of car1 through `endpoint` (as a Zenoh client of

@@ -375,6 +375,7 @@ impl AgentCore {
     /// The state to publish at `now` for the car in `car`.
     pub fn vehicle_state(&mut self, now: VehicleStamp, car: &CarState) -> VehicleState {
         self.state_seq += 1;
+        let (holder_refusals, holder_refusal) = self.gate.holder_refusals(now);
         VehicleState {
             vehicle_id: self.config.vehicle_id.clone(),
             seq: self.state_seq,
@@ -393,8 +394,8 @@ impl AgentCore {
             measured_delay: self.latest.as_ref().map(|c| c.delay),
             controller_id: self.gate.controller(now).cloned(),
             boot_id: self.boot_id,
-            holder_refusals: self.gate.holder_refusals(now).0,
-            holder_refusal: self.gate.holder_refusals(now).1.to_owned(),
+            holder_refusals,
+            holder_refusal: holder_refusal.to_owned(),
         }
     }
 

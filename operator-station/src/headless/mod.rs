@@ -372,11 +372,7 @@ impl<'a> Session<'a> {
         };
         self.recording
             .state(&self.links.keys.state(), bytes, &state);
-        self.anchors
-            .push_back((state.stamp, state.world_from_vehicle));
-        if self.anchors.len() > ANCHORS_KEPT {
-            self.anchors.pop_front();
-        }
+        let anchor = (state.stamp, state.world_from_vehicle);
         let sample = self.road.sample(&state);
         let delay = state.measured_delay;
         let safety = state.safety;
@@ -386,6 +382,11 @@ impl<'a> Session<'a> {
             StateOutcome::Dropped => return false,
             StateOutcome::NewBoot => self.on_restart(),
             StateOutcome::Shown => {}
+        }
+        // After a restart's clearing: this state's pose may anchor guidance.
+        self.anchors.push_back(anchor);
+        if self.anchors.len() > ANCHORS_KEPT {
+            self.anchors.pop_front();
         }
         self.on_link_alive();
         if ours {
