@@ -23,7 +23,7 @@ use protocol::{
 };
 use road::{Centerline, RoadNetwork};
 use station_core::metrics::{LapMetrics, LapRecorder, Sample};
-use station_core::operator::{Participant, SimulatedOperator};
+use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
 use vehicle_control::agent::{AgentConfig, AgentCore, Boot, CommandError};
 use vehicle_control::aligner::HistoryError;
@@ -260,7 +260,10 @@ impl LockStep {
                 config.participant.clone(),
                 line.clone(),
                 lane_offset,
-                params.max_steer,
+                KnownCar {
+                    max_steer: params.max_steer,
+                    wheelbase: params.wheelbase,
+                },
                 config.seed,
             ),
             recorder: LapRecorder::new(line, lane_offset),

@@ -34,11 +34,35 @@
 //!
 //! # Delay
 //!
-//! The station shows the loop delay t_d the vehicle measures. Trained
-//! operators know it and drive more carefully the longer it is: like people
-//! in McRuer's crossover model they lower their steering (and pedal) gains
-//! where the loop is slower, and they pick a lower speed. Gains and speed
-//! are divided by 1 + a·t_d, a per participant.
+//! The station shows the loop delay t_d the vehicle measures (never which
+//! framework drives). Trained operators know it and adapt in four ways,
+//! each of which people under delay are known to show:
+//!
+//! - **An internal model of the car** (a Smith predictor: Miall, Weir,
+//!   Wolpert & Stein 1993, "Is the cerebellum a Smith predictor?"; Voss &
+//!   Stepp 2016, "A negative group delay model for feedback-delayed manual
+//!   tracking performance", where prediction time grows with the feedback
+//!   delay). The operator steers for where the car *will be* when the
+//!   command now sent acts, not where it is seen: from the pose on the
+//!   screen it runs a kinematic bicycle over β·t_d with the shown speed and
+//!   its own steering of the last t_d (the commands the shown state does
+//!   not yet reflect). The forward model is imperfect: it takes the car's
+//!   yaw response as 1 + ε of the true one, so its error grows about as
+//!   ε·t_d² — small at 200 ms, large at 1 s.
+//! - **Gain regression** (McRuer & Krendel 1974, *Mathematical Models of
+//!   Human Pilot Behavior*, AGARDograph 188: the crossover frequency falls
+//!   about as 1/delay to keep the phase margin): steering and pedal gains
+//!   are divided by 1 + α·t_d.
+//! - **A longer preview** (Vozar & Tilbury, "Driver modeling for
+//!   teleoperation with time delay": the ratio of lead to proportional gain
+//!   rises with latency): the far point's headway grows to T_far + γ·t_d.
+//! - **Speed choice that keeps the car controllable** (Davis, Smyth &
+//!   McDowell 2010, IEEE T-RO 26(3); Li, Tang, Zheng, Jayakumar & Ersal
+//!   2022, Human Factors 64(3), who extend the two-point model with speed
+//!   control for teleoperation): the wanted speed is divided by 1 + κ·t_d.
+//!
+//! α, β, ε, γ and κ are per participant; `ptgc-lab calibrate` fits the
+//! cohort's to the paper's DC results (its Table VI), never to PTGC's.
 //!
 //! The operator drives the first road of a network in one lane; forks are
 //! not chosen.
@@ -69,6 +93,19 @@ const DIFFICULTY_FADE_S: f64 = 6.0;
 const MIN_SPEED: f64 = 5.5;
 /// How long percepts are remembered, s (more than any reaction time).
 const MEMORY_S: f64 = 1.0;
+/// Step of the internal model's integration, s.
+const MODEL_STEP_S: f64 = 0.05;
+/// The internal model predicts at most this far ahead, s.
+const MODEL_HORIZON_MAX_S: f64 = 3.0;
+
+/// What the operator knows of the car, as a driver learns it in training.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KnownCar {
+    /// Largest road-wheel angle, rad (full steering input).
+    pub max_steer: f64,
+    /// Distance between the axles, m.
+    pub wheelbase: f64,
+}
 
 /// One participant's parameters. Every field is checked against the range
 /// [`Cohort::parse`] names.
@@ -101,12 +138,21 @@ pub struct Participant {
     pub error_tolerance: f64,
     /// How strongly an error above tolerance lowers the speed.
     pub caution: f64,
-    /// How strongly the loop delay the station shows makes the operator
-    /// careful, 1/s: steering gains, pedal gain and speed are divided by
-    /// 1 + delay_adaptation·t_d.
+    /// α: how strongly the loop delay the station shows lowers the gains,
+    /// 1/s: steering and pedal gains are divided by 1 + α·t_d.
     pub delay_adaptation: f64,
     /// Pedal per m/s of speed error.
     pub pedal_gain: f64,
+    /// β: how much of the loop delay the internal model predicts ahead.
+    pub prediction: f64,
+    /// ε: the internal model's error in the car's yaw response (0: exact,
+    /// 0.2: it expects 20 % more turning than the car gives).
+    pub model_error: f64,
+    /// γ: how much the far point's headway grows per second of loop delay.
+    pub far_time_per_delay: f64,
+    /// κ: how strongly the loop delay lowers the wanted speed, 1/s: the
+    /// speed is divided by 1 + κ·t_d.
+    pub speed_adaptation: f64,
 }
 
 /// A group of participants, as read from a cohort file (TOML):
@@ -126,8 +172,12 @@ pub struct Participant {
 /// lateral_accel = 3.0          # m/s²
 /// error_tolerance = 0.4        # m
 /// caution = 1.5
-/// delay_adaptation = 0.5     # 1/s
+/// delay_adaptation = 0.5       # 1/s
 /// pedal_gain = 0.25            # per m/s
+/// prediction = 0.7
+/// model_error = 0.1
+/// far_time_per_delay = 0.5
+/// speed_adaptation = 0.4       # 1/s
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -176,7 +226,7 @@ pub enum CohortError {
 }
 
 /// Each numeric field with its allowed range and unit.
-const RANGES: [(&str, f64, f64, &str); 14] = [
+const RANGES: [(&str, f64, f64, &str); FIELDS] = [
     ("reaction_time", 0.05, 0.6, "s"),
     ("neuromuscular_lag", 0.02, 0.5, "s"),
     ("near_distance", 2.0, 20.0, "m"),
@@ -191,10 +241,18 @@ const RANGES: [(&str, f64, f64, &str); 14] = [
     ("caution", 0.0, 10.0, ""),
     ("delay_adaptation", 0.0, 10.0, "1/s"),
     ("pedal_gain", 0.01, 2.0, "per m/s"),
+    ("prediction", 0.0, 1.5, ""),
+    ("model_error", -0.9, 2.0, ""),
+    ("far_time_per_delay", 0.0, 5.0, ""),
+    ("speed_adaptation", 0.0, 10.0, "1/s"),
 ];
 
+/// How many numeric fields a participant has.
+pub const FIELDS: usize = 18;
+
 impl Participant {
-    fn fields(&self) -> [f64; 14] {
+    /// The numeric fields, in the order of the cohort file's example.
+    pub fn fields(&self) -> [f64; FIELDS] {
         [
             self.reaction_time,
             self.neuromuscular_lag,
@@ -210,7 +268,44 @@ impl Participant {
             self.caution,
             self.delay_adaptation,
             self.pedal_gain,
+            self.prediction,
+            self.model_error,
+            self.far_time_per_delay,
+            self.speed_adaptation,
         ]
+    }
+
+    /// The numeric field called `name`, to change it (calibration).
+    pub fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
+        Some(match name {
+            "reaction_time" => &mut self.reaction_time,
+            "neuromuscular_lag" => &mut self.neuromuscular_lag,
+            "near_distance" => &mut self.near_distance,
+            "far_time" => &mut self.far_time,
+            "k_far" => &mut self.k_far,
+            "k_near" => &mut self.k_near,
+            "k_integral" => &mut self.k_integral,
+            "motor_noise" => &mut self.motor_noise,
+            "cruise_speed" => &mut self.cruise_speed,
+            "lateral_accel" => &mut self.lateral_accel,
+            "error_tolerance" => &mut self.error_tolerance,
+            "caution" => &mut self.caution,
+            "delay_adaptation" => &mut self.delay_adaptation,
+            "pedal_gain" => &mut self.pedal_gain,
+            "prediction" => &mut self.prediction,
+            "model_error" => &mut self.model_error,
+            "far_time_per_delay" => &mut self.far_time_per_delay,
+            "speed_adaptation" => &mut self.speed_adaptation,
+            _ => return None,
+        })
+    }
+
+    /// The allowed range of the numeric field called `name`.
+    pub fn range(name: &str) -> Option<(f64, f64)> {
+        RANGES
+            .iter()
+            .find(|(field, ..)| *field == name)
+            .map(|(_, lo, hi, _)| (*lo, *hi))
     }
 }
 
@@ -369,8 +464,10 @@ pub struct SimulatedOperator {
     participant: Participant,
     line: Centerline,
     lane_offset: f64,
-    max_steer: f64,
+    car: KnownCar,
     rng: StdRng,
+    /// The road-wheel angles the hands gave, newest last: (time, rad).
+    steered: VecDeque<(f64, f64)>,
     memory: VecDeque<Percept>,
     acted_on: Option<Percept>,
     intended: f64,
@@ -380,21 +477,22 @@ pub struct SimulatedOperator {
 }
 
 impl SimulatedOperator {
-    /// `participant` driving the lane `lane_offset` left of `line` in a car
-    /// whose full steering is `max_steer` rad; `seed` fixes the motor noise.
+    /// `participant` driving the lane `lane_offset` left of `line` in
+    /// `car`; `seed` fixes the motor noise.
     pub fn new(
         participant: Participant,
         line: Centerline,
         lane_offset: f64,
-        max_steer: f64,
+        car: KnownCar,
         seed: u64,
     ) -> Self {
         Self {
             participant,
             line,
             lane_offset,
-            max_steer,
+            car,
             rng: StdRng::seed_from_u64(seed),
+            steered: VecDeque::new(),
             memory: VecDeque::new(),
             acted_on: None,
             intended: 0.0,
@@ -435,26 +533,67 @@ impl SimulatedOperator {
             };
         };
         self.steer_towards(&seen, dt);
+        self.steered.push_back((now, self.steer));
+        while self
+            .steered
+            .front()
+            .is_some_and(|(t, _)| *t < now - MODEL_HORIZON_MAX_S - MEMORY_S)
+        {
+            self.steered.pop_front();
+        }
         self.update_difficulty(&seen, dt);
         let (throttle, brake) = self.pedals(&seen);
         DriverInput {
-            steering: (self.steer / self.max_steer).clamp(-1.0, 1.0),
+            steering: (self.steer / self.car.max_steer).clamp(-1.0, 1.0),
             throttle,
             brake,
         }
     }
 
+    /// Where the internal model puts the car β·t_d after the pose on the
+    /// screen: a kinematic bicycle at the shown speed, steered as the hands
+    /// steered from `now − t_d` on (what the shown state does not reflect
+    /// yet), with the yaw response off by ε.
+    fn predicted_pose(&self, now: f64, view: &View) -> (Point2<f64>, f64) {
+        let horizon = (self.participant.prediction * view.loop_delay).min(MODEL_HORIZON_MAX_S);
+        let yaw_gain =
+            (1.0 + self.participant.model_error) * view.speed.max(0.0) / self.car.wheelbase;
+        let (mut position, mut yaw) = (view.position, view.yaw);
+        let mut t = 0.0;
+        while t < horizon {
+            let step = MODEL_STEP_S.min(horizon - t);
+            let steer = self.steered_at(now - view.loop_delay + t);
+            position += Vector2::new(yaw.cos(), yaw.sin()) * view.speed.max(0.0) * step;
+            yaw += yaw_gain * steer.tan() * step;
+            t += step;
+        }
+        (position, yaw)
+    }
+
+    /// The road-wheel angle the hands held at `time` (the oldest remembered
+    /// before it, the current one after the newest).
+    fn steered_at(&self, time: f64) -> f64 {
+        let after = self.steered.partition_point(|(t, _)| *t <= time);
+        match after.checked_sub(1) {
+            Some(i) => self.steered[i].1,
+            None => self.steered.front().map_or(self.steer, |(_, s)| *s),
+        }
+    }
+
     fn look(&self, now: f64, view: &View) -> Percept {
-        let forward = Vector2::new(view.yaw.cos(), view.yaw.sin());
-        let eye = view.position + forward * EYE_FORWARD;
+        let (position, yaw) = self.predicted_pose(now, view);
+        let forward = Vector2::new(yaw.cos(), yaw.sin());
+        let eye = position + forward * EYE_FORWARD;
         let s = self.line.project(&eye).s;
         let angle_to = |distance: f64| {
             let p = self.line.point_at(s + distance, self.lane_offset);
             let d = p - eye;
-            wrap_angle(d.y.atan2(d.x) - view.yaw)
+            wrap_angle(d.y.atan2(d.x) - yaw)
         };
         let speed = view.speed.max(0.0);
-        let far_distance = (self.participant.far_time * speed).max(FAR_MIN_DISTANCE);
+        let far_time =
+            self.participant.far_time + self.participant.far_time_per_delay * view.loop_delay;
+        let far_distance = (far_time * speed).max(FAR_MIN_DISTANCE);
         let preview = (TURN_PREVIEW_S * speed).max(TURN_PREVIEW_MIN_M);
         let tightest = (0..=10)
             .map(|i| {
@@ -496,13 +635,13 @@ impl SimulatedOperator {
         let p = &self.participant;
         if let Some(last) = &self.acted_on {
             let noise: f64 = StandardNormal.sample(&mut self.rng);
-            let gain = 1.0 / self.delay_care(seen);
+            let gain = 1.0 / self.gain_care(seen);
             self.intended += gain
                 * (p.k_far * wrap_angle(seen.far - last.far)
                     + p.k_near * wrap_angle(seen.near - last.near)
                     + p.k_integral * seen.near * dt)
                 + p.motor_noise * dt.sqrt() * noise;
-            self.intended = self.intended.clamp(-self.max_steer, self.max_steer);
+            self.intended = self.intended.clamp(-self.car.max_steer, self.car.max_steer);
         }
         self.acted_on = Some(*seen);
         let follow = 1.0 - (-dt / p.neuromuscular_lag).exp();
@@ -519,8 +658,8 @@ impl SimulatedOperator {
         self.difficulty += (error - self.difficulty) * (1.0 - (-dt / tau).exp());
     }
 
-    /// The divisor of gains and speed for the delay shown in `seen`.
-    fn delay_care(&self, seen: &Percept) -> f64 {
+    /// The divisor of the gains for the delay shown in `seen`.
+    fn gain_care(&self, seen: &Percept) -> f64 {
         1.0 + self.participant.delay_adaptation * seen.loop_delay
     }
 
@@ -533,13 +672,14 @@ impl SimulatedOperator {
     /// The speed the operator wants now, for what was seen in `seen`.
     fn wanted_speed(&self, seen: &Percept) -> f64 {
         let p = &self.participant;
-        let care = self.delay_care(seen) * (1.0 + p.caution * self.excess_difficulty());
+        let care = (1.0 + p.speed_adaptation * seen.loop_delay)
+            * (1.0 + p.caution * self.excess_difficulty());
         (p.cruise_speed.min(seen.turn_speed) / care).max(MIN_SPEED)
     }
 
     fn pedals(&self, seen: &Percept) -> (f64, f64) {
         let error = self.wanted_speed(seen) - seen.speed;
-        let gain = self.participant.pedal_gain / self.delay_care(seen);
+        let gain = self.participant.pedal_gain / self.gain_care(seen);
         let throttle = if error > -0.3 {
             (gain * error + 0.12).clamp(0.0, 1.0)
         } else {
@@ -607,7 +747,16 @@ mod tests {
         let mut participant = Cohort::default_cohort().participants[0].clone();
         participant.motor_noise = 0.0;
         (
-            SimulatedOperator::new(participant, line, lane, 0.6, 1),
+            SimulatedOperator::new(
+                participant,
+                line,
+                lane,
+                KnownCar {
+                    max_steer: 0.6,
+                    wheelbase: 2.9,
+                },
+                1,
+            ),
             lane,
         )
     }
@@ -652,7 +801,7 @@ mod tests {
         assert_eq!(operator.wanted_speed(&seen(1e3, 0.0)), p.cruise_speed);
         assert_eq!(operator.wanted_speed(&seen(9.0, 0.0)), 9.0);
         let delayed = operator.wanted_speed(&seen(1e3, 1.0));
-        let expected = p.cruise_speed / (1.0 + p.delay_adaptation);
+        let expected = p.cruise_speed / (1.0 + p.speed_adaptation);
         assert!((delayed - expected).abs() < 1e-9, "{delayed}");
         let mut hard = operator;
         hard.difficulty = 3.0 * p.error_tolerance;

@@ -31,7 +31,7 @@ use protocol::{
 };
 use recording::{RecordError, Recording, RecordingSummary};
 use station_core::metrics::{LapMetrics, LapRecorder};
-use station_core::operator::{Participant, SimulatedOperator};
+use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, EchoSource, StateOutcome, StationCore};
 
 use crate::video::{Received, VideoCounts, VideoError, VideoEvent, VideoThread};
@@ -51,6 +51,8 @@ pub const LINK_LOST_AFTER: Duration = Duration::from_millis(200);
 /// The simulated car's full lock, rad: the station learns the car's real
 /// steering only as an angle.
 const MAX_STEER: f64 = 35.0 * std::f64::consts::PI / 180.0;
+/// The simulated car's wheelbase, m, as the operator learned it.
+const WHEELBASE: f64 = 2.9;
 
 /// How the session runs.
 #[derive(Debug, Clone)]
@@ -274,7 +276,10 @@ impl<'a> Session<'a> {
                 options.participant.clone(),
                 road.line.clone(),
                 road.lane_offset,
-                MAX_STEER,
+                KnownCar {
+                    max_steer: MAX_STEER,
+                    wheelbase: WHEELBASE,
+                },
                 options.seed,
             ),
             lap: LapRecorder::new(road.line.clone(), road.lane_offset),
