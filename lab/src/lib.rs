@@ -8,9 +8,11 @@
 //!
 //! One run is one lap of a participant in DC or PTGC at one delay, measured
 //! with the paper's metrics ([`station_core::metrics`]). [`table`] runs
-//! a cohort over the paper's delay levels.
+//! a cohort over the paper's delay levels. [`stats`] is the statistics of
+//! the paper's user study (Tables III–VII) over a `runs.csv` of results.
 
 pub mod cli;
+pub mod stats;
 pub mod table;
 
 use std::collections::VecDeque;
