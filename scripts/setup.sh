@@ -3,8 +3,9 @@
 # nothing that is already done:
 #   - Debian packages (apt): nasm for openh264, Mesa's software Vulkan for the
 #     camera, Xvfb for the window, iproute2 for the multi-host tests, OpenSSL
-#     for the secure mode's test certificates, Python for the cross-checks
-#     against independent tools;
+#     for the secure mode's test certificates, DejaVu fonts for the text of
+#     the study's figures, Python for the cross-checks against independent
+#     tools;
 #   - a Python virtual environment in .venv with the tools listed in
 #     scripts/requirements-test.txt.
 set -euo pipefail
@@ -13,7 +14,7 @@ cd "$(dirname "$0")/.."
 APT_PACKAGES=(
   build-essential pkg-config nasm
   mesa-vulkan-drivers xvfb
-  iproute2 openssl
+  iproute2 openssl fonts-dejavu-core
   python3 python3-venv python3-pip
 )
 

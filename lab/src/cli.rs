@@ -3,13 +3,17 @@
 //!
 //! - `ptgc-lab run --participant P1 --mode ptgc --delay-ms 400`: one lap,
 //!   its metrics and delays;
-//! - `ptgc-lab table`: DC vs PTGC(CTRA) for the cohort at 0, 200, …, 1000 ms.
+//! - `ptgc-lab table`: DC vs PTGC(CTRA) for the cohort at 0, 200, …, 1000 ms;
+//! - `ptgc-lab calibrate --out FILE`: fits the cohort's delay adaptation to
+//!   the paper's DC results and writes the calibrated cohort.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
 use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 use netem::delay::DelaySpec;
 use netem::radio::RadioSpec;
 use protocol::ControlMode;
@@ -17,6 +21,11 @@ use road::RoadNetwork;
 use station_core::metrics::percentile;
 use station_core::operator::Cohort;
 
+use crate::batch::available_threads;
+use crate::calibrate::{self, Calibration, CalibrationConfig, Evaluation};
+use crate::report::{self, DrivenPath};
+use crate::stats::{self, Analysis, RunRow};
+use crate::study::{self, Arm, StudyConfig, StudyRun};
 use crate::table::{TableConfig, format_table, run_table};
 use crate::{RunConfig, RunResult};
 
@@ -43,6 +52,84 @@ enum Cmd {
     Run(RunArgs),
     /// DC vs PTGC(CTRA) for the cohort at each delay level.
     Table(TableArgs),
+    /// The paper's study: 9 participants × 11 tasks × 3 repetitions in a
+    /// shuffled order, with statistics, report and figures.
+    Study(StudyArgs),
+    /// Write a cohort the calibration did not see: the cohort's parameters
+    /// each perturbed by a seeded factor in 1 ± BY.
+    PerturbCohort(PerturbArgs),
+    /// Write a generated loop road (not the test road) as a road file.
+    GenerateRoad(GenerateRoadArgs),
+    /// Fit the cohort's delay adaptation to the paper's DC results (Table
+    /// VI) and write the calibrated cohort file.
+    Calibrate(CalibrateArgs),
+}
+
+/// `ptgc-lab study`'s flags.
+#[derive(Debug, Args)]
+struct StudyArgs {
+    /// The arms: `ctra` (the paper's design with PTGC(CTRA)), `radio` (DC
+    /// and PTGC on the 180–550 ms radio delay), `trace=FILE` (on a one-way
+    /// delay trace, CSV `t_ms,delay_ms`).
+    #[arg(long, value_delimiter = ',', default_value = "ctra,radio")]
+    arms: Vec<Arm>,
+    /// Where runs.csv, report.md and the figures go.
+    #[arg(long, default_value = "out/study")]
+    out: PathBuf,
+    /// Repetitions of each task.
+    #[arg(long, default_value_t = 3)]
+    repetitions: u32,
+    /// Seed of the schedules and the runs.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Runs at once (default: the cores there are).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `ptgc-lab perturb-cohort`'s flags.
+#[derive(Debug, Args)]
+struct PerturbArgs {
+    /// Where to write the cohort.
+    #[arg(long)]
+    out: PathBuf,
+    /// The largest relative change of a parameter (0.3: ±30 %).
+    #[arg(long, default_value_t = 0.3)]
+    by: f64,
+    /// Seed of the factors.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+/// `ptgc-lab generate-road`'s flags.
+#[derive(Debug, Args)]
+struct GenerateRoadArgs {
+    /// Where to write the road file.
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed of the generator.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+/// `ptgc-lab calibrate`'s flags.
+#[derive(Debug, Args)]
+struct CalibrateArgs {
+    /// Where to write the calibrated cohort.
+    #[arg(long, default_value = "out/calibrated-cohort.toml")]
+    out: PathBuf,
+    /// Laps per participant and level for each candidate.
+    #[arg(long, default_value_t = 2)]
+    repetitions: u32,
+    /// Nelder–Mead iterations at most.
+    #[arg(long, default_value_t = 40)]
+    iterations: u64,
+    /// Seed of the laps (the same for every candidate).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Runs at once (default: the cores there are).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// `ptgc-lab run`'s flags.
@@ -89,7 +176,255 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Cmd::Run(args) => one_lap(args, network, &cohort),
         Cmd::Table(args) => table(args, network, cohort),
+        Cmd::Study(args) => study(args, network, cohort, cli.cohort.as_deref()),
+        Cmd::PerturbCohort(args) => {
+            if !(0.0..0.95).contains(&args.by) {
+                bail!("--by must be in 0 ..< 0.95, not {}", args.by);
+            }
+            let other = calibrate::perturbed(&cohort, args.by, args.seed);
+            let text = toml::to_string(&other).context("the cohort as TOML")?;
+            let header = format!(
+                "# {} perturbed by up to ±{:.0} % per parameter, seed {} (`ptgc-lab perturb-cohort`).\n",
+                cli.cohort
+                    .as_deref()
+                    .map_or("The default cohort".to_owned(), |p| p.display().to_string()),
+                100.0 * args.by,
+                args.seed
+            );
+            write_file(&args.out, &(header + &text))
+        }
+        Cmd::GenerateRoad(args) => {
+            let road = road::generate::network(road::generate::Kind::Loop, args.seed);
+            write_file(&args.out, &road.to_toml())
+        }
+        Cmd::Calibrate(args) => calibrate(args, network, cohort, cli.cohort.as_deref()),
     }
+}
+
+fn study(
+    args: StudyArgs,
+    network: RoadNetwork,
+    cohort: Cohort,
+    from: Option<&Path>,
+) -> anyhow::Result<()> {
+    let config = StudyConfig {
+        cohort,
+        network,
+        arms: args.arms.clone(),
+        repetitions: args.repetitions,
+        seed: args.seed,
+        threads: args.threads.unwrap_or_else(available_threads),
+    };
+    let laps = study::schedule(&config)?.len();
+    let bar = progress_bar(laps as u64, "study")?;
+    let started = std::time::Instant::now();
+    let runs = study::run_study(&config, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let rows: Vec<RunRow> = runs.iter().map(StudyRun::row).collect();
+    let csv = args.out.join("runs.csv");
+    stats::write_runs(&csv, &rows)?;
+    let analysis = Analysis::new(&rows, study::PREDICTOR)?;
+    let paths = paths_at(&runs, &analysis, 800);
+    let figures = report::figures(
+        &args.out.join("figures"),
+        &analysis,
+        &config.network,
+        &paths,
+    )?;
+    let relative: Vec<PathBuf> = figures
+        .iter()
+        .filter_map(|f| f.strip_prefix(&args.out).ok().map(Path::to_path_buf))
+        .collect();
+    let context = report::Context {
+        cohort: from.map_or("the default cohort".to_owned(), |p| p.display().to_string()),
+        road: config.network.name.clone(),
+        arms: args
+            .arms
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        seed: args.seed,
+        seconds,
+    };
+    let text = report::markdown(&context, &rows, &analysis, &relative);
+    let report_path = args.out.join("report.md");
+    std::fs::write(&report_path, &text)
+        .with_context(|| format!("writing {}", report_path.display()))?;
+    print!("{text}");
+    println!(
+        "\n{laps} laps in {seconds:.0} s; {} and {} written",
+        csv.display(),
+        report_path.display()
+    );
+    Ok(())
+}
+
+/// DC's and PTGC's path at `delay_ms` of the first participant the
+/// analysis kept, first repetition (the paper's Fig. 9).
+fn paths_at(runs: &[StudyRun], analysis: &Analysis, delay_ms: u64) -> Vec<DrivenPath> {
+    let Some(who) = analysis.participants.first() else {
+        return Vec::new();
+    };
+    runs.iter()
+        .filter(|r| {
+            &r.job.participant.name == who
+                && r.job.repetition == 0
+                && r.job.delay.constant_ms() == Some(delay_ms)
+        })
+        .map(|r| DrivenPath {
+            label: format!("{:?} ({who})", r.job.mode).to_uppercase(),
+            points: r.result.path.clone(),
+        })
+        .collect()
+}
+
+fn calibrate(
+    args: CalibrateArgs,
+    network: RoadNetwork,
+    cohort: Cohort,
+    from: Option<&Path>,
+) -> anyhow::Result<()> {
+    if args.repetitions == 0 {
+        bail!("--repetitions must be at least 1");
+    }
+    let config = CalibrationConfig {
+        cohort,
+        network,
+        repetitions: args.repetitions,
+        iterations: args.iterations,
+        threads: args.threads.unwrap_or_else(available_threads),
+        seed: args.seed,
+    };
+    let laps = (calibrate::LEVELS_MS.len() + 1)
+        * config.cohort.participants.len()
+        * args.repetitions as usize;
+    let bar = progress_bar(laps as u64, "candidate")?;
+    let started = std::time::Instant::now();
+    let evaluated = AtomicUsize::new(0);
+    let fit = calibrate::calibrate(&config, &|| bar.inc(1), &|e| {
+        let n = evaluated.fetch_add(1, Ordering::Relaxed) + 1;
+        say(
+            &bar,
+            format!(
+                "candidate {n}: loss {:.2}, factors {}",
+                e.loss,
+                factors_text(&e.factors)
+            ),
+        );
+        bar.reset();
+    })?;
+    bar.finish_and_clear();
+    write_cohort(&args.out, &fit, &config, from, started.elapsed())?;
+    print!("{}", calibration_table(&fit.best));
+    println!(
+        "{} candidates in {:.0} s; best loss {:.2}, factors {}; written to {}",
+        fit.evaluations,
+        started.elapsed().as_secs_f64(),
+        fit.best.loss,
+        factors_text(&fit.best.factors),
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn factors_text(factors: &[f64]) -> String {
+    calibrate::FITTED
+        .iter()
+        .zip(factors)
+        .map(|(name, f)| format!("{name} ×{f:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Prints `line` above the bar, or on stderr where the bar is hidden (not
+/// a terminal), so logs keep it.
+fn say(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
+/// A progress bar of `len` steps, or an error naming the template.
+fn progress_bar(len: u64, what: &str) -> anyhow::Result<ProgressBar> {
+    let style = ProgressStyle::with_template(&format!(
+        "{what} {{bar:40}} {{pos}}/{{len}} laps, {{elapsed}} elapsed, {{eta}} left"
+    ))
+    .context("progress bar template")?;
+    Ok(ProgressBar::new(len).with_style(style))
+}
+
+/// Ours against the paper's Table VI, as Markdown.
+pub fn calibration_table(best: &Evaluation) -> String {
+    let mut out = String::from(
+        "| t_d (ms) | ΔTCT ours / paper (s) | ΔD2C ours / paper (m²) | ΔSE ours / paper (°) | valid |\n|---|---|---|---|---|\n",
+    );
+    out.push_str(&format!(
+        "| 0 | – | – | – | {:.0} % |\n",
+        100.0 * best.baseline_valid
+    ));
+    for (i, level) in best.levels.iter().enumerate() {
+        out.push_str(&format!(
+            "| {} | {:+.1} / {:+.1} | {:+.0} / {:+.0} | {:+.2} / {:+.2} | {:.0} % |\n",
+            level.delay_ms,
+            level.tct,
+            calibrate::PAPER_TCT_S[i],
+            level.d2c,
+            calibrate::PAPER_D2C_M2[i],
+            level.se,
+            calibrate::PAPER_SE_DEG[i],
+            100.0 * level.valid,
+        ));
+    }
+    out
+}
+
+/// Writes `text` to `path`, making its folder.
+fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    println!("written {}", path.display());
+    Ok(())
+}
+
+/// Writes the calibrated cohort with a header saying how it was fitted.
+fn write_cohort(
+    path: &Path,
+    fit: &Calibration,
+    config: &CalibrationConfig,
+    from: Option<&Path>,
+    took: Duration,
+) -> anyhow::Result<()> {
+    let body = toml::to_string(&fit.cohort).context("the calibrated cohort as TOML")?;
+    let table: String = calibration_table(&fit.best)
+        .lines()
+        .map(|l| format!("# {l}\n"))
+        .collect();
+    let header = format!(
+        "# Calibrated by `ptgc-lab calibrate` to the paper's DC results (Table VI) only;\n\
+         # PTGC was never run. Started from {}, on {}, {} laps per participant and level,\n\
+         # seed {}, {} candidates in {:.0} s; loss {:.2}.\n\
+         # Factors on every participant's value: {}.\n\
+         # Units: s, m, m/s, m/s², rad/√s; gains are per radian (station-core/src/operator.rs).\n#\n{table}\n",
+        from.map_or("the built-in cohort".to_owned(), |p| p
+            .display()
+            .to_string()),
+        config.network.name,
+        config.repetitions,
+        config.seed,
+        fit.evaluations,
+        took.as_secs_f64(),
+        fit.best.loss,
+        factors_text(&fit.best.factors),
+    );
+    write_file(path, &(header + &body))
 }
 
 fn one_lap(args: RunArgs, network: RoadNetwork, cohort: &Cohort) -> anyhow::Result<()> {

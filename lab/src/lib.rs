@@ -11,13 +11,18 @@
 //! a cohort over the paper's delay levels. [`stats`] is the statistics of
 //! the paper's user study (Tables III–VII) over a `runs.csv` of results.
 
+pub mod batch;
+pub mod calibrate;
 pub mod cli;
+pub mod report;
 pub mod stats;
+pub mod study;
 pub mod table;
 
 use std::collections::VecDeque;
 use std::time::Duration;
 
+use nalgebra::Point2;
 use netem::delay::{DelayProcess, DelaySpec};
 use protocol::{
     Command, ControlAction, ControlMode, Id, IdError, ReplyStatus, StationStamp, VehicleStamp,
@@ -127,7 +132,12 @@ pub struct RunResult {
     pub rejected: u64,
     /// Simulated time, s.
     pub sim_time: f64,
+    /// Where the rear axle went, every [`PATH_PERIOD_S`].
+    pub path: Vec<Point2<f64>>,
 }
+
+/// The period of [`RunResult::path`], s.
+pub const PATH_PERIOD_S: f64 = 0.1;
 
 impl RunResult {
     /// Mean measured t_d, s.
@@ -197,6 +207,7 @@ pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
         delays: lap.delays,
         rejected: lap.rejected,
         sim_time: lap.sim.time(),
+        path: lap.path,
     })
 }
 
@@ -214,6 +225,7 @@ struct LockStep {
     state_delays: VecDeque<(VehicleStamp, Duration)>,
     delays: Vec<DelayRecord>,
     rejected: u64,
+    path: Vec<Point2<f64>>,
     step: u64,
     /// The station's clock is ahead of the vehicle's by this much, ns.
     station_offset_ns: u64,
@@ -274,6 +286,7 @@ impl LockStep {
             state_delays: VecDeque::new(),
             delays: Vec::new(),
             rejected: 0,
+            path: Vec::new(),
             step: 0,
             station_offset_ns: config.station_clock_offset.as_nanos() as u64,
             period: u64::from(physics_hz / config.control_hz),
@@ -378,6 +391,10 @@ impl LockStep {
 
     fn record_lap(&mut self) {
         let after = self.sim.snapshot();
+        let every = (PATH_PERIOD_S * f64::from(self.sim.config().physics_hz)).round() as u64;
+        if self.step.is_multiple_of(every.max(1)) {
+            self.path.push(after.position);
+        }
         self.recorder.add(&Sample {
             time: after.time,
             position: after.position,

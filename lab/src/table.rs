@@ -3,16 +3,14 @@
 //! table gives the means of the valid runs and the improvement of eq. 20–21.
 
 use std::fmt::Write as _;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::Duration;
 
 use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::metrics::{Invalid, LapMetrics};
 use station_core::operator::Cohort;
 
-use crate::{LabError, RunConfig, RunResult, run};
+use crate::batch::{Delay, Job, run_batch};
+use crate::{LabError, RunResult};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -51,52 +49,30 @@ pub fn run_table(config: &TableConfig) -> Result<Vec<TableRun>, LabError> {
         for mode in [ControlMode::Dc, ControlMode::Ptgc] {
             for participant in &config.cohort.participants {
                 for repetition in 0..config.repetitions {
-                    jobs.push((participant.clone(), mode, level_ms, repetition));
+                    let seed = 1 + u64::from(repetition) * 7919 + jobs.len() as u64;
+                    jobs.push(Job {
+                        participant: participant.clone(),
+                        mode,
+                        delay: Delay::ms(level_ms),
+                        repetition,
+                        seed,
+                    });
                 }
             }
         }
     }
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<TableRun, LabError>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..config.threads.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((participant, mode, level_ms, repetition)) = jobs.get(i) else {
-                        break;
-                    };
-                    let run_config = RunConfig {
-                        network: config.network.clone(),
-                        seed: 1 + u64::from(*repetition) * 7919 + i as u64,
-                        ..RunConfig::paper(
-                            *mode,
-                            Duration::from_millis(*level_ms),
-                            participant.clone(),
-                        )
-                    };
-                    let outcome = run(&run_config).map(|result| TableRun {
-                        participant: participant.name.clone(),
-                        mode: *mode,
-                        level_ms: *level_ms,
-                        repetition: *repetition,
-                        result,
-                    });
-                    if let Ok(mut slots) = results.lock() {
-                        slots[i] = Some(outcome);
-                    }
-                }
-            });
-        }
-    });
-    let slots = results
-        .into_inner()
-        .map_err(|_| LabError::Config("a run panicked".to_owned()))?;
-    slots
+    let results = run_batch(&config.network, &jobs, config.threads, &|| {})?;
+    Ok(jobs
         .into_iter()
-        .map(|slot| slot.unwrap_or_else(|| Err(LabError::Config("a run panicked".to_owned()))))
-        .collect()
+        .zip(results)
+        .map(|(job, result)| TableRun {
+            participant: job.participant.name,
+            mode: job.mode,
+            level_ms: job.delay.constant_ms().unwrap_or_default(),
+            repetition: job.repetition,
+            result,
+        })
+        .collect())
 }
 
 /// Means of the valid runs of one framework at one level.

@@ -251,7 +251,7 @@ const RANGES: [(&str, f64, f64, &str); FIELDS] = [
 pub const FIELDS: usize = 18;
 
 impl Participant {
-    /// The numeric fields, in the order of the cohort file's example.
+    /// The numeric fields, in the order of [`Participant::FIELD_NAMES`].
     pub fn fields(&self) -> [f64; FIELDS] {
         [
             self.reaction_time,
@@ -274,6 +274,17 @@ impl Participant {
             self.speed_adaptation,
         ]
     }
+
+    /// The names of the numeric fields, in the order of [`Participant::fields`].
+    pub const FIELD_NAMES: [&str; FIELDS] = {
+        let mut names = [""; FIELDS];
+        let mut i = 0;
+        while i < FIELDS {
+            names[i] = RANGES[i].0;
+            i += 1;
+        }
+        names
+    };
 
     /// The numeric field called `name`, to change it (calibration).
     pub fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
