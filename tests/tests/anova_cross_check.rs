@@ -1,6 +1,6 @@
 //! The statistics of the user study (`ptgc_lab::stats`) against
-//! independent implementations, on one `runs.csv` of a seeded synthetic
-//! study: pandas for the per-participant means of the valid runs and the
+//! independent implementations, on the `runs.csv` of a seeded synthetic
+//! study and of a small lock-step study: pandas for the per-participant means of the valid runs and the
 //! dropped participants, statsmodels' `AnovaRM` for the two-way and
 //! one-way repeated-measures ANOVAs, and `scipy.stats.ttest_rel` for the
 //! paired comparisons (`tests/python/anova_check.py`).
@@ -13,6 +13,9 @@
 
 use protocol::ControlMode;
 use ptgc_lab::stats::{Analysis, Delay, RunRow, read_runs, write_runs};
+use ptgc_lab::study::{Arm, StudyConfig, StudyRun, run_study};
+use road::RoadNetwork;
+use station_core::operator::Cohort;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -253,4 +256,41 @@ fn analysis_agrees_with_statsmodels_and_scipy() {
     // Not only P values of 0: the comparison means something.
     let between = p_values.iter().filter(|p| (1e-4..0.9).contains(*p)).count();
     assert!(between >= 3, "P values {p_values:?}");
+}
+
+#[test]
+fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
+    let default = Cohort::default_cohort();
+    let config = StudyConfig {
+        cohort: Cohort {
+            participants: default.participants[..4].to_vec(),
+        },
+        network: RoadNetwork::paper_test_road(),
+        arms: vec![Arm::Ctra],
+        repetitions: 1,
+        seed: 3,
+        threads: 2,
+    };
+    let rows: Vec<RunRow> = run_study(&config, &|| {})
+        .unwrap()
+        .iter()
+        .map(StudyRun::row)
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("runs.csv");
+    write_runs(&path, &rows).unwrap();
+    let rows = read_runs(&path).unwrap();
+    assert_eq!(rows.len(), 4 * 11);
+    let analysis = Analysis::new(&rows, "ctra").unwrap();
+    let theirs = python_analysis(&path, "ctra", analysis.comparisons);
+    let ours = serde_json::to_value(&analysis).unwrap();
+    assert_eq!(ours["participants"], theirs["participants"]);
+    let mut p_values = Vec::new();
+    assert_agree(
+        "metrics",
+        &ours["metrics"],
+        &theirs["metrics"],
+        &mut p_values,
+    );
+    assert_eq!(p_values.len(), 3 * (4 + 10));
 }
