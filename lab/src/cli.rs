@@ -23,6 +23,7 @@ use station_core::operator::Cohort;
 
 use crate::batch::available_threads;
 use crate::calibrate::{self, Calibration, CalibrationConfig, Evaluation};
+use crate::compare;
 use crate::report::{self, DrivenPath};
 use crate::stats::{self, Analysis, RunRow};
 use crate::study::{self, Arm, StudyConfig, StudyRun};
@@ -55,6 +56,9 @@ enum Cmd {
     /// The paper's study: 9 participants × 11 tasks × 3 repetitions in a
     /// shuffled order, with statistics, report and figures.
     Study(StudyArgs),
+    /// Runs over the network (a runs.csv of scripts/network-study.sh)
+    /// beside the same tasks run lock-step.
+    Compare(CompareArgs),
     /// Write a cohort the calibration did not see: the cohort's parameters
     /// each perturbed by a seeded factor in 1 ± BY.
     PerturbCohort(PerturbArgs),
@@ -82,6 +86,19 @@ struct StudyArgs {
     /// Seed of the schedules and the runs.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Runs at once (default: the cores there are).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `ptgc-lab compare`'s flags.
+#[derive(Debug, Args)]
+struct CompareArgs {
+    /// The network runs (the study's runs.csv format).
+    runs: PathBuf,
+    /// Lock-step laps per task.
+    #[arg(long, default_value_t = 3)]
+    repetitions: u32,
     /// Runs at once (default: the cores there are).
     #[arg(long)]
     threads: Option<usize>,
@@ -177,6 +194,19 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Run(args) => one_lap(args, network, &cohort),
         Cmd::Table(args) => table(args, network, cohort),
         Cmd::Study(args) => study(args, network, cohort, cli.cohort.as_deref()),
+        Cmd::Compare(args) => {
+            let network_rows = stats::read_runs(&args.runs)?;
+            let twin = compare::lock_step_twin(
+                &network_rows,
+                &cohort,
+                &network,
+                args.repetitions,
+                args.threads.unwrap_or_else(available_threads),
+                &|| {},
+            )?;
+            print!("{}", compare::format_comparison(&network_rows, &twin));
+            Ok(())
+        }
         Cmd::PerturbCohort(args) => {
             if !(0.0..0.95).contains(&args.by) {
                 bail!("--by must be in 0 ..< 0.95, not {}", args.by);

@@ -14,6 +14,7 @@
 pub mod batch;
 pub mod calibrate;
 pub mod cli;
+pub mod compare;
 pub mod report;
 pub mod stats;
 pub mod study;
