@@ -8,9 +8,10 @@
 //!
 //! What is fitted: one factor per delay parameter of the operator
 //! ([`FITTED`]: gain regression α, prediction β, the internal model's
-//! error ε, the far point's shift γ, speed adaptation κ), multiplying every
-//! participant's value, so the cohort keeps its spread between people. Five
-//! factors against fifteen differences and five validity shares. The loss
+//! error ε and its wandering σ_m, the far point's shift γ, speed adaptation
+//! κ), multiplying every participant's value, so the cohort keeps its
+//! spread between people. Six factors against fifteen differences and six
+//! validity shares. The loss
 //! is Σ ((ours − paper) / scale)², where scale is a quarter of the paper's
 //! difference (the ±25 % band of the target) but at least a floor per
 //! metric (so the near-zero 200 ms differences are matched within noise),
@@ -36,10 +37,11 @@ use crate::batch::{Delay, Job, run_batch};
 
 /// The operator's parameters the calibration fits (as factors on every
 /// participant's value).
-pub const FITTED: [&str; 5] = [
+pub const FITTED: [&str; 6] = [
     "delay_adaptation",
     "prediction",
     "model_error",
+    "model_noise",
     "far_time_per_delay",
     "speed_adaptation",
 ];
@@ -375,7 +377,7 @@ mod tests {
     #[test]
     fn scaling_keeps_the_spread_and_the_ranges() {
         let cohort = Cohort::default_cohort();
-        let factors = [2.0, 1.0, 1.0, 1.0, 1000.0];
+        let factors = [2.0, 1.0, 1.0, 1.0, 1.0, 1000.0];
         let scaled = scaled(&cohort, &factors);
         for (before, after) in cohort.participants.iter().zip(&scaled.participants) {
             assert_eq!(after.delay_adaptation, 2.0 * before.delay_adaptation);

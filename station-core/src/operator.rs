@@ -48,7 +48,12 @@
 //!   its own steering of the last t_d (the commands the shown state does
 //!   not yet reflect). The forward model is imperfect: it takes the car's
 //!   yaw response as 1 + ε of the true one, so its error grows about as
-//!   ε·t_d² — small at 200 ms, large at 1 s.
+//!   ε·t_d² — small at 200 ms, large at 1 s. Its estimate also wanders:
+//!   the predicted heading carries a slowly varying error (an
+//!   Ornstein–Uhlenbeck process, 1 s time constant) whose size grows with
+//!   the horizon, σ_m·β·t_d — the remnant of McRuer's operator, which grows
+//!   with the delay it must bridge, and the "repetitive correction" the
+//!   paper names as the cause of the steering effort under delay.
 //! - **Gain regression** (McRuer & Krendel 1974, *Mathematical Models of
 //!   Human Pilot Behavior*, AGARDograph 188: the crossover frequency falls
 //!   about as 1/delay to keep the phase margin): steering and pedal gains
@@ -97,6 +102,8 @@ const MEMORY_S: f64 = 1.0;
 const MODEL_STEP_S: f64 = 0.05;
 /// The internal model predicts at most this far ahead, s.
 const MODEL_HORIZON_MAX_S: f64 = 3.0;
+/// Time constant of the internal model's wandering heading error, s.
+const MODEL_DRIFT_TAU_S: f64 = 0.3;
 
 /// What the operator knows of the car, as a driver learns it in training.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -148,6 +155,9 @@ pub struct Participant {
     /// ε: the internal model's error in the car's yaw response (0: exact,
     /// 0.2: it expects 20 % more turning than the car gives).
     pub model_error: f64,
+    /// σ_m: how far the internal model's heading estimate wanders, rad per
+    /// second of prediction horizon.
+    pub model_noise: f64,
     /// γ: how much the far point's headway grows per second of loop delay.
     pub far_time_per_delay: f64,
     /// κ: how strongly the loop delay lowers the wanted speed, 1/s: the
@@ -176,6 +186,7 @@ pub struct Participant {
 /// pedal_gain = 0.25            # per m/s
 /// prediction = 0.7
 /// model_error = 0.1
+/// model_noise = 0.05           # rad/s
 /// far_time_per_delay = 0.5
 /// speed_adaptation = 0.4       # 1/s
 /// ```
@@ -243,12 +254,13 @@ const RANGES: [(&str, f64, f64, &str); FIELDS] = [
     ("pedal_gain", 0.01, 2.0, "per m/s"),
     ("prediction", 0.0, 1.5, ""),
     ("model_error", -0.9, 2.0, ""),
+    ("model_noise", 0.0, 1.0, "rad/s"),
     ("far_time_per_delay", 0.0, 5.0, ""),
     ("speed_adaptation", 0.0, 10.0, "1/s"),
 ];
 
 /// How many numeric fields a participant has.
-pub const FIELDS: usize = 18;
+pub const FIELDS: usize = 19;
 
 impl Participant {
     /// The numeric fields, in the order of [`Participant::FIELD_NAMES`].
@@ -270,6 +282,7 @@ impl Participant {
             self.pedal_gain,
             self.prediction,
             self.model_error,
+            self.model_noise,
             self.far_time_per_delay,
             self.speed_adaptation,
         ]
@@ -305,6 +318,7 @@ impl Participant {
             "pedal_gain" => &mut self.pedal_gain,
             "prediction" => &mut self.prediction,
             "model_error" => &mut self.model_error,
+            "model_noise" => &mut self.model_noise,
             "far_time_per_delay" => &mut self.far_time_per_delay,
             "speed_adaptation" => &mut self.speed_adaptation,
             _ => return None,
@@ -479,6 +493,9 @@ pub struct SimulatedOperator {
     rng: StdRng,
     /// The road-wheel angles the hands gave, newest last: (time, rad).
     steered: VecDeque<(f64, f64)>,
+    /// The internal model's heading error in units of its σ (an
+    /// Ornstein–Uhlenbeck process of unit variance).
+    drift: f64,
     memory: VecDeque<Percept>,
     acted_on: Option<Percept>,
     intended: f64,
@@ -504,6 +521,7 @@ impl SimulatedOperator {
             car,
             rng: StdRng::seed_from_u64(seed),
             steered: VecDeque::new(),
+            drift: 0.0,
             memory: VecDeque::new(),
             acted_on: None,
             intended: 0.0,
@@ -528,6 +546,9 @@ impl SimulatedOperator {
     pub fn step(&mut self, now: f64, view: Option<&View>) -> DriverInput {
         let dt = self.last_time.map_or(0.0, |t| (now - t).max(0.0));
         self.last_time = Some(now);
+        let decay = (-dt / MODEL_DRIFT_TAU_S).exp();
+        let kick: f64 = StandardNormal.sample(&mut self.rng);
+        self.drift = self.drift * decay + (1.0 - decay * decay).sqrt() * kick;
         if let Some(view) = view {
             let percept = self.look(now, view);
             self.memory.push_back(percept);
@@ -567,9 +588,10 @@ impl SimulatedOperator {
     /// yet), with the yaw response off by ε.
     fn predicted_pose(&self, now: f64, view: &View) -> (Point2<f64>, f64) {
         let horizon = (self.participant.prediction * view.loop_delay).min(MODEL_HORIZON_MAX_S);
+        let heading_error = self.participant.model_noise * horizon * self.drift;
         let yaw_gain =
             (1.0 + self.participant.model_error) * view.speed.max(0.0) / self.car.wheelbase;
-        let (mut position, mut yaw) = (view.position, view.yaw);
+        let (mut position, mut yaw) = (view.position, view.yaw + heading_error);
         let mut t = 0.0;
         while t < horizon {
             let step = MODEL_STEP_S.min(horizon - t);
