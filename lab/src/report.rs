@@ -439,6 +439,19 @@ type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::Er
 const DC_COLOUR: RGBColor = RGBColor(214, 96, 77);
 const PTGC_COLOUR: RGBColor = RGBColor(67, 147, 195);
 
+/// The delay of the category whose middle is at `x` (category i spans
+/// i ..< i + 1); nothing elsewhere.
+fn delay_label(x: f64, mut delays_ms: impl Iterator<Item = u64>) -> String {
+    let i = x.floor();
+    if (x - i - 0.5).abs() < 0.01 {
+        delays_ms
+            .nth(i as usize)
+            .map_or(String::new(), |d| format!("{d} ms"))
+    } else {
+        String::new()
+    }
+}
+
 fn metric_bars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     analysis: &Analysis,
@@ -460,16 +473,7 @@ fn metric_bars<DB: DrawingBackend>(
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(pairs.len() * 2 + 1)
-        .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            if (x - x.floor() - 0.5).abs() < 0.01 {
-                pairs
-                    .get(i)
-                    .map_or(String::new(), |p| format!("{} ms", p.delay_ms))
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x| delay_label(*x, pairs.iter().map(|p| p.delay_ms)))
         .draw()?;
     for (i, p) in pairs.iter().enumerate() {
         let x = i as f64;
@@ -533,16 +537,7 @@ fn overall_bars<DB: DrawingBackend>(
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(values.len() * 2 + 1)
-        .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            if (x - x.floor() - 0.5).abs() < 0.01 {
-                values
-                    .get(i)
-                    .map_or(String::new(), |v| format!("{} ms", v.0))
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x| delay_label(*x, values.iter().map(|v| v.0)))
         .draw()?;
     chart.draw_series(values.iter().enumerate().map(|(i, (_, v))| {
         Rectangle::new(

@@ -14,12 +14,12 @@
 use protocol::ControlMode;
 use ptgc_lab::stats::{Analysis, Delay, RunRow, read_runs, write_runs};
 use ptgc_lab::study::{Arm, StudyConfig, StudyRun, run_study};
-use road::RoadNetwork;
-use station_core::operator::Cohort;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
+use road::RoadNetwork;
 use serde_json::Value;
+use station_core::operator::Cohort;
 
 /// Every number agrees to this, relative to the value: a P of 1e-17 must
 /// match to 1e-23, not merely be below 1e-6 too. (They agree to ~1e-13.)
@@ -205,6 +205,20 @@ fn assert_agree(path: &str, ours: &Value, theirs: &Value, p_values: &mut Vec<f64
     }
 }
 
+/// Asserts that the metrics' analyses agree; the P values compared.
+fn metrics_agree(ours: &Value, theirs: &Value) -> Vec<f64> {
+    let mut p_values = Vec::new();
+    assert_agree(
+        "metrics",
+        &ours["metrics"],
+        &theirs["metrics"],
+        &mut p_values,
+    );
+    // Three metrics × (four ANOVA effects + 2 × 5 pairs).
+    assert_eq!(p_values.len(), 3 * (4 + 10));
+    p_values
+}
+
 #[test]
 fn analysis_agrees_with_statsmodels_and_scipy() {
     let dir = tempfile::tempdir().unwrap();
@@ -244,15 +258,7 @@ fn analysis_agrees_with_statsmodels_and_scipy() {
         theirs["dropped"],
         serde_json::json!({ "P9": [["dc", 1000]] })
     );
-    let mut p_values = Vec::new();
-    assert_agree(
-        "metrics",
-        &ours["metrics"],
-        &theirs["metrics"],
-        &mut p_values,
-    );
-    // Three metrics × (four ANOVA effects + 2 × 5 pairs).
-    assert_eq!(p_values.len(), 3 * (4 + 10));
+    let p_values = metrics_agree(&ours, &theirs);
     // Not only P values of 0: the comparison means something.
     let between = p_values.iter().filter(|p| (1e-4..0.9).contains(*p)).count();
     assert!(between >= 3, "P values {p_values:?}");
@@ -285,12 +291,5 @@ fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
     let theirs = python_analysis(&path, "ctra", analysis.comparisons);
     let ours = serde_json::to_value(&analysis).unwrap();
     assert_eq!(ours["participants"], theirs["participants"]);
-    let mut p_values = Vec::new();
-    assert_agree(
-        "metrics",
-        &ours["metrics"],
-        &theirs["metrics"],
-        &mut p_values,
-    );
-    assert_eq!(p_values.len(), 3 * (4 + 10));
+    metrics_agree(&ours, &theirs);
 }
