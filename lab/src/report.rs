@@ -232,8 +232,18 @@ fn means_table(analysis: &Analysis) -> String {
         }
         out.push('\n');
     }
-    if !tct.lsd_protected {
-        out.push_str("\n(The omnibus F of Control × Delay was not significant for TCT: the pairs are shown unprotected.)\n");
+    let unprotected: Vec<&str> = [Metric::Tct, Metric::D2c, Metric::Se]
+        .into_iter()
+        .filter(|m| !analysis.metrics.get(*m).lsd_protected)
+        .map(metric_name)
+        .collect();
+    out.push_str("\n`*`: significant at 0.05 and protected by a significant omnibus F (Control or Control × Delay).\n");
+    if !unprotected.is_empty() {
+        let _ = writeln!(
+            out,
+            "Not protected (no significant omnibus F; the pairs' P are shown, not marked): {}.",
+            unprotected.join(", ")
+        );
     }
     out
 }
