@@ -4,8 +4,13 @@
 //! - `ptgc-lab run --participant P1 --mode ptgc --delay-ms 400`: one lap,
 //!   its metrics and delays;
 //! - `ptgc-lab table`: DC vs PTGC(CTRA) for the cohort at 0, 200, …, 1000 ms;
+//! - `ptgc-lab study`: the paper's study, its statistics, report and
+//!   figures;
 //! - `ptgc-lab calibrate --out FILE`: fits the cohort's delay adaptation to
-//!   the paper's DC results and writes the calibrated cohort.
+//!   the paper's DC results and writes the calibrated cohort;
+//! - `ptgc-lab compare FILE`: network runs beside their lock-step twins;
+//! - `ptgc-lab perturb-cohort`, `ptgc-lab generate-road`: a cohort and a
+//!   road the calibration did not see.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -194,41 +199,43 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Run(args) => one_lap(args, network, &cohort),
         Cmd::Table(args) => table(args, network, cohort),
         Cmd::Study(args) => study(args, network, cohort, cli.cohort.as_deref()),
-        Cmd::Compare(args) => {
-            let network_rows = stats::read_runs(&args.runs)?;
-            let twin = compare::lock_step_twin(
-                &network_rows,
-                &cohort,
-                &network,
-                args.repetitions,
-                args.threads.unwrap_or_else(available_threads),
-                &|| {},
-            )?;
-            print!("{}", compare::format_comparison(&network_rows, &twin));
-            Ok(())
-        }
-        Cmd::PerturbCohort(args) => {
-            if !(0.0..0.95).contains(&args.by) {
-                bail!("--by must be in 0 ..< 0.95, not {}", args.by);
-            }
-            let other = calibrate::perturbed(&cohort, args.by, args.seed);
-            let text = toml::to_string(&other).context("the cohort as TOML")?;
-            let header = format!(
-                "# {} perturbed by up to ±{:.0} % per parameter, seed {} (`ptgc-lab perturb-cohort`).\n",
-                cli.cohort
-                    .as_deref()
-                    .map_or("The default cohort".to_owned(), |p| p.display().to_string()),
-                100.0 * args.by,
-                args.seed
-            );
-            write_file(&args.out, &(header + &text))
-        }
+        Cmd::Compare(args) => compare_runs(&args, &network, &cohort),
+        Cmd::PerturbCohort(args) => perturb(&args, &cohort, cli.cohort.as_deref()),
         Cmd::GenerateRoad(args) => {
             let road = road::generate::network(road::generate::Kind::Loop, args.seed);
             write_file(&args.out, &road.to_toml())
         }
         Cmd::Calibrate(args) => calibrate(args, network, cohort, cli.cohort.as_deref()),
     }
+}
+
+fn compare_runs(args: &CompareArgs, network: &RoadNetwork, cohort: &Cohort) -> anyhow::Result<()> {
+    let network_rows = stats::read_runs(&args.runs)?;
+    let twin = compare::lock_step_twin(
+        &network_rows,
+        cohort,
+        network,
+        args.repetitions,
+        args.threads.unwrap_or_else(available_threads),
+        &|| {},
+    )?;
+    print!("{}", compare::format_comparison(&network_rows, &twin));
+    Ok(())
+}
+
+fn perturb(args: &PerturbArgs, cohort: &Cohort, from: Option<&Path>) -> anyhow::Result<()> {
+    if !(0.0..0.95).contains(&args.by) {
+        bail!("--by must be in 0 ..< 0.95, not {}", args.by);
+    }
+    let other = calibrate::perturbed(cohort, args.by, args.seed);
+    let text = toml::to_string(&other).context("the cohort as TOML")?;
+    let header = format!(
+        "# {} perturbed by up to ±{:.0} % per parameter, seed {} (`ptgc-lab perturb-cohort`).\n",
+        from.map_or("The default cohort".to_owned(), |p| p.display().to_string()),
+        100.0 * args.by,
+        args.seed
+    );
+    write_file(&args.out, &(header + &text))
 }
 
 fn study(
@@ -257,10 +264,12 @@ fn study(
     let csv = args.out.join("runs.csv");
     stats::write_runs(&csv, &rows)?;
     let analysis = Analysis::new(&rows, study::PREDICTOR)?;
+    let overall = stats::overall_by_participant(&rows, &analysis)?;
     let paths = paths_at(&runs, &analysis, 800);
     let figures = report::figures(
         &args.out.join("figures"),
         &analysis,
+        &overall,
         &config.network,
         &paths,
     )?;
@@ -280,7 +289,7 @@ fn study(
         seed: args.seed,
         seconds,
     };
-    let text = report::markdown(&context, &rows, &analysis, &relative);
+    let text = report::markdown(&context, &rows, &analysis, &overall, &relative);
     let report_path = args.out.join("report.md");
     std::fs::write(&report_path, &text)
         .with_context(|| format!("writing {}", report_path.display()))?;

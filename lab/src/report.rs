@@ -18,7 +18,7 @@ use plotters::prelude::*;
 use protocol::ControlMode;
 use road::{Centerline, RoadNetwork};
 
-use crate::stats::{Analysis, Effect, Metric, MetricAnalysis, RunRow};
+use crate::stats::{Analysis, Effect, Metric, MetricAnalysis, OverallImprovement, RunRow};
 
 /// The paper's two-way RM-ANOVA (Tables III–V): (F, P) of Control, Delay
 /// and Control × Delay per metric. The paper prints the same F values in
@@ -150,6 +150,7 @@ pub fn markdown(
     context: &Context,
     rows: &[RunRow],
     analysis: &Analysis,
+    overall: &[OverallImprovement],
     figures: &[PathBuf],
 ) -> String {
     let mut out = String::new();
@@ -201,6 +202,20 @@ pub fn markdown(
     }
     out.push_str(&baseline_table(analysis));
     out.push_str(&improvement_table(analysis));
+    out.push_str(
+        "\nP_ove per participant (Fig. 11; not set to 0): mean ± SE, t-test against 0\n\n| t_d (ms) | P_ove (%) | P |\n|---|---|---|\n",
+    );
+    for o in overall {
+        let mark = if o.test.p < 0.05 { " *" } else { "" };
+        let _ = writeln!(
+            out,
+            "| {} | {:.0} ± {:.0} | {}{mark} |",
+            o.delay_ms,
+            100.0 * o.mean,
+            100.0 * o.se,
+            p_text(o.test.p)
+        );
+    }
     out.push_str(&other_arms(rows));
     out.push_str("\n## Figures\n\n");
     for figure in figures {
@@ -389,6 +404,7 @@ fn font() -> Result<(), ReportError> {
 pub fn figures(
     dir: &Path,
     analysis: &Analysis,
+    overall: &[OverallImprovement],
     network: &RoadNetwork,
     paths: &[DrivenPath],
 ) -> Result<Vec<PathBuf>, ReportError> {
@@ -412,10 +428,10 @@ pub fn figures(
             };
             if ext == "png" {
                 let root = BitMapBackend::new(&path, size).into_drawing_area();
-                draw(name, &root, analysis, network, paths).map_err(draw_err)?;
+                draw(name, &root, analysis, overall, network, paths).map_err(draw_err)?;
             } else {
                 let root = SVGBackend::new(&path, size).into_drawing_area();
-                draw(name, &root, analysis, network, paths).map_err(draw_err)?;
+                draw(name, &root, analysis, overall, network, paths).map_err(draw_err)?;
             }
             written.push(path);
         }
@@ -427,6 +443,7 @@ fn draw<DB: DrawingBackend>(
     name: &str,
     root: &DrawingArea<DB, Shift>,
     analysis: &Analysis,
+    overall: &[OverallImprovement],
     network: &RoadNetwork,
     paths: &[DrivenPath],
 ) -> Result<(), String> {
@@ -438,7 +455,7 @@ fn draw<DB: DrawingBackend>(
                 metric_bars(panel, analysis, metric).map_err(|e| e.to_string())?;
             }
         }
-        "fig11-overall-improvement" => overall_bars(root, analysis).map_err(|e| e.to_string())?,
+        "fig11-overall-improvement" => overall_bars(root, overall).map_err(|e| e.to_string())?,
         _ => path_plot(root, network, paths).map_err(|e| e.to_string())?,
     }
     root.present().map_err(|e| e.to_string())
@@ -528,33 +545,60 @@ fn metric_bars<DB: DrawingBackend>(
 
 fn overall_bars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    analysis: &Analysis,
+    overall: &[OverallImprovement],
 ) -> DrawResult<DB> {
-    let values: Vec<(u64, f64)> = analysis
-        .improvement
+    let pct = |v: f64| 100.0 * v;
+    let low = overall
         .iter()
-        .map(|i| (i.delay_ms, 100.0 * i.overall.unwrap_or(0.0)))
-        .collect();
-    let lo = values.iter().map(|v| v.1).fold(0.0, f64::min).min(0.0) * 1.2;
-    let hi = values.iter().map(|v| v.1).fold(0.0, f64::max).max(10.0) * 1.2;
+        .map(|o| pct(o.mean - o.se))
+        .fold(0.0, f64::min);
+    let high = overall
+        .iter()
+        .map(|o| pct(o.mean + o.se))
+        .fold(10.0, f64::max);
+    // Room for the marks above and below the bars.
+    let (lo, hi) = (low - 0.15 * (high - low), high + 0.15 * (high - low));
     let mut chart = ChartBuilder::on(area)
-        .caption("P_ove (%), PTGC over DC", ("sans-serif", 22))
+        .caption("P_ove (%), PTGC over DC, mean ± SE", ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..values.len() as f64, lo..hi)?;
+        .build_cartesian_2d(0.0..overall.len() as f64, lo..hi)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(values.len() * 2 + 1)
-        .x_label_formatter(&|x| delay_label(*x, values.iter().map(|v| v.0)))
+        .x_labels(overall.len() * 2 + 1)
+        .x_label_formatter(&|x| delay_label(*x, overall.iter().map(|o| o.delay_ms)))
         .draw()?;
-    chart.draw_series(values.iter().enumerate().map(|(i, (_, v))| {
-        Rectangle::new(
-            [(i as f64 + 0.2, 0.0), (i as f64 + 0.8, *v)],
+    for (i, o) in overall.iter().enumerate() {
+        let x = i as f64;
+        let (mean, se) = (pct(o.mean), pct(o.se));
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(x + 0.2, 0.0), (x + 0.8, mean)],
             PTGC_COLOUR.filled(),
-        )
-    }))?;
+        )))?;
+        chart.draw_series(std::iter::once(ErrorBar::new_vertical(
+            x + 0.5,
+            mean - se,
+            mean,
+            mean + se,
+            BLACK.filled(),
+            8,
+        )))?;
+        if o.test.p < 0.05 {
+            // Text hangs below its anchor: above a bar, below a negative one.
+            let y = if mean >= 0.0 {
+                mean + se + 0.08 * (hi - lo)
+            } else {
+                mean - se - 0.01 * (hi - lo)
+            };
+            chart.draw_series(std::iter::once(Text::new(
+                "*",
+                (x + 0.45, y),
+                ("sans-serif", 24),
+            )))?;
+        }
+    }
     Ok(())
 }
 

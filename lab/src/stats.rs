@@ -1228,6 +1228,69 @@ fn analyse_metric(
     })
 }
 
+/// The paper's Fig. 11 at one delay: each participant's overall
+/// improvement (eq. 20–21 with the group's DC and baseline means as the
+/// denominators, not set to 0), their mean and standard error, and a
+/// t-test of the mean against 0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OverallImprovement {
+    /// The delay, ms.
+    pub delay_ms: u64,
+    /// Mean over the participants.
+    pub mean: f64,
+    /// Its standard error.
+    pub se: f64,
+    /// The test against no improvement.
+    pub test: PairedT,
+}
+
+/// [`OverallImprovement`] at each of `analysis`'s delays, over its
+/// participants.
+pub fn overall_by_participant(
+    rows: &[RunRow],
+    analysis: &Analysis,
+) -> Result<Vec<OverallImprovement>, StatsError> {
+    let n = analysis.participants.len();
+    let mut out = Vec::new();
+    for &delay_ms in &analysis.delays_ms {
+        let cells = [
+            Cell::dc(Delay::Constant(0)),
+            Cell::dc(Delay::Constant(delay_ms)),
+            Cell::ptgc(&analysis.predictor, Delay::Constant(delay_ms)),
+        ];
+        let mut overall = vec![0.0; n];
+        for metric in Metric::ALL {
+            let means = participant_means(rows, metric, &cells);
+            let kept: Vec<&Vec<f64>> = analysis
+                .participants
+                .iter()
+                .map(|p| {
+                    let i = means.participants.iter().position(|q| q == p)?;
+                    means.means.get(i)
+                })
+                .collect::<Option<_>>()
+                .ok_or_else(|| {
+                    StatsError::Design(format!(
+                        "a participant of the analysis lacks a valid run at {delay_ms} ms"
+                    ))
+                })?;
+            let column = |c: usize| mean(kept.iter().map(|r| r[c]));
+            let span = (column(1) - column(0)).abs();
+            for (sum, r) in overall.iter_mut().zip(&kept) {
+                *sum += (r[1] - r[2]) / span / Metric::ALL.len() as f64;
+            }
+        }
+        let test = paired_t_test(&overall, &vec![0.0; n])?;
+        out.push(OverallImprovement {
+            delay_ms,
+            mean: mean(overall.iter().copied()),
+            se: standard_error(&overall),
+            test,
+        });
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, reason = "tests: a panic is the failure report")]
@@ -1725,5 +1788,45 @@ mod tests {
             "1 participant(s) with a valid run in every task, at least 2 needed; \
              dropped: P5: no valid run in DC at 600 ms (3 runs, all invalid)"
         );
+    }
+
+    #[test]
+    fn the_overall_improvement_per_participant_uses_the_groups_denominators() {
+        // Every metric the same value: (participant, control, delay, value).
+        let table = [
+            ("P1", ControlMode::Dc, 0, 100.0),
+            ("P2", ControlMode::Dc, 0, 110.0),
+            ("P1", ControlMode::Dc, 400, 200.0),
+            ("P2", ControlMode::Dc, 400, 210.0),
+            ("P1", ControlMode::Ptgc, 400, 150.0),
+            ("P2", ControlMode::Ptgc, 400, 170.0),
+            ("P1", ControlMode::Dc, 800, 300.0),
+            ("P2", ControlMode::Dc, 800, 330.0),
+            ("P1", ControlMode::Ptgc, 800, 250.0),
+            ("P2", ControlMode::Ptgc, 800, 281.0),
+        ];
+        let rows: Vec<RunRow> = table
+            .iter()
+            .map(|&(participant, control, delay, v)| RunRow {
+                participant: participant.to_owned(),
+                control,
+                predictor: (control == ControlMode::Ptgc).then(|| "ctra".to_owned()),
+                delay_ms: Delay::Constant(delay),
+                repetition: 0,
+                tct_s: v,
+                d2c_m2: v,
+                se_deg: v,
+                valid: true,
+            })
+            .collect();
+        let analysis = Analysis::new(&rows, "ctra").unwrap();
+        let overall = overall_by_participant(&rows, &analysis).unwrap();
+        assert_eq!(overall.len(), 2);
+        // At 400 ms the span is |205 − 105| = 100: P1 0.5, P2 0.4.
+        let at400 = &overall[0];
+        assert_eq!(at400.delay_ms, 400);
+        assert!((at400.mean - 0.45).abs() < 1e-12, "{at400:?}");
+        assert!((at400.se - 0.05).abs() < 1e-12, "{at400:?}");
+        assert!((at400.test.t - 9.0).abs() < 1e-9, "{at400:?}");
     }
 }
