@@ -66,7 +66,7 @@
 //!   2022, Human Factors 64(3), who extend the two-point model with speed
 //!   control for teleoperation): the wanted speed is divided by 1 + κ·t_d.
 //!
-//! α, β, ε, γ and κ are per participant; `ptgc-lab calibrate` fits the
+//! α, β, ε, σ_m, γ and κ are per participant; `ptgc-lab calibrate` fits the
 //! cohort's to the paper's DC results (its Table VI), never to PTGC's.
 //!
 //! The operator drives the first road of a network in one lane; forks are
