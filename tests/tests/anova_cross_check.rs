@@ -266,14 +266,17 @@ fn analysis_agrees_with_statsmodels_and_scipy() {
 
 #[test]
 fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
+    // Four participants, three repetitions: a design that keeps
+    // participants (one without a valid run in some task is dropped) and
+    // still has invalid runs to leave out.
     let default = Cohort::default_cohort();
     let config = StudyConfig {
         cohort: Cohort {
-            participants: default.participants[..4].to_vec(),
+            participants: default.participants[1..5].to_vec(),
         },
         network: RoadNetwork::paper_test_road(),
         arms: vec![Arm::Ctra],
-        repetitions: 1,
+        repetitions: 3,
         seed: 3,
         threads: 2,
     };
@@ -286,8 +289,10 @@ fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
     let path = dir.path().join("runs.csv");
     write_runs(&path, &rows).unwrap();
     let rows = read_runs(&path).unwrap();
-    assert_eq!(rows.len(), 4 * 11);
+    assert_eq!(rows.len(), 4 * 33);
     let analysis = Analysis::new(&rows, "ctra").unwrap();
+    assert!(analysis.participants.len() >= 3, "{:?}", analysis.dropped);
+    assert!(analysis.counts.valid < analysis.counts.records);
     let theirs = python_analysis(&path, "ctra", analysis.comparisons);
     let ours = serde_json::to_value(&analysis).unwrap();
     assert_eq!(ours["participants"], theirs["participants"]);
