@@ -18,7 +18,8 @@ out=${NET_OUT:-out/network-study}
 vehicle_port=${NET_VEHICLE_PORT:-7457}
 relay_port=${NET_RELAY_PORT:-7458}
 
-cargo build --locked -p vehicle-agent -p operator-station -p netem -p ptgc-lab
+# The same build as the demo's, so nothing is rebuilt after it.
+cargo build --workspace --locked
 bin=${CARGO_TARGET_DIR:-target}/debug
 mkdir -p "$out"
 csv=$out/runs.csv
