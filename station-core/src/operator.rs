@@ -50,7 +50,7 @@
 //!   yaw response as 1 + ε of the true one, so its error grows about as
 //!   ε·t_d² — small at 200 ms, large at 1 s. Its estimate also wanders:
 //!   the predicted heading carries a slowly varying error (an
-//!   Ornstein–Uhlenbeck process, 1 s time constant) whose size grows with
+//!   Ornstein–Uhlenbeck process, 0.3 s time constant) whose size grows with
 //!   the horizon, σ_m·β·t_d — the remnant of McRuer's operator, which grows
 //!   with the delay it must bridge, and the "repetitive correction" the
 //!   paper names as the cause of the steering effort under delay.
