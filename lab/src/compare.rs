@@ -13,7 +13,7 @@ use station_core::operator::Cohort;
 
 use crate::LabError;
 use crate::batch::{Delay, Job, run_batch};
-use crate::stats::{self, Metric, RunRow};
+use crate::stats::{self, Metric, RunRow, valid_spread};
 use crate::study::{PREDICTOR, StudyRun};
 
 /// DC before PTGC.
@@ -80,27 +80,6 @@ pub fn lock_step_twin(
         .collect())
 }
 
-/// Mean and standard deviation of `metric` over the valid runs among
-/// `rows`, and how many there are.
-fn spread(rows: &[&RunRow], metric: Metric) -> (f64, f64, usize) {
-    let values: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.valid)
-        .map(|r| metric.of(r))
-        .collect();
-    let n = values.len();
-    if n == 0 {
-        return (f64::NAN, f64::NAN, 0);
-    }
-    let mean = values.iter().sum::<f64>() / n as f64;
-    let var = if n > 1 {
-        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64
-    } else {
-        0.0
-    };
-    (mean, var.sqrt(), n)
-}
-
 /// Whether two (mean, sd, n) agree within their spread.
 fn agree(a: (f64, f64, usize), b: (f64, f64, usize)) -> bool {
     let gap = (a.0 - b.0).abs();
@@ -142,7 +121,7 @@ pub fn format_comparison(network: &[RunRow], lock_step: &[RunRow]) -> String {
             }
         );
         for metric in Metric::ALL {
-            let (a, b) = (spread(&net, metric), spread(&twin, metric));
+            let (a, b) = (valid_spread(&net, metric), valid_spread(&twin, metric));
             let text = |s: (f64, f64, usize)| {
                 if s.2 == 0 {
                     "–".to_owned()

@@ -18,7 +18,10 @@ use plotters::prelude::*;
 use protocol::ControlMode;
 use road::{Centerline, RoadNetwork};
 
-use crate::stats::{Analysis, Effect, Metric, MetricAnalysis, OverallImprovement, RunRow};
+use crate::calibrate::{self, LEVELS_MS};
+use crate::stats::{
+    Analysis, Effect, Metric, MetricAnalysis, OverallImprovement, RunRow, valid_spread,
+};
 
 /// The paper's two-way RM-ANOVA (Tables III–V): (F, P) of Control, Delay
 /// and Control × Delay per metric. The paper prints the same F values in
@@ -28,39 +31,12 @@ const PAPER_ANOVA: [(Metric, [(f64, f64); 3]); 3] = [
     (Metric::Tct, [(30.63, 0.000), (28.61, 0.000), (4.39, 0.013)]),
     (Metric::Se, [(30.63, 0.001), (28.61, 0.000), (4.39, 0.005)]),
 ];
-/// The paper's Table VI: mean difference (0 ms minus the level) and P at
-/// 200 … 1000 ms.
-const PAPER_BASELINE: [(Metric, [(f64, f64); 5]); 3] = [
-    (
-        Metric::D2c,
-        [
-            (-133.464, 0.433),
-            (-222.104, 0.008),
-            (-326.271, 0.000),
-            (-528.021, 0.000),
-            (-616.021, 0.000),
-        ],
-    ),
-    (
-        Metric::Tct,
-        [
-            (-1.929, 1.000),
-            (-15.785, 0.000),
-            (-22.554, 0.000),
-            (-29.098, 0.000),
-            (-40.285, 0.000),
-        ],
-    ),
-    (
-        Metric::Se,
-        [
-            (-0.195, 1.000),
-            (-1.078, 0.095),
-            (-3.023, 0.000),
-            (-3.847, 0.000),
-            (-4.168, 0.000),
-        ],
-    ),
+/// The paper's Table VI's P values at [`LEVELS_MS`] (its differences are
+/// the calibration's targets, [`calibrate::PAPER_TCT_S`] and beside it).
+const PAPER_BASELINE_P: [(Metric, [f64; 5]); 3] = [
+    (Metric::D2c, [0.433, 0.008, 0.000, 0.000, 0.000]),
+    (Metric::Tct, [1.000, 0.000, 0.000, 0.000, 0.000]),
+    (Metric::Se, [1.000, 0.095, 0.000, 0.000, 0.000]),
 ];
 /// The paper's Table VII at 400 … 1000 ms, %: P_D2C, P_TCT, P_SE, P_ove.
 const PAPER_IMPROVEMENT: [(u64, [f64; 4]); 4] = [
@@ -268,13 +244,19 @@ fn baseline_table(analysis: &Analysis) -> String {
         "\n## DC against its 0 ms baseline (Table VI): mean difference (0 ms − level), paired t, Bonferroni over {} comparisons\n\n| metric | t_d (ms) | ours | P ours | paper | P paper |\n|---|---|---|---|---|---|\n",
         analysis.comparisons
     );
-    for (metric, paper) in PAPER_BASELINE {
+    for (metric, paper_p) in PAPER_BASELINE_P {
+        let paper_difference = match metric {
+            Metric::Tct => calibrate::PAPER_TCT_S,
+            Metric::D2c => calibrate::PAPER_D2C_M2,
+            Metric::Se => calibrate::PAPER_SE_DEG,
+        };
         let m: &MetricAnalysis = analysis.metrics.get(metric);
         for b in &m.baseline {
-            let theirs = [200, 400, 600, 800, 1000]
+            // The paper prints 0 ms minus the level.
+            let theirs = LEVELS_MS
                 .iter()
                 .position(|&d| d == b.delay_ms)
-                .map(|i| paper[i]);
+                .map(|i| (-paper_difference[i], paper_p[i]));
             let (diff, p) = theirs.map_or(("–".to_owned(), "–".to_owned()), |(d, p)| {
                 (format!("{d:.2}"), p_text(p))
             });
@@ -349,24 +331,21 @@ fn other_arms(rows: &[RunRow]) -> String {
                         && matches!(&r.delay_ms, crate::stats::Delay::Named(n) if n == name)
                 })
                 .collect();
-            let valid: Vec<&&RunRow> = runs.iter().filter(|r| r.valid).collect();
-            let mean = |f: fn(&RunRow) -> f64| {
-                if valid.is_empty() {
+            let text = |metric| {
+                let (mean, _, n) = valid_spread(&runs, metric);
+                if n == 0 {
                     "–".to_owned()
                 } else {
-                    format!(
-                        "{:.1}",
-                        valid.iter().map(|r| f(r)).sum::<f64>() / valid.len() as f64
-                    )
+                    format!("{mean:.1}")
                 }
             };
             let _ = writeln!(
                 out,
                 "| {name} | {mode:?} | {} | {} | {} | {}/{} |",
-                mean(|r| r.tct_s),
-                mean(|r| r.d2c_m2),
-                mean(|r| r.se_deg),
-                valid.len(),
+                text(Metric::Tct),
+                text(Metric::D2c),
+                text(Metric::Se),
+                runs.iter().filter(|r| r.valid).count(),
                 runs.len()
             );
         }

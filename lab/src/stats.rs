@@ -1228,6 +1228,28 @@ fn analyse_metric(
     })
 }
 
+/// Mean and standard deviation (0 for a single run) of `metric` over the
+/// valid runs among `rows`, and how many there are; NaN where none is
+/// valid.
+pub fn valid_spread(rows: &[&RunRow], metric: Metric) -> (f64, f64, usize) {
+    let values: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.valid)
+        .map(|r| metric.of(r))
+        .collect();
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN, 0);
+    }
+    let mean = mean(values.iter().copied());
+    let var = if n > 1 {
+        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64
+    } else {
+        0.0
+    };
+    (mean, var.sqrt(), n)
+}
+
 /// The paper's Fig. 11 at one delay: each participant's overall
 /// improvement (eq. 20–21 with the group's DC and baseline means as the
 /// denominators, not set to 0), their mean and standard error, and a

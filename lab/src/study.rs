@@ -28,11 +28,10 @@ use road::RoadNetwork;
 use station_core::operator::Cohort;
 
 use crate::batch::{Delay, Job, run_batch};
+use crate::calibrate::LEVELS_MS;
 use crate::stats::{self, RunRow};
 use crate::{LabError, RunResult};
 
-/// The paper's delay levels beside the 0 ms baseline, ms.
-pub const LEVELS_MS: [u64; 5] = [200, 400, 600, 800, 1000];
 /// The predictor of the PTGC tasks.
 pub const PREDICTOR: &str = "ctra";
 
