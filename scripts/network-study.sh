@@ -43,7 +43,7 @@ for participant in $participants; do
     for mode in dc ptgc; do
       for repetition in $(seq 0 $((repetitions - 1))); do
         log=$out/$participant-$preset-$mode-$repetition.log
-        "$bin/vehicle-agent" run --no-camera --listen "tcp/127.0.0.1:$vehicle_port" >"$log.vehicle" 2>&1 &
+        "$bin/vehicle-agent" run --no-camera --predictor ctra --listen "tcp/127.0.0.1:$vehicle_port" >"$log.vehicle" 2>&1 &
         pids+=($!)
         "$bin/netem" --link "study@tcp/127.0.0.1:$relay_port=127.0.0.1:$vehicle_port" --preset "$preset" \
           --seed $((repetition + 1)) >"$log.netem" 2>&1 &

@@ -11,7 +11,7 @@ use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Participant;
 
-use crate::{LabError, RunConfig, RunResult, run};
+use crate::{LabError, PredictorSpec, RunConfig, RunResult, run};
 
 /// The loop delay of a lap.
 #[derive(Debug, Clone)]
@@ -79,6 +79,8 @@ pub struct Job {
     pub repetition: u32,
     /// Seeds the operator's motor noise and the delay processes.
     pub seed: u64,
+    /// What predicts for PTGC.
+    pub predictor: PredictorSpec,
 }
 
 impl Job {
@@ -90,6 +92,7 @@ impl Job {
             seed: self.seed,
             uplink: one_way.clone(),
             downlink: one_way,
+            predictor: self.predictor.clone(),
             ..RunConfig::paper(self.mode, Duration::ZERO, self.participant.clone())
         }
     }
@@ -103,18 +106,30 @@ pub fn run_batch(
     threads: usize,
     done: &(dyn Fn() + Sync),
 ) -> Result<Vec<RunResult>, LabError> {
+    par_map(jobs, threads, &|job| run(&job.config(network)), done)?
+        .into_iter()
+        .collect()
+}
+
+/// `f` of every item on `threads` threads, calling `done` after each; the
+/// results are in the items' order. An error only where a thread panicked.
+pub fn par_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: &(dyn Fn(&T) -> R + Sync),
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<R>, LabError> {
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<RunResult, LabError>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let results: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, jobs.len().max(1)) {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
             scope.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(job) = jobs.get(i) else {
+                    let Some(item) = items.get(i) else {
                         break;
                     };
-                    let outcome = run(&job.config(network));
+                    let outcome = f(item);
                     if let Ok(mut slots) = results.lock() {
                         slots[i] = Some(outcome);
                     }
@@ -128,7 +143,7 @@ pub fn run_batch(
         .map_err(|_| LabError::Config("a run panicked".to_owned()))?;
     slots
         .into_iter()
-        .map(|slot| slot.unwrap_or_else(|| Err(LabError::Config("a run panicked".to_owned()))))
+        .map(|slot| slot.ok_or_else(|| LabError::Config("a run panicked".to_owned())))
         .collect()
 }
 
@@ -163,6 +178,7 @@ mod tests {
                 delay: Delay::ms(ms),
                 repetition: 0,
                 seed: 3,
+                predictor: PredictorSpec::Ctra,
             })
             .collect();
         let laps = AtomicUsize::new(0);

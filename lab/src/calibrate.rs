@@ -32,7 +32,7 @@ use serde::Serialize;
 use station_core::metrics::LapMetrics;
 use station_core::operator::{Cohort, Participant};
 
-use crate::LabError;
+use crate::{LabError, PredictorSpec};
 use crate::batch::{Delay, Job, run_batch};
 
 /// The operator's parameters the calibration fits (as factors on every
@@ -207,6 +207,7 @@ pub fn evaluate(
                     repetition,
                     // The same seeds for every candidate.
                     seed: config.seed ^ (ms << 20) ^ ((i as u64) << 8) ^ u64::from(repetition),
+                    predictor: PredictorSpec::Ctra,
                 });
             }
         }

@@ -33,7 +33,7 @@ use crate::report::{self, DrivenPath};
 use crate::stats::{self, Analysis, RunRow};
 use crate::study::{self, Arm, StudyConfig, StudyRun};
 use crate::table::{TableConfig, format_table, run_table};
-use crate::{RunConfig, RunResult};
+use crate::{PredictorSpec, RunConfig, RunResult};
 
 /// `ptgc-lab`'s flags.
 #[derive(Debug, Parser)]
@@ -172,6 +172,8 @@ struct RunArgs {
     /// Seed of the motor noise and the delay processes.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    #[command(flatten)]
+    predictor: PredictorArgs,
 }
 
 /// `ptgc-lab table`'s flags.
@@ -186,6 +188,33 @@ struct TableArgs {
     /// Runs at once (default: the cores there are).
     #[arg(long)]
     threads: Option<usize>,
+    #[command(flatten)]
+    predictor: PredictorArgs,
+}
+
+/// Which predictor PTGC runs with.
+#[derive(Debug, Args)]
+struct PredictorArgs {
+    /// ctra, or the learned mc, m or c (CTRA where it cannot predict).
+    #[arg(long, default_value = "ctra")]
+    predictor: predictor::Choice,
+    /// A learned predictor's weights (default: the shipped ones).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+}
+
+impl PredictorArgs {
+    fn spec(&self) -> anyhow::Result<PredictorSpec> {
+        Ok(match self.predictor {
+            predictor::Choice::Ctra => PredictorSpec::Ctra,
+            predictor::Choice::Learned(kind) => {
+                let path = self.weights.clone().unwrap_or_else(|| predictor::shipped(kind));
+                PredictorSpec::Learned(
+                    predictor::Learned::load(&path).context("--predictor")?,
+                )
+            }
+        })
+    }
 }
 
 /// Runs what the flags ask for.
@@ -381,7 +410,7 @@ fn factors_text(factors: &[f64]) -> String {
 
 /// Prints `line` above the bar, or on stderr where the bar is hidden (not
 /// a terminal), so logs keep it.
-fn say(bar: &ProgressBar, line: String) {
+pub(crate) fn say(bar: &ProgressBar, line: String) {
     if bar.is_hidden() {
         eprintln!("{line}");
     } else {
@@ -390,9 +419,14 @@ fn say(bar: &ProgressBar, line: String) {
 }
 
 /// A progress bar of `len` steps, or an error naming the template.
-fn progress_bar(len: u64, what: &str) -> anyhow::Result<ProgressBar> {
+pub(crate) fn progress_bar(len: u64, what: &str) -> anyhow::Result<ProgressBar> {
+    progress_bar_of(len, what, "laps")
+}
+
+/// A progress bar of `len` `unit`s.
+pub(crate) fn progress_bar_of(len: u64, what: &str, unit: &str) -> anyhow::Result<ProgressBar> {
     let style = ProgressStyle::with_template(&format!(
-        "{what} {{bar:40}} {{pos}}/{{len}} laps, {{elapsed}} elapsed, {{eta}} left"
+        "{what} {{bar:40}} {{pos}}/{{len}} {unit}, {{elapsed}} elapsed, {{eta}} left"
     ))
     .context("progress bar template")?;
     Ok(ProgressBar::new(len).with_style(style))
@@ -424,7 +458,7 @@ pub fn calibration_table(best: &Evaluation) -> String {
 }
 
 /// Writes `text` to `path`, making its folder.
-fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
+pub(crate) fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -471,6 +505,7 @@ fn one_lap(args: RunArgs, network: RoadNetwork, cohort: &Cohort) -> anyhow::Resu
     let mut config = RunConfig {
         network,
         seed: args.seed,
+        predictor: args.predictor.spec()?,
         ..RunConfig::paper(args.mode, Duration::from_millis(args.delay_ms), participant)
     };
     if args.radio {
@@ -544,6 +579,7 @@ fn table(args: TableArgs, network: RoadNetwork, cohort: Cohort) -> anyhow::Resul
         repetitions: args.repetitions,
         network,
         threads,
+        predictor: args.predictor.spec()?,
     };
     let started = std::time::Instant::now();
     let runs = run_table(&config)?;

@@ -11,7 +11,7 @@ use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Cohort;
 
-use crate::LabError;
+use crate::{LabError, PredictorSpec};
 use crate::batch::{Delay, Job, run_batch};
 use crate::stats::{self, Metric, RunRow, valid_spread};
 use crate::study::{PREDICTOR, StudyRun};
@@ -62,6 +62,7 @@ pub fn lock_step_twin(
                 delay: delay.clone(),
                 repetition,
                 seed: 101 + (i as u64) * 31 + u64::from(repetition),
+                predictor: PredictorSpec::Ctra,
             });
         }
     }

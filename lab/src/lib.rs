@@ -15,12 +15,15 @@ pub mod batch;
 pub mod calibrate;
 pub mod cli;
 pub mod compare;
+pub mod dataset;
+pub mod predict_cli;
 pub mod report;
 pub mod stats;
 pub mod study;
 pub mod table;
 
 use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use nalgebra::Point2;
@@ -35,10 +38,15 @@ use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
 use vehicle_control::agent::{AgentConfig, AgentCore, Boot, CommandError};
 use vehicle_control::aligner::HistoryError;
-use vehicle_control::predictor::Ctra;
+use predictor::{Fallback, FallbackNotices, Learned};
+use vehicle_control::bev::{Bev, BevConfig};
+use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor, PredictorInput};
+use vehicle_control::PlanarState;
 use vehicle_control::stanley::StanleyError;
 use vehicle_control::vehicle::CarState;
 use vehicle_control::vehicle_clock;
+use vehicle_sim::bev::BevRasterizer;
+use vehicle_sim::lidar::{Lidar, LidarConfig};
 use vehicle_sim::{Sim, SimConfig, SimError, SimEvent, VehicleSnapshot};
 
 /// One lock-step run.
@@ -65,6 +73,25 @@ pub struct RunConfig {
     pub control_hz: u32,
     /// Give up after this long in simulated time, s.
     pub time_limit: f64,
+    /// What predicts the operator's trajectory for PTGC.
+    pub predictor: PredictorSpec,
+}
+
+/// The predictor of a run.
+#[derive(Debug, Clone)]
+pub enum PredictorSpec {
+    /// CTRA, the paper's baseline.
+    Ctra,
+    /// A learned model, CTRA where it cannot predict; the car's LiDAR gives
+    /// it a BEV at every command.
+    Learned(Learned),
+}
+
+impl PredictorSpec {
+    /// Whether the vehicle must scan its LiDAR for it.
+    fn needs_bev(&self) -> bool {
+        matches!(self, Self::Learned(l) if l.model().config().kind.context())
+    }
 }
 
 impl RunConfig {
@@ -86,6 +113,7 @@ impl RunConfig {
             station_clock_offset: Duration::from_secs(7),
             control_hz: 20,
             time_limit: 300.0,
+            predictor: PredictorSpec::Ctra,
         }
     }
 }
@@ -133,6 +161,8 @@ pub struct RunResult {
     pub rejected: u64,
     /// Simulated time, s.
     pub sim_time: f64,
+    /// Plans the learned predictor left to CTRA (0 for CTRA itself).
+    pub fallbacks: u64,
     /// Where the rear axle went, every [`PATH_PERIOD_S`].
     pub path: Vec<Point2<f64>>,
 }
@@ -198,18 +228,84 @@ fn tilt(s: &VehicleSnapshot) -> f64 {
 
 /// Runs one lap.
 pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
-    let mut lap = LockStep::new(config)?;
-    lap.claim(config.mode)?;
-    while !lap.recorder.is_complete() && lap.sim.time() < config.time_limit {
-        lap.step()?;
+    let (predictor, fallbacks) = match &config.predictor {
+        PredictorSpec::Ctra => (None, None),
+        PredictorSpec::Learned(learned) => {
+            let params = SimConfig::default().vehicle;
+            let f = Fallback::new(learned.clone(), Ctra::for_vehicle(&params));
+            let notices = f.notices();
+            (Some(Box::new(f) as Box<dyn Predictor + Send>), Some(notices))
+        }
+    };
+    let mut lap = LockStep::new(config, predictor, config.predictor.needs_bev())?;
+    lap.drive(config)?;
+    Ok(lap.result(fallbacks.as_deref()))
+}
+
+/// What a run with [`run_capturing`] saw: every input the predictor was
+/// given with the BEV beside it (pooled for the models), and the car's
+/// state at every publication (20 Hz), by vehicle stamp.
+#[derive(Debug, Clone, Default)]
+pub struct Captured {
+    /// Predictor inputs and their pooled BEVs, in order.
+    pub inputs: Vec<(PredictorInput, Vec<u8>)>,
+    /// (stamp ns, world state) at each publication.
+    pub states: Vec<(u64, PlanarState)>,
+}
+
+/// CTRA, recording what it was asked.
+struct Capturing {
+    ctra: Ctra,
+    seen: Arc<Mutex<Vec<(PredictorInput, Vec<u8>)>>>,
+}
+
+impl Predictor for Capturing {
+    fn predict(
+        &mut self,
+        input: &PredictorInput,
+        bev: Option<&Bev>,
+        horizon: &Horizon,
+    ) -> Result<Vec<protocol::Trajectory>, PredictError> {
+        let pooled = bev
+            .map(predictor::features::bev)
+            .transpose()
+            .map_err(|e| PredictError::Input(e.to_string()))?
+            .ok_or_else(|| PredictError::Input("no BEV to capture".into()))?;
+        if let Ok(mut seen) = self.seen.lock() {
+            seen.push((input.clone(), pooled));
+        }
+        self.ctra.predict(input, bev, horizon)
     }
-    Ok(RunResult {
-        metrics: lap.recorder.metrics(),
-        delays: lap.delays,
-        rejected: lap.rejected,
-        sim_time: lap.sim.time(),
-        path: lap.path,
-    })
+}
+
+/// One lap as [`run`] drives it (with CTRA), recording the predictor's
+/// inputs, the BEVs and the states for a dataset.
+pub fn run_capturing(config: &RunConfig) -> Result<(RunResult, Captured), LabError> {
+    let seen = Arc::<Mutex<Vec<_>>>::default();
+    let capturing = Capturing {
+        ctra: Ctra::for_vehicle(&SimConfig::default().vehicle),
+        seen: seen.clone(),
+    };
+    let mut lap = LockStep::new(config, Some(Box::new(capturing)), true)?;
+    lap.states = Some(Vec::new());
+    lap.drive(config)?;
+    let states = lap.states.take().unwrap_or_default();
+    // The result takes the lap, and with it the core's hold on `seen`.
+    let result = lap.result(None);
+    let inputs = Arc::try_unwrap(seen)
+        .map_err(|_| LabError::Config("the capture is still shared".into()))?
+        .into_inner()
+        .map_err(|_| LabError::Config("the capture was poisoned".into()))?;
+    Ok((result, Captured { inputs, states }))
+}
+
+/// The car's LiDAR and the BEV made from it, at most once a physics step.
+struct Sensors {
+    lidar: Lidar,
+    rasterizer: BevRasterizer,
+    bev: Bev,
+    /// The step the BEV is of.
+    scanned: Option<u64>,
 }
 
 /// One lap in progress: the car and the vehicle's core, the station's core
@@ -232,10 +328,19 @@ struct LockStep {
     station_offset_ns: u64,
     /// Physics steps per state published.
     period: u64,
+    /// The LiDAR, where the predictor reads a BEV.
+    sensors: Option<Sensors>,
+    /// Every published state, where a capture wants them.
+    states: Option<Vec<(u64, PlanarState)>>,
 }
 
 impl LockStep {
-    fn new(config: &RunConfig) -> Result<Self, LabError> {
+    /// `predictor` replaces CTRA; `bev`: scan the LiDAR for it.
+    fn new(
+        config: &RunConfig,
+        predictor: Option<Box<dyn Predictor + Send>>,
+        bev: bool,
+    ) -> Result<Self, LabError> {
         let sim = Sim::new(
             config.network.clone(),
             SimConfig {
@@ -261,7 +366,7 @@ impl LockStep {
                 mode: config.mode,
                 ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
             },
-            Box::new(Ctra::for_vehicle(&params)),
+            predictor.unwrap_or_else(|| Box::new(Ctra::for_vehicle(&params))),
             // Lock-step runs are reproducible: a fixed boot.
             Boot {
                 id: 1,
@@ -291,8 +396,46 @@ impl LockStep {
             step: 0,
             station_offset_ns: config.station_clock_offset.as_nanos() as u64,
             period: u64::from(physics_hz / config.control_hz),
+            sensors: bev.then(|| Sensors {
+                lidar: Lidar::new(LidarConfig::hdl32e(), config.seed),
+                rasterizer: BevRasterizer::new(BevConfig::default()),
+                bev: Bev::empty(),
+                scanned: None,
+            }),
+            states: None,
             sim,
         })
+    }
+
+    /// Claims control and drives until the lap is complete or time is up.
+    fn drive(&mut self, config: &RunConfig) -> Result<(), LabError> {
+        self.claim(config.mode)?;
+        while !self.recorder.is_complete() && self.sim.time() < config.time_limit {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn result(self, fallbacks: Option<&FallbackNotices>) -> RunResult {
+        RunResult {
+            metrics: self.recorder.metrics(),
+            delays: self.delays,
+            rejected: self.rejected,
+            sim_time: self.sim.time(),
+            path: self.path,
+            fallbacks: fallbacks.map_or(0, FallbackNotices::count),
+        }
+    }
+
+    /// The BEV of this step, scanning the LiDAR if it has not yet.
+    fn bev(&mut self) -> Option<&Bev> {
+        let sensors = self.sensors.as_mut()?;
+        if sensors.scanned != Some(self.step) {
+            let points = sensors.lidar.scan(&self.sim);
+            sensors.rasterizer.rasterize(&points, &mut sensors.bev);
+            sensors.scanned = Some(self.step);
+        }
+        Some(&sensors.bev)
     }
 
     /// Simulated time since the start, ns.
@@ -348,7 +491,9 @@ impl LockStep {
     fn vehicle_takes_commands(&mut self, t: u64, now: VehicleStamp) {
         while let Some((command, uplink)) = self.up.receive(t) {
             let held = command.echo.map_or(Duration::ZERO, |e| e.held);
-            match self.core.on_command(&command, now, None) {
+            self.bev();
+            let bev = self.sensors.as_ref().map(|s| &s.bev);
+            match self.core.on_command(&command, now, bev) {
                 Ok(aligned) => {
                     let downlink = self
                         .state_delays
@@ -371,6 +516,9 @@ impl LockStep {
     fn vehicle_publishes(&mut self, t: u64, now: VehicleStamp, car: &CarState) {
         let state = self.core.vehicle_state(now, car);
         let stamp = state.stamp;
+        if let Some(states) = &mut self.states {
+            states.push((stamp.as_nanos(), car.world));
+        }
         let delay = self.down.send(t, state);
         self.state_delays.push_back((stamp, delay));
         while self.state_delays.len() > 200 {

@@ -30,7 +30,7 @@ use station_core::operator::Cohort;
 use crate::batch::{Delay, Job, run_batch};
 use crate::calibrate::LEVELS_MS;
 use crate::stats::{self, RunRow};
-use crate::{LabError, RunResult};
+use crate::{LabError, PredictorSpec, RunResult};
 
 /// The predictor of the PTGC tasks.
 pub const PREDICTOR: &str = "ctra";
@@ -202,6 +202,7 @@ pub fn schedule(config: &StudyConfig) -> Result<Vec<(usize, Job)>, LabError> {
                     delay: task.delay,
                     repetition,
                     seed: config.seed.wrapping_mul(1_000_003) + (i * 1000 + order) as u64,
+                    predictor: PredictorSpec::Ctra,
                 },
             ));
         }

@@ -10,7 +10,7 @@ use station_core::metrics::{Invalid, LapMetrics};
 use station_core::operator::Cohort;
 
 use crate::batch::{Delay, Job, run_batch};
-use crate::{LabError, RunResult};
+use crate::{LabError, PredictorSpec, RunResult};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -25,6 +25,8 @@ pub struct TableConfig {
     pub network: RoadNetwork,
     /// Runs at once.
     pub threads: usize,
+    /// What predicts for PTGC.
+    pub predictor: PredictorSpec,
 }
 
 /// One run of the table.
@@ -56,6 +58,7 @@ pub fn run_table(config: &TableConfig) -> Result<Vec<TableRun>, LabError> {
                         delay: Delay::ms(level_ms),
                         repetition,
                         seed,
+                        predictor: config.predictor.clone(),
                     });
                 }
             }

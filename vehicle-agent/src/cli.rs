@@ -64,6 +64,15 @@ struct RunArgs {
     /// the vehicle.
     #[arg(long = "station-principal", default_value = "station1")]
     stations: Vec<String>,
+    /// What predicts the operator's trajectory in PTGC: the learned mc
+    /// (motion and context), m or c, or ctra. A learned one hands over to
+    /// CTRA for any input it cannot take, and the log says so.
+    #[arg(long, default_value = "mc")]
+    predictor: predictor::Choice,
+    /// The learned predictor's weights (default: the shipped ones, in
+    /// predictor/weights/); the card NAME.toml must lie beside them.
+    #[arg(long)]
+    weights: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -160,6 +169,8 @@ fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {
         camera: !args.no_camera,
         priority: args.priority,
         stations: args.stations,
+        predictor: args.predictor,
+        weights: args.weights,
     })
 }
 
@@ -178,7 +189,7 @@ fn print_node_summary(summary: &NodeSummary) {
     let mut refused: Vec<_> = summary.refused.iter().collect();
     refused.sort();
     println!(
-        "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states and {} video frames ({} not made while busy), accepted {} commands, refused {:?}, {} late physics steps",
+        "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states and {} video frames ({} not made while busy), accepted {} commands, refused {:?}, {} late physics steps, {} plans left to CTRA",
         summary.seconds,
         summary.distance,
         summary.states,
@@ -186,7 +197,8 @@ fn print_node_summary(summary: &NodeSummary) {
         summary.frames_dropped,
         summary.commands,
         refused,
-        summary.late_steps
+        summary.late_steps,
+        summary.fallbacks
     );
     if let Some(recording) = &summary.recording {
         let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();

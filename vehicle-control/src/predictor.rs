@@ -82,6 +82,13 @@ pub enum PredictError {
     /// The history is empty.
     #[error("the predictor's history is empty")]
     EmptyHistory,
+    /// The input does not fit the predictor (a NaN in the history, a BEV of
+    /// the wrong size, …); the text says what.
+    #[error("the predictor's input: {0}")]
+    Input(String),
+    /// The predictor itself failed (its model could not run).
+    #[error("the predictor failed: {0}")]
+    Model(String),
 }
 
 impl Horizon {

@@ -39,7 +39,8 @@ impl Node {
     }
 
     fn on_command(&mut self, command: &Command, at: VehicleStamp, snapshot: &VehicleSnapshot) {
-        match self.core.on_command(command, at, None) {
+        let bev = self.sensing.as_ref().map(|s| &s.bev);
+        match self.core.on_command(command, at, bev) {
             Ok(_) => self.accepted(snapshot),
             Err(CommandError::Plan(e)) => {
                 // The command drives the car all the same.

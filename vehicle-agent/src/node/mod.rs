@@ -19,6 +19,7 @@ mod refusals;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -31,7 +32,11 @@ use recording::{RecordError, Recording, RecordingSummary};
 use road::{RoadError, RoadNetwork};
 use vehicle_control::agent::{AgentConfig, AgentCore, Boot, Step};
 use vehicle_control::gate::GateConfig;
-use vehicle_control::predictor::Ctra;
+use predictor::{Choice, Fallback, FallbackNotices, Learned};
+use vehicle_control::bev::{Bev, BevConfig};
+use vehicle_control::predictor::{Ctra, Predictor};
+use vehicle_control::vehicle::VehicleParams;
+use vehicle_sim::bev::BevRasterizer;
 use vehicle_control::stanley::StanleyError;
 use vehicle_control::vehicle_clock;
 use vehicle_sim::lidar::{Lidar, LidarConfig};
@@ -72,6 +77,60 @@ pub struct NodeOptions {
     /// In the secure mode, the station principals (certificate common
     /// names) that may drive; nobody else reaches the agent.
     pub stations: Vec<String>,
+    /// What predicts for PTGC.
+    pub predictor: Choice,
+    /// A learned predictor's weights (None: the shipped ones).
+    pub weights: Option<PathBuf>,
+}
+
+/// The car's LiDAR and the BEV the learned predictor reads.
+struct Sensing {
+    lidar: Lidar,
+    rasterizer: BevRasterizer,
+    bev: Bev,
+}
+
+/// The learned predictor's hand-overs to CTRA, logged at most once a second.
+struct FallbackLog {
+    notices: Arc<FallbackNotices>,
+    logged: u64,
+    last: Option<Instant>,
+}
+
+/// The predictor `options` ask for; for a learned one, its fallback count
+/// and, where it reads the BEV, the LiDAR for it.
+fn choose_predictor(
+    options: &NodeOptions,
+    params: &VehicleParams,
+) -> Result<(Box<dyn Predictor + Send>, Option<FallbackLog>, Option<Sensing>), NodeError> {
+    let ctra = Ctra::for_vehicle(params);
+    let kind = match options.predictor {
+        Choice::Ctra => return Ok((Box::new(ctra), None, None)),
+        Choice::Learned(kind) => kind,
+    };
+    let path = options.weights.clone().unwrap_or_else(|| predictor::shipped(kind));
+    let learned = Learned::load(&path)?;
+    tracing::info!(
+        "predictor {} (N = {}) from {}, trained {} epochs on {}",
+        learned.card().model.kind.name(),
+        learned.card().model.modes,
+        path.display(),
+        learned.card().epochs,
+        learned.card().operator_model
+    );
+    let context = learned.model().config().kind.context();
+    let fallback = Fallback::new(learned, ctra);
+    let log = FallbackLog {
+        notices: fallback.notices(),
+        logged: 0,
+        last: None,
+    };
+    let sensing = context.then(|| Sensing {
+        lidar: Lidar::new(LidarConfig::hdl32e(), 2),
+        rasterizer: BevRasterizer::new(BevConfig::default()),
+        bev: Bev::empty(),
+    });
+    Ok((Box::new(fallback), Some(log), sensing))
 }
 
 /// Why the agent stopped with an error.
@@ -101,6 +160,9 @@ pub enum NodeError {
     /// Real-time scheduling was required and is not permitted.
     #[error(transparent)]
     Priority(#[from] realtime::Refused),
+    /// The learned predictor's weights are missing or do not fit.
+    #[error("--predictor: {0} (--predictor ctra runs without weights)")]
+    Predictor(#[from] predictor::LoadError),
 }
 
 impl From<zenoh::Error> for NodeError {
@@ -124,6 +186,8 @@ pub struct NodeSummary {
     pub distance: f64,
     /// How many physics steps started late by more than one step.
     pub late_steps: u64,
+    /// Plans the learned predictor left to CTRA.
+    pub fallbacks: u64,
     /// Every time commands stopped and the car came to rest.
     pub stops: Vec<StopRecord>,
     /// Video frames published.
@@ -199,6 +263,10 @@ struct Node {
     recording: Recording,
     /// The LiDAR, scanned only for the recording.
     lidar: Option<Lidar>,
+    /// The BEV the learned predictor reads, from its own LiDAR at 20 Hz.
+    sensing: Option<Sensing>,
+    /// Where the learned predictor counts its hand-overs to CTRA.
+    fallbacks: Option<FallbackLog>,
     refusals: Refusals,
     summary: NodeSummary,
     clock: Clock,
@@ -241,12 +309,13 @@ impl Node {
         )?;
         let params = sim.config().vehicle;
         let physics_hz = sim.config().physics_hz;
+        let (predictor, fallbacks, sensing) = choose_predictor(options, &params)?;
         let core = AgentCore::new(
             AgentConfig {
                 mode: options.mode,
                 ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
             },
-            Box::new(Ctra::for_vehicle(&params)),
+            predictor,
             fresh_boot(),
         )?;
         let links = Links::open(options, &camera_id)?;
@@ -273,6 +342,8 @@ impl Node {
             camera,
             recording,
             lidar,
+            sensing,
+            fallbacks,
             refusals: Refusals::default(),
             summary: NodeSummary::default(),
             clock: Clock {
@@ -301,7 +372,11 @@ impl Node {
         let now = self.clock.stamp(Instant::now());
         let snapshot = self.sim.snapshot();
         let car = snapshot.car_state();
+        if self.step.is_multiple_of(self.per_state) {
+            self.sense();
+        }
         self.take_commands(arrived, &snapshot);
+        self.report_fallbacks();
         if let Err(e) = self.core.record_state(now, &car) {
             // Only a clock that went backwards or a broken simulation.
             self.refuse("state history", &e);

@@ -2,6 +2,8 @@
 //! the station's overlay), the camera's frames; each recorded with its
 //! Foxglove view, and the LiDAR into the recording only.
 
+use std::time::{Duration, Instant};
+
 use protocol::{Message, Pose2, VehicleStamp};
 use vehicle_control::vehicle::CarState;
 use vehicle_sim::VehicleSnapshot;
@@ -55,6 +57,34 @@ impl Node {
             && !camera.capture(now, snapshot.world_from_vehicle)
         {
             self.summary.frames_dropped += 1;
+        }
+    }
+
+    /// Scans the learned predictor's LiDAR into its BEV, where it reads one.
+    pub(super) fn sense(&mut self) {
+        if let Some(s) = self.sensing.as_mut() {
+            let points = s.lidar.scan(&self.sim);
+            s.rasterizer.rasterize(&points, &mut s.bev);
+        }
+    }
+
+    /// Says when the learned predictor handed plans to CTRA (at most once a
+    /// second), and counts them in the summary.
+    pub(super) fn report_fallbacks(&mut self) {
+        let Some(log) = self.fallbacks.as_mut() else {
+            return;
+        };
+        let count = log.notices.count();
+        self.summary.fallbacks = count;
+        if count > log.logged && log.last.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            tracing::warn!(
+                "the learned predictor could not predict {} more times, CTRA planned instead ({} in all): {}",
+                count - log.logged,
+                count,
+                log.notices.last_reason().unwrap_or_default()
+            );
+            log.logged = count;
+            log.last = Some(Instant::now());
         }
     }
 

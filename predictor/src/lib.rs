@@ -1,0 +1,293 @@
+//! The learned intent predictor of PTGC (paper §III): the M, C and MC models
+//! in candle (pure Rust, CPU), their inputs ([`features`]), the multimodal
+//! loss of eq. 7–10 ([`loss`]), windows of driving and training
+//! ([`train`]), and [`Learned`], the [`Predictor`] that drives PTGC with a
+//! shipped weights file.
+//!
+//! A weights file `NAME.safetensors` has a card `NAME.toml` beside it
+//! ([`Card`]): which model, how many modes, and what it learned from.
+//!
+//! This is a core crate: candle computes, nothing here reads a clock or
+//! touches a socket; files are read only by [`Learned::load`] and written by
+//! the trainer.
+
+pub mod features;
+pub mod loss;
+pub mod model;
+pub mod train;
+mod choice;
+
+pub use choice::{Choice, Fallback, FallbackNotices};
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
+use protocol::{Trajectory, TrajectoryPoint};
+use serde::{Deserialize, Serialize};
+use vehicle_control::bev::Bev;
+use vehicle_control::predictor::{Horizon, PredictError, Predictor, PredictorInput};
+
+use features::{BEV_CELLS, FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, STEP_S};
+pub use model::{Kind, Model, ModelConfig};
+
+/// The weights shipped in the repository, by model.
+pub fn shipped(kind: Kind) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("weights")
+        .join(format!("{}.safetensors", kind.name()))
+}
+
+/// What a weights file is and where it came from (`NAME.toml` beside
+/// `NAME.safetensors`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Card {
+    /// The model's shape.
+    pub model: ModelConfig,
+    /// The operator model the data was driven by (the cohort file and its
+    /// calibration), so that a changed operator means retraining.
+    pub operator_model: String,
+    /// How the data was made: roads, windows, seed, split.
+    pub data: String,
+    /// The training's seed.
+    pub seed: u64,
+    /// Epochs trained.
+    pub epochs: usize,
+    /// α of eq. 10.
+    pub alpha: f64,
+    /// The validation loss (L_all) after the last epoch.
+    pub validation_loss: f64,
+    /// The validation minADE over 2 s after the last epoch, m.
+    pub validation_min_ade_m: f64,
+    /// Wall-clock training time, s.
+    pub training_s: f64,
+}
+
+impl Card {
+    /// The card beside `weights`.
+    pub fn path(weights: &Path) -> PathBuf {
+        weights.with_extension("toml")
+    }
+}
+
+/// Why a weights file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The card is not a card.
+    #[error("{path}: not a weights card: {source}")]
+    Card {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: toml::de::Error,
+    },
+    /// The weights do not fit the card's model (missing or misshapen
+    /// tensors, or not a safetensors file).
+    #[error("{path}: the weights do not fit a {kind:?} model with {modes} modes: {reason}")]
+    Weights {
+        /// The file.
+        path: PathBuf,
+        /// The card's model.
+        kind: Kind,
+        /// The card's modes.
+        modes: usize,
+        /// What candle said.
+        reason: String,
+    },
+}
+
+/// A model with its weights, ready to predict (a clone shares them).
+#[derive(Debug, Clone)]
+pub struct Learned {
+    model: Model,
+    card: Card,
+}
+
+impl Learned {
+    /// Loads `weights` (safetensors) and its card.
+    pub fn load(weights: &Path) -> Result<Self, LoadError> {
+        let card_path = Card::path(weights);
+        let text = std::fs::read_to_string(&card_path).map_err(|source| LoadError::Read {
+            path: card_path.clone(),
+            source,
+        })?;
+        let card: Card = toml::from_str(&text).map_err(|source| LoadError::Card {
+            path: card_path,
+            source,
+        })?;
+        let bad = |reason: String| LoadError::Weights {
+            path: weights.to_path_buf(),
+            kind: card.model.kind,
+            modes: card.model.modes,
+            reason,
+        };
+        if !weights.exists() {
+            return Err(LoadError::Read {
+                path: weights.to_path_buf(),
+                source: std::io::Error::from(std::io::ErrorKind::NotFound),
+            });
+        }
+        let tensors = candle_core::safetensors::load(weights, &Device::Cpu)
+            .map_err(|e| bad(e.to_string()))?;
+        let expected = tensors.len();
+        let vb = VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu);
+        let model = Model::new(card.model, vb).map_err(|e| bad(e.to_string()))?;
+        let used = train::parameter_count(card.model).map_err(|e| bad(e.to_string()))?;
+        if used != expected {
+            return Err(bad(format!(
+                "the file has {expected} tensors, the model {used}"
+            )));
+        }
+        Ok(Self { model, card })
+    }
+
+    /// From a model in memory (the trainer's).
+    pub fn new(model: Model, card: Card) -> Self {
+        Self { model, card }
+    }
+
+    /// The weights' card.
+    pub fn card(&self) -> &Card {
+        &self.card
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The N modes for one input: positions at 0.1 … 2 s and probabilities.
+    pub fn modes(
+        &self,
+        input: &PredictorInput,
+        bev: Option<&Bev>,
+    ) -> Result<Vec<(f64, Vec<[f64; 2]>)>, PredictError> {
+        let kind = self.model.config().kind;
+        let input_error = |e: features::FeatureError| PredictError::Input(e.to_string());
+        let device = Device::Cpu;
+        let history = if kind.motion() {
+            features::history(input).map_err(input_error)?
+        } else {
+            vec![0.0; HISTORY_STEPS * HISTORY_FEATURES]
+        };
+        let bev = if kind.context() {
+            let bev = bev.ok_or_else(|| {
+                PredictError::Input(format!("the {} model needs a BEV and none was given", kind.name()))
+            })?;
+            features::bev(bev).map_err(input_error)?
+        } else {
+            vec![0; 2 * BEV_CELLS * BEV_CELLS]
+        };
+        let base = features::ctra_base(input).map_err(input_error)?;
+        let model_error = |e: candle_core::Error| PredictError::Model(e.to_string());
+        let history = Tensor::from_vec(history, (1, HISTORY_STEPS, HISTORY_FEATURES), &device)
+            .map_err(model_error)?;
+        let bev = Tensor::from_vec(bev, (1, 2, BEV_CELLS, BEV_CELLS), &device)
+            .and_then(|t| t.to_dtype(DType::F32))
+            .map_err(model_error)?;
+        let base = Tensor::from_vec(base, (1, FUTURE_STEPS, 2), &device).map_err(model_error)?;
+        let out = self.model.forward(&history, &bev, &base).map_err(model_error)?;
+        let probabilities = candle_nn::ops::softmax_last_dim(&out.logits)
+            .and_then(|p| p.squeeze(0)?.to_vec1::<f32>())
+            .map_err(model_error)?;
+        let positions = out
+            .positions
+            .squeeze(0)
+            .and_then(|p| p.to_vec3::<f32>())
+            .map_err(model_error)?;
+        let modes: Vec<(f64, Vec<[f64; 2]>)> = probabilities
+            .iter()
+            .zip(positions)
+            .map(|(&p, points)| {
+                (
+                    f64::from(p),
+                    points.iter().map(|xy| [f64::from(xy[0]), f64::from(xy[1])]).collect(),
+                )
+            })
+            .collect();
+        if modes
+            .iter()
+            .any(|(p, pts)| !p.is_finite() || pts.iter().flatten().any(|v| !v.is_finite()))
+        {
+            return Err(PredictError::Model("the model's output is not finite".into()));
+        }
+        Ok(modes)
+    }
+}
+
+impl Predictor for Learned {
+    fn predict(
+        &mut self,
+        input: &PredictorInput,
+        bev: Option<&Bev>,
+        horizon: &Horizon,
+    ) -> Result<Vec<Trajectory>, PredictError> {
+        let longest = STEP_S * FUTURE_STEPS as f64;
+        if horizon.duration().as_secs_f64() > longest + 1e-9 {
+            return Err(PredictError::Input(format!(
+                "a horizon of {:?}: the model predicts {longest} s",
+                horizon.duration()
+            )));
+        }
+        let start = input.samples.last().ok_or(PredictError::EmptyHistory)?.state;
+        let modes = self.modes(input, bev)?;
+        // The probabilities are f32 softmax outputs; they sum to 1 within
+        // float error, and the wire wants it within its tolerance.
+        let sum: f64 = modes.iter().map(|(p, _)| p).sum();
+        Ok(modes
+            .into_iter()
+            .map(|(p, points)| Trajectory {
+                probability: p / sum,
+                points: resample(&start, &points, horizon),
+            })
+            .collect())
+    }
+}
+
+/// A mode's points (0.1 … 2 s, with the anchor at t = 0 before them) at the
+/// horizon's times, linearly interpolated; yaw along the path, speed from
+/// the spacing.
+fn resample(
+    start: &vehicle_control::PlanarState,
+    points: &[[f64; 2]],
+    horizon: &Horizon,
+) -> Vec<TrajectoryPoint> {
+    let mut path = Vec::with_capacity(points.len() + 1);
+    path.push([start.x, start.y]);
+    path.extend_from_slice(points);
+    let at = |t: f64| {
+        let f = (t / STEP_S).clamp(0.0, (path.len() - 1) as f64);
+        let i = (f.floor() as usize).min(path.len() - 2);
+        let w = f - i as f64;
+        let (a, b) = (path[i], path[i + 1]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        (a[0] + w * dx, a[1] + w * dy, dx, dy)
+    };
+    let mut yaw = start.yaw;
+    horizon
+        .times()
+        .map(|t| {
+            let (x, y, dx, dy) = at(t);
+            let step = dx.hypot(dy);
+            // A standing car keeps its heading.
+            if step > 1e-3 {
+                yaw = dy.atan2(dx);
+            }
+            TrajectoryPoint {
+                t,
+                x,
+                y,
+                yaw: if t == 0.0 { start.yaw } else { yaw },
+                speed: if t == 0.0 { start.speed.max(0.0) } else { step / STEP_S },
+            }
+        })
+        .collect()
+}
