@@ -32,8 +32,8 @@ use serde::Serialize;
 use station_core::metrics::LapMetrics;
 use station_core::operator::{Cohort, Participant};
 
-use crate::{LabError, PredictorSpec};
 use crate::batch::{Delay, Job, run_batch};
+use crate::{LabError, PredictorSpec};
 
 /// The operator's parameters the calibration fits (as factors on every
 /// participant's value).

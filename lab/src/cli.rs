@@ -208,10 +208,13 @@ impl PredictorArgs {
         Ok(match self.predictor {
             predictor::Choice::Ctra => PredictorSpec::Ctra,
             predictor::Choice::Learned(kind) => {
-                let path = self.weights.clone().unwrap_or_else(|| predictor::shipped(kind));
-                PredictorSpec::Learned(
+                let path = self
+                    .weights
+                    .clone()
+                    .unwrap_or_else(|| predictor::shipped(kind));
+                PredictorSpec::Learned(Box::new(
                     predictor::Learned::load(&path).context("--predictor")?,
-                )
+                ))
             }
         })
     }

@@ -11,10 +11,10 @@ use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Cohort;
 
-use crate::{LabError, PredictorSpec};
 use crate::batch::{Delay, Job, run_batch};
 use crate::stats::{self, Metric, RunRow, valid_spread};
 use crate::study::{PREDICTOR, StudyRun};
+use crate::{LabError, PredictorSpec};
 
 /// DC before PTGC.
 fn order(mode: ControlMode) -> u8 {

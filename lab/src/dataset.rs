@@ -89,7 +89,11 @@ pub fn sample_operator(cohort: &Cohort, name: String, rng: &mut StdRng) -> Parti
             (lo.min(v), hi.max(v))
         });
         if let Some(v) = p.field_mut(field) {
-            *v = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+            *v = if hi > lo {
+                rng.random_range(lo..=hi)
+            } else {
+                lo
+            };
         }
     }
     p
@@ -118,7 +122,11 @@ pub fn laps(config: &DatasetConfig) -> Vec<Lap> {
 
 /// The road network of a lap.
 pub fn network(seed: u64, road: u32) -> road::RoadNetwork {
-    let kind = if road % 2 == 0 { Kind::Loop } else { Kind::Fork };
+    let kind = if road.is_multiple_of(2) {
+        Kind::Loop
+    } else {
+        Kind::Fork
+    };
     generate::network(kind, seed.wrapping_add(u64::from(road)))
 }
 

@@ -16,6 +16,7 @@ pub mod calibrate;
 pub mod cli;
 pub mod compare;
 pub mod dataset;
+pub mod fig4;
 pub mod predict_cli;
 pub mod report;
 pub mod stats;
@@ -28,6 +29,7 @@ use std::time::Duration;
 
 use nalgebra::Point2;
 use netem::delay::{DelayProcess, DelaySpec};
+use predictor::{Fallback, FallbackNotices, Learned};
 use protocol::{
     Command, ControlAction, ControlMode, Id, IdError, ReplyStatus, StationStamp, VehicleStamp,
     VehicleState,
@@ -36,12 +38,11 @@ use road::{Centerline, RoadNetwork};
 use station_core::metrics::{LapMetrics, LapRecorder, Sample};
 use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
+use vehicle_control::PlanarState;
 use vehicle_control::agent::{AgentConfig, AgentCore, Boot, CommandError};
 use vehicle_control::aligner::HistoryError;
-use predictor::{Fallback, FallbackNotices, Learned};
 use vehicle_control::bev::{Bev, BevConfig};
 use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor, PredictorInput};
-use vehicle_control::PlanarState;
 use vehicle_control::stanley::StanleyError;
 use vehicle_control::vehicle::CarState;
 use vehicle_control::vehicle_clock;
@@ -84,7 +85,7 @@ pub enum PredictorSpec {
     Ctra,
     /// A learned model, CTRA where it cannot predict; the car's LiDAR gives
     /// it a BEV at every command.
-    Learned(Learned),
+    Learned(Box<Learned>),
 }
 
 impl PredictorSpec {
@@ -232,9 +233,12 @@ pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
         PredictorSpec::Ctra => (None, None),
         PredictorSpec::Learned(learned) => {
             let params = SimConfig::default().vehicle;
-            let f = Fallback::new(learned.clone(), Ctra::for_vehicle(&params));
+            let f = Fallback::new((**learned).clone(), Ctra::for_vehicle(&params));
             let notices = f.notices();
-            (Some(Box::new(f) as Box<dyn Predictor + Send>), Some(notices))
+            (
+                Some(Box::new(f) as Box<dyn Predictor + Send>),
+                Some(notices),
+            )
         }
     };
     let mut lap = LockStep::new(config, predictor, config.predictor.needs_bev())?;
@@ -242,13 +246,17 @@ pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
     Ok(lap.result(fallbacks.as_deref()))
 }
 
+/// One input the predictor was given, with the BEV beside it pooled for
+/// the models.
+pub type Seen = (PredictorInput, Vec<u8>);
+
 /// What a run with [`run_capturing`] saw: every input the predictor was
 /// given with the BEV beside it (pooled for the models), and the car's
 /// state at every publication (20 Hz), by vehicle stamp.
 #[derive(Debug, Clone, Default)]
 pub struct Captured {
     /// Predictor inputs and their pooled BEVs, in order.
-    pub inputs: Vec<(PredictorInput, Vec<u8>)>,
+    pub inputs: Vec<Seen>,
     /// (stamp ns, world state) at each publication.
     pub states: Vec<(u64, PlanarState)>,
 }
@@ -256,7 +264,7 @@ pub struct Captured {
 /// CTRA, recording what it was asked.
 struct Capturing {
     ctra: Ctra,
-    seen: Arc<Mutex<Vec<(PredictorInput, Vec<u8>)>>>,
+    seen: Arc<Mutex<Vec<Seen>>>,
 }
 
 impl Predictor for Capturing {

@@ -98,7 +98,10 @@ struct TrainArgs {
     #[arg(long)]
     resume: bool,
     /// What the data was driven by, for the card.
-    #[arg(long, default_value = "station-core/cohort/default.toml (calibrated operator)")]
+    #[arg(
+        long,
+        default_value = "station-core/cohort/default.toml (calibrated operator)"
+    )]
     operator_model: String,
     /// Where to write the weights (the card goes beside them).
     #[arg(long)]
@@ -113,7 +116,8 @@ struct EvalArgs {
     /// Weights to evaluate (default: the shipped M, C and MC).
     #[arg(long)]
     weights: Vec<PathBuf>,
-    /// Where to write `table1.md`, `table1.csv`, `table2.md`, `table2.csv`.
+    /// Where to write `table1.md`, `table1.csv`, `table2.md`, `table2.csv`
+    /// and Fig. 4 (`fig4-predicted-trajectories.png`).
     #[arg(long, default_value = "out/predictor/eval")]
     out: PathBuf,
 }
@@ -148,8 +152,24 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     windows.save(&args.out)?;
+    let about = format!(
+        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --stride {}{}: {} windows",
+        args.roads,
+        args.seed,
+        args.delayed_share,
+        args.stride,
+        args.cohort
+            .as_ref()
+            .map_or(String::new(), |c| format!(" --cohort {}", c.display())),
+        windows.len()
+    );
+    std::fs::write(about_path(&args.out), &about)?;
     let bytes = std::fs::metadata(&args.out)?.len();
-    let count = |s: Split| (0..windows.len()).filter(|&i| split_of(windows.road[i]) == s).count();
+    let count = |s: Split| {
+        (0..windows.len())
+            .filter(|&i| split_of(windows.road[i]) == s)
+            .count()
+    };
     println!(
         "{} windows ({} train, {} validation, {} test) from {} roads in {:.0} s; {} ({:.1} MB)",
         windows.len(),
@@ -164,9 +184,17 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Where `dataset` says how it made a windows file.
+fn about_path(windows: &Path) -> PathBuf {
+    windows.with_extension("txt")
+}
+
 fn load_windows(path: &Path) -> anyhow::Result<Windows> {
     Windows::load(path).with_context(|| {
-        format!("reading the windows (make them with `ptgc-predict dataset --out {}`)", path.display())
+        format!(
+            "reading the windows (make them with `ptgc-predict dataset --out {}`)",
+            path.display()
+        )
     })
 }
 
@@ -185,7 +213,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         kind: args.model,
         modes: args.modes,
     };
-    let out = args.out.clone().unwrap_or_else(|| predictor::shipped(args.model));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| predictor::shipped(args.model));
     let config = TrainConfig {
         model,
         epochs: args.epochs,
@@ -231,7 +262,11 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     let batches = train.len().div_ceil(args.batch) as u64;
     while trainer.epochs_done < args.epochs {
         let started = Instant::now();
-        let bar = progress_bar_of(batches, &format!("epoch {}", trainer.epochs_done + 1), "batches")?;
+        let bar = progress_bar_of(
+            batches,
+            &format!("epoch {}", trainer.epochs_done + 1),
+            "batches",
+        )?;
         let report = trainer.epoch(&train, &validation, |_, _| bar.inc(1))?;
         bar.finish_and_clear();
         spent += started.elapsed().as_secs_f64();
@@ -240,8 +275,11 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             model,
             operator_model: args.operator_model.clone(),
             data: format!(
-                "{} ({} training windows, {} validation; split 3:1:1 by road)",
+                "{} ({}; {} training windows, {} validation; split 3:1:1 by road)",
                 args.data.display(),
+                std::fs::read_to_string(about_path(&args.data))
+                    .unwrap_or_else(|_| "made by an unknown command".to_owned())
+                    .trim(),
                 train.len(),
                 validation.len()
             ),
@@ -265,7 +303,11 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             ),
         );
     }
-    println!("written {} and its card ({:.0} s of training)", out.display(), spent);
+    println!(
+        "written {} and its card ({:.0} s of training)",
+        out.display(),
+        spent
+    );
     Ok(())
 }
 
@@ -345,7 +387,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     } else {
         args.weights.clone()
     };
-    let mut rows = vec![errors("CTRA", &test, &ctra_predictions(&test))];
+    let ctra = ctra_predictions(&test);
+    let mut rows = vec![errors("CTRA", &test, &ctra)];
+    let mut figure = vec![("CTRA".to_owned(), ctra)];
     for path in &weights {
         let learned = Learned::load(path)?;
         let name = format!(
@@ -353,7 +397,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
             learned.card().model.kind.name().to_uppercase(),
             learned.card().model.modes
         );
-        rows.push(errors(&name, &test, &predict_all(learned.model(), &test)?));
+        let predictions = predict_all(learned.model(), &test)?;
+        rows.push(errors(&name, &test, &predictions));
+        figure.push((name, predictions));
     }
     let (md1, csv1, md2, csv2) = tables(&rows, test.len());
     print!("{md1}\n{md2}");
@@ -361,6 +407,9 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     write_file(&args.out.join("table1.csv"), &csv1)?;
     write_file(&args.out.join("table2.md"), &md2)?;
     write_file(&args.out.join("table2.csv"), &csv2)?;
+    let fig4 = args.out.join("fig4-predicted-trajectories.png");
+    crate::fig4::draw(&fig4, &test, &figure)?;
+    println!("written {}", fig4.display());
     Ok(())
 }
 
@@ -378,10 +427,25 @@ pub fn tables(rows: &[Errors], windows: usize) -> (String, String, String, Strin
     );
     let mut csv2 = String::from("model,above_1,above_1.5,above_2,above_2.5,above_3\n");
     for r in rows {
-        let cells: Vec<String> = r.table1.iter().flat_map(|(a, f)| [a, f]).map(|v| format!("{v:.2}")).collect();
-        let _ = writeln!(md1, "| {} | {} | {:.2} |", r.name, cells.join(" | "), r.min_ade);
+        let cells: Vec<String> = r
+            .table1
+            .iter()
+            .flat_map(|(a, f)| [a, f])
+            .map(|v| format!("{v:.2}"))
+            .collect();
+        let _ = writeln!(
+            md1,
+            "| {} | {} | {:.2} |",
+            r.name,
+            cells.join(" | "),
+            r.min_ade
+        );
         let _ = writeln!(csv1, "{},{},{:.4}", r.name, cells.join(","), r.min_ade);
-        let shares: Vec<String> = r.table2.iter().map(|s| format!("{:.1} %", 100.0 * s)).collect();
+        let shares: Vec<String> = r
+            .table2
+            .iter()
+            .map(|s| format!("{:.1} %", 100.0 * s))
+            .collect();
         let _ = writeln!(md2, "| {} | {} |", r.name, shares.join(" | "));
         let raw: Vec<String> = r.table2.iter().map(|s| format!("{s:.4}")).collect();
         let _ = writeln!(csv2, "{},{}", r.name, raw.join(","));

@@ -365,7 +365,7 @@ pub struct DrivenPath {
 static FONT: OnceLock<Result<(), String>> = OnceLock::new();
 
 /// Registers the font once for the PNGs' text.
-fn font() -> Result<(), ReportError> {
+pub(crate) fn font() -> Result<(), ReportError> {
     let path = std::env::var("PTGC_FONT")
         .unwrap_or_else(|_| "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".to_owned());
     FONT.get_or_init(|| {

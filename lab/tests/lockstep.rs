@@ -9,7 +9,7 @@ use netem::delay::DelaySpec;
 use netem::radio::RadioSpec;
 use protocol::ControlMode;
 use ptgc_lab::table::{TableConfig, TableRun, run_table};
-use ptgc_lab::{RunConfig, run};
+use ptgc_lab::{PredictorSpec, RunConfig, run};
 use road::RoadNetwork;
 use station_core::operator::Cohort;
 
@@ -90,6 +90,7 @@ fn runs(levels_ms: Vec<u64>, mode: ControlMode) -> Vec<TableRun> {
         repetitions: 1,
         network: RoadNetwork::paper_test_road(),
         threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+        predictor: PredictorSpec::Ctra,
     };
     run_table(&config)
         .unwrap()

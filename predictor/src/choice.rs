@@ -2,8 +2,8 @@
 //! ones' fallback to CTRA.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use protocol::Trajectory;
 use vehicle_control::bev::Bev;

@@ -29,7 +29,9 @@ pub const SCALE_M: f64 = 10.0;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FeatureError {
     /// The history is not 21 samples 0.1 s apart ending at the anchor.
-    #[error("the history has {got} samples, the model needs {HISTORY_STEPS} at 0.1 s ending at the anchor")]
+    #[error(
+        "the history has {got} samples, the model needs {HISTORY_STEPS} at 0.1 s ending at the anchor"
+    )]
     HistoryLength {
         /// Samples given.
         got: usize,
@@ -55,7 +57,9 @@ pub enum FeatureError {
         value: f64,
     },
     /// The BEV is empty or its size does not pool to [`BEV_CELLS`].
-    #[error("the BEV is {size} × {size} cells with {ground} ground and {non_ground} non-ground values; the model needs a multiple of {BEV_CELLS} on each side, both channels full")]
+    #[error(
+        "the BEV is {size} × {size} cells with {ground} ground and {non_ground} non-ground values; the model needs a multiple of {BEV_CELLS} on each side, both channels full"
+    )]
     Bev {
         /// Its side.
         size: usize,
@@ -126,8 +130,13 @@ pub fn ctra_base(input: &PredictorInput) -> Result<Vec<f32>, FeatureError> {
     let mut ctra = Ctra::for_vehicle(&VehicleParams::default());
     let modes = ctra
         .predict(input, None, &Horizon::default())
-        .map_err(|_| FeatureError::HistoryLength { got: input.samples.len() })?;
-    let points = modes.first().map(|m| m.points.as_slice()).unwrap_or_default();
+        .map_err(|_| FeatureError::HistoryLength {
+            got: input.samples.len(),
+        })?;
+    let points = modes
+        .first()
+        .map(|m| m.points.as_slice())
+        .unwrap_or_default();
     let base: Vec<f32> = points
         .iter()
         .skip(1)
@@ -230,7 +239,14 @@ mod tests {
         input.samples[3].state.speed = f64::NAN;
         let e = history(&input).unwrap_err();
         assert!(
-            matches!(e, FeatureError::NotFinite { index: 3, field: "speed", .. }),
+            matches!(
+                e,
+                FeatureError::NotFinite {
+                    index: 3,
+                    field: "speed",
+                    ..
+                }
+            ),
             "{e}"
         );
         input.samples.pop();

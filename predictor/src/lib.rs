@@ -11,11 +11,11 @@
 //! touches a socket; files are read only by [`Learned::load`] and written by
 //! the trainer.
 
+mod choice;
 pub mod features;
 pub mod loss;
 pub mod model;
 pub mod train;
-mod choice;
 
 pub use choice::{Choice, Fallback, FallbackNotices};
 
@@ -30,6 +30,9 @@ use vehicle_control::predictor::{Horizon, PredictError, Predictor, PredictorInpu
 
 use features::{BEV_CELLS, FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, STEP_S};
 pub use model::{Kind, Model, ModelConfig};
+
+/// The slowest anchor the models predict for, m/s (slower: CTRA).
+pub const MIN_SPEED: f64 = 2.0;
 
 /// The weights shipped in the repository, by model.
 pub fn shipped(kind: Kind) -> PathBuf {
@@ -104,6 +107,9 @@ pub enum LoadError {
     },
 }
 
+/// One predicted mode: its probability and its positions at 0.1 … 2 s, m.
+pub type Mode = (f64, Vec<[f64; 2]>);
+
 /// A model with its weights, ready to predict (a clone shares them).
 #[derive(Debug, Clone)]
 pub struct Learned {
@@ -169,9 +175,23 @@ impl Learned {
         &self,
         input: &PredictorInput,
         bev: Option<&Bev>,
-    ) -> Result<Vec<(f64, Vec<[f64; 2]>)>, PredictError> {
+    ) -> Result<Vec<Mode>, PredictError> {
         let kind = self.model.config().kind;
         let input_error = |e: features::FeatureError| PredictError::Input(e.to_string());
+        // The windows it learned from start 3 s into a lap, with a command
+        // at every sample and the car under way: outside that (a lease's
+        // first seconds, a standing car) its output means nothing.
+        if input.samples.iter().any(|s| s.command.is_none()) {
+            return Err(PredictError::Input(
+                "the history goes back before the lease's first command; the model learned only from full histories".into(),
+            ));
+        }
+        let speed = input.samples.last().map_or(0.0, |s| s.state.speed);
+        if speed < MIN_SPEED {
+            return Err(PredictError::Input(format!(
+                "the car is at {speed:.2} m/s; the model learned only from a car under way (at least {MIN_SPEED} m/s)"
+            )));
+        }
         let device = Device::Cpu;
         let history = if kind.motion() {
             features::history(input).map_err(input_error)?
@@ -180,7 +200,10 @@ impl Learned {
         };
         let bev = if kind.context() {
             let bev = bev.ok_or_else(|| {
-                PredictError::Input(format!("the {} model needs a BEV and none was given", kind.name()))
+                PredictError::Input(format!(
+                    "the {} model needs a BEV and none was given",
+                    kind.name()
+                ))
             })?;
             features::bev(bev).map_err(input_error)?
         } else {
@@ -194,7 +217,10 @@ impl Learned {
             .and_then(|t| t.to_dtype(DType::F32))
             .map_err(model_error)?;
         let base = Tensor::from_vec(base, (1, FUTURE_STEPS, 2), &device).map_err(model_error)?;
-        let out = self.model.forward(&history, &bev, &base).map_err(model_error)?;
+        let out = self
+            .model
+            .forward(&history, &bev, &base)
+            .map_err(model_error)?;
         let probabilities = candle_nn::ops::softmax_last_dim(&out.logits)
             .and_then(|p| p.squeeze(0)?.to_vec1::<f32>())
             .map_err(model_error)?;
@@ -203,13 +229,16 @@ impl Learned {
             .squeeze(0)
             .and_then(|p| p.to_vec3::<f32>())
             .map_err(model_error)?;
-        let modes: Vec<(f64, Vec<[f64; 2]>)> = probabilities
+        let modes: Vec<Mode> = probabilities
             .iter()
             .zip(positions)
             .map(|(&p, points)| {
                 (
                     f64::from(p),
-                    points.iter().map(|xy| [f64::from(xy[0]), f64::from(xy[1])]).collect(),
+                    points
+                        .iter()
+                        .map(|xy| [f64::from(xy[0]), f64::from(xy[1])])
+                        .collect(),
                 )
             })
             .collect();
@@ -217,7 +246,9 @@ impl Learned {
             .iter()
             .any(|(p, pts)| !p.is_finite() || pts.iter().flatten().any(|v| !v.is_finite()))
         {
-            return Err(PredictError::Model("the model's output is not finite".into()));
+            return Err(PredictError::Model(
+                "the model's output is not finite".into(),
+            ));
         }
         Ok(modes)
     }
@@ -237,7 +268,11 @@ impl Predictor for Learned {
                 horizon.duration()
             )));
         }
-        let start = input.samples.last().ok_or(PredictError::EmptyHistory)?.state;
+        let start = input
+            .samples
+            .last()
+            .ok_or(PredictError::EmptyHistory)?
+            .state;
         let modes = self.modes(input, bev)?;
         // The probabilities are f32 softmax outputs; they sum to 1 within
         // float error, and the wire wants it within its tolerance.
@@ -286,7 +321,11 @@ fn resample(
                 x,
                 y,
                 yaw: if t == 0.0 { start.yaw } else { yaw },
-                speed: if t == 0.0 { start.speed.max(0.0) } else { step / STEP_S },
+                speed: if t == 0.0 {
+                    start.speed.max(0.0)
+                } else {
+                    step / STEP_S
+                },
             }
         })
         .collect()

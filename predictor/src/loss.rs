@@ -9,7 +9,11 @@ use crate::model::Output;
 pub fn mode_distances(positions: &Tensor, truth: &Tensor) -> Result<Tensor> {
     let diff = positions.broadcast_sub(&truth.unsqueeze(1)?)?;
     // A small ε keeps the gradient of √ finite where a point is exact.
-    diff.sqr()?.sum(D::Minus1)?.affine(1.0, 1e-6)?.sqrt()?.sum(D::Minus1)
+    diff.sqr()?
+        .sum(D::Minus1)?
+        .affine(1.0, 1e-6)?
+        .sqrt()?
+        .sum(D::Minus1)
 }
 
 /// The loss of a batch and its parts.
@@ -30,7 +34,10 @@ pub fn loss(output: &Output, truth: &Tensor, alpha: f64) -> Result<Loss> {
     let distances = mode_distances(&output.positions, truth)?;
     // j* of eq. 8: the selection carries no gradient.
     let closest = distances.detach().argmin_keepdim(D::Minus1)?;
-    let regression = distances.gather(&closest, D::Minus1)?.mean_all()?.affine(1.0 / steps, 0.0)?;
+    let regression = distances
+        .gather(&closest, D::Minus1)?
+        .mean_all()?
+        .affine(1.0 / steps, 0.0)?;
     let classification = candle_nn::loss::cross_entropy(&output.logits, &closest.squeeze(1)?)?;
     let total = (&regression + classification.affine(alpha, 0.0)?)?;
     Ok(Loss {
@@ -50,9 +57,16 @@ mod tests {
         let d = Device::Cpu;
         // Two modes of two points: mode 1 is exact, mode 0 is 3 m off at each.
         let truth = Tensor::new(&[[[1f32, 0.0], [2.0, 0.0]]], &d).unwrap();
-        let positions = Tensor::new(&[[[[1f32, 3.0], [2.0, 3.0]], [[1.0, 0.0], [2.0, 0.0]]]], &d).unwrap();
-        let dist = mode_distances(&positions, &truth).unwrap().to_vec2::<f32>().unwrap();
-        assert!((dist[0][0] - 6.0).abs() < 1e-3 && dist[0][1] < 1e-2, "{dist:?}");
+        let positions =
+            Tensor::new(&[[[[1f32, 3.0], [2.0, 3.0]], [[1.0, 0.0], [2.0, 0.0]]]], &d).unwrap();
+        let dist = mode_distances(&positions, &truth)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        assert!(
+            (dist[0][0] - 6.0).abs() < 1e-3 && dist[0][1] < 1e-2,
+            "{dist:?}"
+        );
         // Equal logits: L_class = ln 2; L_re ≈ 0 (mode 1 is exact).
         let logits = Tensor::new(&[[0f32, 0.0]], &d).unwrap();
         let out = Output { positions, logits };

@@ -152,7 +152,11 @@ impl Context {
             down8: conv2d(16, 32, 2, stride(2), vb.pp("down8"))?,
             block8: Block::new(32, vb.pp("block8"))?,
             down4: conv2d(32, 64, 2, stride(2), vb.pp("down4"))?,
-            out: linear(64 * (BEV_CELLS / 16) * (BEV_CELLS / 16), CONTEXT, vb.pp("out"))?,
+            out: linear(
+                64 * (BEV_CELLS / 16) * (BEV_CELLS / 16),
+                CONTEXT,
+                vb.pp("out"),
+            )?,
         })
     }
 
@@ -179,7 +183,9 @@ pub struct Model {
 
 impl std::fmt::Debug for Model {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Model").field("config", &self.config).finish()
+        f.debug_struct("Model")
+            .field("config", &self.config)
+            .finish()
     }
 }
 
@@ -199,9 +205,18 @@ impl Model {
         if config.modes == 0 {
             candle_core::bail!("a model needs at least one mode");
         }
-        let motion = config.kind.motion().then(|| Motion::new(vb.pp("motion"))).transpose()?;
-        let context = config.kind.context().then(|| Context::new(vb.pp("context"))).transpose()?;
-        let features = if motion.is_some() { MOTION } else { 0 } + if context.is_some() { CONTEXT } else { 0 };
+        let motion = config
+            .kind
+            .motion()
+            .then(|| Motion::new(vb.pp("motion")))
+            .transpose()?;
+        let context = config
+            .kind
+            .context()
+            .then(|| Context::new(vb.pp("context")))
+            .transpose()?;
+        let features =
+            if motion.is_some() { MOTION } else { 0 } + if context.is_some() { CONTEXT } else { 0 };
         Ok(Self {
             config,
             motion,

@@ -11,8 +11,8 @@ use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
-use rand::{RngExt as _, SeedableRng};
 use rand::seq::SliceRandom;
+use rand::{RngExt as _, SeedableRng};
 use vehicle_control::PlanarState;
 use vehicle_control::aligner::StateSample;
 use vehicle_control::predictor::{CommandInput, HistorySample, PredictorInput};
@@ -112,9 +112,15 @@ impl Windows {
         };
         let d = Device::Cpu;
         let tensors = [
-            ("history", Tensor::from_slice(&self.history, (n, HISTORY_LEN), &d)),
+            (
+                "history",
+                Tensor::from_slice(&self.history, (n, HISTORY_LEN), &d),
+            ),
             ("bev", Tensor::from_slice(&self.bev, (n, BEV_LEN), &d)),
-            ("future", Tensor::from_slice(&self.future, (n, FUTURE_LEN), &d)),
+            (
+                "future",
+                Tensor::from_slice(&self.future, (n, FUTURE_LEN), &d),
+            ),
             ("road", Tensor::from_slice(&self.road, n, &d)),
         ];
         let mut map = HashMap::new();
@@ -130,7 +136,8 @@ impl Windows {
             path: path.display().to_string(),
             reason,
         };
-        let map = candle_core::safetensors::load(path, &Device::Cpu).map_err(|e| err(e.to_string()))?;
+        let map =
+            candle_core::safetensors::load(path, &Device::Cpu).map_err(|e| err(e.to_string()))?;
         let get = |name: &str| {
             map.get(name)
                 .ok_or_else(|| err(format!("no tensor {name:?}: not a windows file")))
@@ -147,7 +154,7 @@ impl Windows {
         if w.history.len() != n * HISTORY_LEN
             || w.bev.len() != n * BEV_LEN
             || w.future.len() != n * FUTURE_LEN
-            {
+        {
             return Err(err(format!("columns of different lengths for {n} windows")));
         }
         Ok(w)
@@ -210,7 +217,11 @@ impl Windows {
         let mut f = Vec::with_capacity(b * FUTURE_LEN);
         for &i in indices {
             h.extend_from_slice(&self.history[i * HISTORY_LEN..][..HISTORY_LEN]);
-            v.extend(self.bev[i * BEV_LEN..][..BEV_LEN].iter().map(|&x| f32::from(x)));
+            v.extend(
+                self.bev[i * BEV_LEN..][..BEV_LEN]
+                    .iter()
+                    .map(|&x| f32::from(x)),
+            );
             base.extend(
                 features::ctra_base(&self.input(i))
                     .map_err(|e| candle_core::Error::Msg(format!("window {i}: {e}")))?,
@@ -259,7 +270,10 @@ pub struct EpochReport {
 /// Tensors a model of `config` has.
 pub fn parameter_count(config: ModelConfig) -> candle_core::Result<usize> {
     let map = VarMap::new();
-    Model::new(config, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu))?;
+    Model::new(
+        config,
+        VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu),
+    )?;
     Ok(map.all_vars().len())
 }
 
@@ -289,7 +303,10 @@ impl Trainer {
     /// hundredth of it).
     pub fn new(config: TrainConfig) -> candle_core::Result<Self> {
         let map = VarMap::new();
-        let model = Model::new(config.model, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu))?;
+        let model = Model::new(
+            config.model,
+            VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu),
+        )?;
         seeded_init(&map, config.seed)?;
         let optimizer = AdamW::new(
             map.all_vars(),
@@ -336,7 +353,9 @@ impl Trainer {
         mut step: impl FnMut(usize, usize),
     ) -> candle_core::Result<EpochReport> {
         let mut order: Vec<usize> = (0..train.len()).collect();
-        let mut rng = rand::rngs::StdRng::seed_from_u64(self.config.seed.wrapping_add(self.epochs_done as u64));
+        let mut rng = rand::rngs::StdRng::seed_from_u64(
+            self.config.seed.wrapping_add(self.epochs_done as u64),
+        );
         order.shuffle(&mut rng);
         let batches = order.len().div_ceil(self.config.batch);
         let mut total = 0.0;
@@ -349,7 +368,8 @@ impl Trainer {
             step(k + 1, batches);
         }
         self.epochs_done += 1;
-        let (validation_loss, validation_min_ade_m) = validate(&self.model, validation, self.config.alpha)?;
+        let (validation_loss, validation_min_ade_m) =
+            validate(&self.model, validation, self.config.alpha)?;
         Ok(EpochReport {
             epoch: self.epochs_done,
             train_loss: total / batches.max(1) as f64,
@@ -362,7 +382,10 @@ impl Trainer {
 /// Redraws every variable of `map` from `seed`, in name order.
 fn seeded_init(map: &VarMap, seed: u64) -> candle_core::Result<()> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let vars = map.data().lock().map_err(|_| candle_core::Error::Msg("the variables are poisoned".into()))?;
+    let vars = map
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("the variables are poisoned".into()))?;
     let mut names: Vec<&String> = vars.keys().collect();
     names.sort();
     for name in names {
@@ -376,9 +399,15 @@ fn seeded_init(map: &VarMap, seed: u64) -> candle_core::Result<()> {
         }
         // The decoder's last layer starts small, so that a model with motion
         // starts at CTRA (its modes a little apart, so that each can win).
-        let shrink = if name.starts_with("decoder.out") { 0.01 } else { 1.0 };
+        let shrink = if name.starts_with("decoder.out") {
+            0.01
+        } else {
+            1.0
+        };
         let half = shrink * std * 3f32.sqrt();
-        let fresh: Vec<f32> = (0..values.len()).map(|_| rng.random_range(-half..half)).collect();
+        let fresh: Vec<f32> = (0..values.len())
+            .map(|_| rng.random_range(-half..half))
+            .collect();
         var.set(&Tensor::from_vec(fresh, var.shape(), &Device::Cpu)?)?;
     }
     Ok(())
@@ -422,7 +451,10 @@ pub fn predict_all(model: &Model, windows: &Windows) -> candle_core::Result<Pred
         for i in 0..batch {
             let modes: Vec<Vec<[f64; 2]>> = (0..n)
                 .map(|j| {
-                    all.get(i)?.get(j)?.to_vec2::<f64>().map(|pts| pts.iter().map(|xy| [xy[0], xy[1]]).collect())
+                    all.get(i)?
+                        .get(j)?
+                        .to_vec2::<f64>()
+                        .map(|pts| pts.iter().map(|xy| [xy[0], xy[1]]).collect())
                 })
                 .collect::<candle_core::Result<_>>()?;
             p.chosen.push(modes[best[i] as usize].clone());

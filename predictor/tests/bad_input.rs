@@ -16,7 +16,7 @@ use vehicle_control::PlanarState;
 use vehicle_control::aligner::StateSample;
 use vehicle_control::bev::Bev;
 use vehicle_control::predictor::{
-    CommandInput, Ctra, Horizon, HistorySample, PredictError, Predictor, PredictorInput,
+    CommandInput, Ctra, HistorySample, Horizon, PredictError, Predictor, PredictorInput,
 };
 use vehicle_control::vehicle::VehicleParams;
 
@@ -102,7 +102,10 @@ fn a_nan_in_the_history_is_named() {
         .unwrap_err();
     assert!(matches!(e, PredictError::Input(_)), "{e:?}");
     let text = e.to_string();
-    assert!(text.contains("history sample 7") && text.contains("yaw"), "{text}");
+    assert!(
+        text.contains("history sample 7") && text.contains("yaw"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -112,22 +115,37 @@ fn an_empty_or_missing_bev_is_named() {
         .predict(&turning(), Some(&Bev::empty()), &Horizon::default())
         .unwrap_err();
     assert!(e.to_string().contains("the BEV is 0 × 0"), "{e}");
-    let e = mc.predict(&turning(), None, &Horizon::default()).unwrap_err();
+    let e = mc
+        .predict(&turning(), None, &Horizon::default())
+        .unwrap_err();
     assert!(e.to_string().contains("needs a BEV"), "{e}");
     let odd = Bev {
         size: 100,
         ground: vec![0; 100 * 100],
         non_ground: vec![0; 100 * 100],
     };
-    assert!(mc.predict(&turning(), Some(&odd), &Horizon::default()).is_err());
+    assert!(
+        mc.predict(&turning(), Some(&odd), &Horizon::default())
+            .is_err()
+    );
     // M reads no BEV: it predicts without one.
-    assert!(shipped(Kind::M).predict(&turning(), None, &Horizon::default()).is_ok());
+    assert!(
+        shipped(Kind::M)
+            .predict(&turning(), None, &Horizon::default())
+            .is_ok()
+    );
 }
 
 #[test]
 fn a_horizon_past_two_seconds_is_refused() {
-    let long = Horizon::new(std::time::Duration::from_secs(3), std::time::Duration::from_millis(100)).unwrap();
-    let e = shipped(Kind::M).predict(&turning(), None, &long).unwrap_err();
+    let long = Horizon::new(
+        std::time::Duration::from_secs(3),
+        std::time::Duration::from_millis(100),
+    )
+    .unwrap();
+    let e = shipped(Kind::M)
+        .predict(&turning(), None, &long)
+        .unwrap_err();
     assert!(e.to_string().contains("horizon"), "{e}");
 }
 
@@ -138,7 +156,8 @@ fn weights_of_the_wrong_shape_or_none_are_clear_errors() {
     let weights = dir.path().join("mc.safetensors");
     let card = std::fs::read_to_string(Card::path(&predictor::shipped(Kind::Mc))).unwrap();
     std::fs::write(Card::path(&weights), &card).unwrap();
-    let mut tensors = candle_core::safetensors::load(predictor::shipped(Kind::Mc), &Device::Cpu).unwrap();
+    let mut tensors =
+        candle_core::safetensors::load(predictor::shipped(Kind::Mc), &Device::Cpu).unwrap();
     tensors.insert(
         "decoder.out.weight".into(),
         Tensor::zeros((3, 3), candle_core::DType::F32, &Device::Cpu).unwrap(),
@@ -153,7 +172,10 @@ fn weights_of_the_wrong_shape_or_none_are_clear_errors() {
     assert!(e.to_string().contains("do not fit a Mc model"), "{e}");
     // Not a safetensors file at all.
     std::fs::write(&weights, b"not weights").unwrap();
-    assert!(matches!(Learned::load(&weights).unwrap_err(), LoadError::Weights { .. }));
+    assert!(matches!(
+        Learned::load(&weights).unwrap_err(),
+        LoadError::Weights { .. }
+    ));
     // No file, no card.
     let e = Learned::load(&dir.path().join("none.safetensors")).unwrap_err();
     assert!(e.to_string().contains("none.toml"), "{e}");
@@ -170,7 +192,9 @@ fn the_fallback_plans_with_ctra_and_counts_it() {
     let notices = fallback.notices();
     let horizon = Horizon::default();
     // A good input: the model's N modes.
-    let ok = fallback.predict(&turning(), Some(&road_bev()), &horizon).unwrap();
+    let ok = fallback
+        .predict(&turning(), Some(&road_bev()), &horizon)
+        .unwrap();
     assert_eq!(ok.len(), modes);
     assert_eq!(notices.count(), 0);
     // No BEV: CTRA's one trajectory, counted, with the reason.

@@ -55,6 +55,8 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         camera,
         priority: realtime::Priority::Auto,
         stations: vec!["station1".to_owned()],
+        predictor: predictor::Choice::Ctra,
+        weights: None,
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());

@@ -69,6 +69,8 @@ impl Vehicle {
             camera: false,
             priority: realtime::Priority::Auto,
             stations: vec!["station1".to_owned()],
+            predictor: predictor::Choice::Ctra,
+            weights: None,
         }
     }
 

@@ -25,20 +25,20 @@ use std::time::{Duration, Instant};
 
 use camera::stream::{CameraStream, StreamError, StreamSettings};
 use nalgebra::Point2;
+use predictor::{Choice, Fallback, FallbackNotices, Learned};
 use protocol::refusals::Refusals;
 use protocol::session::{Endpoints, SessionError};
 use protocol::{ControlMode, Id, SafetyState, VehicleStamp};
 use recording::{RecordError, Recording, RecordingSummary};
 use road::{RoadError, RoadNetwork};
 use vehicle_control::agent::{AgentConfig, AgentCore, Boot, Step};
-use vehicle_control::gate::GateConfig;
-use predictor::{Choice, Fallback, FallbackNotices, Learned};
 use vehicle_control::bev::{Bev, BevConfig};
+use vehicle_control::gate::GateConfig;
 use vehicle_control::predictor::{Ctra, Predictor};
-use vehicle_control::vehicle::VehicleParams;
-use vehicle_sim::bev::BevRasterizer;
 use vehicle_control::stanley::StanleyError;
+use vehicle_control::vehicle::VehicleParams;
 use vehicle_control::vehicle_clock;
+use vehicle_sim::bev::BevRasterizer;
 use vehicle_sim::lidar::{Lidar, LidarConfig};
 use vehicle_sim::rig::vehicle_from_camera;
 use vehicle_sim::{Sim, SimConfig, SimError, SimEvent};
@@ -97,18 +97,25 @@ struct FallbackLog {
     last: Option<Instant>,
 }
 
-/// The predictor `options` ask for; for a learned one, its fallback count
-/// and, where it reads the BEV, the LiDAR for it.
-fn choose_predictor(
-    options: &NodeOptions,
-    params: &VehicleParams,
-) -> Result<(Box<dyn Predictor + Send>, Option<FallbackLog>, Option<Sensing>), NodeError> {
+/// The predictor for the core; for a learned one, its fallback count and,
+/// where it reads the BEV, the LiDAR for it.
+type Chosen = (
+    Box<dyn Predictor + Send>,
+    Option<FallbackLog>,
+    Option<Sensing>,
+);
+
+/// The predictor `options` ask for.
+fn choose_predictor(options: &NodeOptions, params: &VehicleParams) -> Result<Chosen, NodeError> {
     let ctra = Ctra::for_vehicle(params);
     let kind = match options.predictor {
         Choice::Ctra => return Ok((Box::new(ctra), None, None)),
         Choice::Learned(kind) => kind,
     };
-    let path = options.weights.clone().unwrap_or_else(|| predictor::shipped(kind));
+    let path = options
+        .weights
+        .clone()
+        .unwrap_or_else(|| predictor::shipped(kind));
     let learned = Learned::load(&path)?;
     tracing::info!(
         "predictor {} (N = {}) from {}, trained {} epochs on {}",

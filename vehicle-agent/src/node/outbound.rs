@@ -76,7 +76,11 @@ impl Node {
         };
         let count = log.notices.count();
         self.summary.fallbacks = count;
-        if count > log.logged && log.last.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+        if count > log.logged
+            && log
+                .last
+                .is_none_or(|t| t.elapsed() >= Duration::from_secs(1))
+        {
             tracing::warn!(
                 "the learned predictor could not predict {} more times, CTRA planned instead ({} in all): {}",
                 count - log.logged,
