@@ -27,7 +27,8 @@ use zenoh::qos::CongestionControl;
 static SERIAL: Mutex<()> = Mutex::new(());
 
 /// Run one Zenoh test alone (tests in this binary are serialised), on its own
-/// multi-thread runtime, bounded by 55 s (three tries of a delay test fit).
+/// multi-thread runtime, bounded by 90 s (three tries of a delay test and the
+/// pauses between them fit).
 fn serial<F: Future<Output = ()>>(f: F) {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // The endpoints run as the relay does: real-time where permitted. Threads inherit
@@ -44,7 +45,7 @@ fn serial<F: Future<Output = ()>>(f: F) {
         .build()
         .unwrap();
     rt.block_on(async {
-        tokio::time::timeout(Duration::from_secs(55), f)
+        tokio::time::timeout(Duration::from_secs(90), f)
             .await
             .expect("test timed out")
     });
@@ -339,6 +340,9 @@ struct HostWatch {
     thread: std::thread::JoinHandle<Vec<(Duration, Duration)>>,
 }
 
+/// Fewer judged rounds than this say little of the relay (a p99 rests on five).
+const JUDGED_AT_LEAST: usize = 500;
+
 /// A wake-up this late is a stall of the host.
 const STALL: Duration = Duration::from_millis(2);
 
@@ -372,7 +376,7 @@ impl HostWatch {
 /// matters to a trip when it overlaps its sending (the stamp is taken, the packet
 /// not yet sent) or the span from its scheduled arrival (`expected`, ms) to its
 /// real one (the relay released it, or the receiver read it, late). An error when
-/// stalls touched more than a tenth of the rounds: the run then says little of the
+/// fewer than [`JUDGED_AT_LEAST`] rounds are left: the run then says little of the
 /// relay.
 fn on_time(
     name: &str,
@@ -381,11 +385,10 @@ fn on_time(
     stalls: &[(Duration, Duration)],
 ) -> Result<Vec<bool>, String> {
     let margin = Duration::from_millis(1);
-    let touched = |a: Duration, b: Duration| stalls.iter().any(|(s, e)| *s < b && *e > a);
     let trip_ok = |sent: Duration, recv: Duration, expected_ms: f64| {
         let due = sent + Duration::from_secs_f64(expected_ms / 1e3);
-        !touched(sent.saturating_sub(margin), sent + margin)
-            && !touched(due.saturating_sub(margin), recv.max(due))
+        !touched(stalls, sent.saturating_sub(margin), sent + margin)
+            && !touched(stalls, due.saturating_sub(margin), recv.max(due))
     };
     let judged: Vec<bool> = rounds
         .iter()
@@ -395,17 +398,29 @@ fn on_time(
         })
         .collect();
     let left_out = judged.iter().filter(|j| !**j).count();
-    let longest = stalls.iter().map(|(s, e)| ms(*e - *s)).fold(0.0, f64::max);
     let what = format!(
-        "{name}: the host stalled {} times (longest {longest:.1} ms), touching {left_out} of {} rounds",
-        stalls.len(),
+        "{name}: {}, touching {left_out} of {} rounds",
+        stall_summary(stalls),
         rounds.len()
     );
     eprintln!("{what}; those are not judged");
-    if left_out * 10 > rounds.len() {
+    if rounds.len() - left_out < JUDGED_AT_LEAST {
         return Err(what);
     }
     Ok(judged)
+}
+
+/// Whether a stall overlaps the span from `a` to `b`.
+fn touched(stalls: &[(Duration, Duration)], a: Duration, b: Duration) -> bool {
+    stalls.iter().any(|(s, e)| *s < b && *e > a)
+}
+
+fn stall_summary(stalls: &[(Duration, Duration)]) -> String {
+    let longest = stalls.iter().map(|(s, e)| ms(*e - *s)).fold(0.0, f64::max);
+    format!(
+        "the host stalled {} times (longest {longest:.1} ms)",
+        stalls.len()
+    )
 }
 
 /// The values of the judged rounds.
@@ -417,11 +432,12 @@ fn judged(v: &[f64], judged: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-/// Tries a measurement up to three times, until one meets the timing criteria. A
-/// host busy with other work (a shared CI machine; seen: p99 +8 and +12 ms in two
-/// runs back to back, with the endpoints time-shared) slows the endpoints and the
-/// relay alike for seconds, longer than one stall the watch can leave out; a relay
-/// that is really off misses every run. Losses and early packets fail at once.
+/// Tries a measurement up to three times, until one meets the timing criteria,
+/// pausing a few seconds after a miss. A host busy with other work (a shared CI
+/// machine; seen: 500 stalls of up to 35 ms in 10 s, in three runs back to back)
+/// slows the endpoints and the relay alike for seconds, longer than one stall the
+/// watch can leave out; a relay that is really off misses every run. Losses and
+/// early packets fail at once.
 async fn up_to_three_times<F, Fut>(run: F)
 where
     F: Fn() -> Fut,
@@ -434,6 +450,7 @@ where
             Err(e) => {
                 eprintln!("missed the criteria ({e})");
                 missed.push(e);
+                tokio::time::sleep(Duration::from_secs(3)).await;
             }
         }
     }
@@ -564,9 +581,13 @@ fn zenoh_quic_one_way_delay_matches_rtt200_profile() {
     }));
 }
 
-async fn outage_recovers(proto: Proto) {
+/// An outage silences both directions, and traffic recovers to the profile. The
+/// silence and the losses fail at once; the recovered round trip is judged on the
+/// rounds no stall of the host touched, as the delay tests are.
+async fn outage_recovers(proto: Proto) -> Result<(), String> {
     let p = "delay = { kind = \"constant\", ms = 10 }";
     let b = bench(proto, p, p, true).await;
+    let watch = HostWatch::start(b.base);
     let ctl = b.relay.control_addr().unwrap();
     let outage_at: Arc<Mutex<Option<(Duration, Duration)>>> = Arc::default();
     let o2 = outage_at.clone();
@@ -582,6 +603,7 @@ async fn outage_recovers(proto: Proto) {
         }
     })
     .await;
+    let stalls = watch.stop();
     // The outage began somewhere between `before` and `o` (the request's round trip);
     // (o + 20 ms, before + 1500 ms) is certainly inside it.
     let (before, o) = outage_at.lock().unwrap().unwrap();
@@ -606,17 +628,32 @@ async fn outage_recovers(proto: Proto) {
         "traffic did not recover: {} rounds after the outage",
         after.len()
     );
-    // Back to the profile's 20 ms round trip (median: robust to scheduling hiccups).
-    let mut rtts: Vec<f64> = after
+    // Back to the profile's 20 ms round trip, on the rounds the host let run on time.
+    let on_time: Vec<&&Round> = after
+        .iter()
+        .filter(|r| !touched(&stalls, r.ping_sent, r.pong_recv))
+        .collect();
+    let what = format!(
+        "{}, touching {} of {} rounds after the outage",
+        stall_summary(&stalls),
+        after.len() - on_time.len(),
+        after.len()
+    );
+    eprintln!("{what}; those are not judged");
+    if on_time.len() < 20 {
+        return Err(what);
+    }
+    let mut rtts: Vec<f64> = on_time
         .iter()
         .map(|r| ms(r.pong_recv - r.ping_sent))
         .collect();
     rtts.sort_by(f64::total_cmp);
     let median = rtts[rtts.len() / 2];
-    assert!(
-        (20.0..25.0).contains(&median),
-        "median round trip after recovery {median} ms: {rtts:?}"
-    );
+    if !(20.0..25.0).contains(&median) {
+        return Err(format!(
+            "median round trip after recovery {median:.3} ms ({what}): {rtts:?}"
+        ));
+    }
     let during = rounds
         .iter()
         .filter(|r| r.ping_sent > o && r.ping_sent < end)
@@ -638,14 +675,15 @@ async fn outage_recovers(proto: Proto) {
             s.links[0].forward
         );
     }
+    Ok(())
 }
 
 #[test]
 fn zenoh_tcp_outage_silences_link_and_traffic_recovers() {
-    serial(outage_recovers(Proto::Tcp));
+    serial(up_to_three_times(|| outage_recovers(Proto::Tcp)));
 }
 
 #[test]
 fn zenoh_udp_outage_silences_link_and_traffic_recovers() {
-    serial(outage_recovers(Proto::Udp));
+    serial(up_to_three_times(|| outage_recovers(Proto::Udp)));
 }
