@@ -288,8 +288,9 @@ impl Predictor for Learned {
 }
 
 /// A mode's points (0.1 … 2 s, with the anchor at t = 0 before them) at the
-/// horizon's times, linearly interpolated; yaw along the path, speed from
-/// the spacing.
+/// horizon's times, linearly interpolated between knots; at each knot yaw
+/// along the path and speed from central differences (one-sided at the
+/// ends), the anchor's own at t = 0.
 fn resample(
     start: &vehicle_control::PlanarState,
     points: &[[f64; 2]],
@@ -298,35 +299,72 @@ fn resample(
     let mut path = Vec::with_capacity(points.len() + 1);
     path.push([start.x, start.y]);
     path.extend_from_slice(points);
-    let at = |t: f64| {
-        let f = (t / STEP_S).clamp(0.0, (path.len() - 1) as f64);
-        let i = (f.floor() as usize).min(path.len() - 2);
-        let w = f - i as f64;
-        let (a, b) = (path[i], path[i + 1]);
-        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        (a[0] + w * dx, a[1] + w * dy, dx, dy)
-    };
+    let last = path.len() - 1;
     let mut yaw = start.yaw;
+    let knots: Vec<(f64, f64)> = (0..=last)
+        .map(|k| {
+            if k == 0 {
+                return (start.yaw, start.speed.max(0.0));
+            }
+            let (a, b) = (path[k - 1], path[(k + 1).min(last)]);
+            let span = if k == last { 1.0 } else { 2.0 } * STEP_S;
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            // A standing car keeps its heading.
+            if dx.hypot(dy) > 1e-3 {
+                yaw = start.yaw + road::wrap_angle(dy.atan2(dx) - start.yaw);
+            }
+            (yaw, dx.hypot(dy) / span)
+        })
+        .collect();
     horizon
         .times()
         .map(|t| {
-            let (x, y, dx, dy) = at(t);
-            let step = dx.hypot(dy);
-            // A standing car keeps its heading.
-            if step > 1e-3 {
-                yaw = dy.atan2(dx);
-            }
+            let f = (t / STEP_S).clamp(0.0, last as f64);
+            let i = (f.floor() as usize).min(last - 1);
+            let w = f - i as f64;
+            let (a, b) = (path[i], path[i + 1]);
+            let ((ya, va), (yb, vb)) = (knots[i], knots[i + 1]);
             TrajectoryPoint {
                 t,
-                x,
-                y,
-                yaw: if t == 0.0 { start.yaw } else { yaw },
-                speed: if t == 0.0 {
-                    start.speed.max(0.0)
-                } else {
-                    step / STEP_S
-                },
+                x: a[0] + w * (b[0] - a[0]),
+                y: a[1] + w * (b[1] - a[1]),
+                yaw: road::wrap_angle(ya + w * road::wrap_angle(yb - ya)),
+                speed: va + w * (vb - va),
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn resampled_modes_head_along_the_path() {
+        // A circle of 20 m at 10 m/s: yaw ω·t, ω = 0.5 rad/s.
+        let (radius, omega) = (20.0, 0.5);
+        let points: Vec<[f64; 2]> = (1..=FUTURE_STEPS)
+            .map(|k| {
+                let a = omega * k as f64 * STEP_S;
+                [radius * a.sin(), radius * (1.0 - a.cos())]
+            })
+            .collect();
+        let start = vehicle_control::PlanarState {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+            speed: 10.0,
+        };
+        let horizon = Horizon::new(Duration::from_secs(2), Duration::from_millis(50)).unwrap();
+        let out = resample(&start, &points, &horizon);
+        assert_eq!(out.len(), 41);
+        // Central differences are exact on a circle; the last knot's is one-sided.
+        for p in out.iter().filter(|p| p.t <= 1.9 + 1e-9) {
+            assert!((p.yaw - omega * p.t).abs() < 2e-3, "{p:?}");
+            assert!((p.speed - 10.0).abs() < 0.05, "{p:?}");
+        }
+        let a = omega * 2.0;
+        assert!((out[40].x - radius * a.sin()).abs() < 1e-9);
+    }
 }

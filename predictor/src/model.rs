@@ -171,6 +171,34 @@ impl Context {
     }
 }
 
+/// The decoder's trajectories are smooth: each is the least-squares fit of
+/// the raw output by polynomials in t (a car's path over 2 s is), so that
+/// the tracker's heading and curvature along it are not the noise of 20
+/// free points. A correction to CTRA starts at t² (the path leaves the
+/// anchor as CTRA does: same point and heading), positions of C at t (they
+/// leave the anchor's origin). Returns the (T, T) projection onto
+/// t^`lowest` … t^`HIGHEST_POWER`.
+fn smoothing(lowest: i32) -> Result<Tensor> {
+    let t = |k: usize| (k + 1) as f64 * crate::features::STEP_S;
+    let powers = (HIGHEST_POWER - lowest + 1) as usize;
+    let basis = nalgebra::DMatrix::from_fn(FUTURE_STEPS, powers, |k, j| {
+        (t(k) / 2.0).powi(lowest + j as i32)
+    });
+    let gram = (basis.transpose() * &basis)
+        .try_inverse()
+        .ok_or_else(|| candle_core::Error::Msg("the smoothing basis is singular".into()))?;
+    let projection = &basis * gram * basis.transpose();
+    let values: Vec<f32> = projection.transpose().iter().map(|v| *v as f32).collect();
+    Tensor::from_vec(
+        values,
+        (FUTURE_STEPS, FUTURE_STEPS),
+        &candle_core::Device::Cpu,
+    )
+}
+
+/// The highest power of t in a trajectory ([`smoothing`]).
+const HIGHEST_POWER: i32 = 5;
+
 /// A model of [`ModelConfig`]'s shape (a clone shares the weights).
 #[derive(Clone)]
 pub struct Model {
@@ -179,6 +207,8 @@ pub struct Model {
     context: Option<Context>,
     hidden: Linear,
     out: Linear,
+    /// (T, T): raw points to smooth ones ([`smoothing`]).
+    smooth: Tensor,
 }
 
 impl std::fmt::Debug for Model {
@@ -217,10 +247,12 @@ impl Model {
             .transpose()?;
         let features =
             if motion.is_some() { MOTION } else { 0 } + if context.is_some() { CONTEXT } else { 0 };
+        let smooth = smoothing(if motion.is_some() { 3 } else { 1 })?;
         Ok(Self {
             config,
             motion,
             context,
+            smooth,
             hidden: linear(features, DECODER, vb.pp("decoder.hidden"))?,
             out: linear(
                 DECODER,
@@ -251,8 +283,16 @@ impl Model {
         let x = Tensor::cat(&features, D::Minus1)?;
         let y = self.out.forward(&self.hidden.forward(&x)?.relu()?)?;
         let (batch, n) = (y.dim(0)?, self.config.modes);
+        // Each of the B·N·2 coordinate series times the (symmetric) smoothing.
         let raw = y
             .narrow(1, 0, n * 2 * FUTURE_STEPS)?
+            .reshape((batch * n, FUTURE_STEPS, 2))?
+            .transpose(1, 2)?
+            .contiguous()?
+            .reshape((batch * n * 2, FUTURE_STEPS))?
+            .matmul(&self.smooth)?
+            .reshape((batch * n, 2, FUTURE_STEPS))?
+            .transpose(1, 2)?
             .reshape((batch, n, FUTURE_STEPS, 2))?;
         let logits = y.narrow(1, n * 2 * FUTURE_STEPS, n)?;
         let positions = if self.motion.is_some() {
@@ -261,5 +301,51 @@ impl Model {
             raw.affine(SCALE_M, 0.0)?
         };
         Ok(Output { positions, logits })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::STEP_S;
+
+    fn series(f: impl Fn(f64) -> f64) -> Vec<f32> {
+        (1..=FUTURE_STEPS)
+            .map(|k| f(k as f64 * STEP_S) as f32)
+            .collect()
+    }
+
+    fn smoothed(lowest: i32, v: &[f32]) -> Vec<f32> {
+        let x = Tensor::from_vec(v.to_vec(), (1, FUTURE_STEPS), &candle_core::Device::Cpu).unwrap();
+        x.matmul(&smoothing(lowest).unwrap())
+            .unwrap()
+            .squeeze(0)
+            .unwrap()
+            .to_vec1()
+            .unwrap()
+    }
+
+    #[test]
+    fn smoothing_keeps_its_polynomials_and_drops_what_they_cannot_be() {
+        // A correction of t³ … t⁵ passes unchanged.
+        let kept = series(|t| 0.3 * t.powi(3) - 0.1 * t.powi(5));
+        for (a, b) in smoothed(3, &kept).iter().zip(&kept) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+        // A correction that moves the first point (an offset, a heading or
+        // a curvature at the anchor) is not one: its fit keeps the path
+        // leaving the anchor as CTRA does.
+        let offset = series(|_| 0.05);
+        let fit = smoothed(3, &offset);
+        assert!(fit[0].abs() < 0.005, "{fit:?}");
+        // Noise on single points is mostly taken out.
+        let mut noisy = kept.clone();
+        noisy[7] += 0.1;
+        let error: f32 = smoothed(3, &noisy)
+            .iter()
+            .zip(&kept)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(error < 0.05, "{error}");
     }
 }
