@@ -83,9 +83,8 @@ pub struct NodeOptions {
     pub weights: Option<PathBuf>,
 }
 
-/// The car's LiDAR and the BEV the learned predictor reads.
+/// The BEV the learned predictor reads, rasterised from the car's LiDAR.
 struct Sensing {
-    lidar: Lidar,
     rasterizer: BevRasterizer,
     bev: Bev,
 }
@@ -133,7 +132,6 @@ fn choose_predictor(options: &NodeOptions, params: &VehicleParams) -> Result<Cho
         last: None,
     };
     let sensing = context.then(|| Sensing {
-        lidar: Lidar::new(LidarConfig::hdl32e(), 2),
         rasterizer: BevRasterizer::new(BevConfig::default()),
         bev: Bev::empty(),
     });
@@ -268,9 +266,10 @@ struct Node {
     links: Links,
     camera: Option<CameraStream>,
     recording: Recording,
-    /// The LiDAR, scanned only for the recording.
+    /// The LiDAR, where the recording or the learned predictor reads it:
+    /// one scan at each state publication (20 Hz) serves both.
     lidar: Option<Lidar>,
-    /// The BEV the learned predictor reads, from its own LiDAR at 20 Hz.
+    /// The BEV the learned predictor reads.
     sensing: Option<Sensing>,
     /// Where the learned predictor counts its hand-overs to CTRA.
     fallbacks: Option<FallbackLog>,
@@ -334,9 +333,8 @@ impl Node {
             resolved.scheduling
         );
         let recording = Recording::new("vehicle-agent", options.record.as_deref())?;
-        let lidar = recording
-            .is_on()
-            .then(|| Lidar::new(LidarConfig::hdl32e(), 1));
+        let lidar =
+            (recording.is_on() || sensing.is_some()).then(|| Lidar::new(LidarConfig::hdl32e(), 1));
         Ok(Self {
             last_position: sim.snapshot().position,
             stops: StopWatch {
@@ -379,8 +377,14 @@ impl Node {
         let now = self.clock.stamp(Instant::now());
         let snapshot = self.sim.snapshot();
         let car = snapshot.car_state();
-        if self.step.is_multiple_of(self.per_state) {
-            self.sense();
+        // The scan of the car as published and recorded at this step.
+        let scan = self
+            .step
+            .is_multiple_of(self.per_state)
+            .then(|| self.lidar.as_mut().map(|l| l.scan(&self.sim)))
+            .flatten();
+        if let Some(points) = &scan {
+            self.sense(points);
         }
         self.take_commands(arrived, &snapshot);
         self.report_fallbacks();
@@ -395,7 +399,9 @@ impl Node {
             self.publish_state(now, &car);
             self.publish_guidance();
             self.capture(now, &snapshot);
-            self.record_lidar();
+        }
+        if let Some(points) = &scan {
+            self.record_lidar(points);
         }
         self.publish_frames();
         self.step += 1;

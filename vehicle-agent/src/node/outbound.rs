@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use protocol::{Message, Pose2, VehicleStamp};
 use vehicle_control::vehicle::CarState;
 use vehicle_sim::VehicleSnapshot;
+use vehicle_sim::lidar::LidarPoint;
 
 use super::Node;
 
@@ -60,11 +61,10 @@ impl Node {
         }
     }
 
-    /// Scans the learned predictor's LiDAR into its BEV, where it reads one.
-    pub(super) fn sense(&mut self) {
+    /// Rasterises a scan into the learned predictor's BEV, where it reads one.
+    pub(super) fn sense(&mut self, points: &[LidarPoint]) {
         if let Some(s) = self.sensing.as_mut() {
-            let points = s.lidar.scan(&self.sim);
-            s.rasterizer.rasterize(&points, &mut s.bev);
+            s.rasterizer.rasterize(points, &mut s.bev);
         }
     }
 
@@ -93,10 +93,9 @@ impl Node {
     }
 
     /// Records a LiDAR frame, when recording.
-    pub(super) fn record_lidar(&mut self) {
-        if let Some(lidar) = self.lidar.as_mut() {
-            let points: Vec<[f32; 4]> = lidar
-                .scan(&self.sim)
+    pub(super) fn record_lidar(&mut self, points: &[LidarPoint]) {
+        if self.recording.is_on() {
+            let points: Vec<[f32; 4]> = points
                 .iter()
                 .map(|p| {
                     let v = p.point_in_vehicle;
