@@ -10,7 +10,8 @@
 //!   from seed `seed + r`; one lap each, so the 3:1:1 split is by road
 //!   ([`split_of`]).
 //! - **Delay**: a share of the laps is driven under a constant round trip
-//!   (200–800 ms), the rest without, as the paper's volunteers drove.
+//!   (200–800 ms), in DC or in PTGC with CTRA, the rest without, as the
+//!   paper's volunteers drove.
 //! - The BEV is the scan when the command reached the car, as PTGC sees it.
 
 use std::time::Duration;
@@ -55,6 +56,8 @@ pub struct DatasetConfig {
     pub seed: u64,
     /// The share of laps driven under delay.
     pub delayed_share: f64,
+    /// How the delayed laps are driven (DC, or PTGC with CTRA).
+    pub delayed_in: ControlMode,
     /// One window every this many commands (20 Hz).
     pub stride: usize,
     /// Whose parameter ranges the operators are drawn from.
@@ -80,11 +83,12 @@ pub struct Lap {
 pub fn sample_operator(cohort: &Cohort, name: String, rng: &mut StdRng) -> Participant {
     let mut p = cohort.participants[0].clone();
     p.name = name;
+    // `field_mut` is the one accessor by name; the cohort's copy lends it.
+    let mut cohort = cohort.participants.clone();
     for field in Participant::FIELD_NAMES {
         let values = cohort
-            .participants
-            .iter()
-            .filter_map(|q| q.clone().field_mut(field).map(|v| *v));
+            .iter_mut()
+            .filter_map(|q| q.field_mut(field).map(|v| *v));
         let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
             (lo.min(v), hi.max(v))
         });
@@ -132,7 +136,12 @@ pub fn network(seed: u64, road: u32) -> road::RoadNetwork {
 
 /// Drives one lap and cuts it into windows.
 pub fn lap_windows(config: &DatasetConfig, lap: &Lap) -> Result<Windows, LabError> {
-    let mut run = RunConfig::paper(ControlMode::Dc, lap.round_trip, lap.operator.clone());
+    let framework = if lap.round_trip.is_zero() {
+        ControlMode::Dc
+    } else {
+        config.delayed_in
+    };
+    let mut run = RunConfig::paper(framework, lap.round_trip, lap.operator.clone());
     run.network = network(config.seed, lap.road);
     run.seed = lap.seed;
     run.time_limit = 200.0;

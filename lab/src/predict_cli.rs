@@ -19,6 +19,7 @@ use predictor::features::FUTURE_STEPS;
 use predictor::model::{Kind, ModelConfig};
 use predictor::train::{Predictions, TrainConfig, Trainer, Windows, ade_fde, predict_all};
 use predictor::{Card, Learned};
+use protocol::ControlMode;
 use station_core::operator::Cohort;
 use vehicle_control::predictor::{Ctra, Horizon, Predictor};
 use vehicle_sim::SimConfig;
@@ -56,6 +57,10 @@ struct DatasetArgs {
     /// Share of laps driven under a constant delay of 200–800 ms.
     #[arg(long, default_value_t = 0.25)]
     delayed_share: f64,
+    /// How the delayed laps are driven: dc, or ptgc (with CTRA), so that
+    /// the model sees histories of a car that PTGC drives.
+    #[arg(long, value_enum, default_value = "dc")]
+    delayed_in: ControlMode,
     /// One window every this many commands (20 Hz).
     #[arg(long, default_value_t = 4)]
     stride: usize,
@@ -70,9 +75,15 @@ struct DatasetArgs {
 
 #[derive(Debug, Args)]
 struct TrainArgs {
-    /// The windows (`ptgc-predict dataset`).
-    #[arg(long, default_value = "out/predictor/windows.safetensors")]
-    data: PathBuf,
+    /// The windows (`ptgc-predict dataset`); several files, comma-separated,
+    /// are trained on together (they must hold different roads: make them
+    /// with seeds further apart than their roads).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "out/predictor/windows.safetensors"
+    )]
+    data: Vec<PathBuf>,
     /// m, c or mc.
     #[arg(long, default_value = "mc")]
     model: Kind,
@@ -140,6 +151,7 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         roads: args.roads,
         seed: args.seed,
         delayed_share: args.delayed_share,
+        delayed_in: args.delayed_in,
         stride: args.stride,
         cohort,
         threads: available_threads(),
@@ -153,10 +165,14 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
     }
     windows.save(&args.out)?;
     let about = format!(
-        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --stride {}{}: {} windows",
+        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --delayed-in {} --stride {}{}: {} windows",
         args.roads,
         args.seed,
         args.delayed_share,
+        match args.delayed_in {
+            ControlMode::Dc => "dc",
+            ControlMode::Ptgc => "ptgc",
+        },
         args.stride,
         args.cohort
             .as_ref()
@@ -199,13 +215,24 @@ fn load_windows(path: &Path) -> anyhow::Result<Windows> {
 }
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let all = load_windows(&args.data)?;
-    let train = all.on_roads(|r| split_of(r) == Split::Train);
-    let validation = all.on_roads(|r| split_of(r) == Split::Validation);
+    let (mut train, mut validation) = (Windows::default(), Windows::default());
+    let mut made = Vec::new();
+    for path in &args.data {
+        let all = load_windows(path)?;
+        train.extend(&all.on_roads(|r| split_of(r) == Split::Train));
+        validation.extend(&all.on_roads(|r| split_of(r) == Split::Validation));
+        made.push(format!(
+            "{} ({})",
+            path.display(),
+            std::fs::read_to_string(about_path(path))
+                .unwrap_or_else(|_| "made by an unknown command".to_owned())
+                .trim()
+        ));
+    }
+    let made = made.join(" + ");
     anyhow::ensure!(
         !train.is_empty() && !validation.is_empty(),
-        "{}: {} training and {} validation windows; both must be some",
-        args.data.display(),
+        "{made}: {} training and {} validation windows; both must be some",
         train.len(),
         validation.len()
     );
@@ -275,11 +302,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             model,
             operator_model: args.operator_model.clone(),
             data: format!(
-                "{} ({}; {} training windows, {} validation; split 3:1:1 by road)",
-                args.data.display(),
-                std::fs::read_to_string(about_path(&args.data))
-                    .unwrap_or_else(|_| "made by an unknown command".to_owned())
-                    .trim(),
+                "{made}; {} training windows, {} validation; split 3:1:1 by road",
                 train.len(),
                 validation.len()
             ),

@@ -12,6 +12,7 @@ use std::time::Duration;
 
 use predictor::train::{Windows, predict_all};
 use predictor::{Kind, Learned};
+use protocol::ControlMode;
 use ptgc_lab::dataset::{DatasetConfig, Lap, lap_windows};
 use ptgc_lab::predict_cli::{ctra_predictions, errors};
 use station_core::operator::Cohort;
@@ -23,6 +24,7 @@ fn shipped_mc_beats_ctra_at_one_second_on_unseen_roads_and_operators() {
         roads: 3,
         seed: 90_000,
         delayed_share: 0.0,
+        delayed_in: ControlMode::Dc,
         stride: 4,
         cohort: cohort.clone(),
         threads: 1,

@@ -209,7 +209,12 @@ impl Learned {
         } else {
             vec![0; 2 * BEV_CELLS * BEV_CELLS]
         };
-        let base = features::ctra_base(input).map_err(input_error)?;
+        // C knows no motion and corrects no CTRA.
+        let base = if kind.motion() {
+            features::ctra_base(input).map_err(input_error)?
+        } else {
+            vec![0.0; FUTURE_STEPS * 2]
+        };
         let model_error = |e: candle_core::Error| PredictError::Model(e.to_string());
         let history = Tensor::from_vec(history, (1, HISTORY_STEPS, HISTORY_FEATURES), &device)
             .map_err(model_error)?;
