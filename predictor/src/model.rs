@@ -174,10 +174,12 @@ impl Context {
 /// The decoder's trajectories are smooth: each is the least-squares fit of
 /// the raw output by polynomials in t (a car's path over 2 s is), so that
 /// the tracker's heading and curvature along it are not the noise of 20
-/// free points. A correction to CTRA starts at t² (the path leaves the
-/// anchor as CTRA does: same point and heading), positions of C at t (they
-/// leave the anchor's origin). Returns the (T, T) projection onto
-/// t^`lowest` … t^`HIGHEST_POWER`.
+/// free points. A correction to CTRA starts at t³: the path leaves the
+/// anchor as CTRA does, at its point, heading and curvature (the operator's
+/// steering; from t² on, the model's curvature replaced it and at 0 ms
+/// that loop left the road). C's positions start at t (they leave the
+/// anchor's origin). Returns the (T, T) projection onto t^`lowest` …
+/// t^`HIGHEST_POWER`.
 fn smoothing(lowest: i32) -> Result<Tensor> {
     let t = |k: usize| (k + 1) as f64 * crate::features::STEP_S;
     let powers = (HIGHEST_POWER - lowest + 1) as usize;
