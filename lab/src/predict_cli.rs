@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context as _;
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum as _};
 use predictor::features::FUTURE_STEPS;
 use predictor::model::{Kind, ModelConfig};
 use predictor::train::{Predictions, TrainConfig, Trainer, Windows, ade_fde, predict_all};
@@ -169,10 +169,9 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         args.roads,
         args.seed,
         args.delayed_share,
-        match args.delayed_in {
-            ControlMode::Dc => "dc",
-            ControlMode::Ptgc => "ptgc",
-        },
+        args.delayed_in
+            .to_possible_value()
+            .map_or_else(String::new, |v| v.get_name().to_owned()),
         args.stride,
         args.cohort
             .as_ref()
