@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs everything the project needs beyond the Rust toolchain, and does
 # nothing that is already done:
-#   - Debian packages (apt): nasm for openh264, Mesa's software Vulkan for the
-#     camera, Xvfb for the window, iproute2 for the multi-host tests, OpenSSL
+#   - Debian packages (apt): nasm for openh264, libudev for gilrs (wheels,
+#     pedals, gamepads), Mesa's software Vulkan for the camera and the
+#     window, Xvfb for the window where there is no display, iproute2 for the multi-host tests, OpenSSL
 #     for the secure mode's test certificates, DejaVu fonts for the text of
 #     the study's figures, Python for the cross-checks against independent
 #     tools;
@@ -12,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(
-  build-essential pkg-config nasm
+  build-essential pkg-config nasm libudev-dev
   mesa-vulkan-drivers xvfb
   iproute2 openssl fonts-dejavu-core
   python3 python3-venv python3-pip

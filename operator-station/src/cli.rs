@@ -1,7 +1,7 @@
-//! `operator-station`'s command line: the flags, turned into a headless
-//! session's options, and the summary it prints. Today it runs headless
-//! sessions with the simulated operator (`--headless --operator P1`); the
-//! window comes with its own issue.
+//! `operator-station`'s command line: the flags, turned into a session's
+//! options, and the summary it prints. Without `--headless` a person drives
+//! at the window ([`crate::window`]); with it, the simulated operator
+//! (`--headless --operator P1`).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -16,7 +16,11 @@ use station_core::metrics::percentile;
 use station_core::operator::Cohort;
 use station_core::station::EchoSource;
 
-use crate::headless::{self, HeadlessOptions, SessionSummary};
+use crate::input::mapping::Mapping;
+use crate::session::geometry::RoadGeometry;
+use crate::session::person::{PersonOptions, WindowLink};
+use crate::session::{self, Driver, SessionOptions, SessionSummary};
+use crate::window::{self, WindowOptions, WindowReport};
 
 /// `operator-station`'s flags.
 #[derive(Debug, Parser)]
@@ -26,10 +30,37 @@ use crate::headless::{self, HeadlessOptions, SessionSummary};
     after_help = "Given no --listen, --connect or --zenoh-config, it connects to tcp/127.0.0.1:7447."
 )]
 pub struct Cli {
-    /// Drive with the simulated operator and no window (the window is not
-    /// built yet, so this is required).
+    /// Drive with the simulated operator and no window (without it, a
+    /// person drives at the window).
     #[arg(long)]
     headless: bool,
+    /// The window: claim control at once, rather than at the button.
+    #[arg(long, conflicts_with = "headless")]
+    claim: bool,
+    /// The window: the mapping file of the wheel, pedals or gamepad
+    /// (default: a gamepad's standard layout; see the README).
+    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
+    input_map: Option<PathBuf>,
+    /// The window: play these recorded input events (JSON lines, as
+    /// --record-input writes them) instead of the real devices.
+    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
+    input_replay: Option<PathBuf>,
+    /// The window: record the devices' events to this file.
+    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
+    record_input: Option<PathBuf>,
+    /// The window: write it as a PNG (and what was drawn as FILE.json)
+    /// after --seconds, then close.
+    #[arg(
+        long,
+        value_name = "FILE",
+        conflicts_with = "headless",
+        requires = "seconds"
+    )]
+    screenshot: Option<PathBuf>,
+    /// Seconds after which the screenshot is taken; given several times,
+    /// one each (FILE-1.png, FILE-2.png, …).
+    #[arg(long, value_name = "N", requires = "screenshot")]
+    seconds: Vec<f64>,
     /// The simulated participant (a name in the cohort).
     #[arg(long, default_value = "P1")]
     operator: String,
@@ -51,12 +82,13 @@ pub struct Cli {
     /// DC or PTGC.
     #[arg(long, value_enum, default_value = "ptgc")]
     mode: ControlMode,
-    /// Laps to drive.
-    #[arg(long, default_value_t = 1)]
-    laps: u32,
-    /// Give up after this many seconds.
-    #[arg(long, default_value_t = 600.0)]
-    time_limit: f64,
+    /// Laps to drive (headless: default 1; the window: until closed).
+    #[arg(long)]
+    laps: Option<u32>,
+    /// Give up after this many seconds (headless: default 600; the window:
+    /// none).
+    #[arg(long)]
+    time_limit: Option<f64>,
     /// Seed of the operator's motor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -76,9 +108,10 @@ pub struct Cli {
     priority: realtime::Priority,
     /// What the commands echo, so what loop delay the vehicle measures:
     /// the state the simulated operator drives by, or the video frame on
-    /// the screen (the delay of the video path).
-    #[arg(long, value_enum, default_value = "state")]
-    echo: EchoSource,
+    /// the screen (the delay of the video path). Default: state headless,
+    /// video at the window (a person drives by the video).
+    #[arg(long, value_enum)]
+    echo: Option<EchoSource>,
 }
 
 /// Whether every lap asked for was driven.
@@ -92,18 +125,85 @@ pub enum Outcome {
 
 /// Runs what the flags ask for.
 pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
+    let window = (!cli.headless).then(|| WindowOptions {
+        screenshot: cli.screenshot.clone(),
+        seconds: cli.seconds.clone(),
+        title: format!(
+            "PTGC operator station: {} → {}",
+            cli.station_id, cli.vehicle_id
+        ),
+    });
     let options = options(cli)?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
         .context("cannot handle Ctrl-C")?;
-    let summary = headless::run(&options, &stop)?;
+    let summary = match window {
+        None => session::run(&options, &stop)?,
+        Some(window) => {
+            let (summary, report) = run_window(&options, window, &stop)?;
+            print_window_report(&report);
+            summary
+        }
+    };
     print_summary(&options, &summary);
-    Ok(if summary.laps.len() == options.laps as usize {
-        Outcome::Completed
-    } else {
-        Outcome::Incomplete
-    })
+    Ok(
+        if options
+            .laps
+            .is_none_or(|laps| summary.laps.len() == laps as usize)
+        {
+            Outcome::Completed
+        } else {
+            Outcome::Incomplete
+        },
+    )
+}
+
+/// The session on its own thread, the window on this one (windowing
+/// systems want the main thread).
+fn run_window(
+    options: &SessionOptions,
+    window: WindowOptions,
+    stop: &Arc<AtomicBool>,
+) -> anyhow::Result<(SessionSummary, WindowReport)> {
+    let Driver::Person(person) = &options.driver else {
+        bail!("the window needs a person's driver");
+    };
+    let link = person.window.clone();
+    let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
+    let session = {
+        let options = options.clone();
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("station-session".into())
+            .spawn(move || {
+                let result = session::run(&options, &stop);
+                // The window closes when the session ends.
+                stop.store(true, Ordering::Relaxed);
+                result
+            })
+            .context("cannot start the session's thread")?
+    };
+    let report = window::run(window, &road, link, stop.clone());
+    stop.store(true, Ordering::Relaxed);
+    let summary = session
+        .join()
+        .map_err(|_| anyhow::anyhow!("the session's thread panicked"))??;
+    Ok((summary, report?))
+}
+
+fn print_window_report(report: &WindowReport) {
+    let line = |name: &str, p: &window::Percentiles| {
+        println!(
+            "  {name}: p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms ({})",
+            p.p50, p.p95, p.max, p.count
+        );
+    };
+    println!("operator-station window: {} frames", report.frames);
+    line("frame CPU time", &report.frame_cpu_ms);
+    line("frame interval", &report.frame_interval_ms);
+    line("video arrival to screen", &report.video_to_screen_ms);
+    line("input to command on the wire", &report.input_to_command_ms);
 }
 
 /// Logs to standard error, at `info` (Zenoh's own at `warn`) unless
@@ -115,25 +215,62 @@ pub fn init_logging() {
     log.with_writer(std::io::stderr).with_target(false).init();
 }
 
-fn options(cli: Cli) -> anyhow::Result<HeadlessOptions> {
-    if !cli.headless {
-        bail!("the window is not built yet; run with --headless --operator <participant>");
-    }
-    let cohort = match &cli.cohort {
-        Some(path) => Cohort::load(path)?,
-        None => Cohort::default_cohort(),
+/// A session without a time limit still ends some day.
+const NO_TIME_LIMIT: Duration = Duration::from_secs(366 * 24 * 3600);
+
+fn options(cli: Cli) -> anyhow::Result<SessionOptions> {
+    let driver = if cli.headless {
+        let cohort = match &cli.cohort {
+            Some(path) => Cohort::load(path)?,
+            None => Cohort::default_cohort(),
+        };
+        let participant = cohort
+            .participant(&cli.operator)
+            .context("--operator")?
+            .clone();
+        Driver::Simulated {
+            participant,
+            seed: cli.seed,
+        }
+    } else {
+        if let Some(bad) = cli.seconds.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            bail!("--seconds is {bad}; allowed: more than 0 s");
+        }
+        if cli.seconds.windows(2).any(|w| w[1] <= w[0]) {
+            bail!("--seconds are {:?}; allowed: increasing times", cli.seconds);
+        }
+        let mapping = match &cli.input_map {
+            Some(path) => Mapping::load(path)?,
+            None => Mapping::default(),
+        };
+        Driver::Person(Box::new(PersonOptions {
+            mapping,
+            replay: cli.input_replay.clone(),
+            record_input: cli.record_input.clone(),
+            claim: cli.claim,
+            window: WindowLink::default(),
+        }))
     };
-    let participant = cohort
-        .participant(&cli.operator)
-        .context("--operator")?
-        .clone();
-    if !(cli.time_limit.is_finite() && cli.time_limit > 0.0) {
-        bail!("--time-limit is {}; allowed: more than 0 s", cli.time_limit);
-    }
-    if cli.laps == 0 {
-        bail!("--laps is 0; allowed: at least 1");
-    }
-    Ok(HeadlessOptions {
+    let laps = match (cli.laps, cli.headless) {
+        (Some(0), _) => bail!("--laps is 0; allowed: at least 1"),
+        (Some(laps), _) => Some(laps),
+        (None, true) => Some(1),
+        (None, false) => None,
+    };
+    let time_limit = match (cli.time_limit, cli.headless) {
+        (Some(t), _) if !(t.is_finite() && t > 0.0 && t < NO_TIME_LIMIT.as_secs_f64()) => {
+            bail!("--time-limit is {t}; allowed: more than 0 s, less than a year")
+        }
+        (Some(t), _) => Duration::from_secs_f64(t),
+        (None, true) => Duration::from_secs(600),
+        (None, false) => NO_TIME_LIMIT,
+    };
+    let echo = cli.echo.unwrap_or(if cli.headless {
+        EchoSource::State
+    } else {
+        EchoSource::Video
+    });
+    Ok(SessionOptions {
         road: cli.road,
         lane: cli.lane,
         vehicle_id: Id::new(&cli.vehicle_id).context("--vehicle-id")?,
@@ -142,26 +279,30 @@ fn options(cli: Cli) -> anyhow::Result<HeadlessOptions> {
             .endpoints
             .or_connect_to_loopback()
             .or_principal(&cli.station_id),
-        participant,
+        driver,
         mode: cli.mode,
-        laps: cli.laps,
-        time_limit: Duration::from_secs_f64(cli.time_limit),
-        seed: cli.seed,
-        status: !cli.quiet,
+        laps,
+        time_limit,
+        status: cli.headless && !cli.quiet,
         record: cli.record,
         priority: cli.priority,
-        echo: cli.echo,
+        echo,
     })
 }
 
-fn print_summary(options: &HeadlessOptions, s: &SessionSummary) {
+fn print_summary(options: &SessionOptions, s: &SessionSummary) {
+    let driver = match &options.driver {
+        Driver::Simulated { participant, .. } => participant.name.clone(),
+        Driver::Person(_) => "a person".to_owned(),
+    };
+    let asked = options
+        .laps
+        .map_or(String::new(), |laps| format!(" of {laps}"));
     println!(
-        "operator-station: {} in {:?}, {:.0} s: {} of {} laps",
-        options.participant.name,
+        "operator-station: {driver} in {:?}, {:.0} s: {}{asked} laps",
         options.mode,
         s.seconds,
         s.laps.len(),
-        options.laps
     );
     for (i, m) in s.laps.iter().enumerate() {
         let invalid: Vec<String> = m.invalid().iter().map(ToString::to_string).collect();

@@ -1,11 +1,19 @@
 //! The operator station of the PTGC teleoperation system: the station core
-//! and the simulated operator ([`station_core`]) over Zenoh.
+//! and the simulated operator ([`station_core`]) over Zenoh, and the window
+//! a person drives with.
 //!
-//! - [`headless`]: a session over Zenoh with the simulated operator;
+//! - [`session`]: a session over Zenoh, with the simulated operator
+//!   (headless) or a person at the window;
+//! - [`window`]: the window (eframe/egui on wgpu): video with the predicted
+//!   trajectories, HUD, mini-map, plots, control buttons, screenshots;
+//! - [`input`]: wheels, pedals and gamepads through gilrs with a mapping
+//!   file, the keyboard, recorded event sequences;
 //! - [`video`]: the video, decoded on its own thread; only the newest frame
 //!   is shown;
 //! - [`cli`]: the flags and the summary.
 
 pub mod cli;
-pub mod headless;
+pub mod input;
+pub mod session;
 pub mod video;
+pub mod window;

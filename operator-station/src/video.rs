@@ -11,14 +11,15 @@
 //! A camera's first frame is key frame 1; seeing it again means the camera
 //! restarted, and the sink follows the new stream.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Receiver;
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use openh264::formats::YUVSource as _;
 use protocol::refusals::{Refusals, decode_reason};
-use protocol::{Id, Message, VehicleStamp, VideoFrame};
+use protocol::{CameraIntrinsics, Id, Message, Pose3, VehicleStamp, VideoFrame};
 
 /// Key frames are asked for at most this often.
 const KEY_FRAME_EVERY: Duration = Duration::from_secs(1);
@@ -47,11 +48,19 @@ pub struct VideoCounts {
     pub bad: AtomicU64,
     /// Samples that are not a valid `VideoFrame`.
     pub malformed: AtomicU64,
+    /// Frames never received: the gaps in the sequence numbers.
+    pub lost: AtomicU64,
+    /// Payload bytes of the valid frames received.
+    pub bytes: AtomicU64,
 }
 
 impl VideoCounts {
     fn add(counter: &AtomicU64) {
-        counter.fetch_add(1, Ordering::Relaxed);
+        Self::add_n(counter, 1);
+    }
+
+    fn add_n(counter: &AtomicU64, n: u64) {
+        counter.fetch_add(n, Ordering::Relaxed);
     }
 
     /// A counter's value.
@@ -69,6 +78,67 @@ pub struct Batch {
     pub key_frame_wanted: Option<Id>,
 }
 
+/// The image on the screen, for a window to draw: RGBA, row by row, and
+/// the camera it came from.
+#[derive(Debug, Clone)]
+pub struct Picture {
+    /// The frame's sequence number.
+    pub seq: u64,
+    /// When the camera captured it, vehicle clock.
+    pub capture_stamp: VehicleStamp,
+    /// When its sample arrived at this station.
+    pub arrived: Instant,
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// `width × height × 4` bytes.
+    pub rgba: Vec<u8>,
+    /// The camera model the frame was sent with.
+    pub intrinsics: CameraIntrinsics,
+    /// Where the camera sits on the vehicle.
+    pub vehicle_from_camera: Pose3,
+}
+
+/// The newest picture, handed from the decoding thread to whoever draws it;
+/// an undrawn picture is replaced by a newer one, never queued.
+#[derive(Clone, Default)]
+pub struct PictureSlot {
+    newest: Arc<Mutex<Option<Picture>>>,
+    wake: Arc<Mutex<Option<Waker>>>,
+}
+
+type Waker = Box<dyn Fn() + Send + Sync>;
+
+impl std::fmt::Debug for PictureSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PictureSlot").finish_non_exhaustive()
+    }
+}
+
+impl PictureSlot {
+    /// Calls `wake` whenever a new picture is put in the slot (a window
+    /// repaints at once, rather than at its next frame).
+    pub fn wake_with(&self, wake: impl Fn() + Send + Sync + 'static) {
+        *self.wake.lock().unwrap_or_else(PoisonError::into_inner) = Some(Box::new(wake));
+    }
+
+    fn put(&self, picture: Picture) {
+        *self.newest.lock().unwrap_or_else(PoisonError::into_inner) = Some(picture);
+        if let Some(wake) = &*self.wake.lock().unwrap_or_else(PoisonError::into_inner) {
+            wake();
+        }
+    }
+
+    /// The picture put since the last call, if any.
+    pub fn take(&self) -> Option<Picture> {
+        self.newest
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take()
+    }
+}
+
 /// The decoder and what it has shown, sans threads.
 pub struct VideoSink {
     decoder: openh264::decoder::Decoder,
@@ -76,6 +146,8 @@ pub struct VideoSink {
     /// Frames do not decode until the next key frame (logged once).
     broken: bool,
     counts: Arc<VideoCounts>,
+    /// Where the shown frames' images go, for a window.
+    pictures: Option<PictureSlot>,
 }
 
 impl std::fmt::Debug for VideoSink {
@@ -95,11 +167,20 @@ impl VideoSink {
             last_seq: None,
             broken: false,
             counts,
+            pictures: None,
         })
     }
 
-    /// Takes the frames that arrived since the last call, oldest first.
-    pub fn on_frames(&mut self, frames: Vec<VideoFrame>) -> Batch {
+    /// Puts the image of each frame shown into `slot`.
+    #[must_use]
+    pub fn with_pictures(mut self, slot: PictureSlot) -> Self {
+        self.pictures = Some(slot);
+        self
+    }
+
+    /// Takes the frames that arrived since the last call, oldest first (the
+    /// first of them at `arrived`).
+    pub fn on_frames(&mut self, frames: Vec<VideoFrame>, arrived: Instant) -> Batch {
         let mut batch = Batch::default();
         let newest = frames.iter().map(|f| f.seq).max();
         for frame in frames {
@@ -113,10 +194,31 @@ impl VideoSink {
                 VideoCounts::add(&self.counts.stale);
                 continue;
             }
-            let lost = self.last_seq.is_some_and(|last| frame.seq > last + 1);
+            let gap = self.last_seq.map_or(0, |last| frame.seq - last - 1);
+            VideoCounts::add_n(&self.counts.lost, gap);
+            VideoCounts::add_n(&self.counts.bytes, frame.payload.len() as u64);
+            let lost = gap > 0;
             self.last_seq = Some(frame.seq);
+            let shown = Some(frame.seq) == newest;
             let decoded = match self.decoder.decode(&frame.payload) {
-                Ok(Some(_picture)) => true,
+                Ok(Some(image)) => {
+                    if shown && let Some(slot) = &self.pictures {
+                        let (width, height) = image.dimensions();
+                        let mut rgba = vec![0; width * height * 4];
+                        image.write_rgba8(&mut rgba);
+                        slot.put(Picture {
+                            seq: frame.seq,
+                            capture_stamp: frame.capture_stamp,
+                            arrived,
+                            width,
+                            height,
+                            rgba,
+                            intrinsics: frame.intrinsics,
+                            vehicle_from_camera: frame.vehicle_from_camera,
+                        });
+                    }
+                    true
+                }
                 Ok(None) => false,
                 Err(e) => {
                     VideoCounts::add(&self.counts.bad);
@@ -130,7 +232,7 @@ impl VideoSink {
                 }
             };
             self.broken = !decoded;
-            if decoded && Some(frame.seq) == newest {
+            if decoded && shown {
                 VideoCounts::add(&self.counts.shown);
                 batch.shown = Some(frame.capture_stamp);
             } else if decoded {
@@ -142,6 +244,17 @@ impl VideoSink {
         }
         batch
     }
+}
+
+/// A video sample as it arrived.
+#[derive(Debug)]
+pub struct VideoSample {
+    /// Its key expression.
+    pub key: String,
+    /// Its payload.
+    pub bytes: Vec<u8>,
+    /// When it arrived.
+    pub arrived: Instant,
 }
 
 /// A video sample for the command loop to record.
@@ -175,17 +288,22 @@ pub struct VideoThread {
 }
 
 impl VideoThread {
-    /// Starts decoding the `(key expression, bytes)` samples of `samples`,
+    /// Starts decoding the samples of `samples`,
     /// telling `emit` what happened and `want_key_frame` which camera to ask
-    /// for a key frame (at most once a second).
+    /// for a key frame (at most once a second); the images shown go to
+    /// `pictures` where given.
     pub fn spawn(
-        samples: Receiver<(String, Vec<u8>)>,
+        samples: Receiver<VideoSample>,
         emit: impl Fn(VideoEvent) + Send + 'static,
         want_key_frame: impl Fn(Id) + Send + 'static,
         record: bool,
+        pictures: Option<PictureSlot>,
     ) -> Result<Self, VideoError> {
         let counts = Arc::new(VideoCounts::default());
         let mut sink = VideoSink::new(counts.clone())?;
+        if let Some(slot) = pictures {
+            sink = sink.with_pictures(slot);
+        }
         let handle = std::thread::Builder::new()
             .name("station-video".into())
             .spawn(move || {
@@ -207,7 +325,7 @@ impl VideoThread {
 
 fn run(
     sink: &mut VideoSink,
-    samples: &Receiver<(String, Vec<u8>)>,
+    samples: &Receiver<VideoSample>,
     emit: &impl Fn(VideoEvent),
     want_key_frame: &impl Fn(Id),
     record: bool,
@@ -215,8 +333,9 @@ fn run(
     let mut last_key_request: Option<Instant> = None;
     let mut refusals = Refusals::default();
     while let Ok(first) = samples.recv() {
+        let arrived = first.arrived;
         let mut frames = Vec::new();
-        for (key, bytes) in std::iter::once(first).chain(samples.try_iter()) {
+        for VideoSample { key, bytes, .. } in std::iter::once(first).chain(samples.try_iter()) {
             match VideoFrame::decode(&bytes) {
                 Ok(frame) => {
                     if record {
@@ -236,7 +355,7 @@ fn run(
                 }
             }
         }
-        let batch = sink.on_frames(frames);
+        let batch = sink.on_frames(frames, arrived);
         if let Some(stamp) = batch.shown {
             emit(VideoEvent::Shown(stamp));
         }

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use operator_station::headless::{self, HeadlessOptions};
+use operator_station::session::{self, Driver, SessionOptions};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use ptgc_tests::{LINK, free_port, relay};
@@ -65,7 +65,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         format!("127.0.0.1:{port}").parse().unwrap(),
         "rtt-200",
     );
-    let station = HeadlessOptions {
+    let station = SessionOptions {
         road: None,
         lane: 0,
         vehicle_id: Id::new("bench-car").unwrap(),
@@ -74,17 +74,19 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
             connect: vec![format!("{scheme}/{}", relay.listen_addr(LINK).unwrap())],
             ..secure(pki, "station1")
         },
-        participant: Cohort::default_cohort().participants[0].clone(),
+        driver: Driver::Simulated {
+            participant: Cohort::default_cohort().participants[0].clone(),
+            seed: 1,
+        },
         mode: ControlMode::Ptgc,
-        laps: 1,
+        laps: Some(1),
         time_limit: Duration::from_secs(20),
-        seed: 1,
         status: false,
         record: None,
         priority: realtime::Priority::Auto,
         echo,
     };
-    let summary = headless::run(&station, &Arc::new(AtomicBool::new(false))).unwrap();
+    let summary = session::run(&station, &Arc::new(AtomicBool::new(false))).unwrap();
     stop.store(true, Ordering::Relaxed);
     let vehicle = vehicle.join().unwrap();
     // The first states echo no command yet.

@@ -16,7 +16,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
-use operator_station::headless::HeadlessOptions;
+use operator_station::session::{Driver, SessionOptions};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use station_core::operator::Cohort;
@@ -139,18 +139,20 @@ pub fn binary(name: &str) -> PathBuf {
 
 /// Station1 driving one lap of `vehicle` on the small loop in PTGC, as
 /// participant P1, through `endpoints`; give up after 150 s.
-pub fn station_options(vehicle: &str, endpoints: Endpoints) -> HeadlessOptions {
-    HeadlessOptions {
+pub fn station_options(vehicle: &str, endpoints: Endpoints) -> SessionOptions {
+    SessionOptions {
         road: Some(small_loop()),
         lane: 0,
         vehicle_id: Id::new(vehicle).unwrap(),
         station_id: Id::new("station1").unwrap(),
         endpoints,
-        participant: Cohort::default_cohort().participants[0].clone(),
+        driver: Driver::Simulated {
+            participant: Cohort::default_cohort().participants[0].clone(),
+            seed: 1,
+        },
         mode: ControlMode::Ptgc,
-        laps: 1,
+        laps: Some(1),
         time_limit: Duration::from_secs(150),
-        seed: 1,
         status: false,
         record: None,
         priority: realtime::Priority::Auto,

@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use operator_station::headless;
+use operator_station::session;
 use protocol::SafetyState;
 use protocol::session::Endpoints;
 use ptgc_tests::{Vehicle, attacker, free_port, station_options};
@@ -34,7 +34,7 @@ fn forged_fuzzed_and_flooded_samples_change_nothing_and_the_station_drives_throu
     );
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    let station = std::thread::spawn(move || headless::run(&options, &flag).unwrap());
+    let station = std::thread::spawn(move || session::run(&options, &flag).unwrap());
     // The station holds control and drives before the attack begins.
     std::thread::sleep(Duration::from_secs(5));
     let report = attacker(&[&endpoint, "car1", "--fuzz", "20000", "--flood-hz", "10000"]);

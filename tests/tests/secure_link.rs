@@ -27,7 +27,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use operator_station::headless;
+use operator_station::session;
 use protocol::session::Endpoints;
 use protocol::{Id, SafetyState};
 use ptgc_tests::{LINK, Vehicle, attacker, free_port, relay, station_options};
@@ -61,7 +61,7 @@ fn station(
     endpoint: &str,
     pki: &Path,
     client: bool,
-) -> std::thread::JoinHandle<headless::SessionSummary> {
+) -> std::thread::JoinHandle<session::SessionSummary> {
     let options = station_options(
         "car1",
         Endpoints {
@@ -73,7 +73,7 @@ fn station(
         },
     );
     let stop = Arc::new(AtomicBool::new(false));
-    std::thread::spawn(move || headless::run(&options, &stop).unwrap())
+    std::thread::spawn(move || session::run(&options, &stop).unwrap())
 }
 
 /// Vehicle `id` in the secure mode (presenting car1's certificate),

@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use operator_station::headless::{self, HeadlessOptions, SessionSummary};
+use operator_station::session::{self, SessionOptions, SessionSummary};
 use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
@@ -23,8 +23,8 @@ use protocol::{ControlMode, SafetyState};
 use ptgc_tests::{LINK, Vehicle, free_port, python, relay, station_options};
 use station_core::metrics::percentile;
 
-fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> HeadlessOptions {
-    HeadlessOptions {
+fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> SessionOptions {
+    SessionOptions {
         mode,
         time_limit: Duration::from_secs(120),
         ..station_options(
@@ -115,11 +115,11 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
                 );
                 let addr = relay.listen_addr(LINK).unwrap();
                 let stop = Arc::new(AtomicBool::new(false));
-                let options = HeadlessOptions {
+                let options = SessionOptions {
                     record: Some(station_file),
                     ..station(id, addr, mode)
                 };
-                let summary = headless::run(&options, &stop).unwrap();
+                let summary = session::run(&options, &stop).unwrap();
                 (mode, id, summary, vehicle.stop())
             })
         })
@@ -184,7 +184,7 @@ fn killing_the_relay_stops_the_car_safely_and_the_session_resumes() {
     let mut first = relay(listen, upstream, "rtt-200");
     let options = station("car-outage", listen, ControlMode::Ptgc);
     let stop = Arc::new(AtomicBool::new(false));
-    let session = std::thread::spawn(move || headless::run(&options, &stop).unwrap());
+    let session = std::thread::spawn(move || session::run(&options, &stop).unwrap());
     // Drive for a while, then the link dies for longer than the lease.
     std::thread::sleep(Duration::from_secs(10));
     first.shutdown();

@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use operator_station::headless::{self, HeadlessOptions};
+use operator_station::session::{self, SessionOptions};
 use protocol::session::Endpoints;
 use ptgc_tests::{binary, free_port, small_loop, station_options};
 
@@ -36,7 +36,7 @@ fn vehicle(port: u16) -> Child {
 fn a_station_drives_a_restarted_vehicle_again_within_two_seconds_and_stitches_no_lap() {
     let port = free_port();
     let mut first = vehicle(port);
-    let options = HeadlessOptions {
+    let options = SessionOptions {
         time_limit: Duration::from_secs(80),
         ..station_options(
             "car1",
@@ -49,7 +49,7 @@ fn a_station_drives_a_restarted_vehicle_again_within_two_seconds_and_stitches_no
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let started = Instant::now();
-    let station = std::thread::spawn(move || headless::run(&options, &flag).unwrap());
+    let station = std::thread::spawn(move || session::run(&options, &flag).unwrap());
 
     // Mid-lap (a lap of the small loop takes about half a minute).
     std::thread::sleep(Duration::from_secs(10));

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use camera::stream::{CameraStream, StreamSettings};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use operator_station::video::{VideoCounts, VideoSink};
+use operator_station::video::{PictureSlot, VideoCounts, VideoSink};
 use protocol::{Id, VideoFrame};
 use road::RoadNetwork;
 use vehicle_control::vehicle_clock;
@@ -71,32 +71,48 @@ fn only_the_newest_frame_is_shown_and_a_late_joiner_gets_a_key_frame() {
     // Four frames that arrived together: all decoded, the newest shown.
     let counted = Arc::new(VideoCounts::default());
     let mut sink = VideoSink::new(counted.clone()).unwrap();
-    let batch = sink.on_frames(frames[..4].to_vec());
+    let batch = sink.on_frames(frames[..4].to_vec(), Instant::now());
     assert_eq!(batch.shown, Some(frames[3].capture_stamp));
     assert_eq!(batch.key_frame_wanted, None);
     assert_eq!(counts(&counted), [1, 3, 0, 0]);
 
     // One that comes after a newer one was shown: dropped.
-    let batch = sink.on_frames(vec![frames[2].clone(), frames[4].clone()]);
+    let batch = sink.on_frames(vec![frames[2].clone(), frames[4].clone()], Instant::now());
     assert_eq!(batch.shown, Some(frames[4].capture_stamp));
     assert_eq!(counts(&counted), [2, 3, 1, 0]);
 
     // A gap (frame 5 of 0..6 lost on the way): the stream is asked to restart.
     let lost = frame(&camera, 6);
-    let batch = sink.on_frames(vec![lost]);
+    let batch = sink.on_frames(vec![lost], Instant::now());
     assert_eq!(batch.key_frame_wanted, Some(Id::new("front").unwrap()));
+    assert_eq!(VideoCounts::get(&counted.lost), 1);
 
     // A station that joins mid-stream cannot decode until a key frame comes.
     let joined = Arc::new(VideoCounts::default());
-    let mut late = VideoSink::new(joined.clone()).unwrap();
-    let batch = late.on_frames(vec![frames[5].clone()]);
+    let pictures = PictureSlot::default();
+    let mut late = VideoSink::new(joined.clone())
+        .unwrap()
+        .with_pictures(pictures.clone());
+    let batch = late.on_frames(vec![frames[5].clone()], Instant::now());
     assert_eq!(batch.shown, None);
     assert_eq!(batch.key_frame_wanted, Some(Id::new("front").unwrap()));
     camera.request_key_frame();
     let key = frame(&camera, 7);
     assert!(key.key_frame, "the frame after a request is a key frame");
-    let batch = late.on_frames(vec![key.clone()]);
+    let batch = late.on_frames(vec![key.clone()], Instant::now());
     assert_eq!(batch.shown, Some(key.capture_stamp));
     assert_eq!(batch.key_frame_wanted, None);
     assert_eq!(VideoCounts::get(&joined.shown), 1);
+
+    // The window gets the image shown, once.
+    let picture = pictures.take().expect("the shown frame's picture");
+    assert_eq!((picture.width, picture.height), (800, 600));
+    assert_eq!(picture.capture_stamp, key.capture_stamp);
+    assert_eq!(picture.rgba.len(), 800 * 600 * 4);
+    let first = &picture.rgba[..4];
+    assert!(
+        picture.rgba.chunks(4).any(|px| px != first),
+        "the picture is not one flat colour"
+    );
+    assert!(pictures.take().is_none(), "a picture is handed over once");
 }

@@ -3,6 +3,7 @@
 //! publisher with its QoS from the protocol's one table.
 
 use std::sync::mpsc::Sender;
+use std::time::Instant;
 
 use protocol::Id;
 use protocol::keys::{Channel, VehicleKeys};
@@ -13,7 +14,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::Sample;
 
 use super::StationError;
-use crate::video::VideoEvent;
+use crate::video::{VideoEvent, VideoSample};
 
 /// What the command loop is woken by.
 #[derive(Debug)]
@@ -22,6 +23,8 @@ pub(crate) enum Inbound {
     State(Vec<u8>),
     /// Something from the video thread.
     Video(VideoEvent),
+    /// A reply to a control request sent without waiting.
+    Reply(Vec<u8>),
 }
 
 /// The open session and what the station declared on it.
@@ -44,12 +47,12 @@ impl std::fmt::Debug for Links {
 
 impl Links {
     /// Opens the session on `endpoints` for `vehicle_id`: states go to
-    /// `inbox`, video samples (key expression, bytes) to `video`.
+    /// `inbox`, video samples to `video`.
     pub(crate) fn open(
         endpoints: &Endpoints,
         vehicle_id: &Id,
         inbox: Sender<Inbound>,
-        video: Sender<(String, Vec<u8>)>,
+        video: Sender<VideoSample>,
     ) -> Result<Self, StationError> {
         let session = zenoh::open(endpoints.config()?).wait()?;
         let keys = VehicleKeys::new(vehicle_id);
@@ -62,8 +65,11 @@ impl Links {
         let video = session
             .declare_subscriber(keys.all_video())
             .callback(move |sample| {
-                let bytes = sample.payload().to_bytes().into_owned();
-                let _ = video.send((sample.key_expr().to_string(), bytes));
+                let _ = video.send(VideoSample {
+                    key: sample.key_expr().to_string(),
+                    bytes: sample.payload().to_bytes().into_owned(),
+                    arrived: Instant::now(),
+                });
             })
             .wait()?;
         Ok(Self {

@@ -1,21 +1,25 @@
-//! `operator-station --headless`: a session with the simulated operator and
-//! no window. The station claims control of the vehicle, sets the framework,
-//! then answers each new state at once (at least every 50 ms) with the
-//! operator's command, echoing the state's stamp (or, with
+//! A station's session over Zenoh, driven by the simulated operator
+//! (`operator-station --headless`) or by a person at the window
+//! ([`person`]). The station answers each new state at once (at least every
+//! 50 ms) with the driver's command, echoing the state's stamp (or, with
 //! [`EchoSource::Video`], each new frame shown, echoing its capture stamp).
-//! The video is decoded on its own thread ([`crate::video`]). A status line
-//! each second; the laps' metrics at the end, from the states the vehicle
-//! published.
+//! The video is decoded on its own thread ([`crate::video`]). Headless, the
+//! station claims control and sets the framework before driving, prints a
+//! status line each second, and the laps' metrics at the end, from the
+//! states the vehicle published; with a person, control is claimed and
+//! released from the window, whose requests never hold up a command.
 //!
 //! A session is a list of named steps (`Session::turn`): wait for the
-//! inbox, take the states and the video's events, then — for something new
-//! on the screen, or every 50 ms — take the guidance, claim control back if
-//! it lapsed (the control client), send the operator's command and print the
-//! status.
+//! inbox, take the states, the video's events and control replies, then —
+//! for something new on the screen, or every 50 ms — take the guidance,
+//! claim control back if it lapsed (the control client, or the person's
+//! requests), send the driver's command and print the status or fill the
+//! window's screen.
 
 mod control;
-mod geometry;
+pub(crate) mod geometry;
 mod links;
+pub mod person;
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -26,19 +30,21 @@ use std::time::{Duration, Instant};
 use protocol::refusals::{Refusals, decode_reason};
 use protocol::session::{Endpoints, SessionError};
 use protocol::{
-    ControlMode, Guidance, Id, Message, Pose2, SafetyState, StationStamp, VehicleStamp,
-    VehicleState,
+    ControlMode, ControlReply, Guidance, Id, Message, Pose2, SafetyState, StationStamp,
+    VehicleStamp, VehicleState,
 };
 use recording::{RecordError, Recording, RecordingSummary};
 use station_core::metrics::{LapMetrics, LapRecorder};
 use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, EchoSource, StateOutcome, StationCore};
 
+use crate::input::replay::ReplayError;
 use crate::video::{Received, VideoCounts, VideoError, VideoEvent, VideoThread};
 use control::ControlClient;
 pub use control::RequestError;
 use geometry::RoadGeometry;
 use links::{Inbound, Links};
+use person::{HISTORY_SECONDS, HistoryPoint, Person, PersonOptions, lock};
 
 /// Commands per second.
 pub const COMMAND_HZ: u32 = 20;
@@ -54,9 +60,23 @@ const MAX_STEER: f64 = 35.0 * std::f64::consts::PI / 180.0;
 /// The simulated car's wheelbase, m, as the operator learned it.
 const WHEELBASE: f64 = 2.9;
 
+/// Who drives.
+#[derive(Debug, Clone)]
+pub enum Driver {
+    /// The simulated operator, headless.
+    Simulated {
+        /// Who (a participant of a cohort).
+        participant: Participant,
+        /// Seeds the operator's motor noise.
+        seed: u64,
+    },
+    /// A person at the window.
+    Person(Box<PersonOptions>),
+}
+
 /// How the session runs.
 #[derive(Debug, Clone)]
-pub struct HeadlessOptions {
+pub struct SessionOptions {
     /// The road the vehicle drives (None: the paper's test road).
     pub road: Option<PathBuf>,
     /// The forward lane the operator keeps to.
@@ -68,15 +88,13 @@ pub struct HeadlessOptions {
     /// Zenoh endpoints.
     pub endpoints: Endpoints,
     /// Who drives.
-    pub participant: Participant,
+    pub driver: Driver,
     /// DC or PTGC.
     pub mode: ControlMode,
-    /// Laps to drive.
-    pub laps: u32,
+    /// Laps to drive (None: until stopped).
+    pub laps: Option<u32>,
     /// Give up after this long.
     pub time_limit: Duration,
-    /// Seeds the operator's motor noise.
-    pub seed: u64,
     /// Print a status line each second.
     pub status: bool,
     /// Record the session to this MCAP file.
@@ -111,6 +129,9 @@ pub enum StationError {
     /// Real-time scheduling was required and is not permitted.
     #[error(transparent)]
     Priority(#[from] realtime::Refused),
+    /// The input events to replay or record.
+    #[error(transparent)]
+    Input(#[from] ReplayError),
     /// The vehicle did not answer or refused control.
     #[error("control of {vehicle}: {reason}")]
     Control {
@@ -172,25 +193,33 @@ pub struct SessionSummary {
     pub refused_by_vehicle: u64,
     /// Every safety state the vehicle reported, in order of appearance.
     pub safety: Vec<SafetyState>,
+    /// A person drove: from each input change to the first command on the
+    /// wire after it, ms (the most recent).
+    pub input_to_command_ms: Vec<f64>,
     /// Seconds the session ran.
     pub seconds: f64,
     /// The recording, when one was made and finished.
     pub recording: Option<RecordingSummary>,
 }
 
-/// Runs a headless session until its laps are done, the time limit passes
-/// or `stop` is set.
-pub fn run(options: &HeadlessOptions, stop: &AtomicBool) -> Result<SessionSummary, StationError> {
+/// Runs a session until its laps are done, the time limit passes or `stop`
+/// is set. Headless, control is claimed first (an error if the vehicle
+/// refuses or does not answer); a person claims it from the window.
+pub fn run(options: &SessionOptions, stop: &AtomicBool) -> Result<SessionSummary, StationError> {
     let mut session = Session::start(options)?;
-    session.control.claim(
-        &mut session.station,
-        &mut session.recording,
-        stop,
-        &options.endpoints.connect,
-    )?;
+    if matches!(session.driver, Driving::Simulated(_)) {
+        session.control.claim(
+            &mut session.station,
+            &mut session.recording,
+            stop,
+            &options.endpoints.connect,
+        )?;
+    }
     session.begin_driving();
     while !stop.load(Ordering::Relaxed)
-        && session.summary.laps.len() < options.laps as usize
+        && options
+            .laps
+            .is_none_or(|laps| session.summary.laps.len() < laps as usize)
         && session.epoch.elapsed() < options.time_limit
     {
         session.turn();
@@ -198,14 +227,21 @@ pub fn run(options: &HeadlessOptions, stop: &AtomicBool) -> Result<SessionSummar
     Ok(session.finish())
 }
 
+/// Who drives, as the session runs.
+#[derive(Debug)]
+enum Driving {
+    Simulated(Box<SimulatedOperator>),
+    Person(Box<Person>),
+}
+
 /// A session in progress.
 struct Session<'a> {
-    options: &'a HeadlessOptions,
+    options: &'a SessionOptions,
     road: RoadGeometry,
     links: Links,
     control: ControlClient,
     station: StationCore,
-    operator: SimulatedOperator,
+    driver: Driving,
     lap: LapRecorder,
     recording: Recording,
     /// States and what the video thread tells, in one inbox: whichever
@@ -216,6 +252,13 @@ struct Session<'a> {
     summary: SessionSummary,
     /// Recent states' poses, to draw guidance from its anchor.
     anchors: VecDeque<(VehicleStamp, Pose2)>,
+    /// The newest guidance and its anchor's pose, for the window.
+    guidance: Option<(Guidance, Option<Pose2>)>,
+    /// The newest state's sequence number, to count states lost.
+    last_state_seq: Option<u64>,
+    states_lost: u64,
+    /// Delay and speed, for the window's plot.
+    history: VecDeque<HistoryPoint>,
     /// The station's clock starts here.
     epoch: Instant,
     next_command: Instant,
@@ -238,7 +281,7 @@ struct LinkWatch {
 impl<'a> Session<'a> {
     /// Starts the video thread, takes the scheduling policy (before Zenoh's
     /// threads start: they inherit it), opens Zenoh, creates the recording.
-    fn start(options: &'a HeadlessOptions) -> Result<Self, StationError> {
+    fn start(options: &'a SessionOptions) -> Result<Self, StationError> {
         let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
         let (inbox_tx, inbox) = mpsc::channel::<Inbound>();
         let (sample_tx, samples) = mpsc::channel();
@@ -255,12 +298,17 @@ impl<'a> Session<'a> {
                 let _ = key_tx.send(camera);
             },
             options.record.is_some(),
+            match &options.driver {
+                Driver::Person(person) => Some(person.window.pictures.clone()),
+                Driver::Simulated { .. } => None,
+            },
         )?;
         let resolved = options.priority.resolve()?;
         if let Some(warning) = &resolved.fallback {
             tracing::warn!("{warning}");
         }
         resolved.scheduling.apply();
+        let replies = inbox_tx.clone();
         let links = Links::open(&options.endpoints, &options.vehicle_id, inbox_tx, sample_tx)?;
         let station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone())
             .echoing(options.echo);
@@ -270,18 +318,29 @@ impl<'a> Session<'a> {
             &station,
             options.mode,
             key_frames,
+            replies,
         );
+        let driver = match &options.driver {
+            Driver::Simulated { participant, seed } => {
+                Driving::Simulated(Box::new(SimulatedOperator::new(
+                    participant.clone(),
+                    road.line.clone(),
+                    road.lane_offset,
+                    KnownCar {
+                        max_steer: MAX_STEER,
+                        wheelbase: WHEELBASE,
+                    },
+                    *seed,
+                )))
+            }
+            Driver::Person(person) => {
+                let person = Person::new(person, options.mode)?;
+                lock(&person.window.screen).video = Some(video.counts.clone());
+                Driving::Person(Box::new(person))
+            }
+        };
         Ok(Self {
-            operator: SimulatedOperator::new(
-                options.participant.clone(),
-                road.line.clone(),
-                road.lane_offset,
-                KnownCar {
-                    max_steer: MAX_STEER,
-                    wheelbase: WHEELBASE,
-                },
-                options.seed,
-            ),
+            driver,
             lap: LapRecorder::new(road.line.clone(), road.lane_offset),
             recording: Recording::new("operator-station", options.record.as_deref())?,
             options,
@@ -294,6 +353,10 @@ impl<'a> Session<'a> {
             refusals: Refusals::default(),
             summary: SessionSummary::default(),
             anchors: VecDeque::new(),
+            guidance: None,
+            last_state_seq: None,
+            states_lost: 0,
+            history: VecDeque::new(),
             epoch: Instant::now(),
             next_command: Instant::now(),
             status: StatusLine::new(),
@@ -334,6 +397,10 @@ impl<'a> Session<'a> {
             fresh |= match item {
                 Inbound::State(bytes) => self.on_state(&bytes, now),
                 Inbound::Video(event) => self.on_video(event, now),
+                Inbound::Reply(reply) => {
+                    self.on_reply(reply);
+                    false
+                }
             };
         }
         self.control
@@ -344,10 +411,16 @@ impl<'a> Session<'a> {
         }
         self.next_command = Instant::now() + Duration::from_secs(1) / COMMAND_HZ;
         self.take_guidance();
-        self.control
-            .reclaim_if_lost(&mut self.station, &mut self.recording);
+        match self.driver {
+            Driving::Simulated(_) => self
+                .control
+                .reclaim_if_lost(&mut self.station, &mut self.recording),
+            Driving::Person(_) => self.person_requests(),
+        }
         self.send_command(now);
-        if self.options.status {
+        if matches!(self.driver, Driving::Person(_)) {
+            self.fill_screen();
+        } else if self.options.status {
             let silent = self
                 .link
                 .last_state
@@ -379,14 +452,35 @@ impl<'a> Session<'a> {
             .state(&self.links.keys.state(), bytes, &state);
         let anchor = (state.stamp, state.world_from_vehicle);
         let sample = self.road.sample(&state);
+        let (seq, speed) = (state.seq, state.speed);
         let delay = state.measured_delay;
         let safety = state.safety;
         let ours = state.controller_id.as_ref() == Some(self.station.station_id());
         let (refusals, refusal) = (state.holder_refusals, state.holder_refusal.clone());
         match self.station.on_state(state, now) {
             StateOutcome::Dropped => return false,
-            StateOutcome::NewBoot => self.on_restart(),
+            StateOutcome::NewBoot => {
+                self.last_state_seq = None;
+                self.on_restart();
+            }
             StateOutcome::Shown => {}
+        }
+        if let Some(last) = self.last_state_seq {
+            self.states_lost += seq.saturating_sub(last + 1);
+        }
+        self.last_state_seq = Some(seq);
+        let t = now.as_nanos() as f64 * 1e-9;
+        self.history.push_back(HistoryPoint {
+            t,
+            delay_ms: delay.map(|d| d.as_secs_f64() * 1e3),
+            speed_kmh: speed * 3.6,
+        });
+        while self
+            .history
+            .front()
+            .is_some_and(|p| p.t < t - HISTORY_SECONDS)
+        {
+            self.history.pop_front();
         }
         // After a restart's clearing: this state's pose may anchor guidance.
         self.anchors.push_back(anchor);
@@ -510,6 +604,13 @@ impl<'a> Session<'a> {
                         &g,
                         anchor.as_ref(),
                     );
+                    if self
+                        .guidance
+                        .as_ref()
+                        .is_none_or(|(newest, _)| g.seq > newest.seq)
+                    {
+                        self.guidance = Some((g, anchor));
+                    }
                 }
                 Err(e) => {
                     self.summary.malformed += 1;
@@ -520,31 +621,142 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// The operator's command for what is on the screen, once something is.
+    /// Whether the newest state says this station holds control.
+    fn held(&self) -> bool {
+        self.station
+            .shown()
+            .is_some_and(|s| s.controller_id.as_ref() == Some(self.station.station_id()))
+    }
+
+    /// The driver's command for what is on the screen, once something is
+    /// (a person's only while this station holds control).
     fn send_command(&mut self, now: StationStamp) {
         let view = self.station.view();
-        let input = self
-            .operator
-            .step(now.as_nanos() as f64 * 1e-9, view.as_ref());
+        let seconds = now.as_nanos() as f64 * 1e-9;
+        let held = self.held();
+        let (input, buttons) = match &mut self.driver {
+            Driving::Simulated(operator) => {
+                (operator.step(seconds, view.as_ref()), Buttons::DRIVING)
+            }
+            Driving::Person(person) => {
+                let (input, buttons, shown) = person.input(seconds, held);
+                lock(&person.window.screen).input = Some(shown);
+                if !held {
+                    return;
+                }
+                (input, buttons)
+            }
+        };
         if view.is_none() {
             return;
         }
-        let command = self.station.command(&input, now, Buttons::DRIVING);
+        let command = self.station.command(&input, now, buttons);
         match command.encode() {
             Ok(bytes) => {
                 self.recording.message(&self.links.keys.command(), &bytes);
                 if self.links.put_command(bytes) {
                     self.summary.commands += 1;
+                    if let Driving::Person(person) = &mut self.driver {
+                        person.command_sent();
+                    }
                 }
             }
             Err(e) => tracing::error!("command does not encode: {e}"),
         }
     }
 
-    /// Hands control back, stops the video thread, records what it still
+    /// Sends the window's control requests (and a claim when one is due),
+    /// without waiting for the replies, and says which went unanswered.
+    fn person_requests(&mut self) {
+        let held = self.held();
+        let Driving::Person(person) = &mut self.driver else {
+            return;
+        };
+        let claim_pending = person.claim_pending();
+        for action in person.actions(held, claim_pending) {
+            match self
+                .control
+                .send(&mut self.station, &mut self.recording, action.clone())
+            {
+                Ok(id) => person.sent(id, action),
+                Err(e) => lock(&person.window.screen).notice(format!("request not sent: {e}")),
+            }
+        }
+        for notice in person.unanswered() {
+            lock(&person.window.screen).notice(notice);
+        }
+    }
+
+    /// A control reply the window's requests got.
+    fn on_reply(&mut self, bytes: Vec<u8>) {
+        let reply = match ControlReply::decode(&bytes) {
+            Ok(reply) => reply,
+            Err(e) => {
+                self.summary.malformed += 1;
+                let reason = decode_reason("control reply", &e);
+                self.refusals.refuse(&reason, &e, Instant::now());
+                return;
+            }
+        };
+        self.recording.message(&self.links.keys.control(), &bytes);
+        self.station.on_reply(&reply);
+        let Driving::Person(person) = &mut self.driver else {
+            return;
+        };
+        let (notice, set_mode) = person.on_reply(&reply);
+        if let Some(notice) = notice {
+            lock(&person.window.screen).notice(notice);
+        }
+        if let Some(mode) = set_mode {
+            let action = protocol::ControlAction::SetMode(mode);
+            match self
+                .control
+                .send(&mut self.station, &mut self.recording, action.clone())
+            {
+                Ok(id) => person.sent(id, action),
+                Err(e) => lock(&person.window.screen).notice(format!("request not sent: {e}")),
+            }
+        }
+    }
+
+    /// Puts what the window draws into its screen.
+    fn fill_screen(&mut self) {
+        let held = self.held();
+        let Driving::Person(person) = &self.driver else {
+            return;
+        };
+        let mut screen = lock(&person.window.screen);
+        person.fill(&mut screen);
+        screen.state = self.station.shown().cloned();
+        screen.held = held;
+        screen.guidance.clone_from(&self.guidance);
+        screen.poses.clear();
+        screen.poses.extend(self.anchors.iter().copied());
+        screen.history.clone_from(&self.history);
+        screen.link_lost_for = self
+            .link
+            .last_state
+            .filter(|_| self.link.lost)
+            .map(|t| t.elapsed());
+        let newest = self.history.back().map_or(0.0, |p| p.t);
+        screen.states_per_s = self
+            .history
+            .iter()
+            .rev()
+            .take_while(|p| p.t > newest - 1.0)
+            .count() as f64;
+        screen.states_lost = self.states_lost;
+        screen.lap = (self.summary.laps.len() + 1, self.lap.metrics().lap_fraction);
+        screen.laps.clone_from(&self.summary.laps);
+        screen.elapsed = self.epoch.elapsed().as_secs_f64();
+    }
+
+    /// Hands control back (where held), stops the video thread, records what it still
     /// sent, closes the session and sums up.
     fn finish(mut self) -> SessionSummary {
-        self.control.release(&mut self.station, &mut self.recording);
+        if matches!(self.driver, Driving::Simulated(_)) || self.held() {
+            self.control.release(&mut self.station, &mut self.recording);
+        }
         // The video thread ends once the subscriber (its samples' sender) is gone.
         let closing = self.links.stop_video();
         let counts = self.video.join();
@@ -565,8 +777,18 @@ impl<'a> Session<'a> {
         summary.states_stale = received.stale;
         summary.reclaims = self.control.reclaims;
         let progress = self.lap.metrics();
-        if progress.lap_fraction > 0.0 && summary.laps.len() < self.options.laps as usize {
+        if progress.lap_fraction > 0.0
+            && self
+                .options
+                .laps
+                .is_none_or(|laps| summary.laps.len() < laps as usize)
+        {
             summary.unfinished = Some(progress);
+        }
+        if let Driving::Person(person) = &self.driver {
+            summary
+                .input_to_command_ms
+                .clone_from(&lock(&person.window.screen).input_to_command_ms);
         }
         summary.seconds = self.epoch.elapsed().as_secs_f64();
         summary.recording = self.recording.finish();

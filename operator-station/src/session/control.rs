@@ -6,7 +6,7 @@
 //! recorded.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::Receiver;
+use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use protocol::{
@@ -17,6 +17,7 @@ use station_core::station::StationCore;
 use zenoh::Wait as _;
 
 use super::StationError;
+use super::links::Inbound;
 
 /// How long the station waits for the vehicle to answer a control request.
 const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
@@ -55,6 +56,8 @@ pub(crate) struct ControlClient {
     mode: ControlMode,
     /// Cameras the video thread wants a key frame of.
     key_frames: Receiver<Id>,
+    /// Where the replies to requests sent without waiting go.
+    replies: Sender<Inbound>,
     /// When control was last claimed (None: a claim may go out at once).
     last_claim: Option<Instant>,
     /// Times control was lost and claimed back.
@@ -68,6 +71,7 @@ impl ControlClient {
         station: &StationCore,
         mode: ControlMode,
         key_frames: Receiver<Id>,
+        replies: Sender<Inbound>,
     ) -> Self {
         Self {
             session,
@@ -76,6 +80,7 @@ impl ControlClient {
             station_id: station.station_id().clone(),
             mode,
             key_frames,
+            replies,
             last_claim: None,
             reclaims: 0,
         }
@@ -168,6 +173,32 @@ impl ControlClient {
                 tracing::warn!("key frame request not sent");
             }
         }
+    }
+
+    /// Sends `action` without waiting: the reply comes to the session's
+    /// inbox. The request's id, to match the reply.
+    pub(crate) fn send(
+        &self,
+        station: &mut StationCore,
+        recording: &mut Recording,
+        action: ControlAction,
+    ) -> Result<u64, RequestError> {
+        let request = station.request(action);
+        let bytes = request.encode()?;
+        recording.message(&self.key, &bytes);
+        let replies = self.replies.clone();
+        self.session
+            .get(&self.key)
+            .payload(bytes)
+            .timeout(REPLY_TIMEOUT)
+            .callback(move |reply| {
+                if let Ok(sample) = reply.result() {
+                    let _ = replies.send(Inbound::Reply(sample.payload().to_bytes().into_owned()));
+                }
+            })
+            .wait()
+            .map_err(RequestError::Zenoh)?;
+        Ok(request.request_id)
     }
 
     /// Hands control back; the vehicle stops on its own if this is lost.
