@@ -9,11 +9,12 @@
 )]
 
 use std::net::{SocketAddr, TcpListener};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use operator_station::session::{Driver, SessionOptions};
@@ -91,6 +92,20 @@ impl Vehicle {
 
 /// The name of the relay's one link (see [`relay`]).
 pub const LINK: &str = "link";
+
+/// Waits until something listens on `tcp/127.0.0.1:<port>` (a vehicle
+/// started in a thread), so a station does not start Zenoh's reconnection
+/// back-off first.
+pub fn wait_for_listener(port: u16) {
+    let start = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "nothing listens on port {port}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
 
 /// A free TCP port on 127.0.0.1 (bound, then released).
 pub fn free_port() -> u16 {
@@ -173,7 +188,7 @@ pub fn python() -> PathBuf {
 /// and the schema alone) with `args` (endpoint, vehicle, options); what it
 /// reports.
 pub fn attacker(args: &[&str]) -> serde_json::Value {
-    let output = std::process::Command::new(python())
+    let output = Command::new(python())
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/attacker.py"))
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../protocol/proto"))
         .args(args)
@@ -185,4 +200,46 @@ pub fn attacker(args: &[&str]) -> serde_json::Value {
         String::from_utf8_lossy(&output.stderr)
     );
     serde_json::from_slice(&output.stdout).unwrap()
+}
+
+/// An X server on a display of its own (1280 × 800), stopped when dropped.
+#[derive(Debug)]
+pub struct Xvfb {
+    child: Child,
+    /// Its `DISPLAY`.
+    pub display: String,
+}
+
+impl Xvfb {
+    /// Starts one (`scripts/setup.sh` installs Xvfb).
+    pub fn start() -> Self {
+        let number = (100..200)
+            .map(|n| n + std::process::id() % 100)
+            .find(|n| !Path::new(&format!("/tmp/.X11-unix/X{n}")).exists())
+            .unwrap();
+        let display = format!(":{number}");
+        let child = Command::new("Xvfb")
+            .args([&display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb (scripts/setup.sh installs it)");
+        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{number}"));
+        let start = Instant::now();
+        while !socket.exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(10),
+                "Xvfb did not start"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Self { child, display }
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }

@@ -18,53 +18,14 @@
 )]
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2};
 use protocol::Message as _;
-use ptgc_tests::{Vehicle, binary, free_port};
+use ptgc_tests::{Vehicle, Xvfb, binary, free_port, wait_for_listener};
 use serde_json::Value;
 use vehicle_agent::node::NodeOptions;
-
-/// An X server on a display of its own, stopped when dropped.
-struct Xvfb {
-    child: Child,
-    display: String,
-}
-
-impl Xvfb {
-    fn start() -> Self {
-        let number = (100..200)
-            .map(|n| n + std::process::id() % 100)
-            .find(|n| !Path::new(&format!("/tmp/.X11-unix/X{n}")).exists())
-            .unwrap();
-        let display = format!(":{number}");
-        let child = Command::new("Xvfb")
-            .args([&display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("Xvfb (scripts/setup.sh installs it)");
-        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{number}"));
-        let start = Instant::now();
-        while !socket.exists() {
-            assert!(
-                start.elapsed() < Duration::from_secs(10),
-                "Xvfb did not start"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        Self { child, display }
-    }
-}
-
-impl Drop for Xvfb {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 fn input_file() -> PathBuf {
     PathBuf::from(concat!(
@@ -194,6 +155,7 @@ fn the_window_shows_the_video_with_the_trajectory_and_drives_from_a_recorded_gam
         duration: Some(Duration::from_secs(90)),
         ..Vehicle::options("car1", port)
     });
+    wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("window.png");
     let record = dir.path().join("station.mcap");
@@ -288,12 +250,15 @@ fn the_window_shows_the_video_with_the_trajectory_and_drives_from_a_recorded_gam
         .iter()
         .filter(|c| (c.0 - steer).abs() < 1e-3 && (c.1 - throttle).abs() < 1e-3 && c.2 == 0.0)
         .count();
-    assert!(driving > 40, "{driving} commands carry the pad's input");
+    assert!(
+        driving > 40,
+        "{driving} commands carry the pad's input\n{stderr}"
+    );
     let last = commands.last().unwrap();
     assert_eq!(
         (last.1, last.2),
         (0.0, 1.0),
-        "braking after the pad went away"
+        "braking after the pad went away\n{stderr}"
     );
     assert!(stdout.contains("input to command on the wire"), "{stdout}");
 }

@@ -3,6 +3,7 @@
 //! `--record-input` where asked.
 
 use std::path::Path;
+use std::time::{Duration, Instant, SystemTime};
 
 use gilrs::{EventType, GamepadId, Gilrs};
 
@@ -42,14 +43,19 @@ impl Devices {
         })
     }
 
-    /// The events since the last call; `now` is the station's clock and
-    /// `since` when the station first held control, a replay's and a
-    /// recording's time 0 (None: not yet; a recording writes what comes
-    /// before at 0).
-    pub fn poll(&mut self, now: f64, since: Option<f64>) -> Vec<InputEvent> {
+    /// The events since the last call, each with when it happened (a
+    /// device's own time stamp; a replayed event's time in the replay);
+    /// `now` is the station's clock and `since` when the station first held
+    /// control, a replay's and a recording's time 0 (None: not yet; a
+    /// recording writes what comes before at 0).
+    pub fn poll(&mut self, now: f64, since: Option<f64>) -> Vec<(InputEvent, Instant)> {
         let mut events = Vec::new();
+        let polled = Instant::now();
         if let (Some(replay), Some(since)) = (&mut self.replay, since) {
-            events.extend(replay.due(now - since).iter().map(|e| e.event));
+            events.extend(replay.due(now - since).iter().map(|e| {
+                let late = Duration::try_from_secs_f64(now - since - e.t).unwrap_or_default();
+                (e.event, polled.checked_sub(late).unwrap_or(polled))
+            }));
         }
         if let Some(gilrs) = &mut self.gilrs {
             while let Some(event) = gilrs.next_event() {
@@ -60,7 +66,10 @@ impl Devices {
                     continue;
                 }
                 if let Some(e) = from_gilrs(gilrs, event.id, event.event) {
-                    events.push(e);
+                    let age = SystemTime::now()
+                        .duration_since(event.time)
+                        .unwrap_or_default();
+                    events.push((e, polled.checked_sub(age).unwrap_or(polled)));
                 }
                 if event.event == EventType::Disconnected {
                     self.followed = None;
@@ -69,7 +78,7 @@ impl Devices {
         }
         if let Some(recorder) = &mut self.recorder {
             let t = since.map_or(0.0, |since| (now - since).max(0.0));
-            for &event in &events {
+            for &(event, _) in &events {
                 if let Err(e) = recorder.write(TimedEvent { t, event }) {
                     tracing::error!("{e}; input recording stopped");
                     self.recorder = None;

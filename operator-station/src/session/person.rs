@@ -119,9 +119,9 @@ pub struct Screen {
     pub laps: Vec<LapMetrics>,
     /// The video's counts.
     pub video: Option<Arc<VideoCounts>>,
-    /// From an input change (a key change the window saw, a device event
-    /// polled) to the first command after it on the wire, ms, the most
-    /// recent ones.
+    /// From an input change (a key change the window saw, a device's event
+    /// by its time stamp, a replayed event by its time in the replay) to the
+    /// first command after it on the wire, ms, the most recent ones.
     pub input_to_command_ms: Vec<f64>,
     /// Seconds since the session started.
     pub elapsed: f64,
@@ -284,12 +284,9 @@ impl Person {
         if held && self.first_held.is_none() {
             self.first_held = Some(now);
         }
-        let events = self.devices.poll(now, self.first_held);
-        if !events.is_empty() {
-            self.unsent_change.get_or_insert_with(Instant::now);
-        }
-        for event in &events {
-            self.controls.on_event(event);
+        for (event, happened) in self.devices.poll(now, self.first_held) {
+            self.unsent_change = Some(self.unsent_change.map_or(happened, |u| u.min(happened)));
+            self.controls.on_event(&event);
         }
         let keys = *lock(&self.window.keys);
         if keys.changed.is_some() && keys.changed != self.last_keys_change {

@@ -47,7 +47,6 @@ pub(super) fn capture_pose(screen: &Screen, picture: &Picture) -> Option<Pose2> 
 pub(super) fn video(ui: &mut egui::Ui, screen: &Screen, shown: Option<&OnScreen>) -> Option<Rect> {
     let available = ui.available_rect_before_wrap();
     let painter = ui.painter_at(available);
-    painter.rect_filled(available, 0.0, Color32::from_gray(20));
     let Some(shown) = shown else {
         painter.text(
             available.center(),
@@ -381,6 +380,7 @@ pub(super) fn plots(ui: &mut egui::Ui, screen: &Screen) {
                     .allow_drag(false)
                     .allow_zoom(false)
                     .allow_scroll(false)
+                    .show_background(false)
                     .y_axis_label(label)
                     .show(ui, |plot| {
                         plot.line(Line::new(label, PlotPoints::from(points)).color(color));

@@ -39,6 +39,8 @@ use crate::video::{Picture, VideoCounts};
 
 /// A frame older than this on the screen is shown as stale.
 pub const STALE_AFTER: Duration = Duration::from_millis(500);
+/// The window's background (the clear colour; panels paint none).
+const BACKGROUND: egui::Color32 = egui::Color32::from_gray(24);
 /// Frame times kept for the figures.
 const FRAMES_KEPT: usize = 4000;
 
@@ -75,12 +77,13 @@ pub(crate) fn run(
             .with_title(&options.title)
             .with_inner_size([1280.0, 800.0]),
         renderer: eframe::Renderer::Wgpu,
+        dithering: false,
         // Frames are drawn when something new is to be shown, at once: not
         // held for a vertical blank (which software rendering only delays).
         wgpu_options: eframe::egui_wgpu::WgpuConfiguration {
             surface: eframe::egui_wgpu::SurfaceConfig {
                 present_mode: eframe::wgpu::PresentMode::AutoNoVsync,
-                ..eframe::egui_wgpu::SurfaceConfig::LOW_LATENCY
+                ..eframe::egui_wgpu::SurfaceConfig::HIGH_THROUGHPUT
             },
             ..Default::default()
         },
@@ -96,6 +99,11 @@ pub(crate) fn run(
             // The video thread wakes the window when a picture is decoded.
             let ctx = cc.egui_ctx.clone();
             link.pictures.wake_with(move || ctx.request_repaint());
+            // Panels show the clear colour rather than paint a background:
+            // software rendering pays for every pixel painted.
+            cc.egui_ctx.all_styles_mut(|style| {
+                style.visuals.panel_fill = egui::Color32::TRANSPARENT;
+            });
             Ok(Box::new(StationApp::new(
                 options, link, map, app_report, app_stop,
             )))
@@ -356,10 +364,10 @@ impl StationApp {
         );
         let texture = match self.on_screen.take() {
             Some(mut shown) => {
-                shown.texture.set(image, egui::TextureOptions::LINEAR);
+                shown.texture.set(image, egui::TextureOptions::NEAREST);
                 shown.texture
             }
-            None => ctx.load_texture("video", image, egui::TextureOptions::LINEAR),
+            None => ctx.load_texture("video", image, egui::TextureOptions::NEAREST),
         };
         push_kept(
             &mut self.video_to_screen_ms,
@@ -587,6 +595,10 @@ fn write_screenshot(path: &Path, image: &egui::ColorImage, drawn: &Drawn) -> std
 }
 
 impl eframe::App for StationApp {
+    fn clear_color(&self, _visuals: &egui::Visuals) -> [f32; 4] {
+        BACKGROUND.to_normalized_gamma_f32()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         if let Some(cpu) = frame.info().cpu_usage {
@@ -617,7 +629,9 @@ impl eframe::App for StationApp {
         egui::Panel::bottom("plots")
             .exact_size(170.0)
             .show(ui, |ui| draw::plots(ui, &self.screen));
-        let video_rect = egui::CentralPanel::default()
+        // No panel background under the video: software rendering pays for
+        // every pixel painted.
+        let video_rect = egui::CentralPanel::no_frame()
             .show(ui, |ui| {
                 draw::video(ui, &self.screen, self.on_screen.as_ref())
             })
@@ -630,7 +644,7 @@ impl eframe::App for StationApp {
         }
         // Pictures wake the window; the session's figures, the staleness
         // and the keys move on even when none comes.
-        ctx.request_repaint_after(Duration::from_millis(20));
+        ctx.request_repaint();
     }
 }
 
