@@ -228,16 +228,25 @@ fn the_window_shows_the_video_with_the_trajectory_and_drives_from_a_recorded_gam
             "{hits} of {} projected points have the overlay drawn there",
             expected.len()
         );
-        // And it is not simply everywhere: far from the path, no magenta.
-        let away = expected
-            .iter()
-            .map(|&(u, v)| (u, v - 120.0))
-            .filter(|&(_, v)| v > rect[1] + 5.0)
-            .filter(|&at| magenta_near(png, at))
-            .count();
+        // And it is not simply everywhere: 40 px to either side of the
+        // path, across its direction, no magenta.
+        let sides: Vec<(f64, f64)> = expected
+            .windows(2)
+            .flat_map(|w| {
+                let (dx, dy) = (w[1].0 - w[0].0, w[1].1 - w[0].1);
+                let length = dx.hypot(dy).max(1e-9);
+                let (nx, ny) = (-dy / length * 40.0, dx / length * 40.0);
+                [(w[0].0 + nx, w[0].1 + ny), (w[0].0 - nx, w[0].1 - ny)]
+            })
+            .filter(|&(u, v)| {
+                u > rect[0] + 5.0 && u < rect[2] - 5.0 && v > rect[1] + 5.0 && v < rect[3] - 5.0
+            })
+            .collect();
+        let away = sides.iter().filter(|&&at| magenta_near(png, at)).count();
         assert!(
-            away * 10 < expected.len(),
-            "magenta off the path at {away} places"
+            away * 10 < sides.len(),
+            "magenta off the path at {away} of {} places",
+            sides.len()
         );
     }
 

@@ -2,19 +2,23 @@
 //! steers, accelerates and brakes, over what raw range, with what dead zone
 //! and inversion, and which buttons are the deadman and the emergency stop.
 //!
+//! `operator-station/mappings/g27.toml` is one for a wheel with pedals; the
+//! keys:
+//!
 //! ```toml
-//! # A Logitech G27 as gilrs reports it on Linux.
 //! device = "G27"                 # optional: part of the device's name
 //!
 //! [steering]                     # to −1 (full right) ..= 1 (full left)
 //! axis = "LeftStickX"            # a gilrs axis name, or: code = 0
-//! range = [-1.0, 1.0]            # raw values at the two ends
+//! range = [-1.0, 1.0]            # raw values at the −1 and the 1 end
 //! dead_zone = 0.02               # share of the travel around the centre
-//! invert = true                  # the device reports right as positive
+//! invert = true                  # then swap the ends (the device reports
+//!                                # right as positive)
 //!
 //! [throttle]                     # to 0 (released) ..= 1 (floored)
 //! axis = "RightZ"
-//! range = [1.0, -1.0]            # this pedal reads 1 when released
+//! range = [1.0, -1.0]            # raw at released and at floored: this
+//!                                # pedal reads 1 when released
 //!
 //! [brake]
 //! button = "LeftTrigger2"        # an analog button (0 ..= 1)
@@ -441,6 +445,25 @@ deadman = "RightTrigger"
         );
         assert!(!map.has_deadman());
         assert!(map.is_for("any pad"));
+    }
+
+    #[test]
+    fn the_shipped_wheel_mapping_reads_its_pedals() {
+        let map = Mapping::parse(include_str!("../../mappings/g27.toml"), "g27.toml").unwrap();
+        assert!(map.is_for("Logitech G27 Racing Wheel"));
+        assert_eq!(
+            map.map(&axis(Axis::LeftZ, 1.0)),
+            Some(Mapped::Throttle(0.0))
+        );
+        assert_eq!(map.map(&axis(Axis::RightZ, -1.0)), Some(Mapped::Brake(1.0)));
+        assert_eq!(
+            map.map(&axis(Axis::LeftStickX, -1.0)),
+            Some(Mapped::Steering(1.0))
+        );
+        assert_eq!(
+            map.map(&button(Button::Mode, 1.0)),
+            Some(Mapped::EStop(true))
+        );
     }
 
     #[test]

@@ -93,13 +93,17 @@ pub(super) fn video(ui: &mut egui::Ui, screen: &Screen, shown: Option<&OnScreen>
             };
             for line in camera.polylines(*anchor, &path) {
                 let points: Vec<Pos2> = line.into_iter().map(to_screen).collect();
-                if !chosen && let Some(end) = points.last() {
+                if let Some(end) = points.last() {
                     video_painter.text(
                         *end,
                         egui::Align2::LEFT_BOTTOM,
                         format!("{:.0} %", 100.0 * mode.probability),
                         FontId::proportional(13.0),
-                        Color32::from_rgb(0, 200, 200),
+                        if chosen {
+                            CHOSEN
+                        } else {
+                            Color32::from_rgb(0, 200, 200)
+                        },
                     );
                 }
                 video_painter.add(egui::Shape::line(points, stroke));
