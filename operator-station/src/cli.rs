@@ -17,6 +17,7 @@ use station_core::operator::Cohort;
 use station_core::station::EchoSource;
 
 use crate::input::mapping::Mapping;
+use crate::input::replay::Replay;
 use crate::session::geometry::RoadGeometry;
 use crate::session::person::{PersonOptions, WindowLink};
 use crate::session::{self, Driver, SessionOptions, SessionSummary};
@@ -245,7 +246,7 @@ fn options(cli: Cli) -> anyhow::Result<SessionOptions> {
         };
         Driver::Person(Box::new(PersonOptions {
             mapping,
-            replay: cli.input_replay.clone(),
+            replay: cli.input_replay.as_deref().map(Replay::load).transpose()?,
             record_input: cli.record_input.clone(),
             claim: cli.claim,
             window: WindowLink::default(),

@@ -38,7 +38,7 @@ pub struct PersonOptions {
     /// The wheel's, pedals' or gamepad's mapping.
     pub mapping: Mapping,
     /// Play these recorded device events instead of the real devices.
-    pub replay: Option<PathBuf>,
+    pub replay: Option<Replay>,
     /// Record the devices' events here.
     pub record_input: Option<PathBuf>,
     /// Claim control at once, without waiting for the button.
@@ -186,7 +186,7 @@ pub(crate) struct Person {
 
 impl Person {
     pub(crate) fn new(options: &PersonOptions, mode: ControlMode) -> Result<Self, ReplayError> {
-        let replay = options.replay.as_deref().map(Replay::load).transpose()?;
+        let replay = options.replay.clone();
         Ok(Self {
             window: options.window.clone(),
             controls: Controls::new(options.mapping.clone()),
