@@ -204,7 +204,8 @@ impl Person {
 
     /// The window's requests since the last call, as control actions; a
     /// claim is due when the person wants control, the vehicle says someone
-    /// else (or nobody) holds it and no claim went out in the last second.
+    /// else (or nobody) holds it and no claim went out in the last second
+    /// (so a lease that lapsed while the link was down is claimed back).
     pub(crate) fn actions(&mut self, held: bool, claim_pending: bool) -> Vec<ControlAction> {
         let requests = std::mem::take(&mut *lock(&self.window.requests));
         let mut actions = Vec::new();
@@ -260,7 +261,14 @@ impl Person {
                 let set_mode = matches!(action, ControlAction::Claim).then_some(self.mode);
                 (Some(format!("{what}: granted")), set_mode)
             }
-            _ => (Some(format!("{what}: refused ({})", reply.reason)), None),
+            _ => {
+                // A refused claim is not retried behind the person's back
+                // (another station may hold control): they may ask again.
+                if action == ControlAction::Claim {
+                    self.wants_control = false;
+                }
+                (Some(format!("{what}: refused ({})", reply.reason)), None)
+            }
         }
     }
 
@@ -329,5 +337,104 @@ fn describe(action: &ControlAction) -> String {
         ControlAction::EngageEStop => "emergency stop".into(),
         ControlAction::ReleaseEStop => "emergency stop release".into(),
         ControlAction::RequestKeyFrame { camera_id } => format!("key frame of {camera_id}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use protocol::SafetyState;
+
+    use super::*;
+
+    fn person(claim: bool) -> (Person, tempfile::TempDir) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("none.jsonl");
+        std::fs::write(&path, "").unwrap();
+        let options = PersonOptions {
+            mapping: Mapping::default(),
+            replay: Some(Replay::load(&path).unwrap()),
+            record_input: None,
+            claim,
+            window: WindowLink::default(),
+        };
+        (Person::new(&options, ControlMode::Ptgc).unwrap(), dir)
+    }
+
+    fn reply(request_id: u64, status: ReplyStatus) -> ControlReply {
+        ControlReply {
+            request_id,
+            status,
+            reason: if status == ReplyStatus::Accepted {
+                String::new()
+            } else {
+                "station2 holds control".into()
+            },
+            controller_id: None,
+            mode: ControlMode::Ptgc,
+            safety: SafetyState::Idle,
+            lease: None,
+        }
+    }
+
+    #[test]
+    fn a_granted_claim_sets_the_chosen_mode_and_a_refused_one_is_not_retried() {
+        let (mut person, _dir) = person(true);
+        let actions = person.actions(false, false);
+        assert_eq!(actions, [ControlAction::Claim]);
+        person.sent(1, ControlAction::Claim);
+        assert!(person.claim_pending());
+        assert!(
+            person.actions(false, true).is_empty(),
+            "one claim at a time"
+        );
+        let (notice, set_mode) = person.on_reply(&reply(1, ReplyStatus::Accepted));
+        assert_eq!(notice.as_deref(), Some("claim: granted"));
+        assert_eq!(set_mode, Some(ControlMode::Ptgc));
+
+        // The lease lapsed, and another station took the car: the claim
+        // back is refused, said, and not repeated.
+        let (mut person, _dir) = self::person(true);
+        person.actions(false, false);
+        person.sent(7, ControlAction::Claim);
+        let (notice, set_mode) = person.on_reply(&reply(7, ReplyStatus::Rejected));
+        assert!(notice.unwrap().contains("refused (station2 holds control)"));
+        assert_eq!(set_mode, None);
+        person.last_claim = None;
+        assert!(person.actions(false, false).is_empty());
+        // Until the person asks again.
+        person.window.request(Request::Claim);
+        assert_eq!(person.actions(false, false), [ControlAction::Claim]);
+    }
+
+    #[test]
+    fn the_windows_requests_become_actions_in_order() {
+        let (mut person, _dir) = person(false);
+        assert!(person.actions(false, false).is_empty(), "no claim unasked");
+        for request in [
+            Request::SetMode(ControlMode::Dc),
+            Request::EngageEStop,
+            Request::ReleaseEStop,
+            Request::Release,
+        ] {
+            person.window.request(request);
+        }
+        assert_eq!(
+            person.actions(true, false),
+            [
+                ControlAction::SetMode(ControlMode::Dc),
+                ControlAction::EngageEStop,
+                ControlAction::ReleaseEStop,
+                ControlAction::Release,
+            ]
+        );
+        // A reply nobody asked for says nothing.
+        assert_eq!(
+            person.on_reply(&reply(99, ReplyStatus::Accepted)),
+            (None, None)
+        );
+        let mut screen = Screen::default();
+        person.fill(&mut screen);
+        assert_eq!(screen.mode_wanted, Some(ControlMode::Dc));
+        assert!(!screen.wants_control);
     }
 }
