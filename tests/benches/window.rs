@@ -102,7 +102,7 @@ fn main() {
         ("frame_interval_ms", "time between frames", "–"),
         (
             "video_to_screen_ms",
-            "video sample arrival → frame drawn",
+            "video sample arrival → the UI frame that takes it",
             "p95 ≤ 20",
         ),
         (

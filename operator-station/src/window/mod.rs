@@ -125,7 +125,8 @@ pub struct WindowReport {
     pub frame_cpu_ms: Percentiles,
     /// Time between frames, ms.
     pub frame_interval_ms: Percentiles,
-    /// From a video sample's arrival to the frame that drew its picture, ms.
+    /// From a video sample's arrival to the UI frame that takes its picture
+    /// (decoding included; the rasterising of that frame comes on top), ms.
     pub video_to_screen_ms: Percentiles,
     /// From an input change to its command on the wire, ms.
     pub input_to_command_ms: Percentiles,
@@ -287,6 +288,8 @@ struct StationApp {
     frame_interval_ms: VecDeque<f64>,
     video_to_screen_ms: VecDeque<f64>,
     last_frame: Option<Instant>,
+    /// Frames drawn.
+    frames: usize,
     keys: Keys,
     confirm_release: bool,
     video_rate: VideoRate,
@@ -332,6 +335,7 @@ impl StationApp {
             frame_interval_ms: VecDeque::new(),
             video_to_screen_ms: VecDeque::new(),
             last_frame: None,
+            frames: 0,
             keys: Keys::default(),
             confirm_release: false,
             video_rate: VideoRate {
@@ -479,7 +483,7 @@ impl StationApp {
 
     /// Asks for the next screenshot when its time has come, and writes
     /// the one delivered.
-    fn screenshots(&mut self, ctx: &egui::Context, drawn: Drawn) {
+    fn screenshots(&mut self, ctx: &egui::Context, video_rect: Option<egui::Rect>) {
         if let Some((slot, _)) = &self.shots.pending {
             let image = lock(slot).take();
             if let Some(image) = image {
@@ -509,6 +513,7 @@ impl StationApp {
             .get(self.shots.next)
             .is_some_and(|&at| self.started.elapsed().as_secs_f64() >= at);
         if self.shots.path.is_some() && due {
+            let drawn = self.drawn(ctx, video_rect);
             let slot: Delivery = Arc::default();
             let deliver = slot.clone();
             let wake = ctx.clone();
@@ -524,7 +529,7 @@ impl StationApp {
 
     fn figures(&self) -> WindowReport {
         WindowReport {
-            frames: self.frame_cpu_ms.len(),
+            frames: self.frames,
             frame_cpu_ms: Percentiles::of(&self.frame_cpu_ms),
             frame_interval_ms: Percentiles::of(&self.frame_interval_ms),
             video_to_screen_ms: Percentiles::of(&self.video_to_screen_ms),
@@ -595,12 +600,17 @@ fn write_screenshot(path: &Path, image: &egui::ColorImage, drawn: &Drawn) -> std
 }
 
 impl eframe::App for StationApp {
+    fn on_exit(&mut self) {
+        *lock(&self.report) = self.figures();
+    }
+
     fn clear_color(&self, _visuals: &egui::Visuals) -> [f32; 4] {
         BACKGROUND.to_normalized_gamma_f32()
     }
 
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        self.frames += 1;
         if let Some(cpu) = frame.info().cpu_usage {
             push_kept(&mut self.frame_cpu_ms, f64::from(cpu) * 1e3);
         }
@@ -636,9 +646,7 @@ impl eframe::App for StationApp {
                 draw::video(ui, &self.screen, self.on_screen.as_ref())
             })
             .inner;
-        let drawn = self.drawn(&ctx, video_rect);
-        self.screenshots(&ctx, drawn);
-        *lock(&self.report) = self.figures();
+        self.screenshots(&ctx, video_rect);
         if self.stop.load(Ordering::Relaxed) {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }

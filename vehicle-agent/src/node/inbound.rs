@@ -2,8 +2,9 @@
 //! core, refusals counted by reason) and control requests (answered by the
 //! core; a key-frame request also reaches the camera).
 
-use std::time::Instant;
-
+use super::Node;
+use super::links::Inbound;
+use protocol::refusals::decode_reason;
 use protocol::{
     Command, ControlAction, ControlReply, ControlRequest, Message, ReplyStatus, VehicleStamp,
 };
@@ -11,29 +12,36 @@ use vehicle_control::agent::CommandError;
 use vehicle_sim::VehicleSnapshot;
 use zenoh::Wait as _;
 use zenoh::query::Query;
-use zenoh::sample::Sample;
-
-use super::Node;
-use protocol::refusals::decode_reason;
 
 use super::refusals::command_reason;
 
 impl Node {
-    /// Gives the commands that arrived to the core, each stamped with the
-    /// vehicle clock at its arrival.
-    pub(super) fn take_commands(
+    /// Takes what arrived, in arrival order: commands go to the core, each
+    /// stamped with the vehicle clock at its arrival; control requests are
+    /// answered by the core at `now`.
+    pub(super) fn take_inbound(
         &mut self,
-        arrived: Vec<(Instant, Sample)>,
+        arrived: Vec<Inbound>,
         snapshot: &VehicleSnapshot,
+        now: VehicleStamp,
     ) {
-        for (at, sample) in arrived {
-            let bytes = sample.payload().to_bytes();
-            match Command::decode(&bytes) {
-                Ok(command) => {
-                    self.recording.message(&self.links.keys.command(), &bytes);
-                    self.on_command(&command, self.clock.stamp(at), snapshot);
+        for item in arrived {
+            match item {
+                Inbound::Command(at, sample) => {
+                    let bytes = sample.payload().to_bytes();
+                    match Command::decode(&bytes) {
+                        Ok(command) => {
+                            self.recording.message(&self.links.keys.command(), &bytes);
+                            self.on_command(&command, self.clock.stamp(at), snapshot);
+                        }
+                        Err(e) => self.refuse(&decode_reason("command", &e), &e),
+                    }
                 }
-                Err(e) => self.refuse(&decode_reason("command", &e), &e),
+                Inbound::Request(query) => {
+                    if let Some(reply) = self.on_request(&query, now) {
+                        self.reply(&query, &reply);
+                    }
+                }
             }
         }
     }
@@ -54,15 +62,6 @@ impl Node {
     fn accepted(&mut self, snapshot: &VehicleSnapshot) {
         self.summary.commands += 1;
         self.stops.last_command = Some((snapshot.position, snapshot.speed));
-    }
-
-    /// Answers every control request that is waiting.
-    pub(super) fn answer_requests(&mut self, now: VehicleStamp) {
-        while let Some(query) = self.links.next_request() {
-            if let Some(reply) = self.on_request(&query, now) {
-                self.reply(&query, &reply);
-            }
-        }
     }
 
     /// The reply to one request; None (no answer) for a request with no

@@ -2,19 +2,29 @@
 //! queryable, the state, guidance and video publishers (each with its QoS
 //! from the protocol's one table) and the liveliness token.
 
+use std::sync::mpsc::{self, Receiver};
 use std::time::Instant;
 
 use protocol::Id;
 use protocol::keys::{Channel, VehicleKeys};
 use protocol::session::{publisher, vehicle_access_control};
 use zenoh::Wait as _;
-use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
 use super::{NodeError, NodeOptions};
+
+/// What reaches the vehicle from stations, in the order it arrived: a
+/// command and a control request are taken in that order, so a release
+/// that arrives after a command is never handled before it.
+pub(crate) enum Inbound {
+    /// A command sample and when it arrived.
+    Command(Instant, Sample),
+    /// A control request.
+    Request(Query),
+}
 
 /// The open session and what the vehicle declared on it.
 pub(crate) struct Links {
@@ -23,8 +33,10 @@ pub(crate) struct Links {
     /// The camera whose frames go out, and their key.
     pub(crate) camera_id: Id,
     pub(crate) video_key: String,
-    commands: Subscriber<FifoChannelHandler<Sample>>,
-    control: Queryable<FifoChannelHandler<Query>>,
+    /// Commands and control requests, in arrival order.
+    inbound: Receiver<Inbound>,
+    _commands: Subscriber<()>,
+    _control: Queryable<()>,
     state: Publisher<'static>,
     guidance: Publisher<'static>,
     video: Publisher<'static>,
@@ -52,9 +64,22 @@ impl Links {
         let session = zenoh::open(config).wait()?;
         let keys = VehicleKeys::new(vehicle_id);
         let video_key = keys.video(camera_id);
+        let (to_inbound, inbound) = mpsc::channel();
+        let requests = to_inbound.clone();
         Ok(Self {
-            commands: session.declare_subscriber(keys.command()).wait()?,
-            control: session.declare_queryable(keys.control()).wait()?,
+            _commands: session
+                .declare_subscriber(keys.command())
+                .callback(move |sample| {
+                    let _ = to_inbound.send(Inbound::Command(Instant::now(), sample));
+                })
+                .wait()?,
+            _control: session
+                .declare_queryable(keys.control())
+                .callback(move |query| {
+                    let _ = requests.send(Inbound::Request(query));
+                })
+                .wait()?,
+            inbound,
             state: publisher(&session, keys.state(), Channel::State)?,
             guidance: publisher(&session, keys.guidance(), Channel::Guidance)?,
             video: publisher(&session, video_key.clone(), Channel::Video)?,
@@ -66,29 +91,25 @@ impl Links {
         })
     }
 
-    /// The commands that arrive until `due`, each with the instant it
-    /// arrived (so the measured delay holds no wait for the next step); and
-    /// any that are already waiting when `due` has passed.
-    pub(crate) fn commands_until(&self, due: Instant) -> Vec<(Instant, Sample)> {
+    /// The commands and control requests that arrive until `due`, in
+    /// arrival order, each command with the instant it arrived (so the
+    /// measured delay holds no wait for the next step); and any that are
+    /// already waiting when `due` has passed.
+    pub(crate) fn inbound_until(&self, due: Instant) -> Vec<Inbound> {
         let mut arrived = Vec::new();
         loop {
             let wait = due.saturating_duration_since(Instant::now());
-            let sample = if wait.is_zero() {
-                self.commands.try_recv()
+            let item = if wait.is_zero() {
+                self.inbound.try_recv().ok()
             } else {
-                self.commands.recv_timeout(wait)
+                self.inbound.recv_timeout(wait).ok()
             };
-            match sample {
-                Ok(Some(sample)) => arrived.push((Instant::now(), sample)),
-                _ if wait.is_zero() => return arrived,
-                _ => {}
+            match item {
+                Some(item) => arrived.push(item),
+                None if wait.is_zero() => return arrived,
+                None => {}
             }
         }
-    }
-
-    /// A control request that is waiting, if any.
-    pub(crate) fn next_request(&self) -> Option<Query> {
-        self.control.try_recv().ok().flatten()
     }
 
     /// Publishes an encoded state; whether Zenoh took it.

@@ -370,7 +370,7 @@ impl Node {
     /// One physics step, as named steps.
     fn step(&mut self) {
         let due = self.clock.due(self.step);
-        let arrived = self.links.commands_until(due);
+        let arrived = self.links.inbound_until(due);
         if Instant::now().duration_since(due) > self.clock.dt {
             self.summary.late_steps += 1;
         }
@@ -386,13 +386,12 @@ impl Node {
         if let Some(points) = &scan {
             self.sense(points);
         }
-        self.take_commands(arrived, &snapshot);
+        self.take_inbound(arrived, &snapshot, now);
         self.report_fallbacks();
         if let Err(e) = self.core.record_state(now, &car) {
             // Only a clock that went backwards or a broken simulation.
             self.refuse("state history", &e);
         }
-        self.answer_requests(now);
         let out = self.core.control(now, &car, self.clock.dt.as_secs_f64());
         self.drive(&out);
         if self.step.is_multiple_of(self.per_state) {
