@@ -18,35 +18,16 @@ case "$mode" in
   ptgc | dc) ;;
   *) echo "usage: scripts/demo.sh [ptgc|dc]" >&2; exit 2 ;;
 esac
-scripts/setup.sh
-# Mesa's Vulkan loader (the camera's software renderer) complains on every
-# start when there is no per-user runtime directory, as over ssh.
-if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "$XDG_RUNTIME_DIR" ]; then
-  XDG_RUNTIME_DIR=$(mktemp -d)
-  export XDG_RUNTIME_DIR
-fi
-cargo build --workspace --locked
-bin=${CARGO_TARGET_DIR:-target}/debug
-vehicle_port=${DEMO_VEHICLE_PORT:-7447}
-relay_port=${DEMO_RELAY_PORT:-7448}
-
+# shellcheck source=scripts/session-common.sh
+. scripts/session-common.sh
+prepare_session
 out=out/session
 mkdir -p "$out"
-pids=()
-cleanup() {
-  for pid in "${pids[@]}"; do kill "$pid" 2>/dev/null || true; done
-  wait 2>/dev/null || true
-}
-trap cleanup EXIT
-
-"$bin/vehicle-agent" run --listen "tcp/127.0.0.1:$vehicle_port" --record "$out/vehicle-$mode.mcap" &
-pids+=($!)
-"$bin/netem" --link "radio@tcp/127.0.0.1:$relay_port=127.0.0.1:$vehicle_port" --preset radio &
-pids+=($!)
+start_vehicle_and_relay "${DEMO_VEHICLE_PORT:-7447}" "${DEMO_RELAY_PORT:-7448}" "$out/vehicle-$mode.mcap"
 status=0
 "$bin/operator-station" --headless --operator "${DEMO_OPERATOR:-P1}" --mode "$mode" \
-  --laps "${DEMO_LAPS:-1}" --connect "tcp/127.0.0.1:$relay_port" --record "$out/station-$mode.mcap" || status=$?
-cleanup
+  --laps "${DEMO_LAPS:-1}" --connect "tcp/127.0.0.1:${DEMO_RELAY_PORT:-7448}" --record "$out/station-$mode.mcap" || status=$?
+stop_session
 trap - EXIT
 echo "demo: recordings in $out/: vehicle-$mode.mcap (every message, pose, predicted trajectories, LiDAR) and station-$mode.mcap"
 exit $status

@@ -25,33 +25,16 @@ if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ]; then
   echo "drive: no display; start one, e.g. 'Xvfb :1 -screen 0 1280x800x24 &' and run with DISPLAY=:1" >&2
   exit 2
 fi
-scripts/setup.sh
-if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "$XDG_RUNTIME_DIR" ]; then
-  XDG_RUNTIME_DIR=$(mktemp -d)
-  export XDG_RUNTIME_DIR
-fi
-cargo build --workspace --locked
-bin=${CARGO_TARGET_DIR:-target}/debug
-vehicle_port=${DRIVE_VEHICLE_PORT:-7447}
-relay_port=${DRIVE_RELAY_PORT:-7448}
-
+# shellcheck source=scripts/session-common.sh
+. scripts/session-common.sh
+prepare_session
 out=out/drive
 mkdir -p "$out"
-pids=()
-cleanup() {
-  for pid in "${pids[@]}"; do kill "$pid" 2>/dev/null || true; done
-  wait 2>/dev/null || true
-}
-trap cleanup EXIT
-
-"$bin/vehicle-agent" run --listen "tcp/127.0.0.1:$vehicle_port" --record "$out/vehicle.mcap" &
-pids+=($!)
-"$bin/netem" --link "radio@tcp/127.0.0.1:$relay_port=127.0.0.1:$vehicle_port" --preset radio &
-pids+=($!)
+start_vehicle_and_relay "${DRIVE_VEHICLE_PORT:-7447}" "${DRIVE_RELAY_PORT:-7448}" "$out/vehicle.mcap"
 status=0
-"$bin/operator-station" --mode "$mode" --connect "tcp/127.0.0.1:$relay_port" \
+"$bin/operator-station" --mode "$mode" --connect "tcp/127.0.0.1:${DRIVE_RELAY_PORT:-7448}" \
   --record "$out/station.mcap" "$@" || status=$?
-cleanup
+stop_session
 trap - EXIT
 echo "drive: recordings in $out/: vehicle.mcap and station.mcap"
 exit $status

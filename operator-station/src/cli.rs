@@ -185,11 +185,17 @@ fn run_window(
             })
             .context("cannot start the session's thread")?
     };
-    let report = window::run(window, &road, link, stop.clone());
+    // A panic in the windowing stack (winit panics when the X server
+    // destroys its window under it) must still end the session cleanly, so
+    // the recording is finished, not cut.
+    let report = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        window::run(window, &road, link, stop.clone())
+    }));
     stop.store(true, Ordering::Relaxed);
     let summary = session
         .join()
         .map_err(|_| anyhow::anyhow!("the session's thread panicked"))??;
+    let report = report.map_err(|_| anyhow::anyhow!("the window failed (see the panic above); the session was ended and its recording finished"))?;
     Ok((summary, report?))
 }
 

@@ -15,12 +15,9 @@
 )]
 
 use std::fmt::Write as _;
-use std::process::Command;
-use std::time::Duration;
 
-use ptgc_tests::{Vehicle, Xvfb, binary, free_port, small_loop, wait_for_listener};
+use ptgc_tests::{Xvfb, free_port, vehicle_with_camera, window_command};
 use serde_json::Value;
-use vehicle_agent::node::NodeOptions;
 
 const SECONDS: f64 = 30.0;
 
@@ -52,26 +49,12 @@ fn events() -> String {
 fn main() {
     let x = Xvfb::start();
     let port = free_port();
-    let vehicle = Vehicle::with(NodeOptions {
-        camera: true,
-        duration: Some(Duration::from_secs(90)),
-        ..Vehicle::options("car1", port)
-    });
-    wait_for_listener(port);
+    let vehicle = vehicle_with_camera(port);
     let dir = tempfile::tempdir().unwrap();
     let replay = dir.path().join("pad.jsonl");
     std::fs::write(&replay, events()).unwrap();
     let shot = dir.path().join("window.png");
-    let output = Command::new(binary("operator-station"))
-        .env("DISPLAY", &x.display)
-        .env("XDG_RUNTIME_DIR", dir.path())
-        .env_remove("WAYLAND_DISPLAY")
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
-        .arg("--road")
-        .arg(small_loop())
-        .arg("--claim")
-        .arg("--input-replay")
-        .arg(&replay)
+    let output = window_command(&x, port, dir.path(), &replay)
         .arg("--screenshot")
         .arg(&shot)
         .args(["--seconds", &SECONDS.to_string()])

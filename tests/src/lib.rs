@@ -243,3 +243,33 @@ impl Drop for Xvfb {
         let _ = self.child.wait();
     }
 }
+
+/// The vehicle with its camera on the small loop (for up to 90 s),
+/// listening on `tcp/127.0.0.1:<port>` once this returns.
+pub fn vehicle_with_camera(port: u16) -> Vehicle {
+    let vehicle = Vehicle::with(NodeOptions {
+        camera: true,
+        duration: Some(Duration::from_secs(90)),
+        ..Vehicle::options("car1", port)
+    });
+    wait_for_listener(port);
+    vehicle
+}
+
+/// The station's window on `x`'s display against the vehicle on `port`,
+/// claiming control at once and driven by the recorded events of `replay`
+/// (Mesa's runtime files in `runtime`); the caller adds the screenshots.
+pub fn window_command(x: &Xvfb, port: u16, runtime: &Path, replay: &Path) -> Command {
+    let mut command = Command::new(binary("operator-station"));
+    command
+        .env("DISPLAY", &x.display)
+        .env("XDG_RUNTIME_DIR", runtime)
+        .env_remove("WAYLAND_DISPLAY")
+        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .arg("--road")
+        .arg(small_loop())
+        .arg("--claim")
+        .arg("--input-replay")
+        .arg(replay);
+    command
+}

@@ -18,14 +18,11 @@
 )]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::Duration;
 
 use nalgebra::{Isometry2, Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2};
 use protocol::Message as _;
-use ptgc_tests::{Vehicle, Xvfb, binary, free_port, wait_for_listener};
+use ptgc_tests::{Xvfb, free_port, vehicle_with_camera, window_command};
 use serde_json::Value;
-use vehicle_agent::node::NodeOptions;
 
 fn input_file() -> PathBuf {
     PathBuf::from(concat!(
@@ -150,26 +147,12 @@ fn commands(path: &Path) -> Vec<(f64, f64, f64)> {
 fn the_window_shows_the_video_with_the_trajectory_and_drives_from_a_recorded_gamepad() {
     let x = Xvfb::start();
     let port = free_port();
-    let vehicle = Vehicle::with(NodeOptions {
-        camera: true,
-        duration: Some(Duration::from_secs(90)),
-        ..Vehicle::options("car1", port)
-    });
-    wait_for_listener(port);
+    let vehicle = vehicle_with_camera(port);
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("window.png");
     let record = dir.path().join("station.mcap");
     let runtime = tempfile::tempdir().unwrap();
-    let output = Command::new(binary("operator-station"))
-        .env("DISPLAY", &x.display)
-        .env("XDG_RUNTIME_DIR", runtime.path())
-        .env_remove("WAYLAND_DISPLAY")
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
-        .arg("--road")
-        .arg(ptgc_tests::small_loop())
-        .arg("--claim")
-        .arg("--input-replay")
-        .arg(input_file())
+    let output = window_command(&x, port, runtime.path(), &input_file())
         .arg("--screenshot")
         .arg(&shot)
         .args(["--seconds", "6", "--seconds", "8", "--seconds", "12"])

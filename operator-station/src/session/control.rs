@@ -156,21 +156,13 @@ impl ControlClient {
     }
 
     /// Asks the vehicle for the key frames the video thread wants, without
-    /// waiting for the replies: driving must not pause for them.
+    /// waiting for the replies (they come to the inbox, and are recorded):
+    /// driving must not pause for them.
     pub(crate) fn ask_for_key_frames(&self, station: &mut StationCore, recording: &mut Recording) {
         for camera_id in self.key_frames.try_iter() {
             let action = ControlAction::RequestKeyFrame { camera_id };
-            let sent = station.request(action).encode().map(|bytes| {
-                recording.message(&self.key, &bytes);
-                self.session
-                    .get(&self.key)
-                    .payload(bytes)
-                    .timeout(REPLY_TIMEOUT)
-                    .callback(|_reply| {})
-                    .wait()
-            });
-            if !matches!(sent, Ok(Ok(()))) {
-                tracing::warn!("key frame request not sent");
+            if let Err(e) = self.send(station, recording, action) {
+                tracing::warn!("key frame request not sent: {e}");
             }
         }
     }
@@ -183,9 +175,7 @@ impl ControlClient {
         recording: &mut Recording,
         action: ControlAction,
     ) -> Result<u64, RequestError> {
-        let request = station.request(action);
-        let bytes = request.encode()?;
-        recording.message(&self.key, &bytes);
+        let (id, bytes) = self.outgoing(station, recording, action)?;
         let replies = self.replies.clone();
         self.session
             .get(&self.key)
@@ -198,7 +188,20 @@ impl ControlClient {
             })
             .wait()
             .map_err(RequestError::Zenoh)?;
-        Ok(request.request_id)
+        Ok(id)
+    }
+
+    /// The request for `action`, encoded and recorded: its id and bytes.
+    fn outgoing(
+        &self,
+        station: &mut StationCore,
+        recording: &mut Recording,
+        action: ControlAction,
+    ) -> Result<(u64, Vec<u8>), RequestError> {
+        let request = station.request(action);
+        let bytes = request.encode()?;
+        recording.message(&self.key, &bytes);
+        Ok((request.request_id, bytes))
     }
 
     /// Hands control back; the vehicle stops on its own if this is lost.
@@ -216,9 +219,7 @@ impl ControlClient {
         recording: &mut Recording,
         action: ControlAction,
     ) -> Result<ControlReply, RequestError> {
-        let request = station.request(action);
-        let bytes = request.encode()?;
-        recording.message(&self.key, &bytes);
+        let (id, bytes) = self.outgoing(station, recording, action)?;
         let replies = self
             .session
             .get(&self.key)
@@ -232,7 +233,7 @@ impl ControlClient {
                 .map_err(|e| RequestError::ErrorReply(format!("{e:?}")))?;
             let bytes = sample.payload().to_bytes();
             let reply = ControlReply::decode(&bytes)?;
-            if reply.request_id == request.request_id {
+            if reply.request_id == id {
                 recording.message(&self.key, &bytes);
                 // A granted claim's reply carries the lease token.
                 station.on_reply(&reply);
