@@ -12,8 +12,16 @@
 //!   is shown;
 //! - [`cli`]: the flags and the summary.
 
+use std::sync::{Mutex, MutexGuard, PoisonError};
+
 pub mod cli;
 pub mod input;
 pub mod session;
 pub mod video;
 pub mod window;
+
+/// Locks `mutex`, whatever a panicking holder left (what the station's
+/// threads share are plain values, whole after any write).
+pub(crate) fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
+    mutex.lock().unwrap_or_else(PoisonError::into_inner)
+}

@@ -13,13 +13,15 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Receiver;
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use openh264::formats::YUVSource as _;
 use protocol::refusals::{Refusals, decode_reason};
 use protocol::{CameraIntrinsics, Id, Message, Pose3, VehicleStamp, VideoFrame};
+
+use crate::lock;
 
 /// Key frames are asked for at most this often.
 const KEY_FRAME_EVERY: Duration = Duration::from_secs(1);
@@ -120,22 +122,19 @@ impl PictureSlot {
     /// Calls `wake` whenever a new picture is put in the slot (a window
     /// repaints at once, rather than at its next frame).
     pub fn wake_with(&self, wake: impl Fn() + Send + Sync + 'static) {
-        *self.wake.lock().unwrap_or_else(PoisonError::into_inner) = Some(Box::new(wake));
+        *lock(&self.wake) = Some(Box::new(wake));
     }
 
     fn put(&self, picture: Picture) {
-        *self.newest.lock().unwrap_or_else(PoisonError::into_inner) = Some(picture);
-        if let Some(wake) = &*self.wake.lock().unwrap_or_else(PoisonError::into_inner) {
+        *lock(&self.newest) = Some(picture);
+        if let Some(wake) = &*lock(&self.wake) {
             wake();
         }
     }
 
     /// The picture put since the last call, if any.
     pub fn take(&self) -> Option<Picture> {
-        self.newest
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .take()
+        lock(&self.newest).take()
     }
 }
 

@@ -227,39 +227,15 @@ impl Controls {
                 tracing::info!("the keyboard drives now ({:?} is gone)", device.as_str());
             }
         }
-        let e_stop = keys.e_stop || (self.device.is_some() && self.pad_e_stop);
-        if self.lost.is_some() {
-            return (
-                full_brake(),
-                Buttons {
-                    e_stop,
-                    deadman: true,
-                },
-            );
-        }
-        match self.in_use {
-            InUse::Keyboard => (
-                typed,
-                Buttons {
-                    e_stop,
-                    deadman: true,
-                },
-            ),
-            InUse::Device if !self.deadman => (
-                full_brake(),
-                Buttons {
-                    e_stop,
-                    deadman: false,
-                },
-            ),
-            InUse::Device => (
-                self.pad,
-                Buttons {
-                    e_stop,
-                    deadman: true,
-                },
-            ),
-        }
+        // The pad's button is let go when the pad goes away.
+        let e_stop = keys.e_stop || self.pad_e_stop;
+        let (input, deadman) = match (self.lost.is_some(), self.in_use) {
+            (true, _) => (full_brake(), true),
+            (false, InUse::Keyboard) => (typed, true),
+            (false, InUse::Device) if !self.deadman => (full_brake(), false),
+            (false, InUse::Device) => (self.pad, true),
+        };
+        (input, Buttons { e_stop, deadman })
     }
 
     /// What the window shows of the input, after `step` gave `input`.

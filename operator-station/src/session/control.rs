@@ -18,6 +18,8 @@ use zenoh::Wait as _;
 
 use super::StationError;
 use super::links::Inbound;
+use super::person::Person;
+use crate::lock;
 
 /// How long the station waits for the vehicle to answer a control request.
 const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
@@ -189,6 +191,21 @@ impl ControlClient {
             .wait()
             .map_err(RequestError::Zenoh)?;
         Ok(id)
+    }
+
+    /// Sends a person's `action` without waiting, and notes it as
+    /// pending; a request that cannot be sent is said on the screen.
+    pub(crate) fn send_for(
+        &self,
+        person: &mut Person,
+        station: &mut StationCore,
+        recording: &mut Recording,
+        action: ControlAction,
+    ) {
+        match self.send(station, recording, action.clone()) {
+            Ok(id) => person.sent(id, action),
+            Err(e) => lock(&person.window.screen).notice(format!("request not sent: {e}")),
+        }
     }
 
     /// The request for `action`, encoded and recorded: its id and bytes.

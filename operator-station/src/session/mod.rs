@@ -39,12 +39,13 @@ use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, EchoSource, StateOutcome, StationCore};
 
 use crate::input::replay::ReplayError;
+use crate::lock;
 use crate::video::{Received, VideoCounts, VideoError, VideoEvent, VideoThread};
 use control::ControlClient;
 pub use control::RequestError;
 use geometry::RoadGeometry;
 use links::{Inbound, Links};
-use person::{HISTORY_SECONDS, HistoryPoint, Person, PersonOptions, lock};
+use person::{HISTORY_SECONDS, HistoryPoint, Person, PersonOptions};
 
 /// Commands per second.
 pub const COMMAND_HZ: u32 = 20;
@@ -674,13 +675,8 @@ impl<'a> Session<'a> {
         };
         let claim_pending = person.claim_pending();
         for action in person.actions(held, claim_pending) {
-            match self
-                .control
-                .send(&mut self.station, &mut self.recording, action.clone())
-            {
-                Ok(id) => person.sent(id, action),
-                Err(e) => lock(&person.window.screen).notice(format!("request not sent: {e}")),
-            }
+            self.control
+                .send_for(person, &mut self.station, &mut self.recording, action);
         }
         for notice in person.unanswered() {
             lock(&person.window.screen).notice(notice);
@@ -709,13 +705,8 @@ impl<'a> Session<'a> {
         }
         if let Some(mode) = set_mode {
             let action = protocol::ControlAction::SetMode(mode);
-            match self
-                .control
-                .send(&mut self.station, &mut self.recording, action.clone())
-            {
-                Ok(id) => person.sent(id, action),
-                Err(e) => lock(&person.window.screen).notice(format!("request not sent: {e}")),
-            }
+            self.control
+                .send_for(person, &mut self.station, &mut self.recording, action);
         }
     }
 
@@ -738,17 +729,9 @@ impl<'a> Session<'a> {
             .last_state
             .filter(|_| self.link.lost)
             .map(|t| t.elapsed());
-        let newest = self.history.back().map_or(0.0, |p| p.t);
-        screen.states_per_s = self
-            .history
-            .iter()
-            .rev()
-            .take_while(|p| p.t > newest - 1.0)
-            .count() as f64;
         screen.states_lost = self.states_lost;
         screen.lap = (self.summary.laps.len() + 1, self.lap.metrics().lap_fraction);
         screen.laps.clone_from(&self.summary.laps);
-        screen.elapsed = self.epoch.elapsed().as_secs_f64();
     }
 
     /// Hands control back (where held), stops the video thread, records what it still
@@ -788,7 +771,7 @@ impl<'a> Session<'a> {
         if let Driving::Person(person) = &self.driver {
             summary
                 .input_to_command_ms
-                .clone_from(&lock(&person.window.screen).input_to_command_ms);
+                .extend(&lock(&person.window.screen).input_to_command_ms);
         }
         summary.seconds = self.epoch.elapsed().as_secs_f64();
         summary.recording = self.recording.finish();

@@ -7,7 +7,7 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use protocol::{
@@ -23,6 +23,7 @@ use crate::input::keyboard::Keys;
 use crate::input::mapping::Mapping;
 use crate::input::replay::{Replay, ReplayError};
 use crate::input::{Controls, InputShown};
+use crate::lock;
 use crate::video::{PictureSlot, VideoCounts};
 
 /// Seconds of delay and speed the window plots.
@@ -105,8 +106,6 @@ pub struct Screen {
     pub history: VecDeque<HistoryPoint>,
     /// How long no state has come, when the link counts as lost.
     pub link_lost_for: Option<Duration>,
-    /// States shown per second, over the last second.
-    pub states_per_s: f64,
     /// States never received (gaps in their sequence numbers).
     pub states_lost: u64,
     /// The input going out.
@@ -121,10 +120,9 @@ pub struct Screen {
     pub video: Option<Arc<VideoCounts>>,
     /// From an input change (a key change the window saw, a device's event
     /// by its time stamp, a replayed event by its time in the replay) to the
-    /// first command after it on the wire, ms, the most recent ones.
-    pub input_to_command_ms: Vec<f64>,
-    /// Seconds since the session started.
-    pub elapsed: f64,
+    /// first command after it on the wire, ms, the most recent
+    /// [`LATENCIES_KEPT`].
+    pub input_to_command_ms: VecDeque<f64>,
 }
 
 impl Screen {
@@ -151,12 +149,6 @@ pub struct WindowLink {
     pub pictures: PictureSlot,
 }
 
-/// Locks `mutex`, whatever a panicking holder left (the data are plain
-/// values, whole after any write).
-pub fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
-    mutex.lock().unwrap_or_else(PoisonError::into_inner)
-}
-
 impl WindowLink {
     /// Asks the session for `request`.
     pub fn request(&self, request: Request) {
@@ -181,7 +173,6 @@ pub(crate) struct Person {
     /// The newest input change not yet on the wire.
     unsent_change: Option<Instant>,
     last_keys_change: Option<Instant>,
-    input_to_command_ms: VecDeque<f64>,
 }
 
 impl Person {
@@ -198,7 +189,6 @@ impl Person {
             last_claim: None,
             unsent_change: None,
             last_keys_change: None,
-            input_to_command_ms: VecDeque::new(),
         })
     }
 
@@ -293,28 +283,36 @@ impl Person {
             self.first_held = Some(now);
         }
         for (event, happened) in self.devices.poll(now, self.first_held) {
-            self.unsent_change = Some(self.unsent_change.map_or(happened, |u| u.min(happened)));
+            self.input_changed(happened);
             self.controls.on_event(&event);
         }
         let keys = *lock(&self.window.keys);
-        if keys.changed.is_some() && keys.changed != self.last_keys_change {
+        if let Some(at) = keys.changed
+            && keys.changed != self.last_keys_change
+        {
             self.last_keys_change = keys.changed;
-            if let Some(at) = keys.changed {
-                self.unsent_change = Some(self.unsent_change.map_or(at, |u| u.min(at)));
-            }
+            self.input_changed(at);
         }
         let (input, buttons) = self.controls.step(now, keys.keys);
         (input, buttons, self.controls.shown(input))
     }
 
-    /// A command went out: how long the input it carries waited.
+    /// The input changed at `at`: the oldest change not yet on the wire
+    /// is the one the next command's latency counts from.
+    fn input_changed(&mut self, at: Instant) {
+        self.unsent_change = Some(self.unsent_change.map_or(at, |u| u.min(at)));
+    }
+
+    /// A command went out: how long the input it carries waited, kept in
+    /// the screen.
     pub(crate) fn command_sent(&mut self) {
         if let Some(at) = self.unsent_change.take() {
-            if self.input_to_command_ms.len() == LATENCIES_KEPT {
-                self.input_to_command_ms.pop_front();
+            let mut screen = lock(&self.window.screen);
+            let kept = &mut screen.input_to_command_ms;
+            if kept.len() == LATENCIES_KEPT {
+                kept.pop_front();
             }
-            self.input_to_command_ms
-                .push_back(at.elapsed().as_secs_f64() * 1e3);
+            kept.push_back(at.elapsed().as_secs_f64() * 1e3);
         }
     }
 
@@ -322,10 +320,6 @@ impl Person {
     pub(crate) fn fill(&self, screen: &mut Screen) {
         screen.wants_control = self.wants_control;
         screen.mode_wanted = Some(self.mode);
-        screen.input_to_command_ms.clear();
-        screen
-            .input_to_command_ms
-            .extend(self.input_to_command_ms.iter().copied());
     }
 }
 

@@ -7,7 +7,7 @@ use nalgebra::Point2;
 use protocol::{ControlMode, Pose2};
 
 use super::overlay::FrameCamera;
-use super::{OnScreen, STALE_AFTER};
+use super::{OnScreen, STALE_AFTER, VideoRate};
 use crate::input::InUse;
 use crate::session::geometry::RoadGeometry;
 use crate::session::person::Screen;
@@ -21,13 +21,6 @@ const OTHER: Color32 = Color32::from_rgba_premultiplied(0, 150, 150, 150);
 const PREVIEW: Color32 = Color32::from_rgb(255, 220, 0);
 /// A capture pose further than this from any state's is not used, ns.
 const POSE_MATCH_NS: u64 = 100_000_000;
-
-/// The video's measured rates.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct VideoFigures {
-    pub(super) fps: f64,
-    pub(super) kbit_s: f64,
-}
 
 /// Where the vehicle was when `picture` was captured: the state with the
 /// capture's stamp, or the nearest within 100 ms.
@@ -156,12 +149,7 @@ fn bar(ui: &mut egui::Ui, label: &str, value: f64, color: Color32) {
 
 /// Speed, steering, pedals, delay, link, mode, safety, holder, input, lap,
 /// notices.
-pub(super) fn hud(
-    ui: &mut egui::Ui,
-    screen: &Screen,
-    shown: &Option<OnScreen>,
-    video: &VideoFigures,
-) {
+pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, video: &VideoRate) {
     let big = |text: String| egui::RichText::new(text).size(26.0).strong();
     match &screen.state {
         Some(s) => {
@@ -207,9 +195,17 @@ pub(super) fn hud(
         "video {:4.1} fps · {:5.0} kbit/s · frame age {frame_age}",
         video.fps, video.kbit_s
     ));
+    // States shown over the last second of the plot's history.
+    let newest = screen.history.back().map_or(0.0, |p| p.t);
+    let states_per_s = screen
+        .history
+        .iter()
+        .rev()
+        .take_while(|p| p.t > newest - 1.0)
+        .count();
     ui.label(format!(
-        "states {:4.1}/s · lost: {} states, {} frames, {} undecodable",
-        screen.states_per_s, screen.states_lost, lost_frames, bad
+        "states {states_per_s}/s · lost: {} states, {} frames, {} undecodable",
+        screen.states_lost, lost_frames, bad
     ));
     ui.separator();
     if let Some(input) = &screen.input {

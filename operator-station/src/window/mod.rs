@@ -33,8 +33,9 @@ use serde::Serialize;
 use station_core::metrics::percentile;
 
 use crate::input::keyboard::Keys;
+use crate::lock;
 use crate::session::geometry::RoadGeometry;
-use crate::session::person::{KeysAt, Request, Screen, WindowLink, lock};
+use crate::session::person::{KeysAt, Request, Screen, WindowLink};
 use crate::video::{Picture, VideoCounts};
 
 /// A frame older than this on the screen is shown as stale.
@@ -248,12 +249,14 @@ impl std::fmt::Debug for OnScreen {
 
 /// Frames and bytes of video per second, measured over the last second.
 #[derive(Debug)]
-struct VideoRate {
+pub(crate) struct VideoRate {
     since: Instant,
     frames: u64,
     bytes: u64,
-    fps: f64,
-    kbit_s: f64,
+    /// Frames shown per second.
+    pub(crate) fps: f64,
+    /// Video payload, kbit/s.
+    pub(crate) kbit_s: f64,
 }
 
 impl VideoRate {
@@ -628,12 +631,7 @@ impl eframe::App for StationApp {
         }
         egui::Panel::top("controls").show(ui, |ui| self.controls(ui));
         egui::Panel::right("hud").exact_size(330.0).show(ui, |ui| {
-            draw::hud(
-                ui,
-                &self.screen,
-                &self.on_screen,
-                &self.video_rate_figures(),
-            );
+            draw::hud(ui, &self.screen, &self.on_screen, &self.video_rate);
             self.map.show(ui, &self.screen);
         });
         egui::Panel::bottom("plots")
@@ -653,14 +651,5 @@ impl eframe::App for StationApp {
         // Pictures wake the window; the session's figures, the staleness
         // and the keys move on even when none comes.
         ctx.request_repaint();
-    }
-}
-
-impl StationApp {
-    fn video_rate_figures(&self) -> draw::VideoFigures {
-        draw::VideoFigures {
-            fps: self.video_rate.fps,
-            kbit_s: self.video_rate.kbit_s,
-        }
     }
 }
