@@ -650,6 +650,6 @@ impl eframe::App for StationApp {
         }
         // Pictures wake the window; the session's figures, the staleness
         // and the keys move on even when none comes.
-        ctx.request_repaint();
+        ctx.request_repaint_after(Duration::from_millis(20));
     }
 }
