@@ -206,6 +206,9 @@ impl Camera {
                 yaw,
             },
             payload: encoded.data,
+            part: 0,
+            parts: 1,
+            rate: None,
         })
     }
 }

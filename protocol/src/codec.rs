@@ -5,13 +5,13 @@ use prost::Message as _;
 use crate::wire::envelope::Body;
 use crate::{
     Command, ControlReply, ControlRequest, DecodeError, FieldError, Guidance, Heartbeat,
-    VehicleState, VideoFrame, wire,
+    VehicleState, VideoFrame, VideoReport, wire,
 };
 
 /// The protocol's major version: decoders reject any other.
 pub const VERSION_MAJOR: u32 = 1;
 /// The protocol's minor version: minor versions only add fields.
-pub const VERSION_MINOR: u32 = 1;
+pub const VERSION_MINOR: u32 = 2;
 /// The largest video payload, in bytes.
 pub const MAX_VIDEO_PAYLOAD_BYTES: usize = 4 << 20;
 /// The largest encoded message, in bytes: a full video payload plus headroom.
@@ -39,6 +39,7 @@ fn body_name(body: &Body) -> &'static str {
         Body::ControlRequest(_) => ControlRequest::NAME,
         Body::ControlReply(_) => ControlReply::NAME,
         Body::Heartbeat(_) => Heartbeat::NAME,
+        Body::VideoReport(_) => VideoReport::NAME,
     }
 }
 
@@ -110,6 +111,7 @@ message!(Guidance, "Guidance", Guidance, validate: Guidance::validate);
 message!(ControlRequest, "ControlRequest", ControlRequest, validate: structural);
 message!(ControlReply, "ControlReply", ControlReply, validate: ControlReply::validate);
 message!(Heartbeat, "Heartbeat", Heartbeat, validate: structural);
+message!(VideoReport, "VideoReport", VideoReport, validate: VideoReport::validate);
 
 #[cfg(test)]
 mod tests {
@@ -149,7 +151,7 @@ mod tests {
         let message = Command::decode(&bytes).unwrap_err().to_string();
         assert_eq!(
             message,
-            "protocol version 2.3 is not supported (this build speaks 1.1)"
+            "protocol version 2.3 is not supported (this build speaks 1.2)"
         );
     }
 

@@ -6,6 +6,7 @@
 //! | `teleop/<vehicle>/state` | vehicle → station | InteractiveHigh | Drop | yes |
 //! | `teleop/<vehicle>/video/<camera>` | vehicle → station | DataHigh | Drop | no |
 //! | `teleop/<vehicle>/guidance` | vehicle → station | InteractiveLow | Drop | no |
+//! | `teleop/<vehicle>/video-report/<camera>` | station → vehicle | InteractiveLow | Drop | yes |
 //! | `teleop/<vehicle>/control` | queryable | InteractiveHigh | Block | yes |
 //! | `teleop/<vehicle>/alive`, `teleop/station/<id>/alive` | liveliness | Data | Block | no |
 //!
@@ -65,6 +66,8 @@ pub enum Channel {
     Video,
     /// Vehicle → station predicted trajectories.
     Guidance,
+    /// Station → vehicle: when the video's parts arrived.
+    VideoReport,
     /// The vehicle's control queryable.
     Control,
     /// Liveliness tokens.
@@ -79,6 +82,7 @@ impl Channel {
             Self::State => (Priority::InteractiveHigh, CongestionControl::Drop, true),
             Self::Video => (Priority::DataHigh, CongestionControl::Drop, false),
             Self::Guidance => (Priority::InteractiveLow, CongestionControl::Drop, false),
+            Self::VideoReport => (Priority::InteractiveLow, CongestionControl::Drop, true),
             Self::Control => (Priority::InteractiveHigh, CongestionControl::Block, true),
             Self::Alive => (Priority::Data, CongestionControl::Block, false),
         };
@@ -117,6 +121,11 @@ impl VehicleKeys {
     /// One camera's video.
     pub fn video(&self, camera: &Id) -> String {
         format!("{}/video/{camera}", self.prefix)
+    }
+
+    /// Station → vehicle arrival reports of `camera`'s video.
+    pub fn video_report(&self, camera: &Id) -> String {
+        format!("{}/video-report/{camera}", self.prefix)
     }
 
     /// Every camera's video (a key expression to subscribe with).
@@ -173,6 +182,7 @@ mod tests {
             Channel::State,
             Channel::Video,
             Channel::Guidance,
+            Channel::VideoReport,
             Channel::Control,
             Channel::Alive,
         ];
@@ -184,6 +194,7 @@ mod tests {
             Channel::State,
             Channel::Video,
             Channel::Guidance,
+            Channel::VideoReport,
         ] {
             assert_eq!(
                 channel.qos().congestion,

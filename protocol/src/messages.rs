@@ -417,8 +417,33 @@ pub struct VideoFrame {
     pub intrinsics: CameraIntrinsics,
     /// Where the camera sits on the vehicle.
     pub vehicle_from_camera: Pose3,
-    /// The encoded frame, 1 byte ..= [`crate::MAX_VIDEO_PAYLOAD_BYTES`].
+    /// The encoded frame, 1 byte ..= [`crate::MAX_VIDEO_PAYLOAD_BYTES`];
+    /// where the frame is sent in parts, this part's bytes.
     pub payload: Vec<u8>,
+    /// Which part of the frame this is, `0 ..< parts`.
+    pub part: u32,
+    /// How many parts the frame is sent in, 1 ..= [`MAX_VIDEO_PARTS`].
+    pub parts: u32,
+    /// How the vehicle sends its video now, where it says.
+    pub rate: Option<VideoRate>,
+}
+
+/// The most parts a video frame is sent in.
+pub const MAX_VIDEO_PARTS: u32 = 4096;
+
+/// What the vehicle's congestion control decided for its video.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct VideoRate {
+    /// What it estimates the link delivers, bit/s (0: not yet known).
+    pub link_estimate_bps: u32,
+    /// The encoder's target, bit/s.
+    pub target_bps: u32,
+    /// The rung of the ladder in use, 0 the lowest, `< rungs`.
+    pub rung: u32,
+    /// How many rungs the ladder has.
+    pub rungs: u32,
+    /// The queueing delay it estimates towards the station, ms.
+    pub queue_delay_ms: u32,
 }
 
 impl VideoFrame {
@@ -452,12 +477,43 @@ impl VideoFrame {
                 yaw: p.yaw_rad,
             },
             payload: raw.payload,
+            part: raw.part,
+            // A 1.0 or 1.1 sender sends whole frames.
+            parts: raw.parts.max(1),
+            rate: raw.rate.map(|r| VideoRate {
+                link_estimate_bps: r.link_estimate_bps,
+                target_bps: r.target_bps,
+                rung: r.rung,
+                rungs: r.rungs,
+                queue_delay_ms: r.queue_delay_ms,
+            }),
         })
     }
 
     /// Checks the message against the protocol's rules, as encode and
     /// decode do.
     pub fn validate(&self) -> Result<(), FieldError> {
+        int_in_range(
+            "video_frame.parts",
+            self.parts.into(),
+            1,
+            MAX_VIDEO_PARTS.into(),
+        )?;
+        int_in_range(
+            "video_frame.part",
+            self.part.into(),
+            0,
+            u64::from(self.parts) - 1,
+        )?;
+        if let Some(rate) = &self.rate {
+            int_in_range("video_frame.rate.rungs", rate.rungs.into(), 1, 64)?;
+            int_in_range(
+                "video_frame.rate.rung",
+                rate.rung.into(),
+                0,
+                u64::from(rate.rungs) - 1,
+            )?;
+        }
         let edge = u64::from(MAX_FRAME_EDGE);
         int_in_range("video_frame.width", self.width.into(), 1, edge)?;
         int_in_range("video_frame.height", self.height.into(), 1, edge)?;
@@ -538,6 +594,109 @@ impl VideoFrame {
                 yaw_rad: p.yaw,
             }),
             payload: self.payload.clone(),
+            part: self.part,
+            parts: self.parts,
+            rate: self.rate.map(|r| wire::VideoRate {
+                link_estimate_bps: r.link_estimate_bps,
+                target_bps: r.target_bps,
+                rung: r.rung,
+                rungs: r.rungs,
+                queue_delay_ms: r.queue_delay_ms,
+            }),
+        }
+    }
+}
+
+/// When one part of a video frame reached the station.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PartArrival {
+    /// The frame's sequence number.
+    pub seq: u64,
+    /// The part.
+    pub part: u32,
+    /// When it arrived, on the station's clock.
+    pub arrival: StationStamp,
+    /// Its payload length, bytes.
+    pub bytes: u32,
+}
+
+/// The most arrivals one [`VideoReport`] carries.
+pub const MAX_REPORT_ARRIVALS: usize = 1024;
+
+/// Station → vehicle: when the parts of the video arrived, so the vehicle
+/// can tell what the link delivers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoReport {
+    /// Who sends it.
+    pub station_id: Id,
+    /// Which camera's video.
+    pub camera_id: Id,
+    /// The token of the lease the station holds, if any.
+    pub lease: Option<LeaseToken>,
+    /// 1 ..= [`MAX_REPORT_ARRIVALS`] parts.
+    pub arrivals: Vec<PartArrival>,
+}
+
+impl VideoReport {
+    pub(crate) fn from_wire(raw: wire::VideoReport) -> Result<Self, FieldError> {
+        Ok(Self {
+            station_id: id("video_report.station_id", raw.station_id)?,
+            camera_id: id("video_report.camera_id", raw.camera_id)?,
+            lease: LeaseToken::new(raw.lease_token),
+            arrivals: raw
+                .arrivals
+                .into_iter()
+                .map(|a| PartArrival {
+                    seq: a.seq,
+                    part: a.part,
+                    arrival: StationStamp::from_nanos(a.arrival_ns),
+                    bytes: a.bytes,
+                })
+                .collect(),
+        })
+    }
+
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        length(
+            "video_report.arrivals",
+            self.arrivals.len(),
+            MAX_REPORT_ARRIVALS,
+        )?;
+        for (i, a) in self.arrivals.iter().enumerate() {
+            let at = format!("video_report.arrivals[{i}]");
+            int_in_range(
+                &field(&at, "part"),
+                a.part.into(),
+                0,
+                u64::from(MAX_VIDEO_PARTS) - 1,
+            )?;
+            int_in_range(
+                &field(&at, "bytes"),
+                a.bytes.into(),
+                1,
+                crate::MAX_VIDEO_PAYLOAD_BYTES as u64,
+            )?;
+        }
+        Ok(())
+    }
+
+    pub(crate) fn to_wire(&self) -> wire::VideoReport {
+        wire::VideoReport {
+            station_id: self.station_id.to_string(),
+            camera_id: self.camera_id.to_string(),
+            lease_token: token_to_wire(self.lease),
+            arrivals: self
+                .arrivals
+                .iter()
+                .map(|a| wire::PartArrival {
+                    seq: a.seq,
+                    part: a.part,
+                    arrival_ns: a.arrival.as_nanos(),
+                    bytes: a.bytes,
+                })
+                .collect(),
         }
     }
 }

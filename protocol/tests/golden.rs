@@ -58,6 +58,12 @@ fn vehicle_state() {
 #[test]
 fn video_frame() {
     check("video_frame", &common::video_frame(16));
+    check("video_frame_part", &common::video_frame_part());
+}
+
+#[test]
+fn video_report() {
+    check("video_report", &common::video_report());
 }
 
 #[test]

@@ -18,7 +18,8 @@ use prost::Message as _;
 use protocol::{
     Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Guidance, Heartbeat,
     Id, LeaseToken, Message, Point2, Pose2, ReplyStatus, Role, SafetyState, StationStamp,
-    Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, wire,
+    PartArrival, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, VideoRate,
+    VideoReport, wire,
 };
 
 fn ids() -> impl Strategy<Value = Id> {
@@ -117,8 +118,19 @@ prop_compose! {
         key_frame in any::<bool>(),
         width in 1..=8192u32,
         height in 1..=8192u32,
+        (part, parts) in (1..=4096u32).prop_flat_map(|parts| (0..parts, Just(parts))),
+        rate in proptest::option::of((any::<u32>(), any::<u32>(), 1..=64u32, any::<u32>())),
     ) -> VideoFrame {
         let mut frame = common::video_frame(1);
+        frame.part = part;
+        frame.parts = parts;
+        frame.rate = rate.map(|(link_estimate_bps, target_bps, rungs, queue_delay_ms)| VideoRate {
+            link_estimate_bps,
+            target_bps,
+            rung: rungs - 1,
+            rungs,
+            queue_delay_ms,
+        });
         frame.payload = payload;
         frame.seq = seq;
         frame.key_frame = key_frame;
@@ -222,6 +234,30 @@ prop_compose! {
     }
 }
 
+prop_compose! {
+    fn video_reports()(
+        station_id in ids(),
+        camera_id in ids(),
+        lease in any::<u64>(),
+        arrivals in vec((any::<u64>(), 0..4096u32, any::<u64>(), 1..=(4u32 << 20)), 1..=1024),
+    ) -> VideoReport {
+        VideoReport {
+            station_id,
+            camera_id,
+            lease: LeaseToken::new(lease),
+            arrivals: arrivals
+                .into_iter()
+                .map(|(seq, part, at, bytes)| PartArrival {
+                    seq,
+                    part,
+                    arrival: StationStamp::from_nanos(at),
+                    bytes,
+                })
+                .collect(),
+        }
+    }
+}
+
 fn round_trip<M: Message + PartialEq + std::fmt::Debug>(message: &M) -> Result<(), TestCaseError> {
     let bytes = message
         .encode()
@@ -242,6 +278,7 @@ fn decode_all(bytes: &[u8]) {
     let _ = ControlRequest::decode(bytes);
     let _ = ControlReply::decode(bytes);
     let _ = Heartbeat::decode(bytes);
+    let _ = VideoReport::decode(bytes);
 }
 
 proptest! {
@@ -253,6 +290,9 @@ proptest! {
 
     #[test]
     fn video_frames_round_trip(m in video_frames()) { round_trip(&m)?; }
+
+    #[test]
+    fn video_reports_round_trip(m in video_reports()) { round_trip(&m)?; }
 
     #[test]
     fn guidances_round_trip(m in guidances()) { round_trip(&m)?; }
@@ -312,4 +352,65 @@ proptest! {
             prop_assert!(decoded.echo.is_some_and(|e| e.held <= Duration::from_secs(60)));
         }
     }
+}
+
+/// A part beyond the frame's parts, too many parts, a rung beyond the
+/// ladder and an empty report are refused, naming the field; a frame from
+/// a 1.1 sender (no parts on the wire) is one whole part.
+#[test]
+fn bad_parts_and_reports_are_refused_by_field() {
+    let with = |edit: &dyn Fn(&mut wire::VideoFrame)| {
+        let bytes = common::video_frame_part().encode().unwrap();
+        let mut raw = wire::Envelope::decode(bytes.as_slice()).unwrap();
+        let Some(wire::envelope::Body::VideoFrame(frame)) = raw.body.as_mut() else {
+            unreachable!()
+        };
+        edit(frame);
+        VideoFrame::decode(&raw.encode_to_vec())
+    };
+    for (edit, field) in [
+        (
+            &(|f: &mut wire::VideoFrame| f.part = 3) as &dyn Fn(&mut wire::VideoFrame),
+            "video_frame.part",
+        ),
+        (&|f: &mut wire::VideoFrame| f.parts = 5000, "video_frame.parts"),
+        (
+            &|f: &mut wire::VideoFrame| f.rate.as_mut().unwrap().rung = 5,
+            "video_frame.rate.rung",
+        ),
+        (
+            &|f: &mut wire::VideoFrame| f.rate.as_mut().unwrap().rungs = 0,
+            "video_frame.rate.rungs",
+        ),
+    ] {
+        let error = with(edit).unwrap_err().to_string();
+        assert!(error.contains(field), "{field}: {error}");
+    }
+    let whole = with(&|f| {
+        f.part = 0;
+        f.parts = 0;
+    })
+    .unwrap();
+    assert_eq!((whole.part, whole.parts), (0, 1));
+
+    let mut report = common::video_report();
+    report.arrivals.clear();
+    assert!(
+        report
+            .encode()
+            .unwrap_err()
+            .to_string()
+            .contains("video_report.arrivals")
+    );
+    report.arrivals = vec![common::video_report().arrivals[0]; 1025];
+    assert!(report.encode().is_err());
+    report.arrivals.truncate(1);
+    report.arrivals[0].bytes = 0;
+    assert!(
+        report
+            .encode()
+            .unwrap_err()
+            .to_string()
+            .contains("video_report.arrivals[0].bytes")
+    );
 }

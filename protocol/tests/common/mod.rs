@@ -11,8 +11,9 @@ use std::time::Duration;
 
 use protocol::{
     CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
-    Guidance, Heartbeat, Id, LeaseToken, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState,
-    StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoCodec, VideoFrame,
+    Guidance, Heartbeat, Id, LeaseToken, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role,
+    SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoCodec,
+    VideoFrame, VideoRate, VideoReport,
 };
 
 pub fn id(name: &str) -> Id {
@@ -100,6 +101,48 @@ pub fn video_frame(payload_len: usize) -> VideoFrame {
             yaw: 0.0,
         },
         payload: (0..payload_len).map(|i| (i % 251) as u8).collect(),
+        part: 0,
+        parts: 1,
+        rate: None,
+    }
+}
+
+/// The second of three parts of a frame, with what the congestion control
+/// decided.
+pub fn video_frame_part() -> VideoFrame {
+    VideoFrame {
+        part: 1,
+        parts: 3,
+        rate: Some(VideoRate {
+            link_estimate_bps: 1_200_000,
+            target_bps: 700_000,
+            rung: 2,
+            rungs: 5,
+            queue_delay_ms: 12,
+        }),
+        ..video_frame(16)
+    }
+}
+
+pub fn video_report() -> VideoReport {
+    VideoReport {
+        station_id: id("station-1"),
+        camera_id: id("front"),
+        lease: LeaseToken::new(0x5eed),
+        arrivals: vec![
+            PartArrival {
+                seq: 3,
+                part: 0,
+                arrival: StationStamp::from_nanos(7_000_000_000),
+                bytes: 1200,
+            },
+            PartArrival {
+                seq: 3,
+                part: 1,
+                arrival: StationStamp::from_nanos(7_009_600_000),
+                bytes: 1200,
+            },
+        ],
     }
 }
 
