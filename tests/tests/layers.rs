@@ -16,7 +16,7 @@ use std::process::Command;
 
 /// The sans-IO cores: they run unchanged on a real vehicle, in the lab and
 /// in tests.
-const CORES: &[&str] = &["vehicle-control", "station-core", "predictor"];
+const CORES: &[&str] = &["vehicle-control", "station-core", "predictor", "congestion"];
 /// Crates that do I/O: networking, async runtimes, the GPU, the video
 /// codec, the physics engine and its geometry.
 const IO_CRATES: &[&str] = &["zenoh", "tokio", "wgpu", "openh264", "rapier3d", "parry3d"];
