@@ -4,10 +4,11 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use clap::{Parser, ValueEnum};
+use clap::{Parser, Subcommand, ValueEnum};
 use serde::Deserialize;
 
-use crate::profile::{PRESETS, ProfileError, RawDelay, RawLoss, RawProfile};
+use crate::mahimahi::GenSpec;
+use crate::profile::{PRESETS, ProfileError, RawDelay, RawLoss, RawProfile, RawRateStep};
 use crate::relay::{LinkConfig, Priority, Proto, RelayConfig};
 
 /// Errors building the configuration.
@@ -95,15 +96,22 @@ Live control (when --control is given): HTTP/1.1 on a loopback address:\n  \
 GET  /stats                                   per link/direction packets, bytes, drops, applied-delay p50/p95/p99\n  \
 GET  /links\n  \
 PUT  /links/<link>/<forward|reverse|both>/profile   body: profile TOML (or JSON); the next packet uses it\n  \
-POST /links/<link>/<forward|reverse|both>/outage?duration_ms=N\n\
+POST /links/<link>/<forward|reverse|both>/outage?duration_ms=N\n  \
+PUT  /links/<link>/<forward|reverse|both>/rate?kbit=N      capacity from now, rest of the profile kept\n  \
+PUT  /links/<link>/<forward|reverse|both>/rate             body: rate_kbit = N | rate_steps = [...] | rate_trace = \"FILE\"\n\
 e.g. curl -X PUT --data 'preset = \"rtt-800\"' http://127.0.0.1:9901/links/link0/both/profile\n\n\
 forward = client (connects to LISTEN) -> UPSTREAM; reverse = UPSTREAM -> client.",
     after_help = "Examples:\n  \
 netem --link tcp/127.0.0.1:7447=127.0.0.1:17447 --preset radio --control 127.0.0.1:9901\n  \
 netem --link udp/127.0.0.1:7447=127.0.0.1:17447 --delay-ms 100 --jitter-ms 20 --distribution normal --loss-pct 1\n  \
-netem --profile lab.toml --log delays.csv"
+netem --profile lab.toml --log delays.csv\n  \
+netem --link tcp/127.0.0.1:7447=127.0.0.1:17447 --rate-trace netem/traces/cellular-example.up\n  \
+netem trace-gen --seed 1 --seconds 180 --out cellular.up"
 )]
 pub struct Args {
+    /// A tool instead of the relay.
+    #[command(subcommand)]
+    pub command: Option<Command>,
     /// TOML profile file with `[[link]]` tables (see the crate docs for the schema).
     #[arg(long, value_name = "FILE")]
     pub profile: Option<PathBuf>,
@@ -137,6 +145,14 @@ pub struct Args {
     /// Rate limit in kbit/s per direction.
     #[arg(long, value_name = "KBIT")]
     pub rate_kbit: Option<f64>,
+    /// Rate steps per direction, `AT_S:KBIT,…` (the first at 0; the last holds), e.g.
+    /// `0:4000,20:800,40:4000`.
+    #[arg(long, value_name = "STEPS")]
+    pub rate_steps: Option<String>,
+    /// Capacity from a Mahimahi packet-delivery trace (one ms timestamp per line, each
+    /// 1500 bytes), looping; per direction.
+    #[arg(long, value_name = "FILE")]
+    pub rate_trace: Option<PathBuf>,
     /// Queue in front of the rate limit (bytes); full → tail drop (UDP) / back-pressure (TCP).
     #[arg(long, value_name = "BYTES")]
     pub queue_bytes: Option<u64>,
@@ -159,6 +175,51 @@ pub struct Args {
     /// Validate the configuration, print it and exit.
     #[arg(long)]
     pub check: bool,
+}
+
+/// Tools of the `netem` binary besides the relay.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Write a seeded, cellular-like Mahimahi packet-delivery trace: each second's
+    /// capacity a log-normal AR(1) draw between the bounds, the same for a seed on any
+    /// machine (see `netem/traces/README.md`).
+    TraceGen(TraceGenArgs),
+}
+
+/// Flags of `netem trace-gen`.
+#[derive(Debug, clap::Args)]
+pub struct TraceGenArgs {
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Length and loop period, seconds.
+    #[arg(long, default_value_t = 180)]
+    pub seconds: u32,
+    /// Lowest capacity, kbit/s.
+    #[arg(long, default_value_t = 500.0)]
+    pub min_kbit: f64,
+    /// Highest capacity, kbit/s.
+    #[arg(long, default_value_t = 5000.0)]
+    pub max_kbit: f64,
+    /// Correlation of successive seconds' log-capacity, 0 ≤ c < 1.
+    #[arg(long, default_value_t = 0.7)]
+    pub correlation: f64,
+    /// Output file (default: standard output).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+}
+
+impl TraceGenArgs {
+    /// The generator's parameters.
+    pub fn spec(&self) -> GenSpec {
+        GenSpec {
+            seed: self.seed,
+            seconds: self.seconds,
+            min_kbit: self.min_kbit,
+            max_kbit: self.max_kbit,
+            correlation: self.correlation,
+        }
+    }
 }
 
 fn invalid(origin: &str, field: impl Into<String>, message: impl Into<String>) -> ConfigError {
@@ -201,16 +262,41 @@ fn parse_control(origin: &str, s: &str) -> Result<SocketAddr, ConfigError> {
     Ok(a)
 }
 
-/// Resolve relative trace paths against the profile file's folder.
+/// Resolve relative trace paths (delay and rate traces) against the profile file's folder.
 fn anchor_paths(p: &mut Option<RawProfile>, base: &Path) {
-    if let Some(RawProfile {
-        delay: Some(RawDelay::Trace { path, .. }),
-        ..
-    }) = p
-        && path.is_relative()
-    {
-        *path = base.join(&*path);
+    let Some(p) = p else { return };
+    let anchor = |path: &mut PathBuf| {
+        if path.is_relative() {
+            *path = base.join(&*path);
+        }
+    };
+    if let Some(RawDelay::Trace { path, .. }) = &mut p.delay {
+        anchor(path);
     }
+    if let Some(path) = &mut p.rate_trace {
+        anchor(path);
+    }
+}
+
+/// Parse `--rate-steps AT_S:KBIT,…`.
+fn parse_rate_steps(s: &str) -> Result<Vec<RawRateStep>, ConfigError> {
+    s.split(',')
+        .map(|step| {
+            let pair = step.split_once(':').and_then(|(a, k)| {
+                Some(RawRateStep {
+                    at_s: a.trim().parse().ok()?,
+                    kbit: k.trim().parse().ok()?,
+                })
+            });
+            pair.ok_or_else(|| {
+                invalid(
+                    COMMAND_LINE,
+                    "--rate-steps",
+                    format!("{step:?} is not AT_S:KBIT; expected e.g. 0:4000,20:800,40:4000"),
+                )
+            })
+        })
+        .collect()
 }
 
 /// Origin named in errors about flags.
@@ -225,6 +311,12 @@ impl Args {
             loss: self.loss_pct.map(|l| RawLoss::Bernoulli { p: l / 100.0 }),
             duplicate: self.duplicate_pct.map(|d| d / 100.0),
             rate_kbit: self.rate_kbit,
+            rate_steps: self
+                .rate_steps
+                .as_deref()
+                .map(parse_rate_steps)
+                .transpose()?,
+            rate_trace: self.rate_trace.clone(),
             queue_bytes: self.queue_bytes,
             reorder: self.reorder.then_some(true),
             ..Default::default()
@@ -455,6 +547,7 @@ pub fn parse_file(
 mod tests {
     use super::*;
     use crate::delay::DelaySpec;
+    use crate::rate::{Capacity, RateSpec};
     use std::time::Duration;
 
     const FILE: &str = r#"
@@ -547,6 +640,75 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
         );
         let e = replace("name = \"zenoh\"", "name = \"link1\"");
         assert!(e.contains("used twice"), "{e}");
+    }
+
+    #[test]
+    fn rate_traces_are_found_beside_the_profile_file_and_steps_layer() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("cell.up"), "1\n2\n").unwrap();
+        let text = r#"
+[defaults]
+rate_steps = [{ at_s = 0, kbit = 4000 }, { at_s = 20, kbit = 800 }]
+[[link]]
+proto = "tcp"
+listen = "127.0.0.1:0"
+upstream = "127.0.0.1:1"
+reverse = { rate_trace = "cell.up" }
+"#;
+        let cfg = parse_file(text, "lab.toml", dir.path(), 1).unwrap();
+        let l = &cfg.links[0];
+        let cap = |p: &crate::Profile| p.rate.as_ref().unwrap().capacity.clone();
+        assert!(matches!(cap(&l.forward), Capacity::Steps(_)));
+        let Capacity::Trace(t) = cap(&l.reverse) else {
+            panic!("reverse is not a trace")
+        };
+        assert_eq!(t.name(), dir.path().join("cell.up").display().to_string());
+        let e = parse_file(
+            &text.replace("cell.up", "missing.up"),
+            "lab.toml",
+            dir.path(),
+            1,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("link[0].reverse.rate_trace") && e.contains("missing.up"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn rate_flags_give_steps_or_a_trace() {
+        let parse = |extra: &[&str]| {
+            let mut v = vec!["netem", "--link", "tcp/127.0.0.1:0=127.0.0.1:9"];
+            v.extend_from_slice(extra);
+            Args::try_parse_from(v).unwrap().to_config()
+        };
+        let cfg = parse(&["--rate-steps", "0:4000, 20:800,40:4000"]).unwrap();
+        let Some(RateSpec {
+            capacity: Capacity::Steps(steps),
+            ..
+        }) = &cfg.links[0].reverse.rate
+        else {
+            panic!("no steps")
+        };
+        assert_eq!(steps.len(), 3);
+        assert_eq!(steps[1].at, Duration::from_secs(20));
+        let e = parse(&["--rate-steps", "0:4000,20"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--rate-steps") && e.contains("AT_S:KBIT"), "{e}");
+        let e = parse(&["--rate-steps", "0:4000", "--rate-kbit", "5"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot be combined with rate_kbit"), "{e}");
+        let e = parse(&["--rate-trace", "/nonexistent/t.up"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("rate_trace") && e.contains("/nonexistent/t.up"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -7,6 +7,13 @@
 //! | `GET /links` | link names |
 //! | `PUT` or `POST /links/<link>/<forward\|reverse\|both>/profile` | body: a direction profile in TOML, or JSON if it starts with `{`; the next packet uses it |
 //! | `POST /links/<link>/<forward\|reverse\|both>/outage?duration_ms=N` | silence the direction(s) from now for N ms |
+//! | `PUT` or `POST /links/<link>/<forward\|reverse\|both>/rate?kbit=N` | set the capacity to N kbit/s from now, keeping the rest of the profile |
+//! | `PUT` or `POST /links/<link>/<forward\|reverse\|both>/rate` | body (TOML, or JSON if it starts with `{`): exactly one of `rate_kbit = N`, `rate_steps = [{ at_s = 0, kbit = … }, …]` (times from now, the last step holds), `rate_trace = "FILE"` (a Mahimahi trace, from now; a relative path is relative to the relay's working directory), and optionally `queue_bytes` (unset: the direction's current queue) |
+//!
+//! A rate change keeps the delay, loss and outages of the profile and only replaces
+//! its capacity; `GET /stats` then shows it in `profile` and `capacity_kbit`. Bytes
+//! admitted before the change keep their release time (they were already scheduled);
+//! new bytes queue behind them at the new capacity.
 //!
 //! Errors carry `{"error": "..."}` naming what was wrong: `400` for a bad field (with
 //! the allowed values), a body that is not UTF-8 or a `Content-Length` that is not a
@@ -30,7 +37,7 @@ use std::time::{Duration, Instant};
 
 use tiny_http::{Header, Request, Response, Server};
 
-use crate::profile::RawProfile;
+use crate::profile::{RawProfile, RawRate};
 use crate::relay::{DirSel, RelayError, Shared, Stop};
 
 const MAX_HEADER: usize = 16 * 1024;
@@ -135,13 +142,13 @@ fn route(m: &str, target: &str, body: &[u8], shared: &Shared) -> (u16, String) {
             200,
             serde_json::json!({ "links": shared.link_names() }).to_string(),
         ),
-        (_, ["links", link, dir, action @ ("profile" | "outage")]) => {
+        (_, ["links", link, dir, action @ ("profile" | "outage" | "rate")]) => {
             link_request(m, link, dir, action, query, body, shared)
         }
         _ => (
             404,
             json_error(
-                "unknown path; see GET /stats, GET /links, PUT /links/<link>/<dir>/profile, POST /links/<link>/<dir>/outage?duration_ms=N",
+                "unknown path; see GET /stats, GET /links, PUT /links/<link>/<dir>/profile, PUT /links/<link>/<dir>/rate, POST /links/<link>/<dir>/outage?duration_ms=N",
             ),
         ),
     }
@@ -176,9 +183,10 @@ fn link_request(
     match (m, action) {
         ("PUT" | "POST", "profile") => put_profile(link, dirs, body, shared),
         ("POST", "outage") => post_outage(link, dirs, query, shared),
+        ("PUT" | "POST", "rate") => put_rate(link, dirs, query, body, shared),
         _ => (
             405,
-            json_error("method not allowed; profile: PUT or POST, outage: POST"),
+            json_error("method not allowed; profile and rate: PUT or POST, outage: POST"),
         ),
     }
 }
@@ -193,6 +201,67 @@ fn put_profile(link: &str, dirs: DirSel, body: &[u8], shared: &Shared) -> (u16, 
         .and_then(|raw| shared.set_profile(link, dirs, &raw))
         .map(|d| serde_json::json!({ "ok": true, "profile": d }));
     link_reply(result, shared)
+}
+
+/// `PUT`/`POST /links/<link>/<dir>/rate[?kbit=N]`: change the capacity from now.
+fn put_rate(link: &str, dirs: DirSel, query: &str, body: &[u8], shared: &Shared) -> (u16, String) {
+    let Ok(text) = std::str::from_utf8(body) else {
+        return (400, json_error("body is not UTF-8"));
+    };
+    let raw = match rate_from_query(query) {
+        Ok(None) => RawRate::parse(text),
+        Ok(Some(_)) if !text.trim().is_empty() => {
+            return (
+                400,
+                json_error("give the rate in the query (`?kbit=N`) or in the body, not both"),
+            );
+        }
+        Ok(Some(raw)) => Ok(raw),
+        Err(msg) => return (400, json_error(&msg)),
+    };
+    let result = raw
+        .map_err(RelayError::Profile)
+        .and_then(|raw| shared.set_rate(link, dirs, &raw))
+        .map(|set| {
+            let per_dir: serde_json::Map<String, serde_json::Value> = set
+                .into_iter()
+                .map(|(d, s)| (d.as_str().to_string(), s.into()))
+                .collect();
+            serde_json::json!({ "ok": true, "rate": per_dir })
+        });
+    link_reply(result, shared)
+}
+
+/// The rate of a `?kbit=N[&queue_bytes=Q]` query (`None` without `kbit`).
+fn rate_from_query(query: &str) -> Result<Option<RawRate>, String> {
+    let get = |key: &str| {
+        query
+            .split('&')
+            .find_map(|kv| kv.strip_prefix(key)?.strip_prefix('='))
+    };
+    let Some(kbit) = get("kbit") else {
+        return match get("queue_bytes") {
+            Some(_) => {
+                Err("query `queue_bytes` needs `kbit`, e.g. ?kbit=800&queue_bytes=65536".into())
+            }
+            None => Ok(None),
+        };
+    };
+    let kbit = kbit.parse::<f64>().map_err(|_| {
+        format!("query `kbit` = {kbit:?} is not a number; allowed: 1 ≤ kbit/s ≤ 100000000")
+    })?;
+    let queue_bytes = get("queue_bytes")
+        .map(|q| {
+            q.parse::<u64>().map_err(|_| {
+                format!("query `queue_bytes` = {q:?} is not an integer; allowed: ≥ 1500")
+            })
+        })
+        .transpose()?;
+    Ok(Some(RawRate {
+        rate_kbit: Some(kbit),
+        queue_bytes,
+        ..RawRate::default()
+    }))
 }
 
 /// `POST /links/<link>/<dir>/outage?duration_ms=N`: silence the link from now.

@@ -9,7 +9,7 @@ use crate::delay::DelayProcess;
 use crate::loss::LossModel;
 use crate::outage::Outage;
 use crate::profile::Profile;
-use crate::rate::RateLimiter;
+use crate::rate::{RateLimiter, RateSpec};
 
 /// Whether the direction carries a byte stream (TCP) or datagrams (UDP).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,6 +73,8 @@ pub struct Impairment {
     delay: DelayProcess,
     loss: LossModel,
     rate: Option<RateLimiter>,
+    /// Time 0 of the rate schedule (link time): the install, or the last rate change.
+    rate_origin: Duration,
     rng: StdRng,
     live_outages: Vec<Outage>,
     prev_release: Duration,
@@ -85,7 +87,8 @@ impl Impairment {
         Self {
             delay: DelayProcess::new(&profile.delay, seed),
             loss: LossModel::new(profile.loss),
-            rate: profile.rate.map(RateLimiter::new),
+            rate: profile.rate.clone().map(RateLimiter::new),
+            rate_origin: now,
             rng: StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
             profile,
             transport,
@@ -96,11 +99,47 @@ impl Impairment {
     }
 
     /// Replace the profile at `now`: the next packet uses it. Order is still kept
-    /// (a stream never releases before what was already scheduled).
+    /// (a stream never releases before what was already scheduled), and a new rate
+    /// limit serves new bytes only once those the old one admitted have left.
     pub fn replace(&mut self, profile: Profile, seed: u64, now: Duration) {
         let prev = self.prev_release;
+        let busy = self.rate_busy_until();
         *self = Self::new(profile, self.transport, seed, now);
         self.prev_release = prev;
+        self.hold_rate_until(busy);
+    }
+
+    /// Change only the capacity (and queue) at `now`; its times count from `now`.
+    /// Bytes admitted before keep their release; new bytes queue behind them.
+    pub fn set_rate(&mut self, rate: RateSpec, now: Duration) {
+        let busy = self.rate_busy_until();
+        self.profile.rate = Some(rate.clone());
+        self.rate = Some(RateLimiter::new(rate));
+        self.rate_origin = now;
+        self.hold_rate_until(busy);
+    }
+
+    /// When the bytes admitted by the rate limit have all left (link time).
+    fn rate_busy_until(&self) -> Option<Duration> {
+        self.rate.as_ref().map(|r| self.rate_origin + r.free_at())
+    }
+
+    /// Start the rate limit busy until `busy` (link time), if that is later.
+    fn hold_rate_until(&mut self, busy: Option<Duration>) {
+        if let (Some(r), Some(busy)) = (self.rate.take(), busy) {
+            let local = busy.saturating_sub(self.rate_origin);
+            self.rate = Some(r.busy_until(local));
+        }
+    }
+
+    /// The link capacity at `now` (link time), bits per second; `None` without a
+    /// rate limit. For a trace, the capacity of the second from `now` on.
+    pub fn capacity_bits_per_s(&self, now: Duration) -> Option<f64> {
+        self.rate.as_ref().map(|r| {
+            r.spec()
+                .capacity
+                .bits_per_s_at(now.saturating_sub(self.rate_origin))
+        })
     }
 
     /// The current profile.
@@ -147,17 +186,15 @@ impl Impairment {
         if datagram && self.outage_end(now).is_some() {
             return Verdict::Drop(DropReason::Outage);
         }
+        let origin = self.rate_origin;
         let tx_done = match &mut self.rate {
             None => now,
-            Some(r) => match r.offer(now, bytes as u64) {
-                Ok(done) => done,
-                Err(full) if datagram => {
-                    let _ = full;
-                    return Verdict::Drop(DropReason::Queue);
-                }
+            Some(r) => match r.offer(now.saturating_sub(origin), bytes as u64) {
+                Ok(done) => origin + done,
+                Err(_) if datagram => return Verdict::Drop(DropReason::Queue),
                 Err(full) => {
                     return Verdict::Wait {
-                        until: full.retry_at,
+                        until: origin + full.retry_at,
                     };
                 }
             },
@@ -306,6 +343,93 @@ mod tests {
             tcp.on_packet(Duration::ZERO, 1000),
             Verdict::Wait { until: ms(1) }
         );
+    }
+
+    /// Releases of `size`-byte chunks offered from `from` whenever they fit, until `to`.
+    fn saturate(imp: &mut Impairment, size: usize, from: Duration, to: Duration) -> Vec<Duration> {
+        let mut now = from;
+        let mut out = Vec::new();
+        while now < to {
+            match imp.on_packet(now, size) {
+                Verdict::Deliver { release, .. } => out.push(release),
+                Verdict::Wait { until } => {
+                    assert!(until > now);
+                    now = until;
+                }
+                Verdict::Drop(r) => panic!("stream dropped: {r:?}"),
+            }
+        }
+        out
+    }
+
+    fn bytes_in(rel: &[Duration], size: usize, from: Duration, to: Duration) -> usize {
+        rel.iter().filter(|r| **r >= from && **r < to).count() * size
+    }
+
+    #[test]
+    fn rate_steps_count_from_the_install_and_set_rate_from_the_change() {
+        // Installed at 10 s: 8000 kbit/s (1 MB/s) for 1 s, then 800 (100 kB/s).
+        let p = profile(
+            "rate_steps = [{ at_s = 0, kbit = 8000 }, { at_s = 1, kbit = 800 }]\nqueue_bytes = 10000\ndelay = { kind = \"constant\", ms = 50 }",
+        );
+        let t0 = Duration::from_secs(10);
+        let mut imp = Impairment::new(p, Transport::Stream, 7, t0);
+        let rel = saturate(&mut imp, 1000, t0, t0 + ms(3000));
+        let d = ms(50); // the delay shifts the releases
+        let first = bytes_in(&rel, 1000, t0 + d, t0 + d + ms(1000));
+        assert!((first as i64 - 1_000_000).abs() <= 1000, "{first}");
+        // The 10 kB queued at the step leave at the new rate: 100 kB in each second.
+        for s in [1, 2] {
+            let a = t0 + d + ms(s * 1000);
+            let got = bytes_in(&rel, 1000, a, a + ms(1000));
+            assert!((got as i64 - 100_000).abs() <= 1000, "second {s}: {got}");
+        }
+        assert_eq!(imp.capacity_bits_per_s(t0 + ms(999)), Some(8e6));
+        assert_eq!(imp.capacity_bits_per_s(t0 + ms(1000)), Some(8e5));
+
+        // At 13 s: steps from now, 4000 kbit/s then 8000 after 1 s. The delay stays.
+        let now = t0 + ms(3000);
+        let backlog_done = *rel.last().unwrap() - d;
+        let steps = RawProfile::parse(
+            "rate_steps = [{ at_s = 0, kbit = 4000 }, { at_s = 1, kbit = 8000 }]",
+        )
+        .unwrap()
+        .validate("")
+        .unwrap()
+        .rate
+        .unwrap();
+        imp.set_rate(steps, now);
+        assert_eq!(imp.profile().delay, DelaySpec::Constant { delay: d });
+        let rel = saturate(&mut imp, 1000, now, now + ms(2000));
+        // New bytes wait for the 10 kB queued under the old rate, then 500 kB/s.
+        assert!(
+            rel[0] >= backlog_done + d,
+            "{:?} vs {backlog_done:?}",
+            rel[0]
+        );
+        let first = bytes_in(&rel, 1000, now + d, now + d + ms(1000));
+        // The first second at 500 kB/s, less the time the old queue took (~0.1 s).
+        let want = (now + ms(1000) - backlog_done).as_secs_f64() * 500_000.0;
+        assert!((first as f64 - want).abs() <= 1000.0, "{first} vs {want}");
+        let second = bytes_in(&rel, 1000, now + d + ms(1000), now + d + ms(2000));
+        assert!((second as i64 - 1_000_000).abs() <= 1000, "{second}");
+        assert!(imp.profile().describe().contains("steps 4000@0s, 8000@1s"));
+    }
+
+    #[test]
+    fn replacing_the_profile_keeps_bytes_admitted_under_the_old_rate_ahead() {
+        let mut imp = Impairment::new(
+            profile("rate_kbit = 800\nqueue_bytes = 10000"),
+            Transport::Datagram,
+            8,
+            Duration::ZERO,
+        );
+        for _ in 0..10 {
+            imp.on_packet(Duration::ZERO, 1000); // 100 ms of queue at 100 kB/s
+        }
+        imp.replace(profile("rate_kbit = 8000"), 8, ms(10));
+        // The old queue drains until 100 ms; the new rate serves from then on.
+        assert_eq!(release(imp.on_packet(ms(10), 1000)), ms(101));
     }
 
     #[test]

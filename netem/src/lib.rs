@@ -25,9 +25,12 @@
 //!   correlation via a Gaussian copula that keeps the marginal exact), `radio`
 //!   (time-correlated, bounded, with spikes), `trace` (CSV replay, looping). Radio and
 //!   trace depend only on the seed and the time since the profile was installed.
-//! - **Loss** ([`loss`]): Bernoulli, Gilbert–Elliott. **Rate** ([`rate`]): link rate +
-//!   bounded queue. **Outages** ([`outage`]): one-shot and periodic windows, plus
-//!   live ones through the control interface.
+//! - **Loss** ([`loss`]): Bernoulli, Gilbert–Elliott. **Rate** ([`rate`]): link
+//!   capacity + bounded queue; the capacity is constant (`rate_kbit`), stepped
+//!   (`rate_steps`) or a looping Mahimahi packet-delivery trace (`rate_trace`,
+//!   [`mahimahi`]; `mm-link`'s byte accounting, so recorded cellular traces replay;
+//!   `netem/traces/` ships a generated cellular-like pair). **Outages** ([`outage`]):
+//!   one-shot and periodic windows, plus live ones through the control interface.
 //! - Everything that decides is sans-IO ([`impair::Impairment`] takes `now`); the
 //!   relay ([`relay`]) wraps it with OS threads and blocking sockets (see there for why
 //!   not tokio: its 1 ms timer resolution).
@@ -40,11 +43,17 @@
 //! GET  /links
 //! PUT  /links/<link>/<forward|reverse|both>/profile     body: profile TOML or JSON
 //! POST /links/<link>/<forward|reverse|both>/outage?duration_ms=N
+//! PUT  /links/<link>/<forward|reverse|both>/rate?kbit=N            capacity from now
+//! PUT  /links/<link>/<forward|reverse|both>/rate    body: rate_kbit | rate_steps | rate_trace [, queue_bytes]
 //! ```
 //! `curl -X PUT --data 'preset = "rtt-800"' http://127.0.0.1:9901/links/zenoh/both/profile`
-//! takes effect on the next packet. `GET /stats` reports per direction packets, bytes,
-//! drops by reason and the applied delay (scheduled release − arrival) mean, p50, p95,
-//! p99 and max, plus how late the relay actually sent behind the schedule.
+//! takes effect on the next packet;
+//! `curl -X PUT --data 'rate_steps = [{ at_s = 0, kbit = 800 }, { at_s = 20, kbit = 4000 }]' http://127.0.0.1:9901/links/zenoh/reverse/rate`
+//! changes only the capacity, with step times counted from the request. `GET /stats`
+//! reports per direction packets, bytes, drops by reason, the capacity now
+//! (`capacity_kbit`) and the rate delivered over the last second
+//! (`delivered_kbit_1s`), and the applied delay (scheduled release − arrival) mean,
+//! p50, p95, p99 and max, plus how late the relay actually sent behind the schedule.
 //!
 //! ## Accuracy and limits (measured on the 2-core shared development VM)
 //! - Zero delay, TCP loopback: > 5 Gbit/s through the relay; added one-way latency at
@@ -81,8 +90,10 @@
 //! both = { rate_kbit = 20000 }    # optional, over defaults
 //! [link.forward]                  # optional, over both: station → vehicle
 //! delay = { kind = "normal", mean_ms = 120, jitter_ms = 15, correlation = 0.3 }
+//! rate_steps = [{ at_s = 0, kbit = 4000 }, { at_s = 20, kbit = 800 }, { at_s = 40, kbit = 4000 }]
 //! [link.reverse]
 //! delay = { kind = "trace", path = "radio-trace.csv" }
+//! rate_trace = "cellular-example.up"   # Mahimahi trace, relative to this file
 //! ```
 //! The direction-profile keys are listed in [`profile`]. Unknown keys, unknown kinds
 //! and out-of-range values are errors naming the field and the allowed values.
@@ -90,11 +101,15 @@
 //! ## Flags
 //! `netem --link [NAME@]tcp|udp/LISTEN=UPSTREAM … [--preset P | --delay-ms D
 //! [--jitter-ms J --distribution uniform|normal|pareto-normal --correlation C] |
-//! --trace CSV] [--loss-pct L] [--duplicate-pct P] [--rate-kbit R --queue-bytes Q]
-//! [--reorder] [--seed S] [--control ADDR] [--log FILE] [--priority auto|realtime|normal]
-//! [--check]`. Flag impairments
-//! apply to both directions of the `--link` links (or, without `--link`, override every
-//! link of the `--profile` file).
+//! --trace CSV] [--loss-pct L] [--duplicate-pct P] [--rate-kbit R | --rate-steps
+//! AT_S:KBIT,… | --rate-trace FILE] [--queue-bytes Q] [--reorder] [--seed S]
+//! [--control ADDR] [--log FILE] [--priority auto|realtime|normal] [--check]`. Flag
+//! impairments apply to both directions of the `--link` links (or, without `--link`,
+//! override every link of the `--profile` file).
+//!
+//! `netem trace-gen [--seed S --seconds N --min-kbit A --max-kbit B --correlation C
+//! --out FILE]` writes a seeded, cellular-like Mahimahi trace ([`mahimahi::generate`]);
+//! the pair shipped in `netem/traces/` was made with it.
 
 pub mod config;
 pub mod control;
@@ -102,6 +117,7 @@ pub mod delay;
 pub mod impair;
 pub mod log;
 pub mod loss;
+pub mod mahimahi;
 pub mod outage;
 pub mod profile;
 pub mod radio;
@@ -110,7 +126,7 @@ pub mod relay;
 pub mod stats;
 pub mod trace;
 
-pub use config::{Args, ConfigError};
+pub use config::{Args, Command, ConfigError};
 pub use profile::{Profile, ProfileError, RawProfile};
 pub use relay::{
     Dir, DirSel, LinkConfig, Priority, Proto, Relay, RelayConfig, RelayError, Scheduling,

@@ -10,6 +10,10 @@ fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
     let args = netem::Args::parse();
+    if let Some(netem::Command::TraceGen(g)) = &args.command {
+        netem::mahimahi::write_generated(&g.spec(), g.out.as_deref())?;
+        return Ok(());
+    }
     let config = args.to_config()?;
     if args.check {
         println!("{config:#?}");

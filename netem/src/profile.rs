@@ -7,8 +7,10 @@
 //! delay = { kind = "normal", mean_ms = 100, jitter_ms = 10, correlation = 0.25 }
 //! loss = { kind = "gilbert-elliott", p = 0.01, r = 0.3, loss_good = 0.0, loss_bad = 1.0 }
 //! duplicate = 0.0             # UDP only, probability 0..=1
-//! rate_kbit = 20000           # optional link rate
-//! queue_bytes = 262144        # queue in front of the rate limit
+//! rate_kbit = 20000           # optional link rate, or one of these two instead:
+//! # rate_steps = [{ at_s = 0, kbit = 4000 }, { at_s = 20, kbit = 800 }, { at_s = 40, kbit = 4000 }]
+//! # rate_trace = "cellular-example.up"   # Mahimahi packet-delivery trace, looping
+//! queue_bytes = 262144        # queue in front of the rate limit (bytes not yet delivered)
 //! limit_bytes = 67108864      # hard cap on bytes held in flight by the relay
 //! reorder = false             # UDP only: let datagrams overtake each other
 //! outages = [{ at_s = 10, duration_s = 3 }]
@@ -22,6 +24,13 @@
 //! spikes_per_min}`, `trace {path, loop, period_ms}`. Loss kinds: `none`,
 //! `bernoulli {p}`, `gilbert-elliott {p, r, loss_good, loss_bad}`.
 //!
+//! The link capacity is at most one of `rate_kbit` (constant), `rate_steps` (times
+//! since the profile was installed; the first at 0, increasing; the last step holds)
+//! and `rate_trace` (a Mahimahi trace, see [`crate::mahimahi`]; relative paths in a
+//! profile file are relative to that file, like delay traces). See [`crate::rate`]
+//! for how each serves the queue. A profile layered over another (`defaults` → `both`
+//! → direction) that sets any of the three replaces the other's rate entirely.
+//!
 //! **All delays in a profile are one-way, per direction.** Preset names give the
 //! round trip: `rtt-400` is 200 ms each way; `radio` is 180–550 ms round trip, i.e.
 //! each direction 90–275 ms one-way (the paper measured loop latency).
@@ -34,9 +43,10 @@ use serde::Deserialize;
 
 use crate::delay::DelaySpec;
 use crate::loss::LossSpec;
+use crate::mahimahi::DeliveryTrace;
 use crate::outage::{Outage, OutageSchedule, PeriodicOutage};
 use crate::radio::RadioSpec;
-use crate::rate::RateSpec;
+use crate::rate::{Capacity, RateSpec, RateStep};
 use crate::trace::Trace;
 
 /// Preset names, as accepted by `preset = "…"` and `--preset`.
@@ -82,6 +92,10 @@ pub struct RawProfile {
     pub duplicate: Option<f64>,
     /// Link rate in kbit/s.
     pub rate_kbit: Option<f64>,
+    /// Link rate steps (instead of `rate_kbit`).
+    pub rate_steps: Option<Vec<RawRateStep>>,
+    /// Mahimahi packet-delivery trace (instead of `rate_kbit`).
+    pub rate_trace: Option<PathBuf>,
     /// Queue in front of the rate limit.
     pub queue_bytes: Option<u64>,
     /// Hard cap on bytes held in flight.
@@ -173,6 +187,15 @@ pub struct RawOutage {
     pub duration_s: f64,
 }
 
+/// Raw rate step: `kbit` from `at_s` on.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs, reason = "fields are documented in the module docs")]
+pub struct RawRateStep {
+    pub at_s: f64,
+    pub kbit: f64,
+}
+
 /// Raw repeating outage.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -192,7 +215,10 @@ impl RawProfile {
             delay: over.delay.clone().or_else(|| self.delay.clone()),
             loss: over.loss.clone().or_else(|| self.loss.clone()),
             duplicate: over.duplicate.or(self.duplicate),
-            rate_kbit: over.rate_kbit.or(self.rate_kbit),
+            // The capacity is one setting: whichever layer sets it sets all of it.
+            rate_kbit: self.rate_layer(over).rate_kbit,
+            rate_steps: self.rate_layer(over).rate_steps.clone(),
+            rate_trace: self.rate_layer(over).rate_trace.clone(),
             queue_bytes: over.queue_bytes.or(self.queue_bytes),
             limit_bytes: over.limit_bytes.or(self.limit_bytes),
             reorder: over.reorder.or(self.reorder),
@@ -205,15 +231,70 @@ impl RawProfile {
         }
     }
 
+    /// Whichever of `self` and `over` gives the capacity (`over` when it sets any of it).
+    fn rate_layer<'a>(&'a self, over: &'a RawProfile) -> &'a RawProfile {
+        let sets = |p: &RawProfile| {
+            p.rate_kbit.is_some() || p.rate_steps.is_some() || p.rate_trace.is_some()
+        };
+        if sets(over) { over } else { self }
+    }
+
     /// Parse a direction profile from TOML, or JSON when the text starts with `{`.
     pub fn parse(text: &str) -> Result<Self, ProfileError> {
-        if text.trim_start().starts_with('{') {
-            serde_json::from_str(text).map_err(|e| ProfileError::new("(json)", e.to_string()))
-        } else {
-            toml::from_str(text).map_err(|e| {
-                ProfileError::new("(toml)", e.message().to_string() + &location(text, &e))
-            })
-        }
+        parse_toml_or_json(text)
+    }
+}
+
+/// Parse TOML, or JSON when the text starts with `{`.
+fn parse_toml_or_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ProfileError> {
+    if text.trim_start().starts_with('{') {
+        serde_json::from_str(text).map_err(|e| ProfileError::new("(json)", e.to_string()))
+    } else {
+        toml::from_str(text)
+            .map_err(|e| ProfileError::new("(toml)", e.message().to_string() + &location(text, &e)))
+    }
+}
+
+/// A rate change through the control interface: the capacity keys of a profile
+/// (exactly one of them) and optionally the queue; step times count from the change.
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RawRate {
+    /// Constant rate in kbit/s.
+    pub rate_kbit: Option<f64>,
+    /// Rate steps.
+    pub rate_steps: Option<Vec<RawRateStep>>,
+    /// Mahimahi packet-delivery trace.
+    pub rate_trace: Option<PathBuf>,
+    /// Queue in front of the rate limit; unset keeps the direction's current one.
+    pub queue_bytes: Option<u64>,
+}
+
+impl RawRate {
+    /// Parse from TOML, or JSON when the text starts with `{`.
+    pub fn parse(text: &str) -> Result<Self, ProfileError> {
+        parse_toml_or_json(text)
+    }
+
+    /// Validate; `current_queue` is used when `queue_bytes` is unset.
+    pub fn validate(&self, at: &str, current_queue: Option<u64>) -> Result<RateSpec, ProfileError> {
+        let at = FieldPath(at.to_string());
+        let capacity = validate_capacity(
+            self.rate_kbit,
+            self.rate_steps.as_deref(),
+            self.rate_trace.as_deref(),
+            &at,
+        )?
+        .ok_or_else(|| {
+            ProfileError::new(
+                at.of("rate_kbit"),
+                "no rate given; give one of rate_kbit, rate_steps, rate_trace",
+            )
+        })?;
+        Ok(RateSpec {
+            capacity,
+            queue_bytes: validate_queue(self.queue_bytes.or(current_queue), &at)?,
+        })
     }
 }
 
@@ -269,12 +350,8 @@ impl Profile {
         if self.loss != LossSpec::None {
             s += &format!(", loss {:.4}", self.loss.stationary_loss());
         }
-        if let Some(r) = self.rate {
-            s += &format!(
-                ", rate {} kbit/s queue {} B",
-                r.bits_per_s / 1e3,
-                r.queue_bytes
-            );
+        if let Some(r) = &self.rate {
+            s += &format!(", rate {} queue {} B", r.capacity.describe(), r.queue_bytes);
         }
         s
     }
@@ -386,13 +463,13 @@ impl RawProfile {
     pub fn validate(&self, at: &str) -> Result<Profile, ProfileError> {
         let at = FieldPath(at.to_string());
         let raw = self.on_preset(&at)?;
+        let rate = validate_rate(&raw, &at)?;
         let delay = validate_delay(
             raw.delay.unwrap_or(RawDelay::Constant { ms: 0.0 }),
             &at.sub("delay"),
         )?;
         let loss = validate_loss(raw.loss.unwrap_or(RawLoss::None), &at.sub("loss"))?;
         let duplicate = prob(&at.of("duplicate"), raw.duplicate.unwrap_or(0.0))?;
-        let rate = validate_rate(raw.rate_kbit, raw.queue_bytes, &at)?;
         let limit_bytes = validate_limit(raw.limit_bytes, &at)?;
         let once = validate_outages(raw.outages.as_deref().unwrap_or_default(), &at)?;
         let periodic = validate_periodic_outage(raw.periodic_outage.as_ref(), &at)?;
@@ -574,11 +651,22 @@ fn validate_loss(raw: RawLoss, l: &FieldPath) -> Result<LossSpec, ProfileError> 
 }
 
 /// Validate the queue (checked even without a rate) and the optional rate limit.
-fn validate_rate(
-    rate_kbit: Option<f64>,
-    queue_bytes: Option<u64>,
-    at: &FieldPath,
-) -> Result<Option<RateSpec>, ProfileError> {
+fn validate_rate(raw: &RawProfile, at: &FieldPath) -> Result<Option<RateSpec>, ProfileError> {
+    let queue_bytes = validate_queue(raw.queue_bytes, at)?;
+    let capacity = validate_capacity(
+        raw.rate_kbit,
+        raw.rate_steps.as_deref(),
+        raw.rate_trace.as_deref(),
+        at,
+    )?;
+    Ok(capacity.map(|capacity| RateSpec {
+        capacity,
+        queue_bytes,
+    }))
+}
+
+/// Validate the queue size, defaulting to [`DEFAULT_QUEUE_BYTES`].
+fn validate_queue(queue_bytes: Option<u64>, at: &FieldPath) -> Result<u64, ProfileError> {
     let queue_bytes = queue_bytes.unwrap_or(DEFAULT_QUEUE_BYTES);
     if queue_bytes < 1500 {
         return Err(ProfileError::new(
@@ -586,19 +674,101 @@ fn validate_rate(
             format!("{queue_bytes} is too small; allowed: ≥ 1500"),
         ));
     }
-    let Some(k) = rate_kbit else {
-        return Ok(None);
-    };
+    Ok(queue_bytes)
+}
+
+/// A rate in kbit/s, as bits per second.
+fn kbit(field: &str, k: f64) -> Result<f64, ProfileError> {
     check(
-        &at.of("rate_kbit"),
+        field,
         k,
         (1.0..=100_000_000.0).contains(&k),
         "1 ≤ kbit/s ≤ 100000000",
-    )?;
-    Ok(Some(RateSpec {
-        bits_per_s: k * 1e3,
-        queue_bytes,
-    }))
+    )
+    .map(|k| k * 1e3)
+}
+
+/// Validate the capacity: at most one of `rate_kbit`, `rate_steps`, `rate_trace`.
+fn validate_capacity(
+    rate_kbit: Option<f64>,
+    rate_steps: Option<&[RawRateStep]>,
+    rate_trace: Option<&std::path::Path>,
+    at: &FieldPath,
+) -> Result<Option<Capacity>, ProfileError> {
+    let given: Vec<&str> = [
+        ("rate_kbit", rate_kbit.is_some()),
+        ("rate_steps", rate_steps.is_some()),
+        ("rate_trace", rate_trace.is_some()),
+    ]
+    .iter()
+    .filter(|(_, set)| *set)
+    .map(|(name, _)| *name)
+    .collect();
+    if let [first, second, ..] = given.as_slice() {
+        return Err(ProfileError::new(
+            at.of(second),
+            format!(
+                "cannot be combined with {first}; give one of rate_kbit, rate_steps, rate_trace"
+            ),
+        ));
+    }
+    if let Some(k) = rate_kbit {
+        return Ok(Some(Capacity::Constant {
+            bits_per_s: kbit(&at.of("rate_kbit"), k)?,
+        }));
+    }
+    if let Some(steps) = rate_steps {
+        return validate_steps(steps, at).map(|s| Some(Capacity::Steps(s.into())));
+    }
+    if let Some(path) = rate_trace {
+        let trace = DeliveryTrace::load(path)
+            .map_err(|e| ProfileError::new(at.of("rate_trace"), e.to_string()))?;
+        return Ok(Some(Capacity::Trace(trace)));
+    }
+    Ok(None)
+}
+
+/// Validate rate steps: at least one, the first at 0, times strictly increasing.
+fn validate_steps(steps: &[RawRateStep], at: &FieldPath) -> Result<Vec<RateStep>, ProfileError> {
+    if steps.is_empty() {
+        return Err(ProfileError::new(
+            at.of("rate_steps"),
+            "no steps; give at least one, e.g. [{ at_s = 0, kbit = 4000 }]",
+        ));
+    }
+    let mut out: Vec<RateStep> = Vec::with_capacity(steps.len());
+    for (i, s) in steps.iter().enumerate() {
+        let field = |name: &str| at.of(&format!("rate_steps[{i}].{name}"));
+        let t = secs(&field("at_s"), s.at_s, true)?;
+        match out.last() {
+            None if !t.is_zero() => {
+                return Err(ProfileError::new(
+                    field("at_s"),
+                    format!(
+                        "{} must be 0: the first step starts when the profile is installed",
+                        s.at_s
+                    ),
+                ));
+            }
+            Some(prev) if t <= prev.at => {
+                return Err(ProfileError::new(
+                    field("at_s"),
+                    format!(
+                        "{} must be > rate_steps[{}].at_s ({}); step times strictly increase",
+                        s.at_s,
+                        i - 1,
+                        steps[i - 1].at_s
+                    ),
+                ));
+            }
+            _ => {}
+        }
+        out.push(RateStep {
+            at: t,
+            bits_per_s: kbit(&field("kbit"), s.kbit)?,
+        });
+    }
+    Ok(out)
 }
 
 /// Validate the cap on bytes in flight, defaulting to [`DEFAULT_LIMIT_BYTES`].
@@ -734,13 +904,7 @@ mod tests {
         assert_eq!(t, j);
         let p = t.validate("").unwrap();
         assert_eq!(p.loss, LossSpec::Bernoulli { p: 0.1 });
-        assert_eq!(
-            p.rate,
-            Some(RateSpec {
-                bits_per_s: 1e6,
-                queue_bytes: DEFAULT_QUEUE_BYTES
-            })
-        );
+        assert_eq!(p.rate, Some(RateSpec::constant(1e6, DEFAULT_QUEUE_BYTES)));
     }
 
     #[test]
@@ -799,6 +963,169 @@ mod tests {
             assert_eq!(e.field, format!("x.{field}"), "{text}");
             assert!(e.message.contains(allowed), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn rate_steps_and_traces_parse_in_toml_and_json() {
+        let t = RawProfile::parse(
+            "rate_steps = [{ at_s = 0.0, kbit = 4000 }, { at_s = 20.0, kbit = 800 }, { at_s = 40.0, kbit = 4000 }]\nqueue_bytes = 20000",
+        )
+        .unwrap();
+        let j = RawProfile::parse(
+            r#"{"rate_steps": [{"at_s": 0, "kbit": 4000}, {"at_s": 20, "kbit": 800}, {"at_s": 40, "kbit": 4000}], "queue_bytes": 20000}"#,
+        )
+        .unwrap();
+        assert_eq!(t, j);
+        let p = t.validate("").unwrap();
+        let r = p.rate.as_ref().unwrap();
+        assert_eq!(r.queue_bytes, 20_000);
+        let Capacity::Steps(steps) = &r.capacity else {
+            panic!("not steps: {r:?}")
+        };
+        assert_eq!(
+            steps
+                .iter()
+                .map(|s| (s.at.as_secs(), s.bits_per_s))
+                .collect::<Vec<_>>(),
+            [(0, 4e6), (20, 8e5), (40, 4e6)]
+        );
+        assert!(
+            p.describe()
+                .contains("steps 4000@0s, 800@20s, 4000@40s kbit/s queue 20000 B"),
+            "{}",
+            p.describe()
+        );
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cell.up");
+        std::fs::write(&path, "5\n10\n10\n").unwrap();
+        let p = RawProfile {
+            rate_trace: Some(path.clone()),
+            ..Default::default()
+        }
+        .validate("")
+        .unwrap();
+        let Some(RateSpec {
+            capacity: Capacity::Trace(trace),
+            ..
+        }) = &p.rate
+        else {
+            panic!("not a trace: {p:?}")
+        };
+        assert_eq!(
+            (trace.len(), trace.period()),
+            (3, Duration::from_millis(10))
+        );
+        assert!(
+            p.describe().contains("cell.up (3 opportunities"),
+            "{}",
+            p.describe()
+        );
+        // A bad trace names the field, the file and the line.
+        std::fs::write(&path, "5\n3\n").unwrap();
+        let e = RawProfile {
+            rate_trace: Some(path.clone()),
+            ..Default::default()
+        }
+        .validate("link[0].reverse")
+        .unwrap_err();
+        assert_eq!(e.field, "link[0].reverse.rate_trace");
+        assert!(
+            e.message.contains("cell.up line 2") && e.message.contains("must not decrease"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn only_one_capacity_and_steps_in_range() {
+        let cases = [
+            (
+                "rate_kbit = 100\nrate_steps = [{ at_s = 0, kbit = 1 }]",
+                "rate_steps",
+                "cannot be combined with rate_kbit",
+            ),
+            (
+                "rate_steps = [{ at_s = 0, kbit = 1 }]\nrate_trace = \"x.up\"",
+                "rate_trace",
+                "cannot be combined with rate_steps; give one of rate_kbit, rate_steps, rate_trace",
+            ),
+            ("rate_steps = []", "rate_steps", "at least one"),
+            (
+                "rate_steps = [{ at_s = 1, kbit = 100 }]",
+                "rate_steps[0].at_s",
+                "must be 0",
+            ),
+            (
+                "rate_steps = [{ at_s = 0, kbit = 100 }, { at_s = 5, kbit = 10 }, { at_s = 5, kbit = 10 }]",
+                "rate_steps[2].at_s",
+                "must be > rate_steps[1].at_s (5)",
+            ),
+            (
+                "rate_steps = [{ at_s = 0, kbit = 100 }, { at_s = -1, kbit = 10 }]",
+                "rate_steps[1].at_s",
+                "0 ≤ seconds",
+            ),
+            (
+                "rate_steps = [{ at_s = 0, kbit = 0.5 }]",
+                "rate_steps[0].kbit",
+                "1 ≤ kbit/s",
+            ),
+            (
+                "rate_trace = \"/nonexistent/cell.up\"",
+                "rate_trace",
+                "/nonexistent/cell.up",
+            ),
+        ];
+        for (text, field, needle) in cases {
+            let e = RawProfile::parse(text).unwrap().validate("x").unwrap_err();
+            assert_eq!(e.field, format!("x.{field}"), "{text}: {e}");
+            assert!(e.message.contains(needle), "{text}: {e}");
+        }
+        let e = RawProfile::parse("rate_steps = [{ at_s = 0, kbps = 1 }]")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("kbps") && e.contains("kbit"), "{e}");
+    }
+
+    #[test]
+    fn a_layer_that_sets_the_capacity_replaces_all_of_it() {
+        let base = RawProfile::parse("rate_kbit = 1000\nqueue_bytes = 5000").unwrap();
+        let over = RawProfile::parse("rate_steps = [{ at_s = 0, kbit = 10 }]").unwrap();
+        let p = base.overlay(&over).validate("").unwrap();
+        let r = p.rate.unwrap();
+        assert!(matches!(r.capacity, Capacity::Steps(_)), "{r:?}");
+        assert_eq!(r.queue_bytes, 5000);
+        let p = base.overlay(&RawProfile::default()).validate("").unwrap();
+        assert_eq!(p.rate, Some(RateSpec::constant(1e6, 5000)));
+    }
+
+    #[test]
+    fn a_rate_change_takes_exactly_one_capacity() {
+        let r = RawRate::parse("rate_kbit = 800").unwrap();
+        assert_eq!(
+            r.validate("rate", Some(9000)).unwrap(),
+            RateSpec::constant(8e5, 9000)
+        );
+        let r =
+            RawRate::parse(r#"{"rate_steps": [{"at_s": 0, "kbit": 800}], "queue_bytes": 4000}"#)
+                .unwrap();
+        assert_eq!(r.validate("rate", Some(9000)).unwrap().queue_bytes, 4000);
+        let e = RawRate::parse("")
+            .unwrap()
+            .validate("rate", None)
+            .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("give one of rate_kbit, rate_steps, rate_trace"),
+            "{e}"
+        );
+        let e = RawRate::parse("rate_kbit = 1\nrate_trace = \"t\"")
+            .unwrap()
+            .validate("rate", None)
+            .unwrap_err();
+        assert_eq!(e.field, "rate.rate_trace");
+        let e = RawRate::parse("delay = 3").unwrap_err().to_string();
+        assert!(e.contains("delay") && e.contains("rate_steps"), "{e}");
     }
 
     #[test]

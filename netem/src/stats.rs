@@ -19,6 +19,8 @@ pub struct DirectionStats {
     bytes_out: u64,
     duplicates: u64,
     drops: [u64; 4],
+    /// Bytes sent per 100 ms of link time, for the delivered rate.
+    meter: RateMeter,
     /// Scheduled delay (release − arrival), µs.
     applied: Histogram<u64>,
     /// Lateness of the actual send behind the scheduled release, µs.
@@ -65,6 +67,12 @@ pub struct DirectionSnapshot {
     pub drops_outage: u64,
     /// Drops at the relay memory cap.
     pub drops_overflow: u64,
+    /// The link capacity now (kbit/s) when the direction is rate-limited; for a
+    /// Mahimahi trace, the capacity of the coming second. `null` without a rate limit.
+    pub capacity_kbit: Option<f64>,
+    /// Bytes sent on in the last whole second (ten 100-ms bins before the current
+    /// one), in kbit/s.
+    pub delivered_kbit_1s: f64,
     /// Applied delay (scheduled release − arrival).
     pub applied_delay: Percentiles,
     /// How late the relay actually sent behind the scheduled release.
@@ -88,6 +96,7 @@ impl Default for DirectionStats {
             bytes_out: 0,
             duplicates: 0,
             drops: [0; 4],
+            meter: RateMeter::default(),
             applied: new_hist(),
             lateness: new_hist(),
         }
@@ -127,16 +136,23 @@ impl DirectionStats {
         self.drops[reason as usize] += 1;
     }
 
-    /// A packet was sent `late` after its scheduled release.
-    pub fn sent(&mut self, bytes: usize, late: Duration, duplicate: bool) {
+    /// A packet was sent at `now` (link time), `late` after its scheduled release.
+    pub fn sent(&mut self, now: Duration, bytes: usize, late: Duration, duplicate: bool) {
         self.packets_out += 1;
         self.bytes_out += bytes as u64;
+        self.meter.add(now, bytes as u64);
         self.duplicates += u64::from(duplicate);
         let _ = self.lateness.record(us(late));
     }
 
-    /// Snapshot for reporting.
-    pub fn snapshot(&self, profile: String) -> DirectionSnapshot {
+    /// Snapshot for reporting at `now` (link time), with the direction's profile in
+    /// words and its capacity now.
+    pub fn snapshot(
+        &self,
+        profile: String,
+        capacity_bits_per_s: Option<f64>,
+        now: Duration,
+    ) -> DirectionSnapshot {
         DirectionSnapshot {
             profile,
             packets_in: self.packets_in,
@@ -148,8 +164,80 @@ impl DirectionStats {
             drops_queue: self.drops[DropReason::Queue as usize],
             drops_outage: self.drops[DropReason::Outage as usize],
             drops_overflow: self.drops[DropReason::Overflow as usize],
+            capacity_kbit: capacity_bits_per_s.map(|b| b / 1e3),
+            delivered_kbit_1s: self.meter.last_second(now) as f64 * 8.0 / 1e3,
             applied_delay: percentiles(&self.applied),
             send_lateness: percentiles(&self.lateness),
         }
+    }
+}
+
+/// Width of a [`RateMeter`] bin.
+const BIN: Duration = Duration::from_millis(100);
+/// Bins in the window of [`RateMeter::last_second`].
+const BINS: usize = 10;
+
+/// Bytes per 100-ms bin of link time, over the last second and the current bin.
+#[derive(Debug, Clone, Default)]
+struct RateMeter {
+    /// The bin (link time / 100 ms) each slot holds.
+    bin_of: [u64; BINS + 1],
+    bytes: [u64; BINS + 1],
+}
+
+impl RateMeter {
+    fn bin(t: Duration) -> u64 {
+        (t.as_nanos() / BIN.as_nanos()) as u64
+    }
+
+    fn add(&mut self, now: Duration, bytes: u64) {
+        let b = Self::bin(now);
+        let slot = (b % (BINS as u64 + 1)) as usize;
+        if self.bin_of[slot] != b {
+            self.bin_of[slot] = b;
+            self.bytes[slot] = 0;
+        }
+        self.bytes[slot] += bytes;
+    }
+
+    /// Bytes in the [`BINS`] whole bins before the one `now` falls in.
+    fn last_second(&self, now: Duration) -> u64 {
+        let current = Self::bin(now);
+        (1..=BINS as u64)
+            .filter_map(|back| current.checked_sub(back))
+            .map(|b| {
+                let slot = (b % (BINS as u64 + 1)) as usize;
+                if self.bin_of[slot] == b {
+                    self.bytes[slot]
+                } else {
+                    0
+                }
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn meter_counts_the_last_whole_second() {
+        let ms = Duration::from_millis;
+        let mut m = RateMeter::default();
+        for t in 0..2000 {
+            m.add(ms(t), 10); // 10 kB/s
+        }
+        assert_eq!(m.last_second(ms(2000)), 10_000);
+        assert_eq!(m.last_second(ms(2050)), 10_000);
+        assert_eq!(m.last_second(ms(2500)), 5_000);
+        assert_eq!(m.last_second(ms(3100)), 0);
+        let mut s = DirectionStats::default();
+        s.sent(ms(100), 1000, Duration::ZERO, false);
+        let snap = s.snapshot("x".into(), Some(8e6), ms(300));
+        assert_eq!(
+            (snap.capacity_kbit, snap.delivered_kbit_1s),
+            (Some(8000.0), 8.0)
+        );
     }
 }

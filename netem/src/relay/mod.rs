@@ -24,7 +24,8 @@ use serde::Serialize;
 
 use crate::impair::{Impairment, Transport, Verdict};
 use crate::log::{LogRow, PacketLog};
-use crate::profile::{Profile, ProfileError, RawProfile};
+use crate::profile::{Profile, ProfileError, RawProfile, RawRate};
+use crate::rate::RateSpec;
 use crate::stats::{DirectionSnapshot, DirectionStats};
 
 pub use realtime::{Priority, Scheduling};
@@ -200,6 +201,7 @@ impl Link {
             .imp
             .profile()
             .rate
+            .as_ref()
             .map(|r| r.queue_bytes)
     }
 
@@ -267,16 +269,32 @@ impl Link {
 
     /// Count a send.
     pub fn sent(&self, dir: Dir, bytes: usize, release: Instant, duplicate: bool) {
-        let late = Instant::now().saturating_duration_since(release);
+        let now = Instant::now();
+        let late = now.saturating_duration_since(release);
+        let at = now.saturating_duration_since(self.epoch);
         lock(&self.direction(dir).state)
             .stats
-            .sent(bytes, late, duplicate);
+            .sent(at, bytes, late, duplicate);
     }
 
     fn set_profile(&self, dir: Dir, profile: Profile) {
         let d = self.direction(dir);
         let now = self.epoch.elapsed();
         lock(&d.state).imp.replace(profile, d.seed, now);
+    }
+
+    /// Change the capacity of a direction from now; `queue_bytes` unset keeps the
+    /// direction's queue. Returns the new capacity in words.
+    fn set_rate(&self, dir: Dir, mut spec: RateSpec, queue_bytes: Option<u64>) -> String {
+        let mut st = lock(&self.direction(dir).state);
+        if queue_bytes.is_none()
+            && let Some(current) = &st.imp.profile().rate
+        {
+            spec.queue_bytes = current.queue_bytes;
+        }
+        let described = format!("{} queue {} B", spec.capacity.describe(), spec.queue_bytes);
+        st.imp.set_rate(spec, self.epoch.elapsed());
+        described
     }
 
     fn outage_now(&self, dir: Dir, duration: Duration) {
@@ -287,9 +305,12 @@ impl Link {
     }
 
     fn snapshot(&self) -> LinkSnapshot {
+        let now = self.epoch.elapsed();
         let snap = |dir: Dir| {
             let st = lock(&self.direction(dir).state);
-            st.stats.snapshot(st.imp.profile().describe())
+            let capacity = st.imp.capacity_bits_per_s(now);
+            st.stats
+                .snapshot(st.imp.profile().describe(), capacity, now)
         };
         LinkSnapshot {
             name: self.name.to_string(),
@@ -476,6 +497,23 @@ impl Shared {
         Ok(described)
     }
 
+    /// Change the capacity of a link's direction(s) from now; returns, per
+    /// direction, the new capacity in words.
+    pub fn set_rate(
+        &self,
+        link: &str,
+        dirs: DirSel,
+        raw: &RawRate,
+    ) -> Result<Vec<(Dir, String)>, RelayError> {
+        let link = self.link(link)?;
+        let spec = raw.validate("rate", None)?;
+        Ok(dirs
+            .dirs()
+            .iter()
+            .map(|d| (*d, link.set_rate(*d, spec.clone(), raw.queue_bytes)))
+            .collect())
+    }
+
     pub fn outage_now(
         &self,
         link: &str,
@@ -575,6 +613,18 @@ impl Relay {
         raw: &RawProfile,
     ) -> Result<String, RelayError> {
         self.shared.set_profile(link, dirs, raw)
+    }
+
+    /// Change the capacity (and optionally the queue) of a link's direction(s) from
+    /// now, keeping the rest of the profile; step times count from now. Returns, per
+    /// direction, the new capacity in words.
+    pub fn set_rate(
+        &self,
+        link: &str,
+        dirs: DirSel,
+        raw: &RawRate,
+    ) -> Result<Vec<(Dir, String)>, RelayError> {
+        self.shared.set_rate(link, dirs, raw)
     }
 
     /// Silence a link's direction(s) from now for `duration`.
