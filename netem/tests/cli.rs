@@ -145,3 +145,29 @@ fn without_real_time_permission_realtime_refuses_and_auto_warns() {
         "{err}"
     );
 }
+
+#[test]
+fn shipped_cellular_traces_regenerate_byte_for_byte() {
+    // The commands in netem/traces/README.md.
+    for (seed, name) in [("1", "cellular-example.up"), ("2", "cellular-example.down")] {
+        let (code, out, err) = netem(&["trace-gen", "--seed", seed, "--seconds", "180"]);
+        assert_eq!(code, 0, "{err}");
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("traces")
+            .join(name);
+        let shipped = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            out == shipped,
+            "{name} differs from `netem trace-gen --seed {seed}`"
+        );
+    }
+    let (code, _, err) = netem(&["trace-gen", "--min-kbit", "6000"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("--min-kbit") && err.contains("allowed"),
+        "{err}"
+    );
+    let (code, _, err) = netem(&["trace-gen", "--out", "/nonexistent/x.up"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("/nonexistent/x.up"), "{err}");
+}
