@@ -169,6 +169,68 @@ impl H264Encoder {
         self.frames_encoded
     }
 
+    /// Sets the rate control's target from the next frame on, without a key
+    /// frame (the congestion control changes it often).
+    ///
+    /// # Errors
+    /// [`CameraError::InvalidSettings`] for 0 or a bitrate beyond `i32`;
+    /// [`CameraError::Encoder`] if OpenH264 refuses it.
+    pub fn set_bitrate(&mut self, bitrate_bps: u32) -> Result<(), CameraError> {
+        let settings = EncoderSettings {
+            bitrate_bps,
+            ..self.settings
+        };
+        settings.validate()?;
+        if self.frames_encoded == 0 {
+            // OpenH264 is set up lazily on the first frame: rebuild instead.
+            *self = Self::new(self.width, self.height, settings)?;
+            return Ok(());
+        }
+        // OpenH264 refuses a target above the layer's maximum (set from the
+        // level it chose for the first target), so the maximum moves first on
+        // the way up and last on the way down; it is twice the target, room
+        // for the rate control's own swings.
+        let target = i32::try_from(bitrate_bps).unwrap_or(i32::MAX);
+        let steps = [
+            (
+                openh264_sys2::ENCODER_OPTION_MAX_BITRATE,
+                openh264_sys2::SPATIAL_LAYER_0,
+                target.saturating_mul(2),
+            ),
+            (
+                openh264_sys2::ENCODER_OPTION_BITRATE,
+                openh264_sys2::SPATIAL_LAYER_ALL,
+                target,
+            ),
+        ];
+        let up = bitrate_bps > self.settings.bitrate_bps;
+        for (option, layer, value) in if up { steps } else { [steps[1], steps[0]] } {
+            let mut info = openh264_sys2::SBitrateInfo {
+                iLayer: layer,
+                iBitrate: value,
+            };
+            // SAFETY: the encoder is initialised (a frame was encoded), and
+            // both options take a pointer to an SBitrateInfo, which lives
+            // across the call; OpenH264 copies what it needs.
+            #[expect(
+                unsafe_code,
+                reason = "the openh264 crate has no safe call to change the bitrate of a running encoder"
+            )]
+            let status = unsafe {
+                self.encoder
+                    .raw_api()
+                    .set_option(option, std::ptr::addr_of_mut!(info).cast())
+            };
+            if status != 0 {
+                return Err(CameraError::Encoder(format!(
+                    "OpenH264 refused the bitrate {bitrate_bps} bit/s (option {option}, status {status})"
+                )));
+            }
+        }
+        self.settings = settings;
+        Ok(())
+    }
+
     /// Makes the next encoded frame an IDR (a station joined or lost packets).
     pub fn request_key_frame(&mut self) {
         self.key_frame_requested = true;
@@ -295,6 +357,64 @@ mod tests {
                 Err(CameraError::InvalidSettings(_))
             ));
         }
+    }
+
+    #[test]
+    fn a_new_bitrate_takes_effect_without_a_key_frame() {
+        // A moving gradient, so every frame has something to code.
+        let image = |i: u32| {
+            let mut img = RgbImage::new(160, 120);
+            for (k, px) in img.data.chunks_exact_mut(3).enumerate() {
+                let (x, y) = (k as u32 % 160, k as u32 / 160);
+                px.copy_from_slice(&[
+                    ((x * 7 + i * 5) % 256) as u8,
+                    ((y * 3 + x * i) % 256) as u8,
+                    ((x ^ y) + i) as u8,
+                ]);
+            }
+            img
+        };
+        let mut encoder = H264Encoder::new(
+            160,
+            120,
+            EncoderSettings {
+                bitrate_bps: 100_000,
+                idr_interval: 0,
+                ..EncoderSettings::default()
+            },
+        )
+        .unwrap();
+        let bytes = |encoder: &mut H264Encoder, from: u32| {
+            (from..from + 40)
+                .map(|i| {
+                    let frame = encoder.encode(&image(i)).unwrap();
+                    assert!(!frame.key_frame || i == 0, "frame {i} is a key frame");
+                    frame.data.len()
+                })
+                .skip(10)
+                .sum::<usize>()
+        };
+        let _ = bytes(&mut encoder, 0);
+        // Up from where it started, past the level's maximum for 100 kbit/s.
+        encoder.set_bitrate(1_000_000).unwrap();
+        let high = bytes(&mut encoder, 40);
+        encoder.set_bitrate(100_000).unwrap();
+        assert_eq!(encoder.settings().bitrate_bps, 100_000);
+        let low = bytes(&mut encoder, 80);
+        assert!(
+            low * 3 < high,
+            "{low} bytes at 100 kbit/s, {high} at 1 Mbit/s"
+        );
+        encoder.set_bitrate(3_000_000).unwrap();
+        let higher = bytes(&mut encoder, 120);
+        assert!(
+            higher > high,
+            "{higher} bytes at 3 Mbit/s, {high} at 1 Mbit/s"
+        );
+        assert!(matches!(
+            encoder.set_bitrate(0),
+            Err(CameraError::InvalidSettings(_))
+        ));
     }
 
     #[test]

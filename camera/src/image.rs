@@ -37,6 +37,39 @@ impl RgbImage {
         }
     }
 
+    /// The image `divisor` times smaller each way, each pixel the mean of the
+    /// `divisor × divisor` block it covers (rows and columns that do not fill
+    /// a block are left out); a divisor of 0 or 1 copies it.
+    #[must_use]
+    pub fn downscaled(&self, divisor: u32) -> Self {
+        if divisor <= 1 {
+            return self.clone();
+        }
+        let (w, h) = (self.width / divisor, self.height / divisor);
+        let d = divisor as usize;
+        let stride = self.width as usize * 3;
+        let mut out = Self::new(w, h);
+        let area = (d * d) as u32;
+        for y in 0..h as usize {
+            for x in 0..w as usize {
+                let mut sum = [0u32; 3];
+                for row in 0..d {
+                    let start = (y * d + row) * stride + x * d * 3;
+                    for px in self.data[start..start + d * 3].chunks_exact(3) {
+                        for (s, v) in sum.iter_mut().zip(px) {
+                            *s += u32::from(*v);
+                        }
+                    }
+                }
+                let i = (y * w as usize + x) * 3;
+                for (o, s) in out.data[i..i + 3].iter_mut().zip(sum) {
+                    *o = ((s + area / 2) / area) as u8;
+                }
+            }
+        }
+        out
+    }
+
     /// Whether `data` has exactly `width * height * 3` bytes.
     #[must_use]
     pub fn is_consistent(&self) -> bool {
@@ -121,6 +154,21 @@ pub(crate) fn byte_len(width: u32, height: u32) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn downscaling_averages_blocks() {
+        let mut a = RgbImage::new(5, 4);
+        // The top-left 2 × 2 block: 0, 10, 20, 30 in red.
+        for (i, (x, y)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+            a.data[(y * 5 + x) * 3] = (i * 10) as u8;
+        }
+        a.data[(3 * 5 + 3) * 3 + 2] = 200; // blue in the bottom-right block
+        let b = a.downscaled(2);
+        assert_eq!((b.width, b.height), (2, 2));
+        assert_eq!(b.pixel(0, 0), Some([15, 0, 0]));
+        assert_eq!(b.pixel(1, 1), Some([0, 0, 50]));
+        assert_eq!(a.downscaled(1), a);
+    }
 
     #[test]
     fn pixel_and_psnr() {

@@ -1,7 +1,9 @@
 //! The camera stream of the networked vehicle: a thread renders the driver's
 //! view (800 × 600) and encodes it (H.264), one frame per request. Requests
-//! carry the car's pose at capture; one made while a frame is still being
-//! rendered is dropped, so frames never queue up behind each other.
+//! carry the car's pose at capture and the [`Quality`] the congestion control
+//! chose (a smaller picture is the rendered one averaged down); one made
+//! while a frame is still being rendered is dropped, so frames never queue up
+//! behind each other.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -18,6 +20,21 @@ use crate::{CameraError, CameraModel, EncoderSettings, H264Encoder, Renderer, ro
 pub const WIDTH: u32 = 800;
 /// The image size, pixels.
 pub const HEIGHT: u32 = 600;
+
+/// How a frame is to be made: its size and the encoder's rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quality {
+    /// The picture is [`WIDTH`] × [`HEIGHT`] divided by this (1, 2, 4).
+    pub divisor: u32,
+    /// The frame rate the frames are requested at, Hz (the encoder's rate
+    /// control spends `bitrate_bps / fps` per frame).
+    pub fps: f32,
+    /// The encoder's target, bit/s.
+    pub bitrate_bps: u32,
+}
+
+/// A bitrate this much away from the encoder's is applied.
+const BITRATE_STEP: f64 = 0.05;
 
 /// What the stream sends and how.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,7 +64,7 @@ pub enum StreamError {
 /// A running camera stream.
 #[derive(Debug)]
 pub struct CameraStream {
-    requests: Option<SyncSender<(VehicleStamp, Isometry3<f64>)>>,
+    requests: Option<SyncSender<Request>>,
     frames: Receiver<Result<VideoFrame, CameraError>>,
     key_frame: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
@@ -58,7 +75,7 @@ impl CameraStream {
     /// the encoder cannot start (no Vulkan device, …).
     pub fn start(network: &RoadNetwork, settings: StreamSettings) -> Result<Self, StreamError> {
         let scene = road_scene::build(network);
-        let (requests, inbox) = mpsc::sync_channel::<(VehicleStamp, Isometry3<f64>)>(0);
+        let (requests, inbox) = mpsc::sync_channel::<Request>(0);
         let (outbox, frames) = mpsc::channel();
         let (ready_tx, ready) = mpsc::channel();
         let key_frame = Arc::new(AtomicBool::new(false));
@@ -92,10 +109,21 @@ impl CameraStream {
     }
 
     /// Asks for a frame of the car at `world_from_vehicle`, captured at
-    /// `stamp`; false (dropped) while the previous one is still being made.
-    pub fn capture(&self, stamp: VehicleStamp, world_from_vehicle: Isometry3<f64>) -> bool {
+    /// `stamp`, made at `quality`; false (dropped) while the previous one is
+    /// still being made.
+    pub fn capture(
+        &self,
+        stamp: VehicleStamp,
+        world_from_vehicle: Isometry3<f64>,
+        quality: Quality,
+    ) -> bool {
+        let request = Request {
+            stamp,
+            world_from_vehicle,
+            quality,
+        };
         match &self.requests {
-            Some(requests) => match requests.try_send((stamp, world_from_vehicle)) {
+            Some(requests) => match requests.try_send(request) {
                 Ok(()) => true,
                 Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => false,
             },
@@ -123,11 +151,21 @@ impl Drop for CameraStream {
     }
 }
 
+/// One frame asked for.
+#[derive(Debug, Clone, Copy)]
+struct Request {
+    stamp: VehicleStamp,
+    world_from_vehicle: Isometry3<f64>,
+    quality: Quality,
+}
+
 /// The camera thread's renderer and encoder, and what every frame says of
 /// the camera.
 struct Camera {
     renderer: Renderer,
     encoder: H264Encoder,
+    /// The divisor and frame rate the encoder was built for.
+    shape: (u32, f32),
     model: CameraModel,
     settings: StreamSettings,
 }
@@ -148,26 +186,52 @@ impl Camera {
         Ok(Self {
             renderer,
             encoder,
+            shape: (1, EncoderSettings::default().fps),
             model,
             settings,
         })
     }
 
+    /// The encoder for `quality`: a new one (its first frame a key frame)
+    /// for another size or frame rate, the rate control retargeted for a
+    /// bitrate that moved by more than 5 %.
+    fn prepare(&mut self, quality: Quality) -> Result<(), CameraError> {
+        let divisor = quality.divisor.max(1);
+        if (divisor, quality.fps) != self.shape {
+            self.encoder = H264Encoder::new(
+                WIDTH / divisor,
+                HEIGHT / divisor,
+                EncoderSettings {
+                    bitrate_bps: quality.bitrate_bps,
+                    fps: quality.fps,
+                    ..EncoderSettings::default()
+                },
+            )?;
+            self.shape = (divisor, quality.fps);
+        } else {
+            let now = f64::from(self.encoder.settings().bitrate_bps);
+            if (f64::from(quality.bitrate_bps) - now).abs() > BITRATE_STEP * now {
+                self.encoder.set_bitrate(quality.bitrate_bps)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Renders and encodes one frame per request until the stream is dropped.
     fn serve(
         mut self,
-        inbox: &Receiver<(VehicleStamp, Isometry3<f64>)>,
+        inbox: &Receiver<Request>,
         outbox: &mpsc::Sender<Result<VideoFrame, CameraError>>,
         key_frame_wanted: &AtomicBool,
     ) {
-        for (seq, (stamp, world_from_vehicle)) in (1..).zip(inbox) {
-            if key_frame_wanted.swap(false, Ordering::Relaxed) {
-                self.encoder.request_key_frame();
-            }
-            if outbox
-                .send(self.frame(seq, stamp, &world_from_vehicle))
-                .is_err()
-            {
+        for (seq, request) in (1..).zip(inbox) {
+            let frame = self.prepare(request.quality).and_then(|()| {
+                if key_frame_wanted.swap(false, Ordering::Relaxed) {
+                    self.encoder.request_key_frame();
+                }
+                self.frame(seq, request.stamp, &request.world_from_vehicle)
+            });
+            if outbox.send(frame).is_err() {
                 return;
             }
         }
@@ -181,21 +245,29 @@ impl Camera {
     ) -> Result<VideoFrame, CameraError> {
         let mount = self.settings.vehicle_from_camera;
         let image = self.renderer.render(&(world_from_vehicle * mount))?;
-        let encoded = self.encoder.encode(image)?;
+        let divisor = self.shape.0;
+        let encoded = if divisor > 1 {
+            self.encoder.encode(&image.downscaled(divisor))?
+        } else {
+            self.encoder.encode(image)?
+        };
         let (roll, pitch, yaw) = mount.rotation.euler_angles();
+        // Image coordinates run over pixel edges (the centre of an 800-wide
+        // picture is at 400), so the model scales as the picture does.
+        let d = f64::from(divisor);
         Ok(VideoFrame {
             camera_id: self.settings.camera_id.clone(),
             seq,
             capture_stamp: stamp,
             codec: VideoCodec::H264,
             key_frame: encoded.key_frame,
-            width: WIDTH,
-            height: HEIGHT,
+            width: WIDTH / divisor,
+            height: HEIGHT / divisor,
             intrinsics: CameraIntrinsics {
-                fx: self.model.fx,
-                fy: self.model.fy,
-                cx: self.model.cx,
-                cy: self.model.cy,
+                fx: self.model.fx / d,
+                fy: self.model.fy / d,
+                cx: self.model.cx / d,
+                cy: self.model.cy / d,
             },
             vehicle_from_camera: Pose3 {
                 x: mount.translation.x,

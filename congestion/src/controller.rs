@@ -107,8 +107,12 @@ struct Sent {
 const SENT_WINDOW: Duration = Duration::from_secs(5);
 /// A part not reported this long after a later part was is lost.
 const LOSS_AFTER: Duration = Duration::from_millis(500);
-/// Link-limited capacity samples kept; the estimate is their maximum.
+/// Link-limited capacity samples kept.
 const SAMPLES: usize = 3;
+/// The longest pause for a queue to drain, s.
+const MAX_PAUSE_S: f64 = 3.0;
+/// How far one report's sample moves the estimate.
+const FILTER_GAIN: f64 = 0.25;
 
 /// The video's congestion controller; see the crate's documentation.
 #[derive(Debug, Clone)]
@@ -256,13 +260,15 @@ impl Controller {
     }
 
     /// Updates the estimate from the parts just reported (indices into
-    /// `sent`), each against the part sent before it in its frame: a pair
-    /// that arrived further apart than it was sent met the bottleneck, and
-    /// its spacing on arrival is the link's rate. Returns whether any did.
+    /// `sent`), each against the part sent before it in its frame. Summed
+    /// over the report (one pair's spacing is as noisy as the path's
+    /// jitter), parts that arrived further apart than they were sent met the
+    /// bottleneck, and their spacing on arrival is the link's rate; parts
+    /// that arrived as they were sent show the link is at least that fast.
+    /// Returns whether they met the bottleneck.
     fn estimate(&mut self, now: Duration, taken: &[usize]) -> bool {
         let overhead = f64::from(self.config.part_overhead_bytes);
-        let mut limited: Option<f64> = None;
-        let mut shown: Option<f64> = None;
+        let (mut bits, mut sent_span, mut arrival_span, mut pairs) = (0.0, 0.0, 0.0, 0u32);
         for &j in taken {
             let later = &self.sent[j];
             let Some(earlier) = j.checked_sub(1).map(|i| &self.sent[i]) else {
@@ -288,44 +294,54 @@ impl Controller {
                 .filter(|(t, _)| *t > earlier.at && *t <= later.at)
                 .map(|(_, b)| b)
                 .sum();
-            let bits = 8.0 * (f64::from(later.bytes) + overhead + between as f64);
-            if arrival_gap > sent_gap * self.config.limited_ratio + 0.000_5 {
-                let sample = bits / arrival_gap;
-                limited = Some(limited.map_or(sample, |l: f64| l.max(sample)));
-            } else if sent_gap > 0.0 {
-                let sample = bits / sent_gap;
-                shown = Some(shown.map_or(sample, |l: f64| l.max(sample)));
-            }
+            bits += 8.0 * (f64::from(later.bytes) + overhead + between as f64);
+            sent_span += sent_gap;
+            arrival_span += arrival_gap;
+            pairs += 1;
         }
-        if let Some(sample) = limited {
+        if pairs == 0 || sent_span <= 0.0 {
+            return false;
+        }
+        let limited =
+            arrival_span > sent_span * self.config.limited_ratio + 0.000_5 * f64::from(pairs);
+
+        let e = self.estimate_bps;
+        if limited {
+            let sample = bits / arrival_span;
             self.samples.push_back(sample);
             while self.samples.len() > SAMPLES {
                 self.samples.pop_front();
             }
-            // A queue building up is no time to wait for two more reports.
-            self.estimate_bps = if self.queue_delay > self.config.standing_queue {
-                sample
+            let recent_low =
+                self.samples.len() >= 2 && self.samples.iter().rev().take(2).all(|s| *s < 0.6 * e);
+            // Two reports in a row far below: the link slowed down, no time
+            // to average. (One alone may be a spike of the path's delay.)
+            self.estimate_bps = if recent_low {
+                self.samples
+                    .iter()
+                    .rev()
+                    .take(2)
+                    .copied()
+                    .fold(0.0, f64::max)
             } else {
-                self.samples.iter().copied().fold(0.0, f64::max)
+                e + FILTER_GAIN * (sample - e)
             };
-        } else if let Some(sample) = shown {
+        } else {
             // At least as fast as the parts were sent: grow towards that, no
             // faster than the growth rate allows.
             let since = self.last_growth.map_or(0.05, |t| {
                 now.saturating_sub(t).as_secs_f64().clamp(0.0, 0.5)
             });
-            let bound = self.estimate_bps * self.config.growth_per_s.powf(since);
-            self.estimate_bps = self.estimate_bps.max(sample.min(bound));
+            let bound = e * self.config.growth_per_s.powf(since);
+            self.estimate_bps = e.max((bits / sent_span).min(bound));
             self.samples.clear();
         }
-        if limited.is_some() || shown.is_some() {
-            self.last_growth = Some(now);
-        }
+        self.last_growth = Some(now);
         self.estimate_bps = self.estimate_bps.clamp(
             self.config.min_bps / self.config.margin,
             self.config.max_bps / self.config.margin * 1.5,
         );
-        limited.is_some()
+        limited
     }
 
     /// The plan at `now`.
@@ -423,7 +439,7 @@ impl Controller {
         let e = self.estimate_bps;
         let free = (e - self.other_bps(now)).max(0.2 * e);
         let queued = self.queue_delay.as_secs_f64() * e + behind as f64 * 8.0;
-        let until = measured + Duration::from_secs_f64(queued / free);
+        let until = measured + Duration::from_secs_f64((queued / free).min(MAX_PAUSE_S));
         if until > now {
             self.pause_until = Some(self.pause_until.map_or(until, |p| p.max(until)));
         }

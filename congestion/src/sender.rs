@@ -92,21 +92,28 @@ impl VideoSender {
     }
 
     /// Whether a frame is due at `now`: its rung's frame interval has passed
-    /// since the last, and nothing of the last is still waiting (a frame
-    /// never queues behind another).
+    /// since the last was asked for, and what is still waiting of the last leaves within
+    /// half an interval (by when the camera has made the new one: a frame
+    /// does not queue behind another).
     pub fn frame_due(&self, now: Duration) -> bool {
         let fps = self.controller.ladder().rungs()[self.plan.rung].fps;
         let interval = Duration::from_secs_f64(1.0 / fps).saturating_sub(FRAME_SLACK);
         let on_time = self
             .last_frame
             .is_none_or(|t| now.saturating_sub(t) >= interval);
-        on_time && self.pacer.backlog_bytes() == 0 && self.plan.pause_until.is_none()
+        let free = self.pacer.empty_at(now) <= now + interval / 2;
+        on_time && free && self.plan.pause_until.is_none()
     }
 
-    /// Queues frame `seq` of `len` bytes made at `now`, cut into parts;
-    /// returns how many.
-    pub fn queue_frame(&mut self, now: Duration, seq: u64, len: usize) -> u32 {
+    /// The camera was asked for a frame at `now`: the next is due a frame
+    /// interval later.
+    pub fn frame_requested(&mut self, now: Duration) {
         self.last_frame = Some(now);
+    }
+
+    /// Queues frame `seq` of `len` bytes, cut into parts;
+    /// returns how many.
+    pub fn queue_frame(&mut self, seq: u64, len: usize) -> u32 {
         let fps = self.controller.ladder().rungs()[self.plan.rung].fps;
         let share = self.plan.target_bps / fps / 8.0;
         if len as f64 > 2.0 * share {
@@ -115,11 +122,12 @@ impl VideoSender {
                 (0.95 * (self.plan.estimate_bps - self.plan.other_bps)).max(self.plan.target_bps),
             );
         }
-        let size = self.pacer.part_bytes();
-        let parts = len.div_ceil(size).max(1);
+        // Parts of one size: the gap after a part is paced by its size, the
+        // spacing on arrival by the next one's, and the two must compare.
+        let parts = len.div_ceil(self.pacer.part_bytes()).max(1);
         let parts_u32 = u32::try_from(parts).unwrap_or(u32::MAX);
-        for (part, start) in (0..parts_u32).zip((0..len.max(1)).step_by(size)) {
-            let range = start..(start + size).min(len);
+        for (part, i) in (0..parts_u32).zip(0..parts) {
+            let range = (len * i / parts)..(len * (i + 1) / parts);
             let bytes = range.len();
             self.pacer.push(
                 PartRef {

@@ -96,8 +96,7 @@ struct Run {
     video: Vec<(f64, f64)>,
     /// Capture times of frames sent whole.
     frames: Vec<f64>,
-    /// (time, estimate) every 100 ms.
-    estimates: Vec<(f64, f64)>,
+    /// The rung every 100 ms.
     rungs: Vec<usize>,
 }
 
@@ -135,6 +134,9 @@ impl Run {
     }
 }
 
+/// How long the camera takes to make a frame, ms.
+const CAMERA_MS: u64 = 30;
+
 fn simulate(
     seconds: f64,
     capacity: impl Fn(f64) -> f64,
@@ -148,6 +150,7 @@ fn simulate(
     let mut pending: Vec<Arrival> = Vec::new();
     let mut frame_parts: std::collections::HashMap<u64, (u32, u32, f64)> = Default::default();
     let mut seq = 0;
+    let mut making: Option<(u64, u64, usize, f64)> = None;
     let mut last_report = 0.0;
     let steps = (seconds * 1000.0) as u64;
     for ms in 0..steps {
@@ -159,7 +162,6 @@ fn simulate(
         }
         let plan = sender.update(now);
         if ms % 100 == 0 {
-            run.estimates.push((t, plan.estimate_bps));
             run.rungs.push(plan.rung);
         }
         if ms % 50 == 0 {
@@ -173,9 +175,17 @@ fn simulate(
                 if seq % 40 == 1 {
                     bytes *= 4.0; // a key frame
                 }
-                let parts = sender.queue_frame(now, seq, bytes as usize);
-                frame_parts.insert(seq, (parts, 0, t));
+                // The camera takes 30 ms to render and encode it.
+                sender.frame_requested(now);
+                making = Some((ms + CAMERA_MS, seq, bytes as usize, t));
             }
+        }
+        if let Some((ready, seq, bytes, captured)) = making
+            && ready == ms
+        {
+            let parts = sender.queue_frame(seq, bytes);
+            frame_parts.insert(seq, (parts, 0, captured));
+            making = None;
         }
         while let Some(part) = sender.pop_due(now) {
             link.queue.push_back(Packet::Video {
@@ -268,7 +278,8 @@ fn a_step_down_drains_within_two_seconds_and_a_step_up_is_used_within_ten() {
     );
     // What was sent at 3 Mbit/s before the vehicle could know (a round trip
     // of 300 ms and a report) drains at the 0.6 Mbit/s the state and the
-    // guidance leave: about 0.41 s × 3.06 / 0.61 ≈ 2.1 s at best.
+    // guidance leave: about 0.41 s × 3.06 / 0.61 ≈ 2.1 s at best, and a drop
+    // is believed after a second report.
     assert!(
         drained - 20.0 <= 2.5,
         "drained {:.2} s after",
@@ -310,7 +321,8 @@ fn without_reports_the_video_backs_off_to_its_lowest() {
         sender.update(now);
         if sender.frame_due(now) {
             seq += 1;
-            sender.queue_frame(now, seq, 3000);
+            sender.frame_requested(now);
+            sender.queue_frame(seq, 3000);
         }
         while sender.pop_due(now).is_some() {}
     }

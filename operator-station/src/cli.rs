@@ -348,9 +348,25 @@ fn print_summary(options: &SessionOptions, s: &SessionSummary) {
         s.states_shown, s.states_stale, s.malformed, s.guidance, s.commands, s.safety
     );
     println!(
-        "  video frames shown {}, dropped for a newer one {}, older than the one shown {}, undecodable {}",
-        s.frames_shown, s.frames_superseded, s.frames_stale, s.frames_bad
+        "  video frames shown {}, dropped for a newer one {}, older than the one shown {}, undecodable {}, lost {}; {:.0} kbit/s received, {} arrival reports sent",
+        s.frames_shown,
+        s.frames_superseded,
+        s.frames_stale,
+        s.frames_bad,
+        s.frames_lost,
+        s.video_bytes as f64 * 8.0 / s.seconds.max(1e-3) / 1e3,
+        s.video_reports
     );
+    if let Some(rate) = &s.video_rate {
+        println!(
+            "  the vehicle's video at the end: link estimate {:.0} kbit/s, target {:.0} kbit/s, rung {} of {}, queueing {} ms",
+            f64::from(rate.link_estimate_bps) / 1e3,
+            f64::from(rate.target_bps) / 1e3,
+            rate.rung + 1,
+            rate.rungs,
+            rate.queue_delay_ms
+        );
+    }
     println!(
         "  link losses {}, control claimed back {} times, refused by the vehicle {}; vehicle restarts {} (laps cut {}, driving again after {:?} ms)",
         s.link_losses,

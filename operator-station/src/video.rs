@@ -7,10 +7,16 @@
 //! decode, or a gap in the sequence (joined mid-stream, frames lost), the station
 //! asks the camera for a key frame rather than wait for the next one.
 //!
+//! The vehicle sends each frame in parts, paced by its congestion control;
+//! the sink puts them together (a frame whose parts did not all come is lost
+//! once a newer one is whole) and the thread reports, about every 50 ms, when
+//! each part arrived, for the session to send to the vehicle.
+//!
 //! One sink decodes one camera's stream; the vehicle streams one (`front`).
 //! A camera's first frame is key frame 1; seeing it again means the camera
 //! restarted, and the sink follows the new stream.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
@@ -19,12 +25,19 @@ use std::time::{Duration, Instant};
 
 use openh264::formats::YUVSource as _;
 use protocol::refusals::{Refusals, decode_reason};
-use protocol::{CameraIntrinsics, Id, Message, Pose3, VehicleStamp, VideoFrame};
+use protocol::{
+    CameraIntrinsics, Id, MAX_REPORT_ARRIVALS, Message, PartArrival, Pose3, StationStamp,
+    VehicleStamp, VideoFrame, VideoRate,
+};
 
 use crate::lock;
 
 /// Key frames are asked for at most this often.
 const KEY_FRAME_EVERY: Duration = Duration::from_secs(1);
+/// Arrivals are reported about this often.
+const REPORT_EVERY: Duration = Duration::from_millis(50);
+/// Frames being put together at once; older ones are given up.
+const ASSEMBLING: usize = 8;
 
 /// Why the video could not start.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +67,18 @@ pub struct VideoCounts {
     pub lost: AtomicU64,
     /// Payload bytes of the valid frames received.
     pub bytes: AtomicU64,
+    /// What the vehicle's congestion control last said: its estimate of
+    /// the link and its target, bit/s, the rung and how many, the queueing
+    /// delay, ms (all 0 before the first frame that says).
+    pub link_estimate_bps: AtomicU64,
+    /// See `link_estimate_bps`.
+    pub target_bps: AtomicU64,
+    /// See `link_estimate_bps`.
+    pub rung: AtomicU64,
+    /// See `link_estimate_bps`.
+    pub rungs: AtomicU64,
+    /// See `link_estimate_bps`.
+    pub queue_delay_ms: AtomicU64,
 }
 
 impl VideoCounts {
@@ -69,6 +94,34 @@ impl VideoCounts {
     pub fn get(counter: &AtomicU64) -> u64 {
         counter.load(Ordering::Relaxed)
     }
+
+    fn set_rate(&self, rate: &VideoRate) {
+        let set = |c: &AtomicU64, v: u32| c.store(v.into(), Ordering::Relaxed);
+        set(&self.link_estimate_bps, rate.link_estimate_bps);
+        set(&self.target_bps, rate.target_bps);
+        set(&self.rung, rate.rung);
+        set(&self.rungs, rate.rungs);
+        set(&self.queue_delay_ms, rate.queue_delay_ms);
+    }
+
+    /// What the vehicle's congestion control last said, if anything.
+    pub fn rate(&self) -> Option<VideoRate> {
+        let get = |c: &AtomicU64| u32::try_from(Self::get(c)).unwrap_or(u32::MAX);
+        (get(&self.rungs) > 0).then(|| VideoRate {
+            link_estimate_bps: get(&self.link_estimate_bps),
+            target_bps: get(&self.target_bps),
+            rung: get(&self.rung),
+            rungs: get(&self.rungs),
+            queue_delay_ms: get(&self.queue_delay_ms),
+        })
+    }
+}
+
+/// The parts of one frame received so far.
+#[derive(Debug)]
+struct Assembly {
+    payloads: Vec<Option<Vec<u8>>>,
+    got: usize,
 }
 
 /// What one batch of frames gave.
@@ -142,6 +195,8 @@ impl PictureSlot {
 pub struct VideoSink {
     decoder: openh264::decoder::Decoder,
     last_seq: Option<u64>,
+    /// Frames whose parts are still coming, by sequence number.
+    assembling: BTreeMap<u64, Assembly>,
     /// Frames do not decode until the next key frame (logged once).
     broken: bool,
     counts: Arc<VideoCounts>,
@@ -164,6 +219,7 @@ impl VideoSink {
         Ok(Self {
             decoder: openh264::decoder::Decoder::new()?,
             last_seq: None,
+            assembling: BTreeMap::new(),
             broken: false,
             counts,
             pictures: None,
@@ -175,6 +231,56 @@ impl VideoSink {
     pub fn with_pictures(mut self, slot: PictureSlot) -> Self {
         self.pictures = Some(slot);
         self
+    }
+
+    /// Takes a part of a frame; the frame, whole, once its last part is in
+    /// (a frame sent whole at once). Parts of frames already shown, and
+    /// parts that do not fit the frame's, are dropped.
+    pub fn assemble(&mut self, mut part: VideoFrame) -> Option<VideoFrame> {
+        if let Some(rate) = &part.rate {
+            self.counts.set_rate(rate);
+        }
+        if part.parts == 1 {
+            return Some(part);
+        }
+        if self.last_seq.is_some_and(|last| part.seq <= last) && !(part.seq == 1 && part.key_frame)
+        {
+            VideoCounts::add(&self.counts.stale);
+            return None;
+        }
+        let parts = part.parts as usize;
+        let entry = self.assembling.entry(part.seq).or_insert_with(|| Assembly {
+            payloads: vec![None; parts],
+            got: 0,
+        });
+        let same_shape = entry.payloads.len() == parts;
+        let Some(slot) = entry
+            .payloads
+            .get_mut(part.part as usize)
+            .filter(|slot| same_shape && slot.is_none())
+        else {
+            // Another frame's parts under this number, or this part twice.
+            VideoCounts::add(&self.counts.malformed);
+            return None;
+        };
+        *slot = Some(std::mem::take(&mut part.payload));
+        entry.got += 1;
+        if entry.got < parts {
+            while self.assembling.len() > ASSEMBLING {
+                self.assembling.pop_first();
+            }
+            return None;
+        }
+        let whole = self.assembling.remove(&part.seq)?;
+        // Older frames still missing parts will not be decoded now.
+        self.assembling.retain(|seq, _| *seq > part.seq);
+        let payload = whole.payloads.into_iter().flatten().flatten().collect();
+        Some(VideoFrame {
+            payload,
+            part: 0,
+            parts: 1,
+            ..part
+        })
     }
 
     /// Takes the frames that arrived since the last call, oldest first (the
@@ -265,8 +371,17 @@ pub struct Received {
     pub wall: u64,
     /// The sample as received.
     pub bytes: Vec<u8>,
-    /// The sample decoded.
-    pub frame: VideoFrame,
+    /// The frame this part completed, whole (Foxglove's view of it).
+    pub whole: Option<VideoFrame>,
+}
+
+/// When parts of a camera's frames arrived, for the vehicle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arrivals {
+    /// The camera.
+    pub camera_id: Id,
+    /// 1 ..= [`MAX_REPORT_ARRIVALS`] parts, on the video thread's clock.
+    pub arrivals: Vec<PartArrival>,
 }
 
 /// What the video thread tells the command loop.
@@ -276,6 +391,8 @@ pub enum VideoEvent {
     Received(Box<Received>),
     /// A frame is now on the screen: its capture stamp.
     Shown(VehicleStamp),
+    /// Parts arrived: to report to the vehicle.
+    Arrivals(Arrivals),
 }
 
 /// The decoding thread. It ends when every sender of its samples is gone.
@@ -331,28 +448,50 @@ fn run(
 ) {
     let mut last_key_request: Option<Instant> = None;
     let mut refusals = Refusals::default();
-    while let Ok(first) = samples.recv() {
+    // Arrivals are stamped on this thread's own clock: the vehicle compares
+    // them only with each other.
+    let epoch = Instant::now();
+    let mut report = Report::default();
+    loop {
+        let first = match samples.recv_timeout(REPORT_EVERY) {
+            Ok(first) => first,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                report.flush(emit);
+                continue;
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        };
         let arrived = first.arrived;
         let mut frames = Vec::new();
-        for VideoSample { key, bytes, .. } in std::iter::once(first).chain(samples.try_iter()) {
-            match VideoFrame::decode(&bytes) {
-                Ok(frame) => {
-                    if record {
-                        let received = Received {
-                            key,
-                            wall: recording::wall_nanos(),
-                            bytes,
-                            frame: frame.clone(),
-                        };
-                        emit(VideoEvent::Received(Box::new(received)));
-                    }
-                    frames.push(frame);
-                }
+        for sample in std::iter::once(first).chain(samples.try_iter()) {
+            let VideoSample {
+                key,
+                bytes,
+                arrived,
+            } = sample;
+            let part = match VideoFrame::decode(&bytes) {
+                Ok(part) => part,
                 Err(e) => {
                     VideoCounts::add(&sink.counts.malformed);
                     refusals.refuse(&decode_reason("video frame", &e), &e, Instant::now());
+                    continue;
                 }
+            };
+            report.add(
+                &part,
+                StationStamp::from_duration(arrived.duration_since(epoch)),
+            );
+            let whole = sink.assemble(part);
+            if record {
+                let received = Received {
+                    key,
+                    wall: recording::wall_nanos(),
+                    bytes,
+                    whole: whole.clone(),
+                };
+                emit(VideoEvent::Received(Box::new(received)));
             }
+            frames.extend(whole);
         }
         let batch = sink.on_frames(frames, arrived);
         if let Some(stamp) = batch.shown {
@@ -363,6 +502,58 @@ fn run(
         {
             last_key_request = Some(Instant::now());
             want_key_frame(camera);
+        }
+        if report.is_due() {
+            report.flush(emit);
+        }
+    }
+    report.flush(emit);
+}
+
+/// The arrivals not yet reported.
+#[derive(Debug, Default)]
+struct Report {
+    camera_id: Option<Id>,
+    arrivals: Vec<PartArrival>,
+    since: Option<Instant>,
+}
+
+impl Report {
+    fn add(&mut self, part: &VideoFrame, at: StationStamp) {
+        if self.camera_id.as_ref() != Some(&part.camera_id) {
+            // One camera per report (the vehicle streams one).
+            self.arrivals.clear();
+            self.camera_id = Some(part.camera_id.clone());
+        }
+        if self.arrivals.len() < MAX_REPORT_ARRIVALS
+            && let Ok(bytes) = u32::try_from(part.payload.len())
+            && bytes > 0
+        {
+            self.arrivals.push(PartArrival {
+                seq: part.seq,
+                part: part.part,
+                arrival: at,
+                bytes,
+            });
+        }
+        self.since.get_or_insert_with(Instant::now);
+    }
+
+    fn is_due(&self) -> bool {
+        self.since.is_some_and(|t| t.elapsed() >= REPORT_EVERY)
+            || self.arrivals.len() >= MAX_REPORT_ARRIVALS
+    }
+
+    fn flush(&mut self, emit: &impl Fn(VideoEvent)) {
+        self.since = None;
+        if self.arrivals.is_empty() {
+            return;
+        }
+        if let Some(camera_id) = self.camera_id.clone() {
+            emit(VideoEvent::Arrivals(Arrivals {
+                camera_id,
+                arrivals: std::mem::take(&mut self.arrivals),
+            }));
         }
     }
 }

@@ -319,6 +319,19 @@ impl Recording {
         });
     }
 
+    /// A part of a video frame as it arrived, on `key`, and, where it
+    /// completed its frame, the frame's Foxglove view (a part alone does
+    /// not decode).
+    pub fn video_part(&mut self, key: &str, wall: u64, bytes: &[u8], whole: Option<&VideoFrame>) {
+        self.with(|r| {
+            r.protocol(key, wall, bytes)?;
+            match whole {
+                Some(frame) => r.foxglove(topics::CAMERA, wall, &views::video(wall, frame)),
+                None => Ok(()),
+            }
+        });
+    }
+
     /// A LiDAR frame (x, y, z in the vehicle frame, intensity), now, as
     /// [`topics::LIDAR`].
     pub fn lidar(&mut self, points: &[[f32; 4]]) {

@@ -8,8 +8,8 @@
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, LeaseToken, StationStamp,
-    VehicleStamp, VehicleState,
+    Command, ControlAction, ControlReply, ControlRequest, Echo, Id, LeaseToken, PartArrival,
+    StationStamp, VehicleStamp, VehicleState, VideoReport,
 };
 
 use crate::operator::{DriverInput, View};
@@ -203,6 +203,17 @@ impl StationCore {
     /// restart).
     pub fn has_lease(&self) -> bool {
         self.lease.is_some()
+    }
+
+    /// The report of when `camera_id`'s video parts arrived, with this
+    /// station's lease token (the vehicle takes the holder's only).
+    pub fn video_report(&self, camera_id: Id, arrivals: Vec<PartArrival>) -> VideoReport {
+        VideoReport {
+            station_id: self.station_id.clone(),
+            camera_id,
+            lease: self.lease,
+            arrivals,
+        }
     }
 
     /// The state on the screen.

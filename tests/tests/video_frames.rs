@@ -17,7 +17,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use camera::stream::{CameraStream, StreamSettings};
+use camera::stream::{CameraStream, Quality, StreamSettings};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use operator_station::video::{PictureSlot, VideoCounts, VideoSink};
 use protocol::{Id, VideoFrame};
@@ -37,6 +37,18 @@ fn camera() -> CameraStream {
 /// Captures one frame `i` metres along the x axis and waits for it (the
 /// camera refuses a capture until it is back waiting for one).
 fn frame(camera: &CameraStream, i: u64) -> VideoFrame {
+    frame_at(camera, i, FULL)
+}
+
+/// The camera's own size, rate and bitrate.
+const FULL: Quality = Quality {
+    divisor: 1,
+    fps: 20.0,
+    bitrate_bps: 2_000_000,
+};
+
+/// Frame `i` made at `quality`.
+fn frame_at(camera: &CameraStream, i: u64, quality: Quality) -> VideoFrame {
     let pose = Isometry3::from_parts(
         Translation3::new(i as f64, 0.0, 0.0),
         UnitQuaternion::identity(),
@@ -44,7 +56,7 @@ fn frame(camera: &CameraStream, i: u64) -> VideoFrame {
     // The vehicle clock at 20 Hz.
     let stamp = vehicle_clock(Duration::from_millis(50 * i));
     let deadline = Instant::now() + Duration::from_secs(20);
-    while !camera.capture(stamp, pose) {
+    while !camera.capture(stamp, pose, quality) {
         assert!(Instant::now() < deadline, "the camera stays busy");
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -115,4 +127,40 @@ fn only_the_newest_frame_is_shown_and_a_late_joiner_gets_a_key_frame() {
         "the picture is not one flat colour"
     );
     assert!(pictures.take().is_none(), "a picture is handed over once");
+}
+
+/// A smaller rung of the ladder: a key frame of a quarter the pixels with the
+/// camera model scaled alike, which the same sink decodes on; back at full
+/// size, again a key frame.
+#[test]
+fn the_picture_steps_down_and_up_the_ladder() {
+    let camera = camera();
+    let full = frame(&camera, 0);
+    let _ = frame(&camera, 1);
+    let small = Quality {
+        divisor: 2,
+        fps: 10.0,
+        bitrate_bps: 300_000,
+    };
+    let down = frame_at(&camera, 2, small);
+    assert!(down.key_frame, "a new size starts with a key frame");
+    assert_eq!((down.width, down.height), (400, 300));
+    assert!((down.intrinsics.fx - full.intrinsics.fx / 2.0).abs() < 1e-9);
+    assert!((down.intrinsics.cx - 200.0).abs() < 1e-9);
+    let next = frame_at(&camera, 3, small);
+    assert!(!next.key_frame);
+    let counted = Arc::new(VideoCounts::default());
+    let pictures = PictureSlot::default();
+    let mut sink = VideoSink::new(counted.clone())
+        .unwrap()
+        .with_pictures(pictures.clone());
+    let _ = sink.on_frames(vec![down.clone()], Instant::now());
+    let picture = pictures.take().expect("the small key frame is shown");
+    assert_eq!((picture.width, picture.height), (400, 300));
+    let up = frame_at(&camera, 4, FULL);
+    assert!(up.key_frame, "back at full size, a key frame");
+    let _ = sink.on_frames(vec![next, up], Instant::now());
+    let picture = pictures.take().expect("the full key frame is shown");
+    assert_eq!((picture.width, picture.height), (800, 600));
+    assert_eq!(VideoCounts::get(&counted.bad), 0);
 }

@@ -198,6 +198,18 @@ impl AgentCore {
         self.gate.state(now)
     }
 
+    /// Whether `station`'s video reports may steer the video's rate at
+    /// `now`: anyone's while nobody holds control, else only the holder's
+    /// with its lease's token.
+    pub fn takes_reports_from(
+        &self,
+        station: &Id,
+        token: Option<LeaseToken>,
+        now: VehicleStamp,
+    ) -> bool {
+        self.gate.may_steer_feedback(station, token, now)
+    }
+
     /// The newest command that drives the car.
     pub fn latest_command(&self) -> Option<&AlignedCommand> {
         self.latest.as_ref()

@@ -180,6 +180,18 @@ impl SafetyGate {
         self.holds(&command.station_id, command.lease, now)
     }
 
+    /// Whether `station` may steer what the vehicle sends it (the video's
+    /// rate) at `now`: anyone while nobody holds control, else only the
+    /// holder with its lease's token.
+    pub fn may_steer_feedback(
+        &self,
+        station: &Id,
+        token: Option<LeaseToken>,
+        now: VehicleStamp,
+    ) -> bool {
+        self.live_lease(now).is_none() || self.holds(station, token, now)
+    }
+
     fn holds(&self, station: &Id, token: Option<LeaseToken>, now: VehicleStamp) -> bool {
         self.live_lease(now)
             .is_some_and(|lease| lease.is(station, token))
@@ -504,6 +516,8 @@ mod tests {
     #[test]
     fn one_station_holds_the_lease_until_it_releases_or_lapses() {
         let mut b = Bench::new();
+        // Before anyone holds control, any station's reports steer the video.
+        assert!(b.gate.may_steer_feedback(&id("b"), None, at(0)));
         let reply = b.ask("a", ControlAction::Claim, 0);
         assert_eq!(reply.status, ReplyStatus::Accepted);
         assert!(reply.lease.is_some(), "the claimer gets its token");
@@ -553,6 +567,10 @@ mod tests {
         assert_eq!(b.gate.mode(), ControlMode::Ptgc);
         assert_eq!(b.gate.controller(at(20)), Some(&id("a")));
         assert_eq!(b.tokens["a"], real);
+        // Nor does it steer the video's rate; the holder does.
+        assert!(!b.gate.may_steer_feedback(&id("a"), None, at(20)));
+        assert!(!b.gate.may_steer_feedback(&id("b"), Some(real), at(20)));
+        assert!(b.gate.may_steer_feedback(&id("a"), Some(real), at(20)));
         // The holder renews its claim with its token and keeps it.
         let reply = b.ask("a", ControlAction::Claim, 30);
         assert_eq!(

@@ -1,6 +1,6 @@
 //! The station's side of Zenoh: the state and video subscribers (each
 //! feeding an inbox as samples arrive), the guidance subscriber, the command
-//! publisher with its QoS from the protocol's one table.
+//! and video-report publishers with their QoS from the protocol's one table.
 
 use std::sync::mpsc::Sender;
 use std::time::Instant;
@@ -35,6 +35,8 @@ pub(crate) struct Links {
     guidance: Subscriber<FifoChannelHandler<Sample>>,
     video: Subscriber<()>,
     commands: Publisher<'static>,
+    /// Video reports, by camera key.
+    reports: Vec<(String, Publisher<'static>)>,
 }
 
 impl std::fmt::Debug for Links {
@@ -77,6 +79,7 @@ impl Links {
             commands: publisher(&session, keys.command(), Channel::Command)?,
             states,
             video,
+            reports: Vec::new(),
             session,
             keys,
         })
@@ -95,6 +98,25 @@ impl Links {
     /// Publishes an encoded command; whether Zenoh took it.
     pub(crate) fn put_command(&self, bytes: Vec<u8>) -> bool {
         self.commands.put(bytes).wait().is_ok()
+    }
+
+    /// Publishes an encoded video report on `key` (declaring its publisher
+    /// the first time); whether Zenoh took it.
+    pub(crate) fn put_video_report(&mut self, key: &str, bytes: Vec<u8>) -> bool {
+        let index = match self.reports.iter().position(|(k, _)| k == key) {
+            Some(i) => i,
+            None => match publisher(&self.session, key.to_owned(), Channel::VideoReport) {
+                Ok(p) => {
+                    self.reports.push((key.to_owned(), p));
+                    self.reports.len() - 1
+                }
+                Err(e) => {
+                    tracing::warn!("cannot publish video reports on {key}: {e}");
+                    return false;
+                }
+            },
+        };
+        self.reports[index].1.put(bytes).wait().is_ok()
     }
 
     /// Stops taking video, so the video thread (fed by the subscriber)

@@ -31,7 +31,7 @@ use protocol::refusals::{Refusals, decode_reason};
 use protocol::session::{Endpoints, SessionError};
 use protocol::{
     ControlMode, ControlReply, Guidance, Id, Message, Pose2, SafetyState, StationStamp,
-    VehicleStamp, VehicleState,
+    VehicleStamp, VehicleState, VideoRate,
 };
 use recording::{RecordError, Recording, RecordingSummary};
 use station_core::metrics::{LapMetrics, LapRecorder};
@@ -40,7 +40,7 @@ use station_core::station::{Buttons, EchoSource, StateOutcome, StationCore};
 
 use crate::input::replay::ReplayError;
 use crate::lock;
-use crate::video::{Received, VideoCounts, VideoError, VideoEvent, VideoThread};
+use crate::video::{Arrivals, Received, VideoCounts, VideoError, VideoEvent, VideoThread};
 use control::ControlClient;
 pub use control::RequestError;
 use geometry::RoadGeometry;
@@ -175,6 +175,14 @@ pub struct SessionSummary {
     pub frames_stale: u64,
     /// Video frames that did not decode.
     pub frames_bad: u64,
+    /// Video frames never received whole (gaps in the sequence numbers).
+    pub frames_lost: u64,
+    /// Video payload bytes received in whole frames.
+    pub video_bytes: u64,
+    /// Reports of the video's part arrivals sent to the vehicle.
+    pub video_reports: u64,
+    /// What the vehicle's congestion control last said of the video.
+    pub video_rate: Option<VideoRate>,
     /// Commands sent.
     pub commands: u64,
     /// Times control was lost and claimed back.
@@ -583,6 +591,27 @@ impl<'a> Session<'a> {
                 self.station.on_frame(capture, now)
                     && self.station.echo_source() == EchoSource::Video
             }
+            VideoEvent::Arrivals(arrivals) => {
+                self.report_video(arrivals);
+                false
+            }
+        }
+    }
+
+    /// Tells the vehicle when its video's parts arrived.
+    fn report_video(&mut self, arrivals: Arrivals) {
+        let key = self.links.keys.video_report(&arrivals.camera_id);
+        let report = self
+            .station
+            .video_report(arrivals.camera_id, arrivals.arrivals);
+        match report.encode() {
+            Ok(bytes) => {
+                self.recording.message(&key, &bytes);
+                if self.links.put_video_report(&key, bytes) {
+                    self.summary.video_reports += 1;
+                }
+            }
+            Err(e) => tracing::error!("video report does not encode: {e}"),
         }
     }
 
@@ -754,6 +783,9 @@ impl<'a> Session<'a> {
         summary.frames_superseded = VideoCounts::get(&counts.superseded);
         summary.frames_stale = VideoCounts::get(&counts.stale);
         summary.frames_bad = VideoCounts::get(&counts.bad);
+        summary.frames_lost = VideoCounts::get(&counts.lost);
+        summary.video_bytes = VideoCounts::get(&counts.bytes);
+        summary.video_rate = counts.rate();
         summary.malformed += VideoCounts::get(&counts.malformed);
         let received = self.station.received();
         summary.states_shown = received.shown;
@@ -781,7 +813,7 @@ impl<'a> Session<'a> {
 
 /// Records a video sample as received, with its Foxglove view.
 fn record_video(recording: &mut Recording, r: &Received) {
-    recording.video(&r.key, r.wall, &r.bytes, &r.frame);
+    recording.video_part(&r.key, r.wall, &r.bytes, r.whole.as_ref());
 }
 
 /// The status line, once a second: delay, state rate, video rate, speed,

@@ -195,6 +195,21 @@ pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, 
         "video {:4.1} fps · {:5.0} kbit/s · frame age {frame_age}",
         video.fps, video.kbit_s
     ));
+    // What the vehicle's congestion control says: its estimate of the link
+    // and the rung of the ladder the video is on.
+    if let Some(rate) = screen.video.as_deref().and_then(VideoCounts::rate) {
+        let size = shown.as_ref().map_or("–".to_owned(), |s| {
+            format!("{}×{}", s.picture.width, s.picture.height)
+        });
+        ui.label(format!(
+            "link ≈ {:.0} kbit/s · video target {:.0} kbit/s · rung {}/{} ({size}) · queue {} ms",
+            f64::from(rate.link_estimate_bps) / 1e3,
+            f64::from(rate.target_bps) / 1e3,
+            rate.rung + 1,
+            rate.rungs,
+            rate.queue_delay_ms
+        ));
+    }
     // States shown over the last second of the plot's history.
     let newest = screen.history.back().map_or(0.0, |p| p.t);
     let states_per_s = screen

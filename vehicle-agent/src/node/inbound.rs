@@ -1,12 +1,15 @@
 //! What arrives at the vehicle: commands (decoded, recorded, given to the
-//! core, refusals counted by reason) and control requests (answered by the
-//! core; a key-frame request also reaches the camera).
+//! core, refusals counted by reason), control requests (answered by the
+//! core; a key-frame request also reaches the camera) and video reports
+//! (recorded, and taken by the congestion control from the lease holder
+//! only, or from anyone while nobody holds control).
 
 use super::Node;
 use super::links::Inbound;
 use protocol::refusals::decode_reason;
 use protocol::{
     Command, ControlAction, ControlReply, ControlRequest, Message, ReplyStatus, VehicleStamp,
+    VideoReport,
 };
 use vehicle_control::agent::CommandError;
 use vehicle_sim::VehicleSnapshot;
@@ -42,7 +45,37 @@ impl Node {
                         self.reply(&query, &reply);
                     }
                 }
+                Inbound::VideoReport(sample) => {
+                    let bytes = sample.payload().to_bytes();
+                    match VideoReport::decode(&bytes) {
+                        Ok(report) => {
+                            self.recording.message(&self.links.video_report_key, &bytes);
+                            self.on_video_report(&report, now);
+                        }
+                        Err(e) => self.refuse(&decode_reason("video report", &e), &e),
+                    }
+                }
             }
+        }
+    }
+
+    fn on_video_report(&mut self, report: &VideoReport, now: VehicleStamp) {
+        if report.camera_id != self.links.camera_id {
+            self.refuse("video report of another camera", &report.camera_id);
+        } else if !self
+            .core
+            .takes_reports_from(&report.station_id, report.lease, now)
+        {
+            self.refuse(
+                "video report not from the holder",
+                &format!(
+                    "{} does not hold control with that token",
+                    report.station_id
+                ),
+            );
+        } else {
+            let elapsed = self.clock.since_start(std::time::Instant::now());
+            self.video.on_report(elapsed, report);
         }
     }
 

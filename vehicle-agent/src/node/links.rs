@@ -1,5 +1,5 @@
-//! The vehicle's side of Zenoh: the command subscriber, the control
-//! queryable, the state, guidance and video publishers (each with its QoS
+//! The vehicle's side of Zenoh: the command and video-report subscribers,
+//! the control queryable, the state, guidance and video publishers (each with its QoS
 //! from the protocol's one table) and the liveliness token.
 
 use std::sync::mpsc::{self, Receiver};
@@ -24,6 +24,8 @@ pub(crate) enum Inbound {
     Command(Instant, Sample),
     /// A control request.
     Request(Query),
+    /// A station's report of when the video's parts arrived.
+    VideoReport(Sample),
 }
 
 /// The open session and what the vehicle declared on it.
@@ -33,9 +35,12 @@ pub(crate) struct Links {
     /// The camera whose frames go out, and their key.
     pub(crate) camera_id: Id,
     pub(crate) video_key: String,
+    /// Where stations report when the video's parts arrived.
+    pub(crate) video_report_key: String,
     /// Commands and control requests, in arrival order.
     inbound: Receiver<Inbound>,
     _commands: Subscriber<()>,
+    _reports: Subscriber<()>,
     _control: Queryable<()>,
     state: Publisher<'static>,
     guidance: Publisher<'static>,
@@ -64,13 +69,21 @@ impl Links {
         let session = zenoh::open(config).wait()?;
         let keys = VehicleKeys::new(vehicle_id);
         let video_key = keys.video(camera_id);
+        let video_report_key = keys.video_report(camera_id);
         let (to_inbound, inbound) = mpsc::channel();
         let requests = to_inbound.clone();
+        let reports = to_inbound.clone();
         Ok(Self {
             _commands: session
                 .declare_subscriber(keys.command())
                 .callback(move |sample| {
                     let _ = to_inbound.send(Inbound::Command(Instant::now(), sample));
+                })
+                .wait()?,
+            _reports: session
+                .declare_subscriber(&video_report_key)
+                .callback(move |sample| {
+                    let _ = reports.send(Inbound::VideoReport(sample));
                 })
                 .wait()?,
             _control: session
@@ -87,6 +100,7 @@ impl Links {
             session,
             keys,
             camera_id: camera_id.clone(),
+            video_report_key,
             video_key,
         })
     }

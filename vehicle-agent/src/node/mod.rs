@@ -16,6 +16,7 @@ mod inbound;
 mod links;
 mod outbound;
 mod refusals;
+mod video;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -44,6 +45,8 @@ use vehicle_sim::rig::vehicle_from_camera;
 use vehicle_sim::{Sim, SimConfig, SimError, SimEvent};
 
 use links::Links;
+use video::VideoOut;
+pub use video::VideoSummary;
 
 /// States published per second.
 pub const STATE_HZ: u32 = 20;
@@ -199,6 +202,8 @@ pub struct NodeSummary {
     pub frames: u64,
     /// Frames not made because the previous one was still being made.
     pub frames_dropped: u64,
+    /// The video's congestion control: parts, reports, the last estimate.
+    pub video: VideoSummary,
     /// The recording, when one was made and finished.
     pub recording: Option<RecordingSummary>,
 }
@@ -245,6 +250,11 @@ impl Clock {
         vehicle_clock(at.duration_since(self.start))
     }
 
+    /// The time since the start, as the congestion control counts it.
+    fn since_start(&self, at: Instant) -> Duration {
+        at.duration_since(self.start)
+    }
+
     /// When physics step `step` is due.
     fn due(&self, step: u64) -> Instant {
         self.start + Duration::from_nanos(step.saturating_mul(self.dt.as_nanos() as u64))
@@ -265,6 +275,8 @@ struct Node {
     core: AgentCore,
     links: Links,
     camera: Option<CameraStream>,
+    /// The camera's frames under congestion control.
+    video: VideoOut,
     recording: Recording,
     /// The LiDAR, where the recording or the learned predictor reads it:
     /// one scan at each state publication (20 Hz) serves both.
@@ -345,6 +357,7 @@ impl Node {
             core,
             links,
             camera,
+            video: VideoOut::new(),
             recording,
             lidar,
             sensing,
@@ -387,6 +400,8 @@ impl Node {
             self.sense(points);
         }
         self.take_inbound(arrived, &snapshot, now);
+        let elapsed = self.clock.since_start(Instant::now());
+        self.video.update(elapsed);
         self.report_fallbacks();
         if let Err(e) = self.core.record_state(now, &car) {
             // Only a clock that went backwards or a broken simulation.
@@ -397,12 +412,13 @@ impl Node {
         if self.step.is_multiple_of(self.per_state) {
             self.publish_state(now, &car);
             self.publish_guidance();
-            self.capture(now, &snapshot);
+            self.capture(now, elapsed, &snapshot);
         }
         if let Some(points) = &scan {
             self.record_lidar(points);
         }
-        self.publish_frames();
+        self.take_frames();
+        self.publish_parts(elapsed);
         self.step += 1;
     }
 
@@ -455,6 +471,7 @@ impl Node {
     fn finish(mut self) -> NodeSummary {
         self.summary.seconds = self.clock.start.elapsed().as_secs_f64();
         self.summary.refused = self.refusals.into_counts();
+        self.summary.video = self.video.summary;
         self.summary.recording = self.recording.finish();
         // The camera thread ends before the session closes.
         drop(self.camera);

@@ -1,6 +1,7 @@
 //! What the vehicle sends, at 20 Hz: the state, the guidance (the plan for
-//! the station's overlay), the camera's frames; each recorded with its
-//! Foxglove view, and the LiDAR into the recording only.
+//! the station's overlay), the camera's frames (in parts, paced by the
+//! congestion control); each recorded with its Foxglove view (a frame
+//! whole), and the LiDAR into the recording only.
 
 use std::time::{Duration, Instant};
 
@@ -19,6 +20,8 @@ impl Node {
             Ok(bytes) => {
                 self.recording
                     .state(&self.links.keys.state(), &bytes, &state);
+                self.video
+                    .other_sent(self.clock.since_start(Instant::now()), bytes.len());
                 if self.links.put_state(bytes) {
                     self.summary.states += 1;
                 }
@@ -45,6 +48,8 @@ impl Node {
                     &guidance,
                     world_from_anchor.as_ref(),
                 );
+                self.video
+                    .other_sent(self.clock.since_start(Instant::now()), bytes.len());
                 // Guidance is for the overlay: a lost one is replaced by the next.
                 let _ = self.links.put_guidance(bytes);
             }
@@ -52,11 +57,23 @@ impl Node {
         }
     }
 
-    /// Asks the camera for a frame of the car as it is at `now`.
-    pub(super) fn capture(&mut self, now: VehicleStamp, snapshot: &VehicleSnapshot) {
-        if let Some(camera) = &self.camera
-            && !camera.capture(now, snapshot.world_from_vehicle)
-        {
+    /// Asks the camera for a frame of the car as it is at `now`, where the
+    /// congestion control wants one (`elapsed` since the start).
+    pub(super) fn capture(
+        &mut self,
+        now: VehicleStamp,
+        elapsed: Duration,
+        snapshot: &VehicleSnapshot,
+    ) {
+        let Some(camera) = &self.camera else {
+            return;
+        };
+        if !self.video.frame_due(elapsed) {
+            return;
+        }
+        if camera.capture(now, snapshot.world_from_vehicle, self.video.quality()) {
+            self.video.requested(elapsed);
+        } else {
             self.summary.frames_dropped += 1;
         }
     }
@@ -106,16 +123,18 @@ impl Node {
         }
     }
 
-    /// Publishes and records the frames the camera has finished.
-    pub(super) fn publish_frames(&mut self) {
+    /// Records the frames the camera has finished, whole, with the rate
+    /// they were made at, and queues them to go out in parts.
+    pub(super) fn take_frames(&mut self) {
         while let Some(frame) = self.camera.as_ref().and_then(|c| c.try_frame()) {
-            let frame = match frame {
+            let mut frame = match frame {
                 Ok(frame) => frame,
                 Err(e) => {
                     self.refuse("camera", &e);
                     continue;
                 }
             };
+            frame.rate = Some(self.video.rate());
             match frame.encode() {
                 Ok(bytes) => {
                     self.recording.video(
@@ -124,11 +143,24 @@ impl Node {
                         &bytes,
                         &frame,
                     );
-                    if self.links.put_video(bytes) {
-                        self.summary.frames += 1;
-                    }
+                    self.summary.frames += 1;
+                    self.video.queue(frame);
                 }
                 Err(e) => tracing::error!("video frame does not encode: {e}"),
+            }
+        }
+    }
+
+    /// Publishes the parts the pacer lets out now.
+    pub(super) fn publish_parts(&mut self, elapsed: Duration) {
+        for part in self.video.due_parts(elapsed) {
+            match part.encode() {
+                // Dropped under congestion like any video sample: the
+                // station asks for a key frame.
+                Ok(bytes) => {
+                    let _ = self.links.put_video(bytes);
+                }
+                Err(e) => tracing::error!("video part does not encode: {e}"),
             }
         }
     }
