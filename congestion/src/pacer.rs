@@ -16,6 +16,8 @@ pub struct Part<T> {
 const MIN_PART_BYTES: usize = 1000;
 /// Largest part.
 const MAX_PART_BYTES: usize = 16_000;
+/// A part popped this late is taken as sent on time (a caller's tick).
+const LATE: Duration = Duration::from_millis(10);
 /// A part takes about this long to send at the pacing rate.
 const PART_TIME: Duration = Duration::from_millis(8);
 
@@ -72,8 +74,15 @@ impl<T> Pacer<T> {
         }
         let part = self.queue.pop_front()?;
         self.queued_bytes -= part.bytes;
-        // A pacer idle for a while does not bank the time it was idle.
-        let start = self.next_at.max(now);
+        // A caller that looks on its own tick takes parts a little late; the
+        // next part's time still counts from when this one was due, or the
+        // tick would eat into the rate. A pacer idle for longer than that does
+        // not bank the time it was idle.
+        let start = if now > self.next_at + LATE {
+            now
+        } else {
+            self.next_at
+        };
         self.next_at = start + self.time_of(part.bytes);
         Some(part)
     }
@@ -128,6 +137,15 @@ mod tests {
             }
         }
         assert_eq!(sent, vec![(0, 0), (10, 1), (20, 2), (30, 3)]);
+        // Looked at on a 4 ms tick, parts still leave at the rate on average.
+        for i in 10..14 {
+            pacer.push(i, 1250);
+        }
+        let times: Vec<u64> = (100..160)
+            .step_by(4)
+            .filter(|t| pacer.pop_due(ms(*t)).is_some())
+            .collect();
+        assert_eq!(times, vec![100, 112, 120, 132]);
         // Idle until 1 s: two parts pushed then leave 10 ms apart, not at once.
         pacer.push(4, 1250);
         pacer.push(5, 1250);

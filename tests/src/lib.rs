@@ -24,6 +24,8 @@ use station_core::operator::Cohort;
 use station_core::station::EchoSource;
 use vehicle_agent::node::{self, NodeOptions, NodeSummary};
 
+pub mod bandwidth;
+
 /// The short loop the end-to-end sessions drive (`tests/roads/small-loop.toml`).
 pub fn small_loop() -> PathBuf {
     PathBuf::from(concat!(
