@@ -17,8 +17,8 @@ use proptest::prelude::*;
 use prost::Message as _;
 use protocol::{
     Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Guidance, Heartbeat,
-    Id, LeaseToken, Message, Point2, Pose2, ReplyStatus, Role, SafetyState, StationStamp,
-    PartArrival, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, VideoRate,
+    Id, LeaseToken, Message, PartArrival, Point2, Pose2, ReplyStatus, Role, SafetyState,
+    StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, VideoRate,
     VideoReport, wire,
 };
 
@@ -373,7 +373,10 @@ fn bad_parts_and_reports_are_refused_by_field() {
             &(|f: &mut wire::VideoFrame| f.part = 3) as &dyn Fn(&mut wire::VideoFrame),
             "video_frame.part",
         ),
-        (&|f: &mut wire::VideoFrame| f.parts = 5000, "video_frame.parts"),
+        (
+            &|f: &mut wire::VideoFrame| f.parts = 5000,
+            "video_frame.parts",
+        ),
         (
             &|f: &mut wire::VideoFrame| f.rate.as_mut().unwrap().rung = 5,
             "video_frame.rate.rung",
