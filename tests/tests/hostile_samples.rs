@@ -1,9 +1,10 @@
 //! Bad input from the network, end to end: a Zenoh session that holds the
 //! control lease sends the networked vehicle malformed, oversized, NaN,
 //! out-of-range, stale, duplicated, replayed and otherwise wrong commands,
-//! and an intruder without the lease sends a valid one. Each is refused and
-//! counted by its reason, the vehicle keeps running, and valid commands
-//! before and after are accepted.
+//! and an intruder without the lease sends a valid one; forged and malformed
+//! video reports (which would steer the video's rate) come too. Each is
+//! refused and counted by its reason, the vehicle keeps running, and valid
+//! commands before and after are accepted.
 
 #![allow(
     clippy::unwrap_used,
@@ -17,7 +18,8 @@ use protocol::keys::VehicleKeys;
 use protocol::session::Endpoints;
 use protocol::{
     Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Id, LeaseToken,
-    MAX_MESSAGE_BYTES, Message, ReplyStatus, SafetyState, StationStamp, VehicleStamp, VehicleState,
+    MAX_MESSAGE_BYTES, Message, PartArrival, ReplyStatus, SafetyState, StationStamp, VehicleStamp,
+    VehicleState, VideoReport,
 };
 use ptgc_tests::{Vehicle, free_port};
 use zenoh::Wait as _;
@@ -176,6 +178,35 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
     std::thread::sleep(Duration::from_millis(1600));
     send(good(7, shown)); // answers a state 1.6 s old: stale
     send(good(8, newest_state().stamp));
+    // Video reports steer the video's rate: only the holder's, with its
+    // token, are taken; the rest are refused (a malformed one too).
+    let report = |station: &str, lease: Option<LeaseToken>| {
+        VideoReport {
+            station_id: Id::new(station).unwrap(),
+            camera_id: Id::new("front").unwrap(),
+            lease,
+            arrivals: vec![PartArrival {
+                seq: 1,
+                part: 0,
+                arrival: StationStamp::from_nanos(1),
+                bytes: 1000,
+            }],
+        }
+        .encode()
+        .unwrap()
+    };
+    let front = keys.video_report(&Id::new("front").unwrap());
+    for bytes in [
+        report("intruder", None),
+        report("station1", None),
+        b"\x0a\xff not a report".to_vec(),
+    ] {
+        session
+            .put(&front, bytes)
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .unwrap();
+    }
     std::thread::sleep(Duration::from_millis(500));
 
     // Anyone may stop the car (the documented policy); only the holder,
@@ -228,8 +259,20 @@ fn every_kind_of_bad_command_is_refused_and_counted_and_the_vehicle_keeps_runnin
     assert_eq!(refused("seq jump"), 1, "{:?}", summary.refused);
     assert_eq!(refused("stale"), 1, "{:?}", summary.refused);
     assert_eq!(
+        refused("video report not from the holder"),
+        2,
+        "{:?}",
+        summary.refused
+    );
+    assert_eq!(
+        refused("malformed video report"),
+        1,
+        "{:?}",
+        summary.refused
+    );
+    assert_eq!(
         summary.refused.values().sum::<u64>(),
-        12,
+        15,
         "nothing else refused: {:?}",
         summary.refused
     );

@@ -201,6 +201,19 @@ fn print_node_summary(summary: &NodeSummary) {
         summary.late_steps,
         summary.fallbacks
     );
+    let video = &summary.video;
+    if video.parts > 0 {
+        println!(
+            "vehicle-agent: video in {} parts, {} arrival reports taken, {} parts never reported, {} frames held back for a draining queue; at the end the link estimate {:.0} kbit/s, target {:.0} kbit/s, rung {}",
+            video.parts,
+            video.reports,
+            video.lost_parts,
+            video.frames_held,
+            video.estimate_bps / 1e3,
+            video.target_bps / 1e3,
+            video.rung + 1
+        );
+    }
     if let Some(recording) = &summary.recording {
         let total: u64 = recording.messages.iter().map(|(_, n)| n).sum();
         println!(

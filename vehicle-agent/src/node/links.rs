@@ -2,6 +2,8 @@
 //! the control queryable, the state, guidance and video publishers (each with its QoS
 //! from the protocol's one table) and the liveliness token.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver};
 use std::time::Instant;
 
@@ -45,6 +47,9 @@ pub(crate) struct Links {
     state: Publisher<'static>,
     guidance: Publisher<'static>,
     video: Publisher<'static>,
+    /// Whether any station subscribes to the video (Zenoh's matching
+    /// status): without one, no frame is made.
+    video_watched: Arc<AtomicBool>,
     _alive: LivelinessToken,
 }
 
@@ -70,6 +75,14 @@ impl Links {
         let keys = VehicleKeys::new(vehicle_id);
         let video_key = keys.video(camera_id);
         let video_report_key = keys.video_report(camera_id);
+        let video = publisher(&session, video_key.clone(), Channel::Video)?;
+        let video_watched = Arc::new(AtomicBool::new(false));
+        let watched = video_watched.clone();
+        video
+            .matching_listener()
+            .callback(move |status| watched.store(status.matching(), Ordering::Relaxed))
+            .background()
+            .wait()?;
         let (to_inbound, inbound) = mpsc::channel();
         let requests = to_inbound.clone();
         let reports = to_inbound.clone();
@@ -95,7 +108,8 @@ impl Links {
             inbound,
             state: publisher(&session, keys.state(), Channel::State)?,
             guidance: publisher(&session, keys.guidance(), Channel::Guidance)?,
-            video: publisher(&session, video_key.clone(), Channel::Video)?,
+            video,
+            video_watched,
             _alive: session.liveliness().declare_token(keys.alive()).wait()?,
             session,
             keys,
@@ -134,6 +148,11 @@ impl Links {
     /// Publishes encoded guidance; whether Zenoh took it.
     pub(crate) fn put_guidance(&self, bytes: Vec<u8>) -> bool {
         self.guidance.put(bytes).wait().is_ok()
+    }
+
+    /// Whether a station subscribes to the video now.
+    pub(crate) fn video_watched(&self) -> bool {
+        self.video_watched.load(Ordering::Relaxed)
     }
 
     /// Publishes an encoded video frame; whether Zenoh took it.

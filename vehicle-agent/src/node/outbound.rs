@@ -57,8 +57,10 @@ impl Node {
         }
     }
 
-    /// Asks the camera for a frame of the car as it is at `now`, where the
-    /// congestion control wants one (`elapsed` since the start).
+    /// Asks the camera for a frame of the car as it is at `now`, where a
+    /// station watches and the congestion control wants one (`elapsed` since
+    /// the start). Nobody watching, nothing is sent, so the estimate does
+    /// not decay for want of reports.
     pub(super) fn capture(
         &mut self,
         now: VehicleStamp,
@@ -68,7 +70,7 @@ impl Node {
         let Some(camera) = &self.camera else {
             return;
         };
-        if !self.video.frame_due(elapsed) {
+        if !self.links.video_watched() || !self.video.frame_due(elapsed) {
             return;
         }
         if camera.capture(now, snapshot.world_from_vehicle, self.video.quality()) {
