@@ -11,7 +11,8 @@ use crate::ladder::{Climb, Ladder};
 pub struct Config {
     /// The lowest target, bit/s.
     pub min_bps: f64,
-    /// The highest target, bit/s (the best rung's bitrate).
+    /// The highest target, bit/s (twice what the camera streamed at before it
+    /// adapted, room for a fast link).
     pub max_bps: f64,
     /// The estimate before the first report, bit/s.
     pub start_bps: f64,
@@ -346,7 +347,6 @@ impl Controller {
 
     /// The plan at `now`.
     pub fn plan(&mut self, now: Duration) -> Plan {
-        // (The state of the queue also decides the target: see `standing`.)
         self.check_feedback(now);
         self.forget_other(now);
         let other_bps = self.other_bps(now);

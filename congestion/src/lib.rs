@@ -13,16 +13,21 @@
 //!   that would wait behind a backlog is not made at all (frames are dropped
 //!   before they enter a queue).
 //! - [`Controller`]: the station reports when each part arrived
-//!   (`VideoReport`). A frame sent at the pacing rate that arrives spread out
-//!   over longer than it was sent has met the bottleneck: its parts' spacing
-//!   on arrival is the rate the link gives the video (packet-train
-//!   dispersion, as in capacity estimation and BBR's delivery rate). A frame
-//!   that arrives as it was sent says the link is faster, and the estimate
-//!   grows. The queueing delay, the one-way delay above its recent minimum
-//!   (LEDBAT's base delay, RFC 6817, and SCReAM's queue delay, RFC 8298), tells
-//!   when a queue is standing: the video then pauses until it has drained.
-//!   The loss of reported parts and the silence of reports make it back off,
-//!   as GCC does (draft-ietf-rmcat-gcc).
+//!   (`VideoReport`, about every 50 ms). Parts sent at the pacing rate that
+//!   arrive further apart than they were sent have met the bottleneck: their
+//!   spacing on arrival, summed over a report (one pair is as noisy as the
+//!   path's jitter) and counting the state and guidance sent between them, is
+//!   the link's rate (packet-train dispersion, as in capacity estimation and
+//!   BBR's delivery rate); the estimate follows it smoothly, and at once when
+//!   two reports in a row fall far below (one alone may be a spike of the
+//!   path's delay). Parts that arrive as they were sent say the link is at
+//!   least that fast, and the estimate grows (at most 1.5 times a second). The
+//!   queueing delay, the one-way delay above its minimum over 3 s (LEDBAT's
+//!   base delay, RFC 6817; SCReAM's queue delay, RFC 8298), sizes the pause
+//!   that lets a standing queue drain after the link slowed down; a queue
+//!   that does not empty in the gap between two frames lowers the target
+//!   until it does. Lost parts and silent reports make it back off, as GCC
+//!   does (draft-ietf-rmcat-gcc).
 //! - [`Ladder`]: the encoder's target is the estimate times a margin; below
 //!   it, the resolution and the frame rate step down rung by rung, and step
 //!   up again only after the target has held above the next rung for a while.

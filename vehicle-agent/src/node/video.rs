@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use camera::stream::{HEIGHT, Quality, WIDTH};
-use congestion::{Arrival, Config, Ladder, Plan, VideoSender};
+use congestion::{Arrival, Config, Ladder, VideoSender};
 use protocol::{VideoFrame, VideoRate, VideoReport};
 
 /// What the summary tells of the video.
@@ -26,7 +26,7 @@ pub struct VideoSummary {
     pub estimate_bps: f64,
     /// The last target, bit/s.
     pub target_bps: f64,
-    /// The last rung.
+    /// The last rung, 0 the lowest.
     pub rung: usize,
 }
 
@@ -40,30 +40,22 @@ pub(super) struct VideoOut {
 impl VideoOut {
     pub(super) fn new() -> Self {
         Self {
-            sender: VideoSender::new(
-                Config {
-                    // The best rung: what the camera streamed before (2 Mbit/s)
-                    // and room above it for a fast link.
-                    max_bps: 4e6,
-                    ..Config::default()
-                },
-                Ladder::default(),
-            ),
+            sender: VideoSender::new(Config::default(), Ladder::default()),
             frames: VecDeque::new(),
             summary: VideoSummary::default(),
         }
     }
 
-    /// The plan at `now` (vehicle time since the start); a change of rung is
-    /// logged.
-    pub(super) fn update(&mut self, now: Duration) -> Plan {
+    /// Takes the plan at `now` (vehicle time since the start); a change of
+    /// rung is logged.
+    pub(super) fn update(&mut self, now: Duration) {
         let before = self.sender.plan().rung;
         let plan = self.sender.update(now);
         if plan.rung != before {
             let quality = self.quality();
             tracing::info!(
                 "video: rung {} of {} ({}x{} at {} fps), link {:.0} kbit/s, target {:.0} kbit/s",
-                plan.rung,
+                plan.rung + 1,
                 self.sender.ladder().rungs().len(),
                 WIDTH / quality.divisor,
                 HEIGHT / quality.divisor,
@@ -75,7 +67,6 @@ impl VideoOut {
         self.summary.estimate_bps = plan.estimate_bps;
         self.summary.target_bps = plan.target_bps;
         self.summary.rung = plan.rung;
-        plan
     }
 
     /// How the next frame is to be made.
