@@ -197,6 +197,8 @@ pub struct VideoSink {
     last_seq: Option<u64>,
     /// Frames whose parts are still coming, by sequence number.
     assembling: BTreeMap<u64, Assembly>,
+    /// The newest frame put together: parts of older ones come too late.
+    completed: Option<u64>,
     /// Frames do not decode until the next key frame (logged once).
     broken: bool,
     counts: Arc<VideoCounts>,
@@ -220,6 +222,7 @@ impl VideoSink {
             decoder: openh264::decoder::Decoder::new()?,
             last_seq: None,
             assembling: BTreeMap::new(),
+            completed: None,
             broken: false,
             counts,
             pictures: None,
@@ -243,7 +246,14 @@ impl VideoSink {
         if part.parts == 1 {
             return Some(part);
         }
-        if self.last_seq.is_some_and(|last| part.seq <= last) && !(part.seq == 1 && part.key_frame)
+        if part.seq == 1 && part.key_frame {
+            // A new stream (the camera restarted): nothing before counts.
+            self.completed = None;
+            self.assembling.retain(|seq, _| *seq == 1);
+        } else if self
+            .last_seq
+            .max(self.completed)
+            .is_some_and(|last| part.seq <= last)
         {
             VideoCounts::add(&self.counts.stale);
             return None;
@@ -274,6 +284,7 @@ impl VideoSink {
         let whole = self.assembling.remove(&part.seq)?;
         // Older frames still missing parts will not be decoded now.
         self.assembling.retain(|seq, _| *seq > part.seq);
+        self.completed = Some(part.seq);
         let payload = whole.payloads.into_iter().flatten().flatten().collect();
         Some(VideoFrame {
             payload,

@@ -164,3 +164,59 @@ fn the_picture_steps_down_and_up_the_ladder() {
     assert_eq!((picture.width, picture.height), (800, 600));
     assert_eq!(VideoCounts::get(&counted.bad), 0);
 }
+
+/// Frames in parts, as the congestion control sends them: parts in any
+/// order make the frame; a part twice is refused; a frame missing a part is
+/// given up once a newer one is whole, and the gap asks for a key frame.
+#[test]
+fn frames_in_parts_are_put_together() {
+    let camera = camera();
+    let frames: Vec<VideoFrame> = (0..3).map(|i| frame(&camera, i)).collect();
+    let split = |f: &VideoFrame, n: usize| -> Vec<VideoFrame> {
+        let len = f.payload.len();
+        (0..n)
+            .map(|i| VideoFrame {
+                payload: f.payload[len * i / n..len * (i + 1) / n].to_vec(),
+                part: i as u32,
+                parts: n as u32,
+                ..f.clone()
+            })
+            .collect()
+    };
+    let counted = Arc::new(VideoCounts::default());
+    let mut sink = VideoSink::new(counted.clone()).unwrap();
+    let mut parts = split(&frames[0], 3);
+    parts.reverse();
+    let mut whole: Vec<VideoFrame> = Vec::new();
+    for (i, part) in parts.into_iter().enumerate() {
+        if i == 1 {
+            assert_eq!(sink.assemble(part.clone()), None);
+            assert_eq!(sink.assemble(part), None, "the same part twice");
+        } else {
+            whole.extend(sink.assemble(part));
+        }
+    }
+    assert_eq!(VideoCounts::get(&counted.malformed), 1);
+    assert_eq!(whole.len(), 1, "the key frame, whole");
+    assert_eq!(whole[0].payload, frames[0].payload);
+    assert_eq!((whole[0].part, whole[0].parts), (0, 1));
+    assert_eq!(
+        sink.on_frames(whole, Instant::now()).shown,
+        Some(frames[0].capture_stamp)
+    );
+
+    // Frame 1 loses its last part; frame 2 comes whole.
+    let lossy = split(&frames[1], 2);
+    assert_eq!(sink.assemble(lossy[0].clone()), None);
+    let newer: Vec<VideoFrame> = split(&frames[2], 2)
+        .into_iter()
+        .filter_map(|p| sink.assemble(p))
+        .collect();
+    assert_eq!(newer.len(), 1);
+    // Its last part, late: frame 1 was given up.
+    assert_eq!(sink.assemble(lossy[1].clone()), None);
+    assert_eq!(VideoCounts::get(&counted.stale), 1);
+    let batch = sink.on_frames(newer, Instant::now());
+    assert_eq!(batch.key_frame_wanted, Some(Id::new("front").unwrap()));
+    assert_eq!(VideoCounts::get(&counted.lost), 1);
+}
