@@ -14,14 +14,13 @@ use std::net::SocketAddr;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use operator_station::session;
 use protocol::session::Endpoints;
 use protocol::{Message, SafetyState, VehicleState, VideoFrame};
 use station_core::metrics::percentile;
 use vehicle_agent::node::{NodeOptions, NodeSummary};
 
-use crate::{LINK, Vehicle, free_port, station_options, wait_for_listener};
+use crate::{LINK, Vehicle, free_port, relay_with, station_options, wait_for_listener};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -142,27 +141,6 @@ impl Outcome {
     pub fn minimal_risk_stop(&self) -> bool {
         self.safety.contains(&SafetyState::MinimalRiskStop)
     }
-}
-
-/// A TCP relay from `listen` to `upstream` with `profile` (TOML) both ways.
-pub fn relay_with(listen: SocketAddr, upstream: SocketAddr, profile: &str) -> Relay {
-    let profile = RawProfile::parse(profile)
-        .unwrap()
-        .validate("scenario")
-        .unwrap();
-    Relay::start(RelayConfig {
-        links: vec![LinkConfig {
-            name: LINK.into(),
-            proto: Proto::Tcp,
-            listen,
-            upstream,
-            forward: profile.clone(),
-            reverse: profile,
-            seed: 7,
-        }],
-        ..Default::default()
-    })
-    .unwrap()
 }
 
 /// Runs `scenario` and reads the station's recording back.

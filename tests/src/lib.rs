@@ -121,7 +121,13 @@ pub fn free_port() -> u16 {
 /// A TCP relay from `listen` to `upstream` with netem's `preset` both ways
 /// (seed 7); its address is `listen_addr(LINK)`.
 pub fn relay(listen: SocketAddr, upstream: SocketAddr, preset: &str) -> Relay {
-    let profile = RawProfile::parse(&format!("preset = \"{preset}\""))
+    relay_with(listen, upstream, &format!("preset = \"{preset}\""))
+}
+
+/// A TCP relay from `listen` to `upstream` with `profile` (TOML) both ways
+/// (seed 7); its address is `listen_addr(LINK)`.
+pub fn relay_with(listen: SocketAddr, upstream: SocketAddr, profile: &str) -> Relay {
+    let profile = RawProfile::parse(profile)
         .unwrap()
         .validate("test")
         .unwrap();
