@@ -572,6 +572,26 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
 "#;
 
     #[test]
+    fn the_secure_mode_example_is_the_readme_flags_relay() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/secure/netem.toml");
+        let config = |args: &[&str]| {
+            let args = Args::try_parse_from([&["netem"], args].concat()).unwrap();
+            format!("{:?}", args.to_config().unwrap())
+        };
+        assert_eq!(
+            config(&["--profile", file]),
+            config(&[
+                "--link",
+                "radio@tcp/10.0.0.2:7448=10.0.0.1:7447",
+                "--preset",
+                "radio",
+                "--control",
+                "127.0.0.1:9901"
+            ]),
+        );
+    }
+
+    #[test]
     fn profile_file_layers_defaults_both_and_direction() {
         let cfg = parse_file(FILE, "lab.toml", Path::new("."), 1).unwrap();
         assert_eq!(cfg.links.len(), 2);

@@ -334,4 +334,58 @@ mod tests {
             [SECURE_LOOPBACK_ENDPOINT]
         );
     }
+
+    /// `config/secure/<name>`, its certificates (`pki/…`) in `pki`, loaded
+    /// as `--zenoh-config` loads it.
+    fn example(name: &str, pki: &std::path::Path) -> zenoh::Config {
+        let path = format!("{}/../config/secure/{name}", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let moved = text.replace("\"pki/", &format!("\"{}/", pki.display()));
+        assert_ne!(moved, text, "{path} names its certificates in pki/");
+        let file = pki.join(name);
+        std::fs::write(&file, moved).unwrap();
+        Endpoints {
+            config_file: Some(file),
+            ..Endpoints::default()
+        }
+        .config()
+        .unwrap()
+    }
+
+    #[test]
+    fn the_secure_examples_configure_what_the_flags_do() {
+        let pki = tempfile::tempdir().unwrap();
+        for name in [
+            "ca.pem",
+            "car1.pem",
+            "car1.key",
+            "station1.pem",
+            "station1.key",
+        ] {
+            std::fs::write(pki.path().join(name), "x").unwrap();
+        }
+        let flags = |principal: &str, listen: &[&str], connect: &[&str]| Endpoints {
+            listen: listen.iter().map(|e| (*e).to_owned()).collect(),
+            connect: connect.iter().map(|e| (*e).to_owned()).collect(),
+            secure: Some(pki.path().to_owned()),
+            principal: Some(principal.to_owned()),
+            ..Endpoints::default()
+        };
+        let mut vehicle = flags("car1", &["tls/10.0.0.1:7447"], &[]).config().unwrap();
+        let car1 = crate::Id::new("car1").unwrap();
+        vehicle_access_control(&mut vehicle, &car1, &["station1".into()]).unwrap();
+        assert_eq!(
+            format!("{}", example("vehicle.json5", pki.path())),
+            format!("{vehicle}"),
+            "config/secure/vehicle.json5 against vehicle-agent run --secure …"
+        );
+        let station = flags("station1", &[], &["tls/10.0.0.2:7448"])
+            .config()
+            .unwrap();
+        assert_eq!(
+            format!("{}", example("station.json5", pki.path())),
+            format!("{station}"),
+            "config/secure/station.json5 against operator-station --secure …"
+        );
+    }
 }

@@ -8,13 +8,10 @@
 //! identities and seq numbers never reach the agent; the authorised station
 //! drives its lap throughout.
 //!
-//! Ignored by default: in about one run in five the test process (which
-//! runs vehicle, station and router) dies of SIGILL in one of Zenoh's TLS
-//! transmit threads, which jumps into the middle of an instruction in
-//! `drop_in_place<rustls::…::ClientExtensions>` (zenoh-link-tls 1.10.2) —
-//! memory corruption below this project's code (which has no `unsafe`).
-//! Until that is found, `cargo test -p ptgc-tests --test secure_link --
-//! --ignored` runs them; they pass when the process survives.
+//! These tests found Zenoh's TLS link racing its reading and its writing
+//! task on one rustls connection (eclipse-zenoh/zenoh#2557): about one run
+//! in five died of SIGILL in a `tx-N` thread. The workspace patches that
+//! crate (`third_party/zenoh-link-tls/PATCHED.md`).
 
 #![allow(
     clippy::unwrap_used,
@@ -28,8 +25,8 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use operator_station::session;
+use protocol::SafetyState;
 use protocol::session::Endpoints;
-use protocol::{Id, SafetyState};
 use ptgc_tests::{LINK, Vehicle, attacker, free_port, relay, station_options};
 use serde_json::Value;
 use zenoh::Wait as _;
@@ -93,6 +90,27 @@ fn secure_vehicle(id: &str, pki: &Path, station: &str) -> (Vehicle, String) {
     (Vehicle::with(options), endpoint)
 }
 
+/// The router of `config/secure/router.json5` (mode, mutual TLS, access
+/// control), its certificates (`pki/…` there) in `pki`, listening on
+/// `listen`.
+fn router_example(pki: &Path, listen: &[String]) -> zenoh::Config {
+    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/secure/router.json5");
+    let text = std::fs::read_to_string(example).unwrap();
+    let file = pki.join("router.json5");
+    std::fs::write(
+        &file,
+        text.replace("\"pki/", &format!("\"{}/", pki.display())),
+    )
+    .unwrap();
+    Endpoints {
+        config_file: Some(file),
+        listen: listen.to_vec(),
+        ..Endpoints::default()
+    }
+    .config()
+    .unwrap()
+}
+
 /// No reply of any kind to any forged request, and no state seen.
 fn reached_nothing(report: &Value) -> bool {
     let forged = &report["forged"];
@@ -103,7 +121,6 @@ fn reached_nothing(report: &Value) -> bool {
 }
 
 #[test]
-#[ignore = "intermittent: the process dies of SIGILL in a Zenoh TLS transmit thread (tx-N jumps into the middle of drop_in_place<rustls ClientExtensions>, zenoh-link-tls 1.10.2) in about 1 run in 5; run with --ignored"]
 fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
     let pki = tempfile::tempdir().unwrap();
     make_pki(pki.path());
@@ -145,7 +162,6 @@ fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
 /// names it as a station does reach the agent, so it is the access control,
 /// not a broken handshake, that kept it out above.
 #[test]
-#[ignore = "intermittent: the process dies of SIGILL in a Zenoh TLS transmit thread (tx-N jumps into the middle of drop_in_place<rustls ClientExtensions>, zenoh-link-tls 1.10.2) in about 1 run in 5; run with --ignored"]
 fn the_same_certificate_reaches_a_vehicle_that_lets_it_drive() {
     let pki = tempfile::tempdir().unwrap();
     make_pki(pki.path());
@@ -176,7 +192,6 @@ fn the_same_certificate_reaches_a_vehicle_that_lets_it_drive() {
 /// (its one neighbour) in; the router lets only the station and the vehicle
 /// in, so a rogue that reaches the router reaches nothing beyond it.
 #[test]
-#[ignore = "intermittent: the process dies of SIGILL in a Zenoh TLS transmit thread (tx-N jumps into the middle of drop_in_place<rustls ClientExtensions>, zenoh-link-tls 1.10.2) in about 1 run in 5; run with --ignored"]
 fn a_station_drives_through_a_router_and_the_radio_relay_over_mutual_tls() {
     let pki = tempfile::tempdir().unwrap();
     make_pki(pki.path());
@@ -186,24 +201,15 @@ fn a_station_drives_through_a_router_and_the_radio_relay_over_mutual_tls() {
         ..Endpoints::default()
     };
     let (station_side, vehicle_side) = (free_port(), free_port());
-    let mut config = Endpoints {
-        listen: vec![
+    let router = zenoh::open(router_example(
+        pki.path(),
+        &[
             format!("tls/127.0.0.1:{station_side}"),
             format!("tls/127.0.0.1:{vehicle_side}"),
         ],
-        ..secure("router")
-    }
-    .config()
+    ))
+    .wait()
     .unwrap();
-    config.insert_json5("mode", r#""router""#).unwrap();
-    let car1 = Id::new("car1").unwrap();
-    protocol::session::vehicle_access_control(
-        &mut config,
-        &car1,
-        &["station1".into(), "car1".into()],
-    )
-    .unwrap();
-    let router = zenoh::open(config).wait().unwrap();
     let radio = relay(
         "127.0.0.1:0".parse().unwrap(),
         format!("127.0.0.1:{vehicle_side}").parse().unwrap(),
