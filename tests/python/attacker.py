@@ -56,6 +56,12 @@ class Attacker:
         self.control = f"teleop/{vehicle}/control"
         self.states = self.session.declare_subscriber(f"teleop/{vehicle}/state")
 
+    def neighbours(self):
+        """How many peers and routers this session has a link to: 0 where
+        every connection attempt failed (a TLS handshake refused)."""
+        info = self.session.info
+        return len(list(info.peers_zid())) + len(list(info.routers_zid()))
+
     def states_seen(self):
         """How many states arrived and were not read yet."""
         seen = 0
@@ -190,8 +196,11 @@ def main():
     forged = attacker.forge(holder, echo_ns)
     fuzzed = attacker.fuzz(args.fuzz)
     flooded, rate = attacker.flood(args.flood_hz, args.flood_seconds)
+    neighbours = attacker.neighbours()
     report = {
-        "connected": True,
+        # The session opened; connected means it reached someone.
+        "connected": neighbours > 0,
+        "neighbours": neighbours,
         "holder_before": holder,
         "forged": forged,
         "fuzzed": fuzzed,

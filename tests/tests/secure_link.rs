@@ -2,8 +2,8 @@
 //! Zenoh's own Python client (`tests/python/attacker.py`): every link is
 //! mutual TLS with certificates from the project's test CA
 //! (`scripts/make-test-pki.sh`), and the vehicle's access control lets only
-//! the station principal drive. Without a certificate the attacker reaches
-//! nothing; with a valid certificate that is not a station's it can neither
+//! the station principal drive. Without a certificate the attacker cannot
+//! connect (its session has no neighbour); with a valid certificate that is not a station's it can neither
 //! claim, command, switch the mode nor release an e-stop, and forged
 //! identities and seq numbers never reach the agent; the authorised station
 //! drives its lap throughout.
@@ -147,6 +147,10 @@ fn only_the_authenticated_station_can_drive_and_the_attacker_reaches_nothing() {
         summary.reclaims,
         vehicle.commands,
         vehicle.refused
+    );
+    assert_eq!(
+        anonymous["connected"], false,
+        "without a certificate the handshake is refused: {anonymous}"
     );
     assert!(reached_nothing(&anonymous), "{anonymous}");
     assert_eq!(rogue["connected"], true, "a valid certificate connects");
