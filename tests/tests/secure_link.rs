@@ -3,10 +3,10 @@
 //! mutual TLS with certificates from the project's test CA
 //! (`scripts/make-test-pki.sh`), and the vehicle's access control lets only
 //! the station principal drive. Without a certificate the attacker cannot
-//! connect (its session has no neighbour); with a valid certificate that is not a station's it can neither
-//! claim, command, switch the mode nor release an e-stop, and forged
-//! identities and seq numbers never reach the agent; the authorised station
-//! drives its lap throughout.
+//! connect (its session has no neighbour); with a valid certificate that is
+//! not a station's it can neither claim, command, switch the mode nor
+//! release an e-stop, and forged identities and seq numbers never reach the
+//! agent; the authorised station drives its lap throughout.
 //!
 //! These tests found Zenoh's TLS link racing its reading and its writing
 //! task on one rustls connection (eclipse-zenoh/zenoh#2557): about one run
