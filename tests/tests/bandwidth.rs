@@ -89,6 +89,15 @@ fn a_step_down_drains_and_a_step_up_is_used() {
          arrived, the loop p95 {during_up:.0} ms; safety {:?}",
         s.safety
     );
+    // What the video did at 0.8 Mbit/s, for when the drain fails.
+    println!(
+        "at 0.8 Mbit/s (22–40 s): loop p95 {:.0} ms, video {:.0} kbit/s at {:.1} fps, target {:.0} kbit/s at 25 s and {:.0} at 35 s",
+        s.delay_p95_between(22.0, 40.0),
+        s.video_kbit_s(22.0, 40.0),
+        s.fps(22.0, 40.0),
+        s.target_kbit_s_at(25.0),
+        s.target_kbit_s_at(35.0)
+    );
     assert!(drained <= 4.0, "the queue took {drained:.1} s to drain");
     assert!(target_up >= 2000.0, "the target {target_up:.0} kbit/s");
     assert!(after_up >= 800.0, "{after_up:.0} kbit/s after the step up");
