@@ -210,6 +210,25 @@ pub fn attacker(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&output.stdout).unwrap()
 }
 
+/// `config/secure/<name>` loaded as `--zenoh-config` loads it, its
+/// certificates (`pki/…` there) taken from `pki`, and `listen` replacing its
+/// listening endpoints where given.
+pub fn secure_example(name: &str, pki: &Path, listen: &[String]) -> zenoh::Config {
+    let path = format!("{}/../config/secure/{name}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let moved = text.replace("\"pki/", &format!("\"{}/", pki.display()));
+    assert_ne!(moved, text, "{path} names its certificates in pki/");
+    let file = pki.join(name);
+    std::fs::write(&file, moved).unwrap();
+    Endpoints {
+        config_file: Some(file),
+        listen: listen.to_vec(),
+        ..Endpoints::default()
+    }
+    .config()
+    .unwrap()
+}
+
 /// An X server on a display of its own (1280 × 800), stopped when dropped.
 #[derive(Debug)]
 pub struct Xvfb {

@@ -25,9 +25,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use operator_station::session;
-use protocol::SafetyState;
 use protocol::session::Endpoints;
-use ptgc_tests::{LINK, Vehicle, attacker, free_port, relay, station_options};
+use protocol::{Id, SafetyState};
+use ptgc_tests::{LINK, Vehicle, attacker, free_port, relay, secure_example, station_options};
 use serde_json::Value;
 use zenoh::Wait as _;
 
@@ -90,25 +90,43 @@ fn secure_vehicle(id: &str, pki: &Path, station: &str) -> (Vehicle, String) {
     (Vehicle::with(options), endpoint)
 }
 
-/// The router of `config/secure/router.json5` (mode, mutual TLS, access
-/// control), its certificates (`pki/…` there) in `pki`, listening on
-/// `listen`.
-fn router_example(pki: &Path, listen: &[String]) -> zenoh::Config {
-    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/secure/router.json5");
-    let text = std::fs::read_to_string(example).unwrap();
-    let file = pki.join("router.json5");
-    std::fs::write(
-        &file,
-        text.replace("\"pki/", &format!("\"{}/", pki.display())),
-    )
-    .unwrap();
-    Endpoints {
-        config_file: Some(file),
-        listen: listen.to_vec(),
-        ..Endpoints::default()
+/// The examples for the vehicle and the station (`config/secure/`)
+/// configure Zenoh exactly as the README's `--secure` flags do.
+#[test]
+fn the_secure_examples_configure_what_the_flags_do() {
+    let pki = tempfile::tempdir().unwrap();
+    for name in [
+        "ca.pem",
+        "car1.pem",
+        "car1.key",
+        "station1.pem",
+        "station1.key",
+    ] {
+        std::fs::write(pki.path().join(name), "x").unwrap();
     }
-    .config()
-    .unwrap()
+    let flags = |principal: &str, listen: &[&str], connect: &[&str]| Endpoints {
+        listen: listen.iter().map(|e| (*e).to_owned()).collect(),
+        connect: connect.iter().map(|e| (*e).to_owned()).collect(),
+        secure: Some(pki.path().to_owned()),
+        principal: Some(principal.to_owned()),
+        ..Endpoints::default()
+    };
+    let mut vehicle = flags("car1", &["tls/10.0.0.1:7447"], &[]).config().unwrap();
+    let car1 = Id::new("car1").unwrap();
+    protocol::session::vehicle_access_control(&mut vehicle, &car1, &["station1".into()]).unwrap();
+    assert_eq!(
+        format!("{}", secure_example("vehicle.json5", pki.path(), &[])),
+        format!("{vehicle}"),
+        "config/secure/vehicle.json5 against vehicle-agent run --secure …"
+    );
+    let station = flags("station1", &[], &["tls/10.0.0.2:7448"])
+        .config()
+        .unwrap();
+    assert_eq!(
+        format!("{}", secure_example("station.json5", pki.path(), &[])),
+        format!("{station}"),
+        "config/secure/station.json5 against operator-station --secure …"
+    );
 }
 
 /// No reply of any kind to any forged request, and no state seen.
@@ -205,7 +223,8 @@ fn a_station_drives_through_a_router_and_the_radio_relay_over_mutual_tls() {
         ..Endpoints::default()
     };
     let (station_side, vehicle_side) = (free_port(), free_port());
-    let router = zenoh::open(router_example(
+    let router = zenoh::open(secure_example(
+        "router.json5",
         pki.path(),
         &[
             format!("tls/127.0.0.1:{station_side}"),
