@@ -1,4 +1,4 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests (and the Zenoh delay bench).
 #![allow(dead_code, reason = "each test binary uses a subset")]
 
 use std::net::{SocketAddr, TcpListener, UdpSocket};
@@ -8,6 +8,8 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use netem::{LinkConfig, Profile, Proto, RawProfile};
+
+pub mod pingpong;
 
 pub fn profile(text: &str) -> Profile {
     RawProfile::parse(text).unwrap().validate("test").unwrap()
