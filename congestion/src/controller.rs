@@ -263,13 +263,15 @@ impl Controller {
     /// Updates the estimate from the parts just reported (indices into
     /// `sent`), each against the part sent before it in its frame. Summed
     /// over the report (one pair's spacing is as noisy as the path's
-    /// jitter), parts that arrived further apart than they were sent met the
-    /// bottleneck, and their spacing on arrival is the link's rate; parts
-    /// that arrived as they were sent show the link is at least that fast.
+    /// jitter), parts that arrived further apart than they were sent, most
+    /// of the pairs among them, met the bottleneck, and their spacing on
+    /// arrival is the link's rate; parts that arrived as they were sent show
+    /// the link is at least that fast.
     /// Returns whether they met the bottleneck.
     fn estimate(&mut self, now: Duration, taken: &[usize]) -> bool {
         let overhead = f64::from(self.config.part_overhead_bytes);
-        let (mut bits, mut sent_span, mut arrival_span, mut pairs) = (0.0, 0.0, 0.0, 0u32);
+        let (mut bits, mut sent_span, mut arrival_span, mut pairs, mut spread) =
+            (0.0, 0.0, 0.0, 0u32, 0u32);
         for &j in taken {
             let later = &self.sent[j];
             let Some(earlier) = j.checked_sub(1).map(|i| &self.sent[i]) else {
@@ -299,12 +301,22 @@ impl Controller {
             sent_span += sent_gap;
             arrival_span += arrival_gap;
             pairs += 1;
+            if arrival_gap > sent_gap * self.config.limited_ratio + 0.000_5 {
+                spread += 1;
+            }
         }
         if pairs == 0 || sent_span <= 0.0 {
             return false;
         }
-        let limited =
-            arrival_span > sent_span * self.config.limited_ratio + 0.000_5 * f64::from(pairs);
+        // The bottleneck spreads every pair; one stall of a host on the path
+        // spreads one and closes up the next as it catches up. A report
+        // carries one to four pairs, and on a shared VM whose CPUs were away
+        // 11 % of the time, reports on a link twice as fast as the video
+        // arrived 0.6 to 1.6 times as far apart as they were sent: so most of
+        // the report's pairs must be spread, not only their sum.
+        let limited = arrival_span
+            > sent_span * self.config.limited_ratio + 0.000_5 * f64::from(pairs)
+            && 2 * spread > pairs;
 
         let e = self.estimate_bps;
         if limited {

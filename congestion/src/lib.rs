@@ -16,7 +16,8 @@
 //!   (`VideoReport`, about every 50 ms). Parts sent at the pacing rate that
 //!   arrive further apart than they were sent have met the bottleneck: their
 //!   spacing on arrival, summed over a report (one pair is as noisy as the
-//!   path's jitter) and counting the state and guidance sent between them, is
+//!   path's jitter; and most of its pairs spread, not one a host's stall
+//!   spread) and counting the state and guidance sent between them, is
 //!   the link's rate (packet-train dispersion, as in capacity estimation and
 //!   BBR's delivery rate); the estimate follows it smoothly, and at once when
 //!   two reports in a row fall far below (one alone may be a spike of the
