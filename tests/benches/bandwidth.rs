@@ -90,7 +90,7 @@ fn main() {
     let (down, up) = ((seconds / 3) as f64, (2 * seconds / 3) as f64);
     let before = step.delay_p95_between(10.0, down);
     println!(
-        "\nstep: p95 before {before:.0} ms; back within 50 ms of it {:.1} s after the step down; \
+        "\nstep: p95 before {before:.0} ms; the loop's median back within 50 ms of it {:.1} s after the step down; \
          10 s after the step up the target {:.0} kbit/s and {:.0} kbit/s arriving (capacity 4000)",
         step.drained_between(down, up, before + 50.0),
         step.target_kbit_s_at(up + 10.0),

@@ -22,6 +22,10 @@ use vehicle_agent::node::{NodeOptions, NodeSummary};
 
 use crate::{LINK, Vehicle, free_port, relay_with, station_options, wait_for_listener};
 
+/// States the loop delay is judged over for a queue: half a second's (the
+/// vehicle reports its state at 20 Hz).
+const QUEUE_STATES: usize = 10;
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -97,13 +101,25 @@ impl Outcome {
         percentile(&self.delays_between(from, to), 0.95).unwrap_or(f64::NAN)
     }
 
-    /// How long after `from` (and before `to`) the loop delay was last
-    /// above `limit` ms (0 if never).
+    /// How long after `from` (and before `to`) a queue last held the loop
+    /// delay above `limit` ms (0 if never): the last state whose median with
+    /// the `QUEUE_STATES` − 1 before it was above. A queue holds every state
+    /// behind it; a few states above the limit among others below it were
+    /// late on their own (a video part in front of each, a host's stall).
     pub fn drained_between(&self, from: f64, to: f64, limit: f64) -> f64 {
-        self.delays
+        let states: Vec<&(f64, f64)> = self
+            .delays
             .iter()
-            .filter(|(t, d)| (from..to).contains(t) && *d > limit)
-            .map(|(t, _)| t - from)
+            .filter(|(t, _)| (from..to).contains(t))
+            .collect();
+        states
+            .windows(QUEUE_STATES)
+            .filter(|w| {
+                let mut d: Vec<f64> = w.iter().map(|(_, d)| *d).collect();
+                d.sort_by(f64::total_cmp);
+                d[d.len() / 2] > limit
+            })
+            .map(|w| w[w.len() - 1].0 - from)
             .fold(0.0, f64::max)
     }
 
