@@ -116,14 +116,38 @@ fn projection_gives_arc_length_and_signed_offset() {
 }
 
 proptest! {
+    /// The projection is the nearest point of the line, and gives the point
+    /// back. At the seam of the closed test road the end misses the start by
+    /// 0.2 mm (the paper's lengths are given to the millimetre), so a point
+    /// just behind the start on the inside of the last bend is nearer the
+    /// start itself than its own foot, and is not given back (the case below).
     #[test]
     fn projecting_a_point_of_the_road_finds_it(s in 0.0..622.0f64, offset in -6.9..6.9f64) {
         let (_, line) = test_road();
         let p = line.point_at(s, offset);
         let projection = line.project(&p);
-        prop_assert!((line.point_at(projection.s, projection.offset) - p).norm() < 1e-6);
-        prop_assert!((projection.offset - offset).abs() < 1e-6);
+        prop_assert!((p - projection.point).norm() <= offset.abs() + 1e-9);
+        let seam = s.min(line.length() - s) < 0.1;
+        if !seam {
+            prop_assert!((line.point_at(projection.s, projection.offset) - p).norm() < 1e-6);
+            prop_assert!((projection.offset - offset).abs() < 1e-6);
+        }
     }
+}
+
+/// proptest found it: 12 mm before the end of the closed test road, 6.83 m to
+/// the left (inside the last bend).
+#[test]
+fn a_point_behind_the_seam_projects_to_the_nearest_point_of_the_line() {
+    let (_, line) = test_road();
+    let ends = line.sample(line.length(), 0.0);
+    let gap = (ends[ends.len() - 1] - ends[0]).norm();
+    assert!(line.is_closed() && gap > 0.0 && gap < 1e-3, "{gap}");
+    let (s, offset) = (621.987_789_033_464_5, 6.832_217_076_004_472);
+    let p = line.point_at(s, offset);
+    let projection = line.project(&p);
+    assert!((p - projection.point).norm() <= offset, "{projection:?}");
+    assert!((projection.offset - offset).abs() < 1e-3, "{projection:?}");
 }
 
 #[test]
