@@ -23,7 +23,7 @@ use netem::Proto;
 
 /// How far behind its schedule the median trip may be. The relay itself is about
 /// 1 ms late (its send lateness); each wake-up on the path is a chance for the host
-/// to be late (seen on a shared VM whose CPUs were away 10 % of the time: medians
+/// to be late (seen on a shared VM whose CPUs were away 11 % of the time: medians
 /// 5 to 7 ms late). A relay that holds packets for a tick, a queue or a second
 /// profile misses it.
 const MEDIAN_LATE_MS: f64 = 20.0;
