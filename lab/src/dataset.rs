@@ -5,7 +5,9 @@
 //!
 //! - **Operators** are drawn per road, each parameter uniformly between the
 //!   smallest and largest value the cohort file gives it, so they are like
-//!   the nine but are not the nine (who stay unseen for evaluation).
+//!   the nine but are not the nine (who stay unseen for evaluation). For
+//!   that evaluation, [`Drivers::Cohort`] has the cohort's own participants
+//!   drive the test roads, and only those.
 //! - **Roads** alternate loops and forks of the `road` generator, road `r`
 //!   from seed `seed + r`; one lap each, so the 3:1:1 split is by road
 //!   ([`split_of`]).
@@ -47,6 +49,16 @@ pub fn split_of(road: u32) -> Split {
     }
 }
 
+/// Who drives the dataset's laps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Drivers {
+    /// Operators drawn from the cohort's parameter ranges, one per road.
+    Sampled,
+    /// The cohort's own participants, road `r` by participant `r mod n`,
+    /// on the test roads only (the training never saw them, nor the roads).
+    Cohort,
+}
+
 /// How to make a dataset.
 #[derive(Debug, Clone)]
 pub struct DatasetConfig {
@@ -62,6 +74,8 @@ pub struct DatasetConfig {
     pub stride: usize,
     /// Whose parameter ranges the operators are drawn from.
     pub cohort: Cohort,
+    /// Who drives.
+    pub drivers: Drivers,
     /// Threads.
     pub threads: usize,
 }
@@ -106,22 +120,31 @@ pub fn sample_operator(cohort: &Cohort, name: String, rng: &mut StdRng) -> Parti
 /// The laps of `config`, reproducibly from its seed.
 pub fn laps(config: &DatasetConfig) -> Vec<Lap> {
     let mut rng = StdRng::seed_from_u64(config.seed);
-    (0..config.roads)
-        .map(|road| {
-            let delayed = rng.random_bool(config.delayed_share.clamp(0.0, 1.0));
-            let round_trip = if delayed {
-                Duration::from_millis(200 * rng.random_range(1..=4u64))
-            } else {
-                Duration::ZERO
-            };
-            Lap {
-                road,
-                operator: sample_operator(&config.cohort, format!("D{road}"), &mut rng),
-                round_trip,
-                seed: config.seed.wrapping_add(u64::from(road)),
+    let mut laps = Vec::new();
+    for road in 0..config.roads {
+        let delayed = rng.random_bool(config.delayed_share.clamp(0.0, 1.0));
+        let round_trip = if delayed {
+            Duration::from_millis(200 * rng.random_range(1..=4u64))
+        } else {
+            Duration::ZERO
+        };
+        let sampled = sample_operator(&config.cohort, format!("D{road}"), &mut rng);
+        let operator = match config.drivers {
+            Drivers::Sampled => sampled,
+            Drivers::Cohort if split_of(road) == Split::Test => {
+                let cohort = &config.cohort.participants;
+                cohort[road as usize % cohort.len()].clone()
             }
-        })
-        .collect()
+            Drivers::Cohort => continue,
+        };
+        laps.push(Lap {
+            road,
+            operator,
+            round_trip,
+            seed: config.seed.wrapping_add(u64::from(road)),
+        });
+    }
+    laps
 }
 
 /// The road network of a lap.
@@ -192,4 +215,45 @@ pub fn generate(config: &DatasetConfig, done: &(dyn Fn() + Sync)) -> Result<Wind
         all.extend(&part?);
     }
     Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(drivers: Drivers) -> DatasetConfig {
+        DatasetConfig {
+            roads: 20,
+            seed: 7,
+            delayed_share: 0.25,
+            delayed_in: ControlMode::Dc,
+            stride: 2,
+            cohort: Cohort::default_cohort(),
+            drivers,
+            threads: 1,
+        }
+    }
+
+    #[test]
+    fn the_cohort_drives_only_the_test_roads_and_sampled_operators_all_of_them() {
+        let cohort = Cohort::default_cohort();
+        let sampled = laps(&config(Drivers::Sampled));
+        assert_eq!(sampled.len(), 20);
+        assert!(sampled.iter().all(|lap| {
+            !cohort
+                .participants
+                .iter()
+                .any(|p| p.name == lap.operator.name)
+        }));
+        let own = laps(&config(Drivers::Cohort));
+        let roads: Vec<u32> = own.iter().map(|lap| lap.road).collect();
+        assert_eq!(roads, [4, 9, 14, 19]);
+        for lap in &own {
+            let expected = &cohort.participants[lap.road as usize % cohort.participants.len()];
+            assert_eq!(lap.operator.name, expected.name);
+            // The same road draws the same delay whoever drives it.
+            let twin = &sampled[lap.road as usize];
+            assert_eq!((lap.round_trip, lap.seed), (twin.round_trip, twin.seed));
+        }
+    }
 }

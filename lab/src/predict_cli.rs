@@ -26,7 +26,7 @@ use vehicle_sim::SimConfig;
 
 use crate::batch::available_threads;
 use crate::cli::{progress_bar_of, say, write_file};
-use crate::dataset::{DatasetConfig, Split, split_of};
+use crate::dataset::{DatasetConfig, Drivers, Split, split_of};
 
 /// The learned intent predictor: dataset, training, evaluation.
 #[derive(Debug, Parser)]
@@ -54,8 +54,10 @@ struct DatasetArgs {
     /// Seeds roads, operators, delays and noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Share of laps driven under a constant delay of 200–800 ms.
-    #[arg(long, default_value_t = 0.25)]
+    /// Share of laps driven under a constant delay of 200–800 ms. None by
+    /// default: PTGC drove best on MC trained without delayed laps
+    /// (`lab/results/predictor/experiments.md`).
+    #[arg(long, default_value_t = 0.0)]
     delayed_share: f64,
     /// How the delayed laps are driven: dc, or ptgc (with CTRA), so that
     /// the model sees histories of a car that PTGC drives.
@@ -68,6 +70,10 @@ struct DatasetArgs {
     /// (default: the default cohort).
     #[arg(long)]
     cohort: Option<PathBuf>,
+    /// Who drives: operators sampled from the cohort's ranges, or the
+    /// cohort's own participants on the test roads only (for `eval`).
+    #[arg(long, value_enum, default_value = "sampled")]
+    drivers: Drivers,
     /// Where to write the windows.
     #[arg(long, default_value = "out/predictor/windows.safetensors")]
     out: PathBuf,
@@ -154,9 +160,11 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         delayed_in: args.delayed_in,
         stride: args.stride,
         cohort,
+        drivers: args.drivers,
         threads: available_threads(),
     };
-    let bar = progress_bar_of(u64::from(args.roads), "dataset", "laps")?;
+    let laps = crate::dataset::laps(&config).len() as u64;
+    let bar = progress_bar_of(laps, "dataset", "laps")?;
     let started = Instant::now();
     let windows = crate::dataset::generate(&config, &|| bar.inc(1))?;
     bar.finish_and_clear();
@@ -165,7 +173,7 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
     }
     windows.save(&args.out)?;
     let about = format!(
-        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --delayed-in {} --stride {}{}: {} windows",
+        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --delayed-in {} --stride {}{} --drivers {}: {} windows",
         args.roads,
         args.seed,
         args.delayed_share,
@@ -176,6 +184,9 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         args.cohort
             .as_ref()
             .map_or(String::new(), |c| format!(" --cohort {}", c.display())),
+        args.drivers
+            .to_possible_value()
+            .map_or_else(String::new, |v| v.get_name().to_owned()),
         windows.len()
     );
     std::fs::write(about_path(&args.out), &about)?;
@@ -186,12 +197,12 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
             .count()
     };
     println!(
-        "{} windows ({} train, {} validation, {} test) from {} roads in {:.0} s; {} ({:.1} MB)",
+        "{} windows ({} train, {} validation, {} test) from {} laps in {:.0} s; {} ({:.1} MB)",
         windows.len(),
         count(Split::Train),
         count(Split::Validation),
         count(Split::Test),
-        args.roads,
+        laps,
         started.elapsed().as_secs_f64(),
         args.out.display(),
         bytes as f64 / 1e6
@@ -414,16 +425,27 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let mut figure = vec![("CTRA".to_owned(), ctra)];
     for path in &weights {
         let learned = Learned::load(path)?;
-        let name = format!(
-            "{} (N = {})",
+        let mut name = format!(
+            "{} (N = {}",
             learned.card().model.kind.name().to_uppercase(),
             learned.card().model.modes
         );
+        if !args.weights.is_empty() {
+            // Named files may hold the same kind twice: say which is which.
+            let _ = write!(name, ", {}", path.display());
+        }
+        name.push(')');
         let predictions = predict_all(learned.model(), &test)?;
         rows.push(errors(&name, &test, &predictions));
         figure.push((name, predictions));
     }
-    let (md1, csv1, md2, csv2) = tables(&rows, test.len());
+    let about = std::fs::read_to_string(about_path(&args.data)).unwrap_or_default();
+    let drivers = if about.contains("--drivers cohort") {
+        "driven by the cohort's own participants, unseen in training"
+    } else {
+        "operators sampled from the cohort's ranges, not in the training data"
+    };
+    let (md1, csv1, md2, csv2) = tables(&rows, test.len(), drivers);
     print!("{md1}\n{md2}");
     write_file(&args.out.join("table1.md"), &md1)?;
     write_file(&args.out.join("table1.csv"), &csv1)?;
@@ -435,10 +457,11 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Tables I and II as Markdown and CSV.
-pub fn tables(rows: &[Errors], windows: usize) -> (String, String, String, String) {
+/// Tables I and II as Markdown and CSV; `drivers` says who drove the
+/// windows. The first row is the baseline the others' ADE is divided into.
+pub fn tables(rows: &[Errors], windows: usize, drivers: &str) -> (String, String, String, String) {
     let mut md1 = format!(
-        "Table I on {windows} test windows (test roads, operators not in the training data), m\n\n\
+        "Table I on {windows} test windows (test roads, {drivers}), m\n\n\
          | model | ADE 0.5 s | FDE 0.5 s | ADE 1 s | FDE 1 s | ADE 2 s | FDE 2 s | minADE 2 s |\n\
          |---|---|---|---|---|---|---|---|\n"
     );
@@ -453,16 +476,22 @@ pub fn tables(rows: &[Errors], windows: usize) -> (String, String, String, Strin
             .table1
             .iter()
             .flat_map(|(a, f)| [a, f])
-            .map(|v| format!("{v:.2}"))
+            .map(|v| format!("{v:.3}"))
             .collect();
         let _ = writeln!(
             md1,
-            "| {} | {} | {:.2} |",
+            "| {} | {} | {:.3} |",
             r.name,
             cells.join(" | "),
             r.min_ade
         );
-        let _ = writeln!(csv1, "{},{},{:.4}", r.name, cells.join(","), r.min_ade);
+        let raw: Vec<String> = r
+            .table1
+            .iter()
+            .flat_map(|(a, f)| [a, f])
+            .map(|v| format!("{v:.5}"))
+            .collect();
+        let _ = writeln!(csv1, "{},{},{:.5}", r.name, raw.join(","), r.min_ade);
         let shares: Vec<String> = r
             .table2
             .iter()
@@ -471,6 +500,17 @@ pub fn tables(rows: &[Errors], windows: usize) -> (String, String, String, Strin
         let _ = writeln!(md2, "| {} | {} |", r.name, shares.join(" | "));
         let raw: Vec<String> = r.table2.iter().map(|s| format!("{s:.4}")).collect();
         let _ = writeln!(csv2, "{},{}", r.name, raw.join(","));
+    }
+    if let Some((base, others)) = rows.split_first() {
+        let _ = writeln!(md1, "\n{}'s ADE over each model's:", base.name);
+        for r in others {
+            let ratios: Vec<String> = HORIZONS
+                .iter()
+                .zip(base.table1.iter().zip(&r.table1))
+                .map(|((_, label), (b, m))| format!("{label} {:.2}", b.0 / m.0))
+                .collect();
+            let _ = writeln!(md1, "- {}: {}", r.name, ratios.join(", "));
+        }
     }
     (md1, csv1, md2, csv2)
 }

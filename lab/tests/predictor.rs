@@ -13,7 +13,7 @@ use std::time::Duration;
 use predictor::train::{Windows, predict_all};
 use predictor::{Kind, Learned};
 use protocol::ControlMode;
-use ptgc_lab::dataset::{DatasetConfig, Lap, lap_windows};
+use ptgc_lab::dataset::{DatasetConfig, Drivers, Lap, lap_windows};
 use ptgc_lab::predict_cli::{ctra_predictions, errors};
 use station_core::operator::Cohort;
 
@@ -27,6 +27,7 @@ fn shipped_mc_beats_ctra_at_one_second_on_unseen_roads_and_operators() {
         delayed_in: ControlMode::Dc,
         stride: 4,
         cohort: cohort.clone(),
+        drivers: Drivers::Sampled,
         threads: 1,
     };
     let mut windows = Windows::default();
