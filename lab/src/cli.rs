@@ -195,8 +195,8 @@ struct TableArgs {
 /// Which predictor PTGC runs with.
 #[derive(Debug, Args)]
 struct PredictorArgs {
-    /// ctra, or the learned mc, m or c (CTRA where it cannot predict).
-    #[arg(long, default_value = "ctra")]
+    /// The learned mc, m or c (CTRA where it cannot predict), or ctra.
+    #[arg(long, default_value = "mc")]
     predictor: predictor::Choice,
     /// A learned predictor's weights (default: the shipped ones).
     #[arg(long)]

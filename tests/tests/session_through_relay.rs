@@ -16,12 +16,14 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use operator_station::session::{self, SessionOptions, SessionSummary};
+use predictor::{Choice, Kind};
 use prost::Message as _;
 use protocol::session::Endpoints;
 use protocol::wire::Envelope;
 use protocol::{ControlMode, SafetyState};
 use ptgc_tests::{LINK, Vehicle, free_port, python, relay, station_options};
 use station_core::metrics::percentile;
+use vehicle_agent::node::NodeOptions;
 
 fn station(id: &str, relay: SocketAddr, mode: ControlMode) -> SessionOptions {
     SessionOptions {
@@ -98,34 +100,44 @@ fn read_back_in_python(path: &std::path::Path) -> BTreeMap<String, u64> {
 }
 
 #[test]
-fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() {
+fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_with_ctra_and_mc_and_in_dc() {
     let dir = tempfile::tempdir().unwrap();
-    let sessions: Vec<_> = [(ControlMode::Ptgc, "car-ptgc"), (ControlMode::Dc, "car-dc")]
-        .into_iter()
-        .map(|(mode, id)| {
-            let vehicle_file = dir.path().join(format!("{id}-vehicle.mcap"));
-            let station_file = dir.path().join(format!("{id}-station.mcap"));
-            std::thread::spawn(move || {
-                let port = free_port();
-                let vehicle = Vehicle::recording(id, port, Some(vehicle_file));
-                let relay = relay(
-                    "127.0.0.1:0".parse().unwrap(),
-                    format!("127.0.0.1:{port}").parse().unwrap(),
-                    "radio",
-                );
-                let addr = relay.listen_addr(LINK).unwrap();
-                let stop = Arc::new(AtomicBool::new(false));
-                let options = SessionOptions {
-                    record: Some(station_file),
-                    ..station(id, addr, mode)
-                };
-                let summary = session::run(&options, &stop).unwrap();
-                (mode, id, summary, vehicle.stop())
-            })
+    // PTGC with CTRA and with the shipped MC (which reads the LiDAR's BEV), and DC.
+    let sessions: Vec<_> = [
+        (ControlMode::Ptgc, "car-ptgc", Choice::Ctra),
+        (ControlMode::Ptgc, "car-mc", Choice::Learned(Kind::Mc)),
+        (ControlMode::Dc, "car-dc", Choice::Ctra),
+    ]
+    .into_iter()
+    .map(|(mode, id, predictor)| {
+        let vehicle_file = dir.path().join(format!("{id}-vehicle.mcap"));
+        let station_file = dir.path().join(format!("{id}-station.mcap"));
+        std::thread::spawn(move || {
+            let port = free_port();
+            let vehicle = Vehicle::with(NodeOptions {
+                record: Some(vehicle_file),
+                predictor,
+                ..Vehicle::options(id, port)
+            });
+            let relay = relay(
+                "127.0.0.1:0".parse().unwrap(),
+                format!("127.0.0.1:{port}").parse().unwrap(),
+                "radio",
+            );
+            let addr = relay.listen_addr(LINK).unwrap();
+            let stop = Arc::new(AtomicBool::new(false));
+            let options = SessionOptions {
+                record: Some(station_file),
+                ..station(id, addr, mode)
+            };
+            let summary = session::run(&options, &stop).unwrap();
+            (mode, id, summary, vehicle.stop())
         })
-        .collect();
+    })
+    .collect();
     for session in sessions {
         let (mode, id, summary, vehicle) = session.join().unwrap();
+        println!("{id}:");
         report(mode, &summary);
         assert_eq!(summary.laps.len(), 1, "{mode:?}: {summary:?}");
         assert_eq!(summary.malformed, 0);
@@ -133,6 +145,16 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
         let p50 = percentile(&summary.delays_ms, 0.5).unwrap();
         assert!((180.0..=650.0).contains(&p50), "{mode:?}: p50 {p50} ms");
         assert!(vehicle.commands > 500, "{vehicle:?}");
+        if id == "car-mc" {
+            // MC planned most of the lap; CTRA the lease's first seconds
+            // (no full history yet) and the standing start.
+            assert!(
+                vehicle.fallbacks > 0 && vehicle.fallbacks * 4 < vehicle.commands,
+                "{vehicle:?}"
+            );
+        } else {
+            assert_eq!(vehicle.fallbacks, 0, "{vehicle:?}");
+        }
         assert!(
             vehicle.refused.is_empty(),
             "{mode:?}: {:?}",
@@ -146,8 +168,8 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_and_in_dc() 
         let s = summary.recording.clone().unwrap();
         let vehicle_counts = read_back(&v.path);
         let station_counts = read_back(&s.path);
-        println!("{mode:?} vehicle recording: {vehicle_counts:?}");
-        println!("{mode:?} station recording: {station_counts:?}");
+        println!("{id} vehicle recording: {vehicle_counts:?}");
+        println!("{id} station recording: {station_counts:?}");
         assert_eq!(vehicle_counts[&state], vehicle.states);
         assert_eq!(vehicle_counts[&command], vehicle.commands);
         assert_eq!(station_counts[&command], summary.commands);

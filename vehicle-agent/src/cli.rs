@@ -64,11 +64,11 @@ struct RunArgs {
     /// the vehicle.
     #[arg(long = "station-principal", default_value = "station1")]
     stations: Vec<String>,
-    /// What predicts the operator's trajectory in PTGC: ctra, or the learned
-    /// mc (motion and context), m or c. A learned one hands over to CTRA for
-    /// any input it cannot take, and the log says so. (Not yet mc by
-    /// default: in lock-step PTGC(MC) leaves the road at 0 ms.)
-    #[arg(long, default_value = "ctra")]
+    /// What predicts the operator's trajectory in PTGC: the learned mc
+    /// (motion and context, the shipped weights), m or c, or ctra. A learned
+    /// one hands over to CTRA for any input it cannot take, and the log says
+    /// so.
+    #[arg(long, default_value = "mc")]
     predictor: predictor::Choice,
     /// The learned predictor's weights (default: the shipped ones, in
     /// predictor/weights/); the card NAME.toml must lie beside them.
