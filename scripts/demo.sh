@@ -11,6 +11,7 @@
 #   scripts/demo.sh            one lap in PTGC
 #   scripts/demo.sh dc         one lap in DC
 #   DEMO_LAPS=3 DEMO_OPERATOR=P4 scripts/demo.sh ptgc
+#   PREDICTOR=ctra scripts/demo.sh   PTGC with CTRA instead of the shipped MC
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-ptgc}

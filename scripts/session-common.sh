@@ -23,10 +23,11 @@ stop_session() {
 
 # start_vehicle_and_relay VEHICLE_PORT RELAY_PORT RECORDING: vehicle-agent on
 # tcp/127.0.0.1:VEHICLE_PORT recording to RECORDING, netem's radio profile on
-# RELAY_PORT in front of it.
+# RELAY_PORT in front of it; PTGC's predictor is $PREDICTOR (default: the
+# shipped MC).
 start_vehicle_and_relay() {
   trap stop_session EXIT
-  "$bin/vehicle-agent" run --listen "tcp/127.0.0.1:$1" --record "$3" &
+  "$bin/vehicle-agent" run --listen "tcp/127.0.0.1:$1" --record "$3" --predictor "${PREDICTOR:-mc}" &
   pids+=($!)
   "$bin/netem" --link "radio@tcp/127.0.0.1:$2=127.0.0.1:$1" --preset radio &
   pids+=($!)
