@@ -45,15 +45,7 @@ pub struct Vehicle {
 impl Vehicle {
     /// Starts vehicle `id`.
     pub fn start(id: &str, port: u16) -> Self {
-        Self::recording(id, port, None)
-    }
-
-    /// Starts vehicle `id`, recording to `record`.
-    pub fn recording(id: &str, port: u16, record: Option<PathBuf>) -> Self {
-        Self::with(NodeOptions {
-            record,
-            ..Self::options(id, port)
-        })
+        Self::with(Self::options(id, port))
     }
 
     /// The options of vehicle `id` listening on `tcp/127.0.0.1:<port>`.
