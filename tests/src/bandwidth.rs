@@ -115,9 +115,8 @@ impl Outcome {
         states
             .windows(QUEUE_STATES)
             .filter(|w| {
-                let mut d: Vec<f64> = w.iter().map(|(_, d)| *d).collect();
-                d.sort_by(f64::total_cmp);
-                d[d.len() / 2] > limit
+                let d: Vec<f64> = w.iter().map(|(_, d)| *d).collect();
+                percentile(&d, 0.5).is_some_and(|m| m > limit)
             })
             .map(|w| w[w.len() - 1].0 - from)
             .fold(0.0, f64::max)

@@ -258,9 +258,7 @@ pub fn mean(v: &[f64]) -> f64 {
 }
 
 pub fn p99(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    s[((s.len() as f64 * 0.99).ceil() as usize).min(s.len()) - 1]
+    quantile(v, 0.99)
 }
 
 /// Expected one-way delays of the profile for packets sent at `sent` (link time),
