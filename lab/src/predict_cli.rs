@@ -472,26 +472,23 @@ pub fn tables(rows: &[Errors], windows: usize, drivers: &str) -> (String, String
     );
     let mut csv2 = String::from("model,above_1,above_1.5,above_2,above_2.5,above_3\n");
     for r in rows {
-        let cells: Vec<String> = r
-            .table1
-            .iter()
-            .flat_map(|(a, f)| [a, f])
-            .map(|v| format!("{v:.3}"))
-            .collect();
+        // ADE and FDE at each horizon, to `digits` decimals, joined by `sep`.
+        let cells = |digits: usize, sep: &str| {
+            r.table1
+                .iter()
+                .flat_map(|(a, f)| [a, f])
+                .map(|v| format!("{v:.digits$}"))
+                .collect::<Vec<_>>()
+                .join(sep)
+        };
         let _ = writeln!(
             md1,
             "| {} | {} | {:.3} |",
             r.name,
-            cells.join(" | "),
+            cells(3, " | "),
             r.min_ade
         );
-        let raw: Vec<String> = r
-            .table1
-            .iter()
-            .flat_map(|(a, f)| [a, f])
-            .map(|v| format!("{v:.5}"))
-            .collect();
-        let _ = writeln!(csv1, "{},{},{:.5}", r.name, raw.join(","), r.min_ade);
+        let _ = writeln!(csv1, "{},{},{:.5}", r.name, cells(5, ","), r.min_ade);
         let shares: Vec<String> = r
             .table2
             .iter()
