@@ -39,7 +39,7 @@ use station_core::metrics::{LapMetrics, LapRecorder, Sample};
 use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
 use vehicle_control::PlanarState;
-use vehicle_control::agent::{AgentConfig, AgentCore, Boot, CommandError};
+use vehicle_control::agent::{Accepted, AgentConfig, AgentCore, Boot};
 use vehicle_control::aligner::HistoryError;
 use vehicle_control::bev::{Bev, BevConfig};
 use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor, PredictorInput};
@@ -321,6 +321,9 @@ struct Sensors {
 struct LockStep {
     sim: Sim,
     core: AgentCore,
+    /// Plans for the core at once, at each command (in simulated time,
+    /// inference takes none).
+    predictor: Box<dyn Predictor + Send>,
     station: StationCore,
     operator: SimulatedOperator,
     recorder: LapRecorder,
@@ -374,7 +377,6 @@ impl LockStep {
                 mode: config.mode,
                 ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
             },
-            predictor.unwrap_or_else(|| Box::new(Ctra::for_vehicle(&params))),
             // Lock-step runs are reproducible: a fixed boot.
             Boot {
                 id: 1,
@@ -383,6 +385,7 @@ impl LockStep {
         )?;
         Ok(Self {
             core,
+            predictor: predictor.unwrap_or_else(|| Box::new(Ctra::for_vehicle(&params))),
             station: StationCore::new(Id::new("lab-station")?, vehicle_id),
             operator: SimulatedOperator::new(
                 config.participant.clone(),
@@ -500,9 +503,16 @@ impl LockStep {
         while let Some((command, uplink)) = self.up.receive(t) {
             let held = command.echo.map_or(Duration::ZERO, |e| e.held);
             self.bev();
-            let bev = self.sensors.as_ref().map(|s| &s.bev);
-            match self.core.on_command(&command, now, bev) {
-                Ok(aligned) => {
+            match self.core.on_command(&command, now) {
+                Ok(Accepted {
+                    command: aligned,
+                    plan,
+                }) => {
+                    let bev = self.sensors.as_ref().map(|s| &s.bev);
+                    let predicted = plan.predict(&mut *self.predictor, bev);
+                    // A failed plan is counted by the core; the command
+                    // drives the car all the same.
+                    let _ = self.core.take_plan(plan, predicted);
                     let downlink = self
                         .state_delays
                         .iter()
@@ -514,8 +524,6 @@ impl LockStep {
                         held,
                     });
                 }
-                // Accepted, only without a new plan.
-                Err(CommandError::Plan(_)) => {}
                 Err(_) => self.rejected += 1,
             }
         }

@@ -190,7 +190,7 @@ fn print_node_summary(summary: &NodeSummary) {
     let mut refused: Vec<_> = summary.refused.iter().collect();
     refused.sort();
     println!(
-        "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states and {} video frames ({} not made while busy), accepted {} commands, refused {:?}, {} late physics steps, {} plans left to CTRA",
+        "vehicle-agent: ran {:.1} s, drove {:.0} m, published {} states and {} video frames ({} not made while busy), accepted {} commands, refused {:?}, {} late physics steps, {} plans left to CTRA, {} plans skipped for a newer command's",
         summary.seconds,
         summary.distance,
         summary.states,
@@ -199,7 +199,8 @@ fn print_node_summary(summary: &NodeSummary) {
         summary.commands,
         refused,
         summary.late_steps,
-        summary.fallbacks
+        summary.fallbacks,
+        summary.plans_skipped
     );
     let video = &summary.video;
     if video.parts > 0 {

@@ -4,8 +4,11 @@
 //!
 //! - [`AgentCore::record_state`] at every control step, with the car's state;
 //! - [`AgentCore::on_command`] for every command received: the lease is
-//!   checked, the aligner measures t_d and pairs it with s(t − t_d), the
-//!   predictor plans from there;
+//!   checked, the aligner measures t_d and pairs it with s(t − t_d); the
+//!   accepted command asks for a plan from there ([`PlanRequest`]);
+//! - [`AgentCore::take_plan`] with what the caller's predictor made of that
+//!   request: at once in the lock-step lab, from a planning thread in the
+//!   networked agent (so inference never delays a control step);
 //! - [`AgentCore::on_request`] for control requests (claim, release, mode,
 //!   e-stop);
 //! - [`AgentCore::control`] at every control step: DC applies the newest
@@ -29,7 +32,7 @@ use crate::aligner::{
 };
 use crate::bev::Bev;
 use crate::gate::{GateConfig, LeaseChange, SafetyGate};
-use crate::predictor::{CommandInput, Horizon, PredictError, Predictor};
+use crate::predictor::{CommandInput, Horizon, PredictError, Predictor, PredictorInput};
 use crate::stanley::{Stanley, StanleyConfig, StanleyError, sample};
 use crate::vehicle::{CarState, Controls, VehicleParams};
 
@@ -98,13 +101,10 @@ pub enum CommandError {
     /// The aligner rejected it.
     #[error(transparent)]
     Rejected(#[from] Rejection),
-    /// The predictor failed or gave an invalid plan; the command still
-    /// counts (DC applies it), the previous plan stays.
-    #[error("no plan from this command: {0}")]
-    Plan(#[from] PlanError),
 }
 
-/// Why a command gave no plan.
+/// Why a command gave no plan: the command still counts (DC applies it),
+/// the previous plan stays.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
     /// The predictor failed.
@@ -116,12 +116,53 @@ pub enum PlanError {
     Invalid(#[from] FieldError),
 }
 
-/// A plan: the predictor's trajectories from an anchor, in its frame.
+/// A plan: the predictor's trajectories from an anchor, in its frame, and
+/// the delay measured with the command that asked for it.
 #[derive(Debug, Clone, PartialEq)]
 struct Plan {
     anchor: StateSample,
+    delay: Duration,
     trajectories: Vec<Trajectory>,
     chosen: usize,
+}
+
+/// What an accepted command asks the predictor: its input (the history up
+/// to the anchor s(t − t_d)) and horizon. Give the prediction back with
+/// [`AgentCore::take_plan`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanRequest {
+    input: PredictorInput,
+    horizon: Horizon,
+    delay: Duration,
+    /// The core's plan generation when asked: a plan asked for under an
+    /// earlier lease never drives the car.
+    generation: u64,
+}
+
+impl PlanRequest {
+    /// The anchor's stamp.
+    pub fn anchor(&self) -> VehicleStamp {
+        self.input.anchor.stamp
+    }
+
+    /// What `predictor` predicts for this request from `bev`.
+    pub fn predict(
+        &self,
+        predictor: &mut dyn Predictor,
+        bev: Option<&Bev>,
+    ) -> Result<Vec<Trajectory>, PredictError> {
+        predictor.predict(&self.input, bev, &self.horizon)
+    }
+}
+
+/// A command the core accepted: it drives the car from the next
+/// [`AgentCore::control`] on, and asks for a plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Accepted {
+    /// The command, aligned.
+    pub command: AlignedCommand,
+    /// Its plan, to predict and give back.
+    pub plan: PlanRequest,
 }
 
 /// What one control step decided.
@@ -141,12 +182,14 @@ pub struct AgentCore {
     aligner: Aligner,
     gate: SafetyGate,
     stanley: Stanley,
-    predictor: Box<dyn Predictor + Send>,
     boot_id: u64,
     tokens: StdRng,
     latest: Option<AlignedCommand>,
     plan: Option<Plan>,
     plan_published: bool,
+    /// Counts the times the plan was forgotten (a new lease, nobody in
+    /// control); a plan asked for before is stale.
+    plan_generation: u64,
     not_in_control: u64,
     plan_failures: u64,
     state_seq: u64,
@@ -165,11 +208,7 @@ impl std::fmt::Debug for AgentCore {
 
 impl AgentCore {
     /// A core with nobody in control, for the software start `boot`.
-    pub fn new(
-        config: AgentConfig,
-        predictor: Box<dyn Predictor + Send>,
-        boot: Boot,
-    ) -> Result<Self, StanleyError> {
+    pub fn new(config: AgentConfig, boot: Boot) -> Result<Self, StanleyError> {
         Ok(Self {
             boot_id: boot.id,
             tokens: StdRng::from_seed(boot.lease_seed),
@@ -177,10 +216,10 @@ impl AgentCore {
             gate: SafetyGate::new(config.gate, config.mode),
             stanley: Stanley::new(config.stanley)?,
             config,
-            predictor,
             latest: None,
             plan: None,
             plan_published: true,
+            plan_generation: 0,
             not_in_control: 0,
             plan_failures: 0,
             state_seq: 0,
@@ -225,7 +264,7 @@ impl AgentCore {
         self.not_in_control
     }
 
-    /// Commands after which the predictor gave no usable plan.
+    /// Plans the predictor could not make, or made invalid.
     pub fn plan_failures(&self) -> u64 {
         self.plan_failures
     }
@@ -244,16 +283,13 @@ impl AgentCore {
         })
     }
 
-    /// Takes a command received at `now`; `bev` is the BEV the predictor
-    /// may use. An accepted command drives the car from the next
-    /// [`Self::control`] on; so does one that fails only with
-    /// [`CommandError::Plan`].
+    /// Takes a command received at `now`. An accepted command drives the
+    /// car from the next [`Self::control`] on and asks for its plan.
     pub fn on_command(
         &mut self,
         command: &Command,
         now: VehicleStamp,
-        bev: Option<&Bev>,
-    ) -> Result<AlignedCommand, CommandError> {
+    ) -> Result<Accepted, CommandError> {
         if !self.gate.admits(command, now) {
             // Anyone may stop the car; nothing else counts.
             self.gate.on_command(command, now);
@@ -270,43 +306,76 @@ impl AgentCore {
                 self.gate.note_holder_refusal(now, &rejection.to_string());
             })?;
         self.gate.on_command(command, now);
-        let planned = self.plan(&aligned, bev);
+        let plan = PlanRequest {
+            input: self.aligner.predictor_input(&aligned),
+            horizon: self.config.horizon,
+            delay: aligned.delay,
+            generation: self.plan_generation,
+        };
         self.latest = Some(aligned.clone());
-        match planned {
-            Ok(()) => Ok(aligned),
-            Err(reason) => {
+        Ok(Accepted {
+            command: aligned,
+            plan,
+        })
+    }
+
+    /// Takes what the predictor made of `request`. PTGC tracks it from the
+    /// next [`Self::control`] on, unless it is stale: asked for under an
+    /// earlier lease, or anchored before the plan it would replace (then it
+    /// is dropped, and that is no failure). A failed or invalid prediction
+    /// leaves the previous plan and is counted.
+    pub fn take_plan(
+        &mut self,
+        request: PlanRequest,
+        predicted: Result<Vec<Trajectory>, PredictError>,
+    ) -> Result<(), PlanError> {
+        let stale = request.generation != self.plan_generation
+            || self
+                .plan
+                .as_ref()
+                .is_some_and(|plan| plan.anchor.stamp > request.anchor());
+        if stale {
+            return Ok(());
+        }
+        let checked = predicted
+            .map_err(PlanError::from)
+            .and_then(|trajectories| Self::checked(&request, trajectories));
+        match checked {
+            Ok(plan) => {
+                self.plan = Some(plan);
+                self.plan_published = false;
+                Ok(())
+            }
+            Err(e) => {
                 self.plan_failures += 1;
-                Err(CommandError::Plan(reason))
+                Err(e)
             }
         }
     }
 
-    fn plan(&mut self, aligned: &AlignedCommand, bev: Option<&Bev>) -> Result<(), PlanError> {
-        let input = self.aligner.predictor_input(aligned);
-        let trajectories = self.predictor.predict(&input, bev, &self.config.horizon)?;
+    /// The plan `trajectories` make, if they keep the protocol's rules for
+    /// guidance: finite, ordered in time, probabilities that sum to one.
+    fn checked(request: &PlanRequest, trajectories: Vec<Trajectory>) -> Result<Plan, PlanError> {
         let chosen = trajectories
             .iter()
             .enumerate()
             .max_by(|a, b| a.1.probability.total_cmp(&b.1.probability))
             .map_or(0, |(i, _)| i);
-        // The protocol's rules for guidance are the plan's rules: finite,
-        // ordered in time, probabilities that sum to one.
         let candidate = Guidance {
             seq: 0,
-            anchor: aligned.anchor.stamp,
+            anchor: request.anchor(),
             trajectories,
             chosen,
             preview_point: protocol::Point2 { x: 0.0, y: 0.0 },
-            delay: aligned.delay,
+            delay: request.delay,
         };
         candidate.validate()?;
-        self.plan = Some(Plan {
-            anchor: aligned.anchor,
+        Ok(Plan {
+            anchor: request.input.anchor,
+            delay: request.delay,
             trajectories: candidate.trajectories,
             chosen,
-        });
-        self.plan_published = false;
-        Ok(())
+        })
     }
 
     /// Answers a control request received at `now`.
@@ -316,15 +385,20 @@ impl AgentCore {
         if let LeaseChange::Granted(station) = change {
             // A new lease: its commands count afresh, from no plan.
             self.aligner.start_lease(&station);
-            self.latest = None;
-            self.plan = None;
+            self.forget_plan();
         }
         if self.gate.controller(now).is_none() {
             // Nobody drives: forget the last driver's command and plan.
-            self.latest = None;
-            self.plan = None;
+            self.forget_plan();
         }
         reply
+    }
+
+    /// Forgets the newest command and plan, and every plan asked for so far.
+    fn forget_plan(&mut self) {
+        self.latest = None;
+        self.plan = None;
+        self.plan_generation += 1;
     }
 
     /// A token for a new lease: random, never 0.
@@ -359,7 +433,7 @@ impl AgentCore {
     /// the horizon (only in a minimal-risk stop) its last point.
     fn track(&self, now: VehicleStamp, car: &CarState, pedals: &CommandInput) -> Controls {
         let Some(plan) = &self.plan else {
-            // No plan yet (the predictor failed on every command so far).
+            // No plan yet: none has come back, or every one failed.
             return Controls {
                 steering: 0.0,
                 throttle: 0.0,
@@ -417,7 +491,7 @@ impl AgentCore {
             return None;
         }
         let plan = self.plan.as_ref()?;
-        let delay = self.latest.as_ref().map_or(Duration::ZERO, |c| c.delay);
+        let delay = plan.delay;
         self.plan_published = true;
         self.guidance_seq += 1;
         let (preview, _) = sample(
@@ -517,7 +591,6 @@ mod tests {
         };
         let mut core = AgentCore::new(
             AgentConfig::for_vehicle(Id::new("car").unwrap(), &params),
-            Box::new(Ctra::default()),
             boot,
         )
         .unwrap();
@@ -531,15 +604,16 @@ mod tests {
         (core, (station, reply.lease))
     }
 
+    fn plan_with_ctra(core: &mut AgentCore, request: PlanRequest) -> Result<(), PlanError> {
+        let predicted = request.predict(&mut Ctra::default(), None);
+        core.take_plan(request, predicted)
+    }
+
     #[test]
     fn commands_from_a_station_without_the_lease_are_ignored_but_may_stop_the_car() {
         let (mut core, holder) = core_with("holder");
         let e = core
-            .on_command(
-                &command(("intruder", None), 1, 600, 1.0, false),
-                at(1000),
-                None,
-            )
+            .on_command(&command(("intruder", None), 1, 600, 1.0, false), at(1000))
             .unwrap_err();
         assert_eq!(
             e.to_string(),
@@ -547,14 +621,10 @@ mod tests {
         );
         assert_eq!(core.not_in_control(), 1);
         assert!(core.latest_command().is_none());
-        core.on_command(&command(holder, 1, 600, 0.0, false), at(1000), None)
+        core.on_command(&command(holder, 1, 600, 0.0, false), at(1000))
             .unwrap();
         assert_eq!(core.safety(at(1000)), SafetyState::Nominal);
-        let _ = core.on_command(
-            &command(("intruder", None), 2, 600, 0.0, true),
-            at(1000),
-            None,
-        );
+        let _ = core.on_command(&command(("intruder", None), 2, 600, 0.0, true), at(1000));
         assert_eq!(core.safety(at(1000)), SafetyState::EStop, "latched");
         let step = core.control(at(1000), &car(5.0), 0.05);
         assert_eq!((step.controls.throttle, step.controls.brake), (0.0, 1.0));
@@ -563,10 +633,11 @@ mod tests {
     #[test]
     fn dc_and_ptgc_switch_at_run_time() {
         let (mut core, s) = core_with("s");
-        let aligned = core
-            .on_command(&command(s, 1, 600, 0.5, false), at(1000), None)
+        let accepted = core
+            .on_command(&command(s, 1, 600, 0.5, false), at(1000))
             .unwrap();
-        assert_eq!(aligned.delay, Duration::from_millis(400));
+        assert_eq!(accepted.command.delay, Duration::from_millis(400));
+        plan_with_ctra(&mut core, accepted.plan).unwrap();
         // PTGC: the car is on the predicted straight line, so no steering.
         let ptgc = core.control(at(1000), &car(5.0), 0.05);
         assert_eq!(ptgc.mode, ControlMode::Ptgc);
@@ -599,15 +670,15 @@ mod tests {
     #[test]
     fn one_forged_packet_cannot_lock_the_holder_out() {
         let (mut core, holder) = core_with("station1");
-        core.on_command(&command(holder, 1, 600, 0.0, false), at(1000), None)
+        core.on_command(&command(holder, 1, 600, 0.0, false), at(1000))
             .unwrap();
         // The holder's name, the largest seq, no token: refused before any
         // seq is looked at.
         let mut forged = command(("station1", None), 2, 600, 1.0, false);
         forged.seq = u64::MAX;
-        let e = core.on_command(&forged, at(1000), None).unwrap_err();
+        let e = core.on_command(&forged, at(1000)).unwrap_err();
         assert!(matches!(e, CommandError::NotInControl { .. }), "{e}");
-        core.on_command(&command(holder, 2, 650, 0.0, false), at(1010), None)
+        core.on_command(&command(holder, 2, 650, 0.0, false), at(1010))
             .unwrap();
         // Nor does a forged mode switch or e-stop release do anything.
         let reply = core.on_request(
@@ -623,7 +694,7 @@ mod tests {
         let (mut core, holder) = core_with("s");
         // Echoes a state 1.6 s old: stale.
         let e = core
-            .on_command(&command(holder, 1, 0, 0.0, false), at(1600), None)
+            .on_command(&command(holder, 1, 0, 0.0, false), at(1600))
             .unwrap_err();
         assert!(matches!(e, CommandError::Rejected(_)), "{e}");
         let state = core.vehicle_state(at(1600), &car(5.0));
@@ -635,5 +706,43 @@ mod tests {
         );
         assert_eq!(state.boot_id, 7);
         state.validate().unwrap();
+    }
+
+    #[test]
+    fn a_plan_that_comes_back_late_drives_only_while_it_is_current() {
+        let (mut core, s) = core_with("s");
+        let first = core
+            .on_command(&command(s, 1, 600, 0.0, false), at(1000))
+            .unwrap();
+        let second = core
+            .on_command(&command(s, 2, 650, 0.0, false), at(1010))
+            .unwrap();
+        // Until a plan comes back, PTGC brakes.
+        let waiting = core.control(at(1010), &car(5.0), 0.005);
+        assert_eq!(waiting.controls.brake, 1.0, "{waiting:?}");
+        plan_with_ctra(&mut core, second.plan).unwrap();
+        assert_eq!(core.guidance().unwrap().anchor, at(650));
+        // The older request comes back after the newer one: dropped.
+        plan_with_ctra(&mut core, first.plan).unwrap();
+        assert!(core.guidance().is_none(), "{core:?}");
+        let tracking = core.control(at(1015), &car(5.0), 0.005);
+        assert_eq!(tracking.controls.brake, 0.0, "{tracking:?}");
+        // A failed prediction is counted and leaves the plan.
+        let third = core
+            .on_command(&command(s, 3, 700, 0.0, false), at(1020))
+            .unwrap();
+        let e = core
+            .take_plan(third.plan, Err(PredictError::EmptyHistory))
+            .unwrap_err();
+        assert_eq!(e.to_string(), "the predictor's history is empty");
+        assert_eq!(core.plan_failures(), 1);
+        // Asked for under a lease that has ended: never drives the car.
+        let fourth = core
+            .on_command(&command(s, 4, 750, 0.0, false), at(1030))
+            .unwrap();
+        core.on_request(&request(s, ControlAction::Release), at(1030));
+        plan_with_ctra(&mut core, fourth.plan).unwrap();
+        assert!(core.guidance().is_none(), "{core:?}");
+        assert_eq!(core.plan_failures(), 1);
     }
 }

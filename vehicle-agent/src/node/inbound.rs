@@ -1,5 +1,6 @@
 //! What arrives at the vehicle: commands (decoded, recorded, given to the
-//! core, refusals counted by reason), control requests (answered by the
+//! core, refusals counted by reason; their plans asked of the planning
+//! thread and taken back), control requests (answered by the
 //! core; a key-frame request also reaches the camera) and video reports
 //! (recorded, and taken by the congestion control from the lease holder
 //! only, or from anyone while nobody holds control).
@@ -11,7 +12,6 @@ use protocol::{
     Command, ControlAction, ControlReply, ControlRequest, Message, ReplyStatus, VehicleStamp,
     VideoReport,
 };
-use vehicle_control::agent::CommandError;
 use vehicle_sim::VehicleSnapshot;
 use zenoh::Wait as _;
 use zenoh::query::Query;
@@ -80,15 +80,23 @@ impl Node {
     }
 
     fn on_command(&mut self, command: &Command, at: VehicleStamp, snapshot: &VehicleSnapshot) {
-        let bev = self.sensing.as_ref().map(|s| &s.bev);
-        match self.core.on_command(command, at, bev) {
-            Ok(_) => self.accepted(snapshot),
-            Err(CommandError::Plan(e)) => {
-                // The command drives the car all the same.
+        match self.core.on_command(command, at) {
+            Ok(accepted) => {
+                let bev = self.sensing.as_ref().map(|s| s.bev.clone());
+                self.planner.ask(accepted.plan, bev);
                 self.accepted(snapshot);
-                self.refuse("no plan", &e);
             }
             Err(e) => self.refuse(command_reason(&e), &e),
+        }
+    }
+
+    /// Gives the core the plans the planning thread made; a failed one is
+    /// counted (the command drove the car all the same).
+    pub(super) fn take_plans(&mut self) {
+        for (request, predicted) in self.planner.plans() {
+            if let Err(e) = self.core.take_plan(request, predicted) {
+                self.refuse("no plan", &e);
+            }
         }
     }
 

@@ -8,13 +8,15 @@
 //! logged (at most once a second per kind, so a flood cannot flood the log).
 //!
 //! One physics step is a list of named steps (`Node::step`): take the
-//! commands that arrived (`inbound`), record the state history, answer
-//! control requests, run the core and the car, and at 20 Hz publish and
-//! record (`outbound`).
+//! commands that arrived (`inbound`), asking the planning thread
+//! (`planner`) for their plans, take the plans it made, record the state
+//! history, answer control requests, run the core and the car, and at
+//! 20 Hz publish and record (`outbound`).
 
 mod inbound;
 mod links;
 mod outbound;
+mod planner;
 mod refusals;
 mod video;
 
@@ -45,6 +47,7 @@ use vehicle_sim::rig::vehicle_from_camera;
 use vehicle_sim::{Sim, SimConfig, SimError, SimEvent};
 
 use links::Links;
+use planner::Planner;
 use video::VideoOut;
 pub use video::VideoSummary;
 
@@ -86,10 +89,11 @@ pub struct NodeOptions {
     pub weights: Option<PathBuf>,
 }
 
-/// The BEV the learned predictor reads, rasterised from the car's LiDAR.
+/// The BEV the learned predictor reads, rasterised from the car's LiDAR;
+/// shared with the planning thread, which reads the one of its request.
 struct Sensing {
     rasterizer: BevRasterizer,
-    bev: Bev,
+    bev: Arc<Bev>,
 }
 
 /// The learned predictor's hand-overs to CTRA, logged at most once a second.
@@ -136,7 +140,7 @@ fn choose_predictor(options: &NodeOptions, params: &VehicleParams) -> Result<Cho
     };
     let sensing = context.then(|| Sensing {
         rasterizer: BevRasterizer::new(BevConfig::default()),
-        bev: Bev::empty(),
+        bev: Arc::new(Bev::empty()),
     });
     Ok((Box::new(fallback), Some(log), sensing))
 }
@@ -171,6 +175,9 @@ pub enum NodeError {
     /// The learned predictor's weights are missing or do not fit.
     #[error("--predictor: {0} (--predictor ctra runs without weights)")]
     Predictor(#[from] predictor::LoadError),
+    /// The planning thread could not be started.
+    #[error("cannot start the planning thread: {0}")]
+    Planner(std::io::Error),
 }
 
 impl From<zenoh::Error> for NodeError {
@@ -196,6 +203,9 @@ pub struct NodeSummary {
     pub late_steps: u64,
     /// Plans the learned predictor left to CTRA.
     pub fallbacks: u64,
+    /// Plans not made because a newer command's came before the planner
+    /// was free.
+    pub plans_skipped: u64,
     /// Every time commands stopped and the car came to rest.
     pub stops: Vec<StopRecord>,
     /// Video frames published.
@@ -273,6 +283,8 @@ struct StopWatch {
 struct Node {
     sim: Sim,
     core: AgentCore,
+    /// The predictor, on its own thread.
+    planner: Planner,
     links: Links,
     camera: Option<CameraStream>,
     /// The camera's frames under congestion control.
@@ -333,9 +345,9 @@ impl Node {
                 mode: options.mode,
                 ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
             },
-            predictor,
             fresh_boot(),
         )?;
+        let planner = Planner::start(predictor).map_err(NodeError::Planner)?;
         let links = Links::open(options, &camera_id)?;
         tracing::info!(
             "vehicle {}: up, {:?}, keys {}, {:?} scheduling",
@@ -355,6 +367,7 @@ impl Node {
             },
             sim,
             core,
+            planner,
             links,
             camera,
             video: VideoOut::new(),
@@ -400,6 +413,7 @@ impl Node {
             self.sense(points);
         }
         self.take_inbound(arrived, &snapshot, now);
+        self.take_plans();
         let elapsed = self.clock.since_start(Instant::now());
         self.video.update(elapsed);
         self.report_fallbacks();
@@ -472,6 +486,7 @@ impl Node {
         self.summary.seconds = self.clock.start.elapsed().as_secs_f64();
         self.summary.refused = self.refusals.into_counts();
         self.summary.video = self.video.summary;
+        self.summary.plans_skipped = self.planner.skipped();
         self.summary.recording = self.recording.finish();
         // The camera thread ends before the session closes.
         drop(self.camera);

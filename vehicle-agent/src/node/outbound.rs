@@ -3,6 +3,7 @@
 //! congestion control); each recorded with its Foxglove view (a frame
 //! whole), and the LiDAR into the recording only.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use protocol::{Message, Pose2, VehicleStamp};
@@ -83,7 +84,8 @@ impl Node {
     /// Rasterises a scan into the learned predictor's BEV, where it reads one.
     pub(super) fn sense(&mut self, points: &[LidarPoint]) {
         if let Some(s) = self.sensing.as_mut() {
-            s.rasterizer.rasterize(points, &mut s.bev);
+            // In place, unless the planner still reads the last one.
+            s.rasterizer.rasterize(points, Arc::make_mut(&mut s.bev));
         }
     }
 

@@ -8,7 +8,6 @@ use vehicle_control::aligner::RejectionKind;
 pub(crate) fn command_reason(e: &CommandError) -> &'static str {
     match e {
         CommandError::NotInControl { .. } => "not in control",
-        CommandError::Plan(_) => "no plan",
         CommandError::Rejected(r) => match r.kind() {
             RejectionKind::Stale => "stale",
             RejectionKind::Duplicate => "duplicate",
