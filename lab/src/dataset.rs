@@ -76,6 +76,9 @@ pub struct DatasetConfig {
     pub cohort: Cohort,
     /// Who drives.
     pub drivers: Drivers,
+    /// Cells along each side of the windows' BEVs (a divisor of the
+    /// LiDAR's 256).
+    pub bev_cells: usize,
     /// Threads.
     pub threads: usize,
 }
@@ -168,13 +171,14 @@ pub fn lap_windows(config: &DatasetConfig, lap: &Lap) -> Result<Windows, LabErro
     run.network = network(config.seed, lap.road);
     run.seed = lap.seed;
     run.time_limit = 200.0;
-    let (_, captured) = run_capturing(&run)?;
-    Ok(windows(&captured, lap.road, config.stride))
+    let (_, captured) = run_capturing(&run, config.bev_cells)?;
+    Ok(windows(&captured, lap.road, config))
 }
 
-/// Every `stride`-th captured input with 2 s of future after its anchor.
-pub fn windows(captured: &Captured, road: u32, stride: usize) -> Windows {
-    let mut out = Windows::default();
+/// Every `config.stride`-th captured input with 2 s of future after its
+/// anchor.
+fn windows(captured: &Captured, road: u32, config: &DatasetConfig) -> Windows {
+    let mut out = Windows::with_bev_cells(config.bev_cells);
     let step_ns = (features::STEP_S * 1e9).round() as u64;
     let at = |stamp: u64| {
         captured
@@ -183,7 +187,7 @@ pub fn windows(captured: &Captured, road: u32, stride: usize) -> Windows {
             .ok()
             .map(|i| captured.states[i].1)
     };
-    for (input, bev) in captured.inputs.iter().step_by(stride.max(1)) {
+    for (input, bev) in captured.inputs.iter().step_by(config.stride.max(1)) {
         let anchor = input.anchor.stamp.as_nanos();
         // Skip the first seconds, whose history holds the oldest state.
         if anchor < 3_000_000_000 {
@@ -210,9 +214,10 @@ pub fn windows(captured: &Captured, road: u32, stride: usize) -> Windows {
 pub fn generate(config: &DatasetConfig, done: &(dyn Fn() + Sync)) -> Result<Windows, LabError> {
     let laps = laps(config);
     let parts = par_map(&laps, config.threads, &|lap| lap_windows(config, lap), done)?;
-    let mut all = Windows::default();
+    let mut all = Windows::with_bev_cells(config.bev_cells);
     for part in parts {
-        all.extend(&part?);
+        all.extend(&part?)
+            .map_err(|e| LabError::Config(e.to_string()))?;
     }
     Ok(all)
 }
@@ -230,6 +235,7 @@ mod tests {
             stride: 2,
             cohort: Cohort::default_cohort(),
             drivers,
+            bev_cells: features::BEV_CELLS,
             threads: 1,
         }
     }

@@ -7,7 +7,6 @@ use std::path::Path;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use predictor::features::BEV_CELLS;
 use predictor::train::{Predictions, Windows};
 use vehicle_control::bev::BevConfig;
 
@@ -72,7 +71,8 @@ fn panel<DB: DrawingBackend>(
     predictors: &[(String, Predictions)],
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let half = BevConfig::default().size_m / 2.0;
-    let cell = 2.0 * half / BEV_CELLS as f64;
+    let side = windows.bev_cells;
+    let cell = 2.0 * half / side as f64;
     // Plotted as seen from above, forward up: horizontal −y, vertical x.
     let mut chart = ChartBuilder::on(area)
         .caption(format!("test road {}", windows.road[i]), ("sans-serif", 16))
@@ -86,7 +86,7 @@ fn panel<DB: DrawingBackend>(
         .x_desc("right, m")
         .y_desc("ahead, m")
         .draw()?;
-    let plane = BEV_CELLS * BEV_CELLS;
+    let plane = side * side;
     let bev = &windows.bev[i * 2 * plane..][..2 * plane];
     let cells = (0..plane).filter_map(|k| {
         let colour = if bev[plane + k] != 0 {
@@ -96,7 +96,7 @@ fn panel<DB: DrawingBackend>(
         } else {
             return None;
         };
-        let (row, col) = ((k / BEV_CELLS) as f64, (k % BEV_CELLS) as f64);
+        let (row, col) = ((k / side) as f64, (k % side) as f64);
         let (x, y) = (half - row * cell, half - col * cell);
         Some(Rectangle::new(
             [(-y, x), (-(y - cell), x - cell)],

@@ -246,8 +246,8 @@ pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
     Ok(lap.result(fallbacks.as_deref()))
 }
 
-/// One input the predictor was given, with the BEV beside it pooled for
-/// the models.
+/// One input the predictor was given, with the BEV beside it pooled to
+/// the dataset's size.
 pub type Seen = (PredictorInput, Vec<u8>);
 
 /// What a run with [`run_capturing`] saw: every input the predictor was
@@ -261,9 +261,10 @@ pub struct Captured {
     pub states: Vec<(u64, PlanarState)>,
 }
 
-/// CTRA, recording what it was asked.
+/// CTRA, recording what it was asked, with the BEV pooled to `cells`.
 struct Capturing {
     ctra: Ctra,
+    cells: usize,
     seen: Arc<Mutex<Vec<Seen>>>,
 }
 
@@ -275,7 +276,7 @@ impl Predictor for Capturing {
         horizon: &Horizon,
     ) -> Result<Vec<protocol::Trajectory>, PredictError> {
         let pooled = bev
-            .map(predictor::features::bev)
+            .map(|bev| predictor::features::bev(bev, self.cells))
             .transpose()
             .map_err(|e| PredictError::Input(e.to_string()))?
             .ok_or_else(|| PredictError::Input("no BEV to capture".into()))?;
@@ -287,18 +288,23 @@ impl Predictor for Capturing {
 }
 
 /// One lap as [`run`] drives it (with CTRA), recording the predictor's
-/// inputs, the BEVs and the states for a dataset.
-pub fn run_capturing(config: &RunConfig) -> Result<(RunResult, Captured), LabError> {
+/// inputs, the BEVs (pooled to `bev_cells` a side) and the states for a
+/// dataset.
+pub fn run_capturing(
+    config: &RunConfig,
+    bev_cells: usize,
+) -> Result<(RunResult, Captured), LabError> {
     let seen = Arc::<Mutex<Vec<_>>>::default();
     let capturing = Capturing {
         ctra: Ctra::for_vehicle(&SimConfig::default().vehicle),
+        cells: bev_cells,
         seen: seen.clone(),
     };
     let mut lap = LockStep::new(config, Some(Box::new(capturing)), true)?;
     lap.states = Some(Vec::new());
     lap.drive(config)?;
     let states = lap.states.take().unwrap_or_default();
-    // The result takes the lap, and with it the core's hold on `seen`.
+    // The result takes the lap, and with it the predictor's hold on `seen`.
     let result = lap.result(None);
     let inputs = Arc::try_unwrap(seen)
         .map_err(|_| LabError::Config("the capture is still shared".into()))?

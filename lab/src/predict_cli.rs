@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum as _};
-use predictor::features::FUTURE_STEPS;
+use predictor::features::{BEV_CELLS, FUTURE_STEPS};
 use predictor::model::{Kind, ModelConfig};
 use predictor::train::{Predictions, TrainConfig, Trainer, Windows, ade_fde, predict_all};
 use predictor::{Card, Learned};
@@ -74,6 +74,10 @@ struct DatasetArgs {
     /// cohort's own participants on the test roads only (for `eval`).
     #[arg(long, value_enum, default_value = "sampled")]
     drivers: Drivers,
+    /// Cells along each side of the windows' BEVs: the LiDAR's 256 (the
+    /// paper's 0.125 m) pooled to a divisor of it; `train` pools further.
+    #[arg(long, default_value_t = BEV_CELLS)]
+    bev_cells: usize,
     /// Where to write the windows.
     #[arg(long, default_value = "out/predictor/windows.safetensors")]
     out: PathBuf,
@@ -96,6 +100,10 @@ struct TrainArgs {
     /// Trajectories predicted, N.
     #[arg(long, default_value_t = 3)]
     modes: usize,
+    /// Cells along each side of the BEV the model reads, a multiple of 16
+    /// that divides the windows' (which are pooled to it).
+    #[arg(long, default_value_t = BEV_CELLS)]
+    bev_cells: usize,
     /// Epochs in all.
     #[arg(long, default_value_t = 10)]
     epochs: usize,
@@ -161,6 +169,7 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         stride: args.stride,
         cohort,
         drivers: args.drivers,
+        bev_cells: args.bev_cells,
         threads: available_threads(),
     };
     let laps = crate::dataset::laps(&config).len() as u64;
@@ -173,7 +182,7 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
     }
     windows.save(&args.out)?;
     let about = format!(
-        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --delayed-in {} --stride {}{} --drivers {}: {} windows",
+        "ptgc-predict dataset --roads {} --seed {} --delayed-share {} --delayed-in {} --stride {}{} --drivers {} --bev-cells {}: {} windows",
         args.roads,
         args.seed,
         args.delayed_share,
@@ -187,6 +196,7 @@ fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
         args.drivers
             .to_possible_value()
             .map_or_else(String::new, |v| v.get_name().to_owned()),
+        args.bev_cells,
         windows.len()
     );
     std::fs::write(about_path(&args.out), &about)?;
@@ -225,12 +235,18 @@ fn load_windows(path: &Path) -> anyhow::Result<Windows> {
 }
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let (mut train, mut validation) = (Windows::default(), Windows::default());
+    let cells = args.bev_cells;
+    let (mut train, mut validation) = (
+        Windows::with_bev_cells(cells),
+        Windows::with_bev_cells(cells),
+    );
     let mut made = Vec::new();
     for path in &args.data {
-        let all = load_windows(path)?;
-        train.extend(&all.on_roads(|r| split_of(r) == Split::Train));
-        validation.extend(&all.on_roads(|r| split_of(r) == Split::Validation));
+        let all = load_windows(path)?
+            .pooled(cells)
+            .with_context(|| format!("{}: --bev-cells {cells}", path.display()))?;
+        train.extend(&all.on_roads(|r| split_of(r) == Split::Train))?;
+        validation.extend(&all.on_roads(|r| split_of(r) == Split::Validation))?;
         made.push(format!(
             "{} ({})",
             path.display(),
@@ -249,6 +265,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     let model = ModelConfig {
         kind: args.model,
         modes: args.modes,
+        bev_cells: cells,
     };
     let out = args
         .out
@@ -273,12 +290,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         .with_context(|| format!("--resume: {} is not a weights card", card_path.display()))?;
         anyhow::ensure!(
             card.model == model,
-            "--resume: {} is a {:?} model with {} modes, not {:?} with {}",
+            "--resume: {} is {:?}, not {:?}",
             out.display(),
-            card.model.kind,
-            card.model.modes,
-            model.kind,
-            model.modes
+            card.model,
+            model
         );
         trainer
             .resume(&out, card.epochs)
@@ -290,7 +305,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir)?;
     }
     println!(
-        "training {} (N = {}) on {} windows, validating on {}",
+        "training {} (N = {}, BEV {cells} × {cells}) on {} windows, validating on {}",
         model.kind.name(),
         model.modes,
         train.len(),
@@ -435,7 +450,12 @@ fn eval(args: EvalArgs) -> anyhow::Result<()> {
             let _ = write!(name, ", {}", path.display());
         }
         name.push(')');
-        let predictions = predict_all(learned.model(), &test)?;
+        let cells = learned.card().model.bev_cells;
+        let seen = test
+            .clone()
+            .pooled(cells)
+            .with_context(|| format!("{}: its BEV of {cells} cells", path.display()))?;
+        let predictions = predict_all(learned.model(), &seen)?;
         rows.push(errors(&name, &test, &predictions));
         figure.push((name, predictions));
     }

@@ -28,6 +28,7 @@ fn shipped_mc_beats_ctra_at_one_second_on_unseen_roads_and_operators() {
         stride: 4,
         cohort: cohort.clone(),
         drivers: Drivers::Sampled,
+        bev_cells: predictor::features::BEV_CELLS,
         threads: 1,
     };
     let mut windows = Windows::default();
@@ -38,7 +39,9 @@ fn shipped_mc_beats_ctra_at_one_second_on_unseen_roads_and_operators() {
             round_trip: Duration::from_millis(delay_ms),
             seed: 90_000 + u64::from(road),
         };
-        windows.extend(&lap_windows(&config, &lap).unwrap());
+        windows
+            .extend(&lap_windows(&config, &lap).unwrap())
+            .unwrap();
     }
     assert!(windows.len() > 300, "{} windows", windows.len());
     let mc = Learned::load(&predictor::shipped(Kind::Mc)).unwrap();

@@ -18,9 +18,11 @@ pub const STEP_S: f64 = 0.1;
 pub const HISTORY_FEATURES: usize = 9;
 /// Future points predicted: 0.1 s … 2 s (T = 20).
 pub const FUTURE_STEPS: usize = 20;
-/// Cells along each side of the BEV the models see. The paper's is 256 ×
-/// 256 at 0.125 m; this is the same 32 m box at 0.5 m (each cell the OR of
-/// 4 × 4 of the paper's), small enough to train on two CPU cores.
+/// Cells along each side of the BEV the shipped models see (a model's
+/// [`crate::ModelConfig::bev_cells`]). The paper's is 256 × 256 at
+/// 0.125 m; this is the same 32 m box at 0.5 m (each cell the OR of 4 × 4
+/// of the paper's), small enough to train on two CPU cores
+/// (`lab/results/predictor/experiments.md` measures what it costs).
 pub const BEV_CELLS: usize = 64;
 /// Positions and speeds are divided by this before they reach a network, m.
 pub const SCALE_M: f64 = 10.0;
@@ -56,13 +58,15 @@ pub enum FeatureError {
         /// Its value.
         value: f64,
     },
-    /// The BEV is empty or its size does not pool to [`BEV_CELLS`].
+    /// The BEV is empty or its size does not pool to the model's.
     #[error(
-        "the BEV is {size} × {size} cells with {ground} ground and {non_ground} non-ground values; the model needs a multiple of {BEV_CELLS} on each side, both channels full"
+        "the BEV is {size} × {size} cells with {ground} ground and {non_ground} non-ground values; the model needs a multiple of {cells} on each side, both channels full"
     )]
     Bev {
         /// Its side.
         size: usize,
+        /// The model's side.
+        cells: usize,
         /// Values in the ground channel.
         ground: usize,
         /// Values in the non-ground channel.
@@ -152,34 +156,40 @@ pub fn ctra_base(input: &PredictorInput) -> Result<Vec<f32>, FeatureError> {
     Ok(base)
 }
 
-/// The BEV pooled to `2 × BEV_CELLS × BEV_CELLS` values of 0 or 1, ground
-/// channel first: a cell is 1 where any of the cells it covers is.
-pub fn bev(bev: &Bev) -> Result<Vec<u8>, FeatureError> {
+/// The BEV pooled to `2 × cells × cells` values of 0 or 1, ground channel
+/// first: a cell is 1 where any of the cells it covers is.
+pub fn bev(bev: &Bev, cells: usize) -> Result<Vec<u8>, FeatureError> {
     let size = bev.size;
-    let cells = size * size;
     if size == 0
-        || !size.is_multiple_of(BEV_CELLS)
-        || bev.ground.len() != cells
-        || bev.non_ground.len() != cells
+        || cells == 0
+        || !size.is_multiple_of(cells)
+        || bev.ground.len() != size * size
+        || bev.non_ground.len() != size * size
     {
         return Err(FeatureError::Bev {
             size,
+            cells,
             ground: bev.ground.len(),
             non_ground: bev.non_ground.len(),
         });
     }
-    let factor = size / BEV_CELLS;
-    let mut out = vec![0u8; 2 * BEV_CELLS * BEV_CELLS];
-    for (channel, values) in [&bev.ground, &bev.non_ground].into_iter().enumerate() {
-        let plane = &mut out[channel * BEV_CELLS * BEV_CELLS..][..BEV_CELLS * BEV_CELLS];
+    Ok(pool(&[&bev.ground, &bev.non_ground], size, cells))
+}
+
+/// `planes` of `size × size` values pooled by OR to `cells × cells` each,
+/// one after the other; `cells` divides `size`.
+pub fn pool(planes: &[&[u8]], size: usize, cells: usize) -> Vec<u8> {
+    let factor = size / cells;
+    let mut out = vec![0u8; planes.len() * cells * cells];
+    for (values, plane) in planes.iter().zip(out.chunks_mut(cells * cells)) {
         for (i, &v) in values.iter().enumerate() {
             if v != 0 {
                 let (row, col) = (i / size / factor, i % size / factor);
-                plane[row * BEV_CELLS + col] = 1;
+                plane[row * cells + col] = 1;
             }
         }
     }
-    Ok(out)
+    out
 }
 
 #[cfg(test)]
@@ -272,13 +282,21 @@ mod tests {
         };
         // One point in the paper's cell (5, 9) lands in pooled cell (1, 2).
         b.non_ground[5 * size + 9] = 1;
-        let p = bev(&b).unwrap();
+        let p = bev(&b, BEV_CELLS).unwrap();
         assert_eq!(p.len(), 2 * BEV_CELLS * BEV_CELLS);
         assert_eq!(p.iter().map(|&v| usize::from(v)).sum::<usize>(), 1);
         assert_eq!(p[BEV_CELLS * BEV_CELLS + BEV_CELLS + 2], 1);
-        let e = bev(&Bev::empty()).unwrap_err();
+        // At the paper's resolution the point stays where it was; pooled
+        // from there, it lands where pooling the BEV put it.
+        let full = bev(&b, size).unwrap();
+        assert_eq!(full[size * size + 5 * size + 9], 1);
+        let (ground, non_ground) = full.split_at(size * size);
+        assert_eq!(pool(&[ground, non_ground], size, BEV_CELLS), p);
+        let e = bev(&Bev::empty(), BEV_CELLS).unwrap_err();
         assert!(e.to_string().contains("0 × 0"), "{e}");
+        let e = bev(&b, 48).unwrap_err();
+        assert!(e.to_string().contains("a multiple of 48"), "{e}");
         b.ground.pop();
-        assert!(bev(&b).is_err());
+        assert!(bev(&b, BEV_CELLS).is_err());
     }
 }

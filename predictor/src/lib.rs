@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use vehicle_control::bev::Bev;
 use vehicle_control::predictor::{Horizon, PredictError, Predictor, PredictorInput};
 
-use features::{BEV_CELLS, FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, STEP_S};
+use features::{FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, STEP_S};
 pub use model::{Kind, Model, ModelConfig};
 
 /// The slowest anchor the models predict for, m/s (slower: CTRA).
@@ -176,7 +176,11 @@ impl Learned {
         input: &PredictorInput,
         bev: Option<&Bev>,
     ) -> Result<Vec<Mode>, PredictError> {
-        let kind = self.model.config().kind;
+        let ModelConfig {
+            kind,
+            bev_cells: cells,
+            ..
+        } = self.model.config();
         let input_error = |e: features::FeatureError| PredictError::Input(e.to_string());
         // The windows it learned from start 3 s into a lap, with a command
         // at every sample and the car under way: outside that (a lease's
@@ -205,9 +209,9 @@ impl Learned {
                     kind.name()
                 ))
             })?;
-            features::bev(bev).map_err(input_error)?
+            features::bev(bev, cells).map_err(input_error)?
         } else {
-            vec![0; 2 * BEV_CELLS * BEV_CELLS]
+            vec![0; 2 * cells * cells]
         };
         // C knows no motion and corrects no CTRA.
         let base = if kind.motion() {
@@ -218,7 +222,7 @@ impl Learned {
         let model_error = |e: candle_core::Error| PredictError::Model(e.to_string());
         let history = Tensor::from_vec(history, (1, HISTORY_STEPS, HISTORY_FEATURES), &device)
             .map_err(model_error)?;
-        let bev = Tensor::from_vec(bev, (1, 2, BEV_CELLS, BEV_CELLS), &device)
+        let bev = Tensor::from_vec(bev, (1, 2, cells, cells), &device)
             .and_then(|t| t.to_dtype(DType::F32))
             .map_err(model_error)?;
         let base = Tensor::from_vec(base, (1, FUTURE_STEPS, 2), &device).map_err(model_error)?;

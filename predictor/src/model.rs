@@ -66,6 +66,25 @@ pub struct ModelConfig {
     pub kind: Kind,
     /// Trajectories predicted, N.
     pub modes: usize,
+    /// Cells along each side of the BEV it reads, a multiple of 16 (cards
+    /// without it: [`BEV_CELLS`]).
+    #[serde(default = "shipped_bev_cells")]
+    pub bev_cells: usize,
+}
+
+fn shipped_bev_cells() -> usize {
+    BEV_CELLS
+}
+
+impl ModelConfig {
+    /// `kind` with `modes` modes, reading the BEV at [`BEV_CELLS`].
+    pub fn new(kind: Kind, modes: usize) -> Self {
+        Self {
+            kind,
+            modes,
+            bev_cells: BEV_CELLS,
+        }
+    }
 }
 
 /// The motion feature's size (eq. 3).
@@ -126,9 +145,9 @@ impl Block {
 }
 
 /// The ResNet-style context encoder, sized to train on two CPU cores: a
-/// 4 × 4 stride-4 stem (64 → 16 cells), a basic block, a 2 × 2 stride-2
-/// step (→ 8), a basic block, another step (→ 4), then a linear layer to
-/// 512. (A deeper net of 3 × 3 stride-2 stages with a block at each of 32,
+/// 4 × 4 stride-4 stem (64 → 16 cells at the shipped resolution), a
+/// basic block, a 2 × 2 stride-2 step (→ 8), a basic block, another step
+/// (→ 4), then a linear layer to 512. (A deeper net of 3 × 3 stride-2 stages with a block at each of 32,
 /// 16 and 8 cells cost 23 ms a window to train here, 6× this one.)
 #[derive(Clone)]
 struct Context {
@@ -141,7 +160,8 @@ struct Context {
 }
 
 impl Context {
-    fn new(vb: VarBuilder) -> Result<Self> {
+    /// For a BEV of `cells` × `cells` (a multiple of 16).
+    fn new(cells: usize, vb: VarBuilder) -> Result<Self> {
         let stride = |k: usize| Conv2dConfig {
             stride: k,
             ..Default::default()
@@ -152,15 +172,11 @@ impl Context {
             down8: conv2d(16, 32, 2, stride(2), vb.pp("down8"))?,
             block8: Block::new(32, vb.pp("block8"))?,
             down4: conv2d(32, 64, 2, stride(2), vb.pp("down4"))?,
-            out: linear(
-                64 * (BEV_CELLS / 16) * (BEV_CELLS / 16),
-                CONTEXT,
-                vb.pp("out"),
-            )?,
+            out: linear(64 * (cells / 16) * (cells / 16), CONTEXT, vb.pp("out"))?,
         })
     }
 
-    /// (B, 2, 64, 64) → (B, 512).
+    /// (B, 2, cells, cells) → (B, 512).
     fn forward(&self, bev: &Tensor) -> Result<Tensor> {
         let x = self.stem.forward(bev)?.relu()?;
         let x = self.block16.forward(&x)?;
@@ -237,6 +253,12 @@ impl Model {
         if config.modes == 0 {
             candle_core::bail!("a model needs at least one mode");
         }
+        if config.bev_cells == 0 || !config.bev_cells.is_multiple_of(16) {
+            candle_core::bail!(
+                "a BEV of {0} × {0} cells: the context encoder needs a multiple of 16",
+                config.bev_cells
+            );
+        }
         let motion = config
             .kind
             .motion()
@@ -245,7 +267,7 @@ impl Model {
         let context = config
             .kind
             .context()
-            .then(|| Context::new(vb.pp("context")))
+            .then(|| Context::new(config.bev_cells, vb.pp("context")))
             .transpose()?;
         let features =
             if motion.is_some() { MOTION } else { 0 } + if context.is_some() { CONTEXT } else { 0 };
@@ -270,7 +292,7 @@ impl Model {
     }
 
     /// Predicts for a batch: `history` (B, 21, 9) where the model uses
-    /// motion, `bev` (B, 2, 64, 64) where it uses context, `base` (B, T, 2)
+    /// motion, `bev` (B, 2, cells, cells) where it uses context, `base` (B, T, 2)
     /// CTRA's positions ([`crate::features::ctra_base`]). Models with motion
     /// predict corrections to CTRA in metres; C, which knows no motion,
     /// predicts positions outright (in units of 10 m).

@@ -23,16 +23,17 @@ use crate::features::{
 use crate::loss::{loss, mode_distances};
 use crate::model::{Model, ModelConfig, Output};
 
-const BEV_LEN: usize = 2 * BEV_CELLS * BEV_CELLS;
 const HISTORY_LEN: usize = HISTORY_STEPS * HISTORY_FEATURES;
 const FUTURE_LEN: usize = FUTURE_STEPS * 2;
 
 /// Windows of driving, column by column.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Windows {
+    /// Cells along each side of their BEVs.
+    pub bev_cells: usize,
     /// `HISTORY_STEPS × HISTORY_FEATURES` per window.
     pub history: Vec<f32>,
-    /// `2 × 64 × 64` zeros and ones per window.
+    /// `2 × bev_cells × bev_cells` zeros and ones per window.
     pub bev: Vec<u8>,
     /// `FUTURE_STEPS × 2` true positions per window, m, anchor frame.
     pub future: Vec<f32>,
@@ -40,9 +41,19 @@ pub struct Windows {
     pub road: Vec<u32>,
 }
 
-/// Why windows cannot be read or written.
+/// Why windows cannot be read, written or used.
 #[derive(Debug, thiserror::Error)]
 pub enum WindowsError {
+    /// Their BEVs are not of the size wanted, nor pool to it.
+    #[error(
+        "the windows' BEVs are {have} × {have} cells, which do not pool to {wanted} × {wanted}"
+    )]
+    BevCells {
+        /// Their side.
+        have: usize,
+        /// The side wanted.
+        wanted: usize,
+    },
     /// candle could not read or write the file.
     #[error("{path}: {reason}")]
     File {
@@ -53,7 +64,30 @@ pub enum WindowsError {
     },
 }
 
+impl Default for Windows {
+    /// None, with BEVs of [`BEV_CELLS`].
+    fn default() -> Self {
+        Self::with_bev_cells(BEV_CELLS)
+    }
+}
+
 impl Windows {
+    /// None, with BEVs of `cells` × `cells`.
+    pub fn with_bev_cells(cells: usize) -> Self {
+        Self {
+            bev_cells: cells,
+            history: Vec::new(),
+            bev: Vec::new(),
+            future: Vec::new(),
+            road: Vec::new(),
+        }
+    }
+
+    /// Values of one window's BEV.
+    fn bev_len(&self) -> usize {
+        2 * self.bev_cells * self.bev_cells
+    }
+
     /// Windows held.
     pub fn len(&self) -> usize {
         self.road.len()
@@ -67,7 +101,7 @@ impl Windows {
     /// Adds one window.
     pub fn push(&mut self, history: &[f32], bev: &[u8], future: &[f32], road: u32) {
         debug_assert_eq!(history.len(), HISTORY_LEN);
-        debug_assert_eq!(bev.len(), BEV_LEN);
+        debug_assert_eq!(bev.len(), self.bev_len());
         debug_assert_eq!(future.len(), FUTURE_LEN);
         self.history.extend_from_slice(history);
         self.bev.extend_from_slice(bev);
@@ -75,21 +109,59 @@ impl Windows {
         self.road.push(road);
     }
 
-    /// Appends all of `other`.
-    pub fn extend(&mut self, other: &Self) {
+    /// Appends all of `other`, whose BEVs must be of the same size.
+    pub fn extend(&mut self, other: &Self) -> Result<(), WindowsError> {
+        if other.bev_cells != self.bev_cells {
+            return Err(WindowsError::BevCells {
+                have: self.bev_cells,
+                wanted: other.bev_cells,
+            });
+        }
         self.history.extend_from_slice(&other.history);
         self.bev.extend_from_slice(&other.bev);
         self.future.extend_from_slice(&other.future);
         self.road.extend_from_slice(&other.road);
+        Ok(())
+    }
+
+    /// The same windows with their BEVs pooled to `cells` × `cells`, which
+    /// must divide theirs (a model reads its own size: pool the windows to
+    /// its [`ModelConfig::bev_cells`] before training or predicting).
+    pub fn pooled(self, cells: usize) -> Result<Self, WindowsError> {
+        let size = self.bev_cells;
+        if cells == 0 || !size.is_multiple_of(cells) {
+            return Err(WindowsError::BevCells {
+                have: size,
+                wanted: cells,
+            });
+        }
+        if cells == size {
+            return Ok(self);
+        }
+        let plane = size * size;
+        let bev = self
+            .bev
+            .chunks(2 * plane)
+            .flat_map(|w| {
+                let (ground, non_ground) = w.split_at(plane);
+                features::pool(&[ground, non_ground], size, cells)
+            })
+            .collect();
+        Ok(Self {
+            bev_cells: cells,
+            bev,
+            ..self
+        })
     }
 
     /// The windows at `indices`, in that order.
     pub fn select(&self, indices: &[usize]) -> Self {
-        let mut out = Self::default();
+        let mut out = Self::with_bev_cells(self.bev_cells);
+        let bev_len = self.bev_len();
         for &i in indices {
             out.push(
                 &self.history[i * HISTORY_LEN..][..HISTORY_LEN],
-                &self.bev[i * BEV_LEN..][..BEV_LEN],
+                &self.bev[i * bev_len..][..bev_len],
                 &self.future[i * FUTURE_LEN..][..FUTURE_LEN],
                 self.road[i],
             );
@@ -116,7 +188,10 @@ impl Windows {
                 "history",
                 Tensor::from_slice(&self.history, (n, HISTORY_LEN), &d),
             ),
-            ("bev", Tensor::from_slice(&self.bev, (n, BEV_LEN), &d)),
+            (
+                "bev",
+                Tensor::from_slice(&self.bev, (n, self.bev_len()), &d),
+            ),
             (
                 "future",
                 Tensor::from_slice(&self.future, (n, FUTURE_LEN), &d),
@@ -144,15 +219,27 @@ impl Windows {
         };
         let flat = |t: &Tensor| t.flatten_all();
         let c = |e: candle_core::Error| err(e.to_string());
+        let bev = get("bev")?;
+        // (n, 2 · cells²): the side is what the second dimension says.
+        let bev_len = bev.dims().get(1).copied().unwrap_or(0);
+        let bev_cells = (1..=bev_len)
+            .find(|&k| 2 * k * k >= bev_len)
+            .filter(|&k| 2 * k * k == bev_len)
+            .ok_or_else(|| {
+                err(format!(
+                    "a BEV of {bev_len} values is not two square planes"
+                ))
+            })?;
         let w = Self {
+            bev_cells,
             history: flat(get("history")?).and_then(|t| t.to_vec1()).map_err(c)?,
-            bev: flat(get("bev")?).and_then(|t| t.to_vec1()).map_err(c)?,
+            bev: flat(bev).and_then(|t| t.to_vec1()).map_err(c)?,
             future: flat(get("future")?).and_then(|t| t.to_vec1()).map_err(c)?,
             road: get("road")?.to_vec1().map_err(c)?,
         };
         let n = w.len();
         if w.history.len() != n * HISTORY_LEN
-            || w.bev.len() != n * BEV_LEN
+            || w.bev.len() != n * w.bev_len()
             || w.future.len() != n * FUTURE_LEN
         {
             return Err(err(format!("columns of different lengths for {n} windows")));
@@ -212,13 +299,14 @@ impl Windows {
         let d = Device::Cpu;
         let b = indices.len();
         let mut h = Vec::with_capacity(b * HISTORY_LEN);
-        let mut v = Vec::with_capacity(b * BEV_LEN);
+        let bev_len = self.bev_len();
+        let mut v = Vec::with_capacity(b * bev_len);
         let mut base = Vec::with_capacity(b * FUTURE_LEN);
         let mut f = Vec::with_capacity(b * FUTURE_LEN);
         for &i in indices {
             h.extend_from_slice(&self.history[i * HISTORY_LEN..][..HISTORY_LEN]);
             v.extend(
-                self.bev[i * BEV_LEN..][..BEV_LEN]
+                self.bev[i * bev_len..][..bev_len]
                     .iter()
                     .map(|&x| f32::from(x)),
             );
@@ -230,7 +318,7 @@ impl Windows {
         }
         Ok([
             Tensor::from_vec(h, (b, HISTORY_STEPS, HISTORY_FEATURES), &d)?,
-            Tensor::from_vec(v, (b, 2, BEV_CELLS, BEV_CELLS), &d)?,
+            Tensor::from_vec(v, (b, 2, self.bev_cells, self.bev_cells), &d)?,
             Tensor::from_vec(base, (b, FUTURE_STEPS, 2), &d)?,
             Tensor::from_vec(f, (b, FUTURE_STEPS, 2), &d)?,
         ])
