@@ -97,8 +97,10 @@ struct TrainArgs {
     /// m, c or mc.
     #[arg(long, default_value = "mc")]
     model: Kind,
-    /// Trajectories predicted, N.
-    #[arg(long, default_value_t = 3)]
+    /// Trajectories predicted, N. One by default: its path was the most
+    /// accurate of N = 1, 3, 6 and PTGC drove best on it
+    /// (`lab/results/predictor/experiments.md`).
+    #[arg(long, default_value_t = 1)]
     modes: usize,
     /// Cells along each side of the BEV the model reads, a multiple of 16
     /// that divides the windows' (which are pooled to it).
