@@ -76,17 +76,6 @@ fn shipped_bev_cells() -> usize {
     BEV_CELLS
 }
 
-impl ModelConfig {
-    /// `kind` with `modes` modes, reading the BEV at [`BEV_CELLS`].
-    pub fn new(kind: Kind, modes: usize) -> Self {
-        Self {
-            kind,
-            modes,
-            bev_cells: BEV_CELLS,
-        }
-    }
-}
-
 /// The motion feature's size (eq. 3).
 pub const MOTION: usize = 128;
 /// The context feature's size (eq. 4).

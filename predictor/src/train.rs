@@ -54,6 +54,16 @@ pub enum WindowsError {
         /// The side wanted.
         wanted: usize,
     },
+    /// Windows with BEVs of two sizes were to be put together.
+    #[error(
+        "windows with BEVs of {have} × {have} and of {other} × {other} cells cannot be put together: pool them to one size first"
+    )]
+    MixedBevCells {
+        /// The side of those held.
+        have: usize,
+        /// The side of those added.
+        other: usize,
+    },
     /// candle could not read or write the file.
     #[error("{path}: {reason}")]
     File {
@@ -112,9 +122,9 @@ impl Windows {
     /// Appends all of `other`, whose BEVs must be of the same size.
     pub fn extend(&mut self, other: &Self) -> Result<(), WindowsError> {
         if other.bev_cells != self.bev_cells {
-            return Err(WindowsError::BevCells {
+            return Err(WindowsError::MixedBevCells {
                 have: self.bev_cells,
-                wanted: other.bev_cells,
+                other: other.bev_cells,
             });
         }
         self.history.extend_from_slice(&other.history);
@@ -562,4 +572,50 @@ pub fn ade_fde(predicted: &[[f64; 2]], truth: &[[f64; 2]], steps: usize) -> (f64
         .collect();
     let ade = d.iter().sum::<f64>() / d.len().max(1) as f64;
     (ade, d.last().copied().unwrap_or(0.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two windows with BEVs of `cells` a side, window k with one point in
+    /// the non-ground channel at row and column k.
+    fn two(cells: usize) -> Windows {
+        let mut w = Windows::with_bev_cells(cells);
+        for k in 0..2 {
+            let mut bev = vec![0u8; 2 * cells * cells];
+            bev[cells * cells + k * cells + k] = 1;
+            let history = vec![k as f32; HISTORY_LEN];
+            w.push(&history, &bev, &[0.5; FUTURE_LEN], 7 + k as u32);
+        }
+        w
+    }
+
+    #[test]
+    fn windows_keep_their_bev_size_through_a_file_and_pool_to_a_divisor() {
+        let path = std::env::temp_dir().join(format!("windows-{}.safetensors", std::process::id()));
+        let full = two(256);
+        full.save(&path).unwrap();
+        let back = Windows::load(&path);
+        std::fs::remove_file(&path).unwrap();
+        let back = back.unwrap();
+        assert_eq!(back, full);
+        let pooled = back.pooled(64).unwrap();
+        assert_eq!(pooled.bev_cells, 64);
+        assert_eq!((pooled.history, pooled.road), (full.history, full.road));
+        // Cells (0, 0) and (1, 1) of 256 both lie in cell (0, 0) of 64.
+        for w in pooled.bev.chunks(2 * 64 * 64) {
+            let set: Vec<usize> = (0..w.len()).filter(|&i| w[i] != 0).collect();
+            assert_eq!(set, [64 * 64]);
+        }
+        let e = two(256).pooled(48).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "the windows' BEVs are 256 × 256 cells, which do not pool to 48 × 48"
+        );
+        let mut mixed = two(64);
+        let e = mixed.extend(&two(256)).unwrap_err();
+        assert!(e.to_string().contains("64 × 64 and of 256 × 256"), "{e}");
+        assert_eq!(mixed.len(), 2, "nothing was added");
+    }
 }
