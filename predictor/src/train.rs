@@ -232,9 +232,9 @@ impl Windows {
         let bev = get("bev")?;
         // (n, 2 · cells²): the side is what the second dimension says.
         let bev_len = bev.dims().get(1).copied().unwrap_or(0);
-        let bev_cells = (1..=bev_len)
-            .find(|&k| 2 * k * k >= bev_len)
-            .filter(|&k| 2 * k * k == bev_len)
+        let side = (bev_len / 2).isqrt();
+        let bev_cells = (side > 0 && 2 * side * side == bev_len)
+            .then_some(side)
             .ok_or_else(|| {
                 err(format!(
                     "a BEV of {bev_len} values is not two square planes"
