@@ -29,6 +29,8 @@ use station_core::operator::Cohort;
 use crate::batch::available_threads;
 use crate::calibrate::{self, Calibration, CalibrationConfig, Evaluation};
 use crate::compare;
+use crate::diagnose::{self, DiagnoseConfig};
+use crate::tune;
 use crate::report::{self, DrivenPath};
 use crate::stats::{self, Analysis, RunRow};
 use crate::study::{self, Arm, StudyConfig, StudyRun};
@@ -72,14 +74,103 @@ enum Cmd {
     /// Fit the cohort's delay adaptation to the paper's DC results (Table
     /// VI) and write the calibrated cohort file.
     Calibrate(CalibrateArgs),
+    /// Where the steering effort comes from: DC and PTGC logged (road
+    /// wheels and operator's wheel by band, plan jumps, the tracker's
+    /// terms, time at the limit), and each DC lap's commands replayed
+    /// open-loop through PTGC.
+    Diagnose(DiagnoseArgs),
+    /// Drive one DC lap and write the commands as the vehicle received
+    /// them (`t_ns,envelope hex`), for open-loop replays and tests.
+    RecordCommands(RecordCommandsArgs),
+    /// Choose PTGC's tracker: a grid of gains in PTGC(CTRA) against DC,
+    /// with operators drawn from the cohort's ranges on generated loops
+    /// (never the cohort, never the test road).
+    TuneTracker(TuneArgs),
+}
+
+/// `ptgc-lab tune-tracker`'s flags: the grid is every combination.
+#[derive(Debug, Args)]
+struct TuneArgs {
+    /// k, 1/s.
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,1.5")]
+    gains: Vec<f64>,
+    /// k_yaw, s.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.1,0.2")]
+    yaw_damping: Vec<f64>,
+    /// Time constants of the steering low-pass, s.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.15")]
+    filters: Vec<f64>,
+    /// Stitching off and/or on (Apollo's 0.5 m / 2.5 m).
+    #[arg(long, value_delimiter = ',', default_value = "false,true")]
+    stitching: Vec<bool>,
+    /// Generated loops, one drawn operator each.
+    #[arg(long, default_value_t = 6)]
+    roads: u32,
+    /// Loop delays (round trip), ms.
+    #[arg(long, value_delimiter = ',', default_value = "400,600,800,1000")]
+    levels: Vec<u64>,
+    /// Seed of the roads, the operators and the laps.
+    #[arg(long, default_value_t = 500)]
+    seed: u64,
+    /// Where the Markdown table goes (also printed).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Runs at once (default: the cores there are).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `ptgc-lab diagnose`'s flags.
+#[derive(Debug, Args)]
+struct DiagnoseArgs {
+    /// Participants of the cohort.
+    #[arg(long, value_delimiter = ',', default_value = "P1,P3,P5")]
+    participants: Vec<String>,
+    /// Loop delays (round trip), ms.
+    #[arg(long, value_delimiter = ',', default_value = "400,600,800,1000")]
+    levels: Vec<u64>,
+    /// PTGC's predictors.
+    #[arg(long, value_delimiter = ',', default_value = "ctra,mc")]
+    predictors: Vec<predictor::Choice>,
+    /// Seed of the laps.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where the Markdown table goes (also printed).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Runs at once (default: the cores there are).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `ptgc-lab record-commands`' flags.
+#[derive(Debug, Args)]
+struct RecordCommandsArgs {
+    /// The participant's name in the cohort.
+    #[arg(long, default_value = "P1")]
+    participant: String,
+    /// Constant loop delay (round trip, split evenly), ms.
+    #[arg(long, default_value_t = 600)]
+    delay_ms: u64,
+    /// Seed of the motor noise and the delay processes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Only the commands that arrived in the lap's first this many
+    /// seconds (default: all).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Where to write the commands.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// `ptgc-lab study`'s flags.
 #[derive(Debug, Args)]
 struct StudyArgs {
-    /// The arms: `ctra` (the paper's design with PTGC(CTRA)), `radio` (DC
-    /// and PTGC on the 180–550 ms radio delay), `trace=FILE` (on a one-way
-    /// delay trace, CSV `t_ms,delay_ms`).
+    /// The arms: `ctra` (the paper's design with PTGC(CTRA)), `mc` (the
+    /// same with the shipped learned MC), `radio` (DC and PTGC(CTRA) on the
+    /// 180–550 ms radio delay), `trace=FILE` (on a one-way delay trace, CSV
+    /// `t_ms,delay_ms`).
     #[arg(long, value_delimiter = ',', default_value = "ctra,radio")]
     arms: Vec<Arm>,
     /// Where runs.csv, report.md and the figures go.
@@ -238,7 +329,142 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             write_file(&args.out, &road.to_toml())
         }
         Cmd::Calibrate(args) => calibrate(args, network, cohort, cli.cohort.as_deref()),
+        Cmd::Diagnose(args) => diagnose(&args, network, &cohort),
+        Cmd::RecordCommands(args) => record_commands(&args, network, &cohort),
+        Cmd::TuneTracker(args) => tune_tracker(&args, cohort),
     }
+}
+
+fn diagnose(args: &DiagnoseArgs, network: RoadNetwork, cohort: &Cohort) -> anyhow::Result<()> {
+    let participants = args
+        .participants
+        .iter()
+        .map(|name| cohort.participant(name).cloned())
+        .collect::<Result<Vec<_>, _>>()?;
+    let predictors = args
+        .predictors
+        .iter()
+        .map(|&choice| {
+            let spec = PredictorArgs {
+                predictor: choice,
+                weights: None,
+            }
+            .spec()?;
+            Ok((choice.to_string().to_uppercase(), spec))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let config = DiagnoseConfig {
+        network,
+        participants,
+        levels_ms: args.levels.clone(),
+        predictors,
+        seed: args.seed,
+        threads: args.threads.unwrap_or_else(available_threads),
+    };
+    let cells = (config.levels_ms.len() * config.participants.len()) as u64;
+    let bar = progress_bar_of(cells, "diagnose", "participant-levels")?;
+    let started = std::time::Instant::now();
+    let rows = diagnose::diagnose(&config, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let text = format!(
+        "`ptgc-lab diagnose` on {}, participants {}, seed {}; means over the participants; {:.0} s\n\n{}",
+        config.network.name,
+        args.participants.join(", "),
+        args.seed,
+        started.elapsed().as_secs_f64(),
+        diagnose::format_rows(&rows)
+    );
+    print!("{text}");
+    match &args.out {
+        Some(path) => write_file(path, &text),
+        None => Ok(()),
+    }
+}
+
+fn tune_tracker(args: &TuneArgs, cohort: Cohort) -> anyhow::Result<()> {
+    let base = crate::Tracker::shipped();
+    let mut candidates = Vec::new();
+    for &gain in &args.gains {
+        for &yaw_damping in &args.yaw_damping {
+            for &steer_filter in &args.filters {
+                for &stitch in &args.stitching {
+                    let stanley = vehicle_control::stanley::StanleyConfig {
+                        gain,
+                        yaw_damping,
+                        steer_filter,
+                        ..base.stanley
+                    };
+                    vehicle_control::stanley::Stanley::new(stanley)
+                        .with_context(|| format!("k {gain}, k_yaw {yaw_damping}, filter {steer_filter}"))?;
+                    let name = format!(
+                        "k {gain}, k_yaw {yaw_damping} s, filter {steer_filter} s, {}",
+                        if stitch { "stitched" } else { "re-anchored" }
+                    );
+                    let stitching = stitch.then(vehicle_control::agent::Stitching::default);
+                    candidates.push((name, crate::Tracker { stanley, stitching }));
+                }
+            }
+        }
+    }
+    let config = tune::SweepConfig {
+        candidates,
+        roads: args.roads,
+        levels_ms: args.levels.clone(),
+        cohort,
+        seed: args.seed,
+        threads: args.threads.unwrap_or_else(available_threads),
+    };
+    let laps = (config.candidates.len() + 1) * config.roads as usize * config.levels_ms.len();
+    let bar = progress_bar(laps as u64, "tune-tracker")?;
+    let started = std::time::Instant::now();
+    let (scores, dc) = tune::sweep(&config, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let text = format!(
+        "`ptgc-lab tune-tracker`: PTGC(CTRA) against DC, {} generated loops (seed {} + r) each with an operator drawn from the cohort's ranges, at {} ms; {laps} laps in {:.0} s\n\n{}",
+        args.roads,
+        args.seed,
+        args.levels
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        started.elapsed().as_secs_f64(),
+        tune::format_scores(&scores, dc)
+    );
+    print!("{text}");
+    match &args.out {
+        Some(path) => write_file(path, &text),
+        None => Ok(()),
+    }
+}
+
+fn record_commands(
+    args: &RecordCommandsArgs,
+    network: RoadNetwork,
+    cohort: &Cohort,
+) -> anyhow::Result<()> {
+    let participant = cohort.participant(&args.participant)?.clone();
+    let config = RunConfig {
+        network,
+        seed: args.seed,
+        ..RunConfig::paper(
+            ControlMode::Dc,
+            Duration::from_millis(args.delay_ms),
+            participant,
+        )
+    };
+    let (result, _, mut arrivals) = diagnose::run_logged(&config)?;
+    print_lap(&config, &result);
+    if let Some(seconds) = args.seconds {
+        arrivals.retain(|a| a.t_ns as f64 <= seconds * 1e9);
+    }
+    let header = format!(
+        "Commands as the vehicle received them: {} in DC at {} ms on {}, seed {} (`ptgc-lab record-commands`).\nt_ns (simulated time from the start), the command's protocol envelope in hex.",
+        args.participant, args.delay_ms, config.network.name, args.seed
+    );
+    diagnose::write_arrivals(&args.out, &header, &arrivals)?;
+    println!("{} commands written to {}", arrivals.len(), args.out.display());
+    Ok(())
 }
 
 fn compare_runs(args: &CompareArgs, network: &RoadNetwork, cohort: &Cohort) -> anyhow::Result<()> {
@@ -283,6 +509,17 @@ fn study(
         repetitions: args.repetitions,
         seed: args.seed,
         threads: args.threads.unwrap_or_else(available_threads),
+        mc: if args.arms.contains(&Arm::Mc) {
+            Some(
+                PredictorArgs {
+                    predictor: predictor::Choice::Learned(predictor::Kind::Mc),
+                    weights: None,
+                }
+                .spec()?,
+            )
+        } else {
+            None
+        },
     };
     let laps = study::schedule(&config)?.len();
     let bar = progress_bar(laps as u64, "study")?;
@@ -295,11 +532,45 @@ fn study(
     let rows: Vec<RunRow> = runs.iter().map(StudyRun::row).collect();
     let csv = args.out.join("runs.csv");
     stats::write_runs(&csv, &rows)?;
-    let analysis = Analysis::new(&rows, study::PREDICTOR)?;
-    let overall = stats::overall_by_participant(&rows, &analysis)?;
-    let paths = paths_at(&runs, &analysis, 800);
+    // One analysis and report per predictor of the design: CTRA's in
+    // report.md, the learned MC's in report-mc.md.
+    let mut written = Vec::new();
+    for (predictor, suffix) in [("ctra", ""), ("mc", "-mc")] {
+        let wanted = match predictor {
+            "ctra" => args.arms.contains(&Arm::Ctra),
+            _ => args.arms.contains(&Arm::Mc),
+        };
+        if wanted {
+            let path = study_report(&args, &config, from, &runs, &rows, predictor, suffix, seconds)?;
+            written.push(path.display().to_string());
+        }
+    }
+    println!(
+        "\n{laps} laps in {seconds:.0} s; {} and {} written",
+        csv.display(),
+        written.join(", ")
+    );
+    Ok(())
+}
+
+/// The analysis of `predictor`'s design in `rows`: `report{suffix}.md` and
+/// `figures{suffix}/` in the study's folder; its path.
+#[allow(clippy::too_many_arguments, reason = "the parts of one study")]
+fn study_report(
+    args: &StudyArgs,
+    config: &StudyConfig,
+    from: Option<&Path>,
+    runs: &[StudyRun],
+    rows: &[RunRow],
+    predictor: &str,
+    suffix: &str,
+    seconds: f64,
+) -> anyhow::Result<PathBuf> {
+    let analysis = Analysis::new(rows, predictor)?;
+    let overall = stats::overall_by_participant(rows, &analysis)?;
+    let paths = paths_at(runs, &analysis, 800, predictor);
     let figures = report::figures(
-        &args.out.join("figures"),
+        &args.out.join(format!("figures{suffix}")),
         &analysis,
         &overall,
         &config.network,
@@ -321,22 +592,22 @@ fn study(
         seed: args.seed,
         seconds,
     };
-    let text = report::markdown(&context, &rows, &analysis, &overall, &relative);
-    let report_path = args.out.join("report.md");
+    let text = report::markdown(&context, rows, &analysis, &overall, &relative);
+    let report_path = args.out.join(format!("report{suffix}.md"));
     std::fs::write(&report_path, &text)
         .with_context(|| format!("writing {}", report_path.display()))?;
     print!("{text}");
-    println!(
-        "\n{laps} laps in {seconds:.0} s; {} and {} written",
-        csv.display(),
-        report_path.display()
-    );
-    Ok(())
+    Ok(report_path)
 }
 
-/// DC's and PTGC's path at `delay_ms` of the first participant the
-/// analysis kept, first repetition (the paper's Fig. 9).
-fn paths_at(runs: &[StudyRun], analysis: &Analysis, delay_ms: u64) -> Vec<DrivenPath> {
+/// DC's and PTGC's (with `predictor`) path at `delay_ms` of the first
+/// participant the analysis kept, first repetition (the paper's Fig. 9).
+fn paths_at(
+    runs: &[StudyRun],
+    analysis: &Analysis,
+    delay_ms: u64,
+    predictor: &str,
+) -> Vec<DrivenPath> {
     let Some(who) = analysis.participants.first() else {
         return Vec::new();
     };
@@ -345,6 +616,7 @@ fn paths_at(runs: &[StudyRun], analysis: &Analysis, delay_ms: u64) -> Vec<Driven
             &r.job.participant.name == who
                 && r.job.repetition == 0
                 && r.job.delay.constant_ms() == Some(delay_ms)
+                && (r.job.mode == ControlMode::Dc || r.job.predictor.name() == predictor)
         })
         .map(|r| DrivenPath {
             label: format!("{:?} ({who})", r.job.mode).to_uppercase(),
@@ -550,6 +822,11 @@ fn print_lap(config: &RunConfig, result: &RunResult) {
         at(0.95),
         at(1.0),
         result.rejected,
+    );
+    println!(
+        "the operator's perceived lag: steering {:.0} ms, pedals {:.0} ms (means over the lap)",
+        result.perceived_lag.0 * 1e3,
+        result.perceived_lag.1 * 1e3
     );
     let invalid = m.invalid();
     if invalid.is_empty() {

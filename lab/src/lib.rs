@@ -16,17 +16,20 @@ pub mod calibrate;
 pub mod cli;
 pub mod compare;
 pub mod dataset;
+pub mod diagnose;
 pub mod fig4;
 pub mod predict_cli;
 pub mod report;
 pub mod stats;
 pub mod study;
 pub mod table;
+pub mod tune;
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use diagnose::{Arrival, SteeringLog};
 use nalgebra::Point2;
 use netem::delay::{DelayProcess, DelaySpec};
 use predictor::{Fallback, FallbackNotices, Learned};
@@ -39,11 +42,11 @@ use station_core::metrics::{LapMetrics, LapRecorder, Sample};
 use station_core::operator::{KnownCar, Participant, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
 use vehicle_control::PlanarState;
-use vehicle_control::agent::{Accepted, AgentConfig, AgentCore, Boot};
+use vehicle_control::agent::{Accepted, AgentConfig, AgentCore, Boot, Stitching};
 use vehicle_control::aligner::HistoryError;
 use vehicle_control::bev::{Bev, BevConfig};
 use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor, PredictorInput};
-use vehicle_control::stanley::StanleyError;
+use vehicle_control::stanley::{StanleyConfig, StanleyError};
 use vehicle_control::vehicle::CarState;
 use vehicle_control::vehicle_clock;
 use vehicle_sim::bev::BevRasterizer;
@@ -76,6 +79,38 @@ pub struct RunConfig {
     pub time_limit: f64,
     /// What predicts the operator's trajectory for PTGC.
     pub predictor: PredictorSpec,
+    /// PTGC's tracker.
+    pub tracker: Tracker,
+    /// How long the operator drives in the run's condition before the
+    /// scored lap, s: it learns the lags it perceives
+    /// ([`station_core::operator::SimulatedOperator::trained_by`]); the car
+    /// then starts the lap afresh. 0: no training.
+    pub training_s: f64,
+}
+
+/// The default training drive before every lap, s: with the operator's
+/// 20 s memory of its internal models, long enough for the lag it
+/// perceives to settle (`research/ptgc-steering-effort.md`: 10–30 s).
+pub const TRAINING_S: f64 = 30.0;
+
+/// PTGC's tracker: the Stanley law's parameters and whether plans are
+/// stitched.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tracker {
+    /// The law.
+    pub stanley: StanleyConfig,
+    /// Plans stitched to the previous one, or anchored at the car's state.
+    pub stitching: Option<Stitching>,
+}
+
+impl Tracker {
+    /// The vehicle's defaults, as `vehicle-agent` runs them.
+    pub fn shipped() -> Self {
+        Self {
+            stanley: StanleyConfig::for_vehicle(&SimConfig::default().vehicle),
+            stitching: AgentConfig::STITCHING,
+        }
+    }
 }
 
 /// The predictor of a run.
@@ -89,6 +124,14 @@ pub enum PredictorSpec {
 }
 
 impl PredictorSpec {
+    /// Its name in results: `ctra`, or the learned model's (`mc`, `m`, `c`).
+    pub fn name(&self) -> String {
+        match self {
+            Self::Ctra => "ctra".to_owned(),
+            Self::Learned(l) => l.model().config().kind.name().to_owned(),
+        }
+    }
+
     /// Whether the vehicle must scan its LiDAR for it.
     fn needs_bev(&self) -> bool {
         matches!(self, Self::Learned(l) if l.model().config().kind.context())
@@ -115,6 +158,8 @@ impl RunConfig {
             control_hz: 20,
             time_limit: 300.0,
             predictor: PredictorSpec::Ctra,
+            tracker: Tracker::shipped(),
+            training_s: TRAINING_S,
         }
     }
 }
@@ -166,6 +211,9 @@ pub struct RunResult {
     pub fallbacks: u64,
     /// Where the rear axle went, every [`PATH_PERIOD_S`].
     pub path: Vec<Point2<f64>>,
+    /// The lags the operator perceived over the lap (its steering's, its
+    /// pedals'), s: the means of its estimates at every command.
+    pub perceived_lag: (f64, f64),
 }
 
 /// The period of [`RunResult::path`], s.
@@ -229,21 +277,29 @@ fn tilt(s: &VehicleSnapshot) -> f64 {
 
 /// Runs one lap.
 pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
-    let (predictor, fallbacks) = match &config.predictor {
+    let (predictor, fallbacks) = predictor_of(config);
+    let mut lap = LockStep::trained(config, predictor)?;
+    lap.drive(config)?;
+    Ok(lap.result(fallbacks.as_deref()))
+}
+
+/// The predictor `config` asks for (`None`: CTRA) and, for a learned one,
+/// its hand-overs to CTRA.
+fn predictor_of(
+    config: &RunConfig,
+) -> (
+    Option<Box<dyn Predictor + Send>>,
+    Option<Arc<FallbackNotices>>,
+) {
+    match &config.predictor {
         PredictorSpec::Ctra => (None, None),
         PredictorSpec::Learned(learned) => {
             let params = SimConfig::default().vehicle;
             let f = Fallback::new((**learned).clone(), Ctra::for_vehicle(&params));
             let notices = f.notices();
-            (
-                Some(Box::new(f) as Box<dyn Predictor + Send>),
-                Some(notices),
-            )
+            (Some(Box::new(f)), Some(notices))
         }
-    };
-    let mut lap = LockStep::new(config, predictor, config.predictor.needs_bev())?;
-    lap.drive(config)?;
-    Ok(lap.result(fallbacks.as_deref()))
+    }
 }
 
 /// One input the predictor was given, with the BEV beside it pooled to
@@ -349,9 +405,47 @@ struct LockStep {
     sensors: Option<Sensors>,
     /// Every published state, where a capture wants them.
     states: Option<Vec<(u64, PlanarState)>>,
+    /// The steering and the tracker's decisions, where a diagnosis wants
+    /// them.
+    log: Option<SteeringLog>,
+    /// Every command as the vehicle received it, where a replay wants them.
+    arrivals: Option<Vec<Arrival>>,
+    /// Commands to receive instead of the station's (an open-loop replay:
+    /// nobody drives).
+    replay: Option<VecDeque<Arrival>>,
+    /// Sums of the operator's lag estimates (steering, pedals) and their
+    /// count.
+    lag_sums: (f64, f64, u32),
 }
 
 impl LockStep {
+    /// A lap whose operator has first driven `config.training_s` in the
+    /// same condition (the road from its start, the same framework, delay
+    /// and predictor, a predictor of its own), keeping only what it learned
+    /// of the lags; `predictor` (CTRA for `None`) plans the scored lap.
+    fn trained(
+        config: &RunConfig,
+        predictor: Option<Box<dyn Predictor + Send>>,
+    ) -> Result<Self, LabError> {
+        let bev = config.predictor.needs_bev();
+        let mut lap = Self::new(config, predictor, bev)?;
+        if config.training_s > 0.0 {
+            let training_config = RunConfig {
+                // Other noise and delays than the scored lap's.
+                seed: config.seed ^ 0x7ea1_0000,
+                ..config.clone()
+            };
+            let mut training = Self::new(&training_config, predictor_of(config).0, bev)?;
+            training.claim(config.mode)?;
+            while training.sim.time() < config.training_s {
+                training.step()?;
+            }
+            let learned = std::mem::replace(&mut lap.operator, training.operator);
+            lap.operator = learned.trained_by(&lap.operator);
+        }
+        Ok(lap)
+    }
+
     /// `predictor` replaces CTRA; `bev`: scan the LiDAR for it.
     fn new(
         config: &RunConfig,
@@ -381,6 +475,12 @@ impl LockStep {
         let core = AgentCore::new(
             AgentConfig {
                 mode: config.mode,
+                stanley: StanleyConfig {
+                    max_steer: params.max_steer,
+                    wheelbase: params.wheelbase,
+                    ..config.tracker.stanley
+                },
+                stitching: config.tracker.stitching,
                 ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
             },
             // Lock-step runs are reproducible: a fixed boot.
@@ -420,6 +520,10 @@ impl LockStep {
                 scanned: None,
             }),
             states: None,
+            log: None,
+            arrivals: None,
+            replay: None,
+            lag_sums: (0.0, 0.0, 0),
             sim,
         })
     }
@@ -441,6 +545,11 @@ impl LockStep {
             sim_time: self.sim.time(),
             path: self.path,
             fallbacks: fallbacks.map_or(0, FallbackNotices::count),
+            perceived_lag: {
+                let (steering, pedals, n) = self.lag_sums;
+                let n = f64::from(n.max(1));
+                (steering / n, pedals / n)
+            },
         }
     }
 
@@ -457,7 +566,12 @@ impl LockStep {
 
     /// Simulated time since the start, ns.
     fn t_ns(&self) -> u64 {
-        self.step * (1_000_000_000 / u64::from(self.sim.config().physics_hz))
+        self.step * self.physics_step_ns()
+    }
+
+    /// One physics step, ns.
+    fn physics_step_ns(&self) -> u64 {
+        1_000_000_000 / u64::from(self.sim.config().physics_hz)
     }
 
     /// The station claims control and sets the framework.
@@ -496,17 +610,49 @@ impl LockStep {
         if self.step % self.period == self.period / 3 {
             self.station_commands(t, station_now);
         }
-        let out = self
-            .core
-            .control(now, &car, 1.0 / f64::from(self.sim.config().physics_hz));
+        let physics_hz = f64::from(self.sim.config().physics_hz);
+        let out = self.core.control(now, &car, 1.0 / physics_hz);
         self.sim.step(out.controls);
+        if let Some(log) = &mut self.log {
+            let steer = self.sim.snapshot().steer;
+            log.physics_hz = physics_hz;
+            log.road_wheel.push(steer);
+            if steer.abs() >= 0.999 * self.sim.config().vehicle.max_steer {
+                log.at_limit += 1;
+            }
+            if let Some(tracking) = out.tracking {
+                log.heading_terms.push(tracking.heading_term);
+                log.crosstrack_terms.push(tracking.crosstrack_term);
+            }
+        }
         self.record_lap();
         self.step += 1;
         Ok(())
     }
 
+    /// The next command that reaches the vehicle at `t`, with its uplink
+    /// delay (0 in a replay).
+    fn next_command(&mut self, t: u64) -> Option<(Command, Duration)> {
+        let received = match &mut self.replay {
+            Some(replay) => replay
+                .front()
+                .is_some_and(|a| a.t_ns <= t)
+                .then(|| replay.pop_front())
+                .flatten()
+                .map(|a| (a.command, Duration::ZERO)),
+            None => self.up.receive(t),
+        };
+        if let (Some(arrivals), Some((command, _))) = (&mut self.arrivals, &received) {
+            arrivals.push(Arrival {
+                t_ns: t,
+                command: command.clone(),
+            });
+        }
+        received
+    }
+
     fn vehicle_takes_commands(&mut self, t: u64, now: VehicleStamp) {
-        while let Some((command, uplink)) = self.up.receive(t) {
+        while let Some((command, uplink)) = self.next_command(t) {
             let held = command.echo.map_or(Duration::ZERO, |e| e.held);
             self.bev();
             match self.core.on_command(&command, now) {
@@ -516,9 +662,17 @@ impl LockStep {
                 }) => {
                     let bev = self.sensors.as_ref().map(|s| &s.bev);
                     let predicted = plan.predict(&mut *self.predictor, bev);
+                    let before = self.core.preview(now);
                     // A failed plan is counted by the core; the command
                     // drives the car all the same.
                     let _ = self.core.take_plan(plan, predicted);
+                    if let (Some(log), Some(before), Some(after)) =
+                        (&mut self.log, before, self.core.preview(now))
+                    {
+                        let moved = (after.x - before.x).hypot(after.y - before.y);
+                        log.plan_jumps
+                            .push((moved, road::wrap_angle(after.yaw - before.yaw)));
+                    }
                     let downlink = self
                         .state_delays
                         .iter()
@@ -549,12 +703,25 @@ impl LockStep {
     }
 
     fn station_commands(&mut self, t: u64, station_now: StationStamp) {
+        if self.replay.is_some() {
+            return;
+        }
         let view = self.station.view();
         let input = self
             .operator
             .step(station_now.as_nanos() as f64 * 1e-9, view.as_ref());
+        let lags = self.operator.lags();
+        self.lag_sums.0 += lags.steering();
+        self.lag_sums.1 += lags.pedals();
+        self.lag_sums.2 += 1;
         // Nothing to answer before the first state is on the screen.
         if view.is_some() {
+            let command_hz = 1e9 / (self.period as f64 * self.physics_step_ns() as f64);
+            if let Some(log) = &mut self.log {
+                log.command_hz = command_hz;
+                log.operator_wheel
+                    .push(input.steering * self.sim.config().vehicle.max_steer);
+            }
             let command = self.station.command(&input, station_now, Buttons::DRIVING);
             self.up.send(t, command);
         }

@@ -6,12 +6,15 @@
 //! shuffled per participant, on the test road; a run is valid by the rules
 //! of §V-D. Further arms add tasks: `radio` (DC and PTGC on the paper's
 //! variable radio delay, 180–550 ms) and `trace=FILE` (DC and PTGC on a
-//! one-way delay trace replayed each way, named by its file stem). Every
-//! PTGC task of these arms uses CTRA, the predictor there is today.
+//! one-way delay trace replayed each way, named by its file stem), both
+//! with CTRA, and `mc` (PTGC with the shipped learned MC at 200 … 1000 ms,
+//! beside `ctra`'s tasks or with DC's own).
 //!
-//! The simulated operator does not learn, so the shuffled order changes
-//! only which seed each run gets; it is kept so that runs are seeded as
-//! the paper's schedule would have them. Results go to `runs.csv` (one row
+//! Every run starts with its own 30 s training drive in its condition
+//! ([`crate::RunConfig::training_s`]), and the operator's learned lags do
+//! not carry from run to run, so the shuffled order changes only which
+//! seed each run gets; it is kept so that runs are seeded as the paper's
+//! schedule would have them. Results go to `runs.csv` (one row
 //! per run, [`crate::stats::RunRow`]), from which [`crate::report`] makes
 //! the statistics and figures.
 
@@ -45,6 +48,9 @@ pub enum Arm {
     Radio,
     /// DC and PTGC(CTRA) on a delay trace.
     Trace(PathBuf),
+    /// PTGC with the learned MC at 200 … 1000 ms (and DC there, if `ctra`
+    /// does not drive it already).
+    Mc,
 }
 
 impl FromStr for Arm {
@@ -54,13 +60,10 @@ impl FromStr for Arm {
         match text.split_once('=') {
             None if text == "ctra" => Ok(Self::Ctra),
             None if text == "radio" => Ok(Self::Radio),
-            None if text == "mc" => Err(
-                "the arm mc needs the learned predictor, which this build does not have yet; arms: ctra, radio, trace=FILE"
-                    .to_owned(),
-            ),
+            None if text == "mc" => Ok(Self::Mc),
             Some(("trace", file)) if !file.is_empty() => Ok(Self::Trace(PathBuf::from(file))),
             _ => Err(format!(
-                "unknown arm {text:?}; arms: ctra, radio, trace=FILE (a CSV delay trace)"
+                "unknown arm {text:?}; arms: ctra, mc, radio, trace=FILE (a CSV delay trace)"
             )),
         }
     }
@@ -72,6 +75,7 @@ impl std::fmt::Display for Arm {
             Self::Ctra => f.write_str("ctra"),
             Self::Radio => f.write_str("radio"),
             Self::Trace(path) => write!(f, "trace={}", path.display()),
+            Self::Mc => f.write_str("mc"),
         }
     }
 }
@@ -91,13 +95,16 @@ pub struct StudyConfig {
     pub seed: u64,
     /// Runs at once.
     pub threads: usize,
+    /// The learned MC, for the arm `mc`.
+    pub mc: Option<PredictorSpec>,
 }
 
-/// One task: a framework at a delay.
+/// One task: a framework at a delay, PTGC with CTRA or with the learned MC.
 #[derive(Debug, Clone)]
 struct Task {
     mode: ControlMode,
     delay: Delay,
+    mc: bool,
 }
 
 /// A finished run: its job and what it gave.
@@ -118,7 +125,7 @@ impl StudyRun {
         RunRow {
             participant: self.job.participant.name.clone(),
             control: self.job.mode,
-            predictor: (self.job.mode == ControlMode::Ptgc).then(|| PREDICTOR.to_owned()),
+            predictor: (self.job.mode == ControlMode::Ptgc).then(|| self.job.predictor.name()),
             delay_ms: match self.job.delay.constant_ms() {
                 Some(ms) => stats::Delay::Constant(ms),
                 None => stats::Delay::Named(self.job.delay.label()),
@@ -138,11 +145,13 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
         [ControlMode::Dc, ControlMode::Ptgc].map(|mode| Task {
             mode,
             delay: delay.clone(),
+            mc: false,
         })
     };
     let mut tasks = vec![Task {
         mode: ControlMode::Dc,
         delay: Delay::ms(0),
+        mc: false,
     }];
     for arm in arms {
         match arm {
@@ -166,6 +175,18 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
                     spec: DelaySpec::Trace(trace),
                 }));
             }
+            Arm::Mc => {
+                for &ms in &LEVELS_MS {
+                    if !arms.contains(&Arm::Ctra) {
+                        tasks.push(both(Delay::ms(ms))[0].clone());
+                    }
+                    tasks.push(Task {
+                        mode: ControlMode::Ptgc,
+                        delay: Delay::ms(ms),
+                        mc: true,
+                    });
+                }
+            }
         }
     }
     Ok(tasks)
@@ -185,6 +206,15 @@ pub fn schedule(config: &StudyConfig) -> Result<Vec<(usize, Job)>, LabError> {
         ));
     }
     let tasks = tasks(&config.arms)?;
+    let mc = match (&config.mc, config.arms.contains(&Arm::Mc)) {
+        (Some(spec), _) => spec.clone(),
+        (None, false) => PredictorSpec::Ctra,
+        (None, true) => {
+            return Err(LabError::Config(
+                "the arm mc needs the learned MC's weights".to_owned(),
+            ));
+        }
+    };
     let mut jobs = Vec::new();
     for (i, participant) in config.cohort.participants.iter().enumerate() {
         let mut runs: Vec<(Task, u32)> = tasks
@@ -202,7 +232,11 @@ pub fn schedule(config: &StudyConfig) -> Result<Vec<(usize, Job)>, LabError> {
                     delay: task.delay,
                     repetition,
                     seed: config.seed.wrapping_mul(1_000_003) + (i * 1000 + order) as u64,
-                    predictor: PredictorSpec::Ctra,
+                    predictor: if task.mc {
+                        mc.clone()
+                    } else {
+                        PredictorSpec::Ctra
+                    },
                 },
             ));
         }
@@ -237,6 +271,7 @@ mod tests {
             repetitions: 3,
             seed: 7,
             threads: 1,
+            mc: None,
         }
     }
 
@@ -277,10 +312,15 @@ mod tests {
     fn arms_add_their_tasks_and_bad_arms_say_what_there_is() {
         let jobs = schedule(&config(vec![Arm::Radio])).unwrap();
         assert_eq!(jobs.len(), 9 * 3 * 3, "DC at 0 ms and DC, PTGC on radio");
-        let e = "mc".parse::<Arm>().unwrap_err();
-        assert!(e.contains("ctra, radio"), "{e}");
+        assert_eq!("mc".parse::<Arm>(), Ok(Arm::Mc));
+        let e = schedule(&config(vec![Arm::Mc])).unwrap_err().to_string();
+        assert!(e.contains("MC's weights"), "{e}");
+        let mut with_mc = config(vec![Arm::Ctra, Arm::Mc]);
+        with_mc.mc = Some(PredictorSpec::Ctra);
+        let jobs = schedule(&with_mc).unwrap();
+        assert_eq!(jobs.len(), 9 * 3 * 16, "the paper's 11 tasks and MC's 5");
         let e = "tarce=x.csv".parse::<Arm>().unwrap_err();
-        assert!(e.contains("unknown arm"), "{e}");
+        assert!(e.contains("unknown arm") && e.contains("ctra, mc, radio"), "{e}");
         let e = schedule(&config(vec![Arm::Trace("/nonexistent/t.csv".into())]))
             .unwrap_err()
             .to_string();

@@ -7,8 +7,11 @@
 //! - [`operator`]: the simulated operator (two-point visual model with
 //!   reaction time, neuromuscular lag, motor noise and a speed policy) and
 //!   its cohorts of participants;
+//! - [`lag`]: how late the car answers the operator's own actions, as the
+//!   operator learns it (a bank of internal models over candidate lags);
 //! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules.
 
+pub mod lag;
 pub mod metrics;
 pub mod operator;
 pub mod station;

@@ -34,9 +34,21 @@
 //!
 //! # Delay
 //!
-//! The station shows the loop delay t_d the vehicle measures (never which
-//! framework drives). Trained operators know it and adapt in four ways,
-//! each of which people under delay are known to show:
+//! The operator never reads the loop delay the station shows, nor which
+//! framework drives. It learns how late the car answers from what it sees
+//! (crossover model: people retune to the loop they experience; McRuer &
+//! Jex 1967): two banks of internal models over candidate lags
+//! ([`crate::lag`], after Miller & Elkind 1967), one for steering (the
+//! heading seen against its own steering, through the bicycle at the speed
+//! seen) and one for the pedals (the speed seen against its own throttle
+//! and brake), give a perceived lag τ_s and τ_p. Under DC both come out
+//! near the loop delay; under PTGC steering answers sooner, the pedals
+//! (passed through) do not. A participant learns them in a training drive
+//! before its scored runs ([`SimulatedOperator::trained_by`]). Each
+//! adaptation below is keyed on the lag of the loop it belongs to — the
+//! internal model, the steering gain and the far point on τ_s; the speed
+//! and the pedal gain on τ_p —, each of which people under delay are
+//! known to show:
 //!
 //! - **An internal model of the car** (a Smith predictor: Miall, Weir,
 //!   Wolpert & Stein 1993, "Is the cerebellum a Smith predictor?"; Voss &
@@ -44,27 +56,27 @@
 //!   tracking performance", where prediction time grows with the feedback
 //!   delay). The operator steers for where the car *will be* when the
 //!   command now sent acts, not where it is seen: from the pose on the
-//!   screen it runs a kinematic bicycle over β·t_d with the shown speed and
-//!   its own steering of the last t_d (the commands the shown state does
+//!   screen it runs a kinematic bicycle over β·τ_s with the shown speed and
+//!   its own steering of the last τ_s (the commands the shown state does
 //!   not yet reflect). The forward model is imperfect: it takes the car's
 //!   yaw response as 1 + ε of the true one, so its error grows about as
-//!   ε·t_d² — small at 200 ms, large at 1 s. Its estimate also wanders:
+//!   ε·τ_s² — small at 200 ms, large at 1 s. Its estimate also wanders:
 //!   the predicted heading carries a slowly varying error (an
 //!   Ornstein–Uhlenbeck process, 0.3 s time constant) whose size grows with
-//!   the horizon, σ_m·β·t_d — the remnant of McRuer's operator, which grows
+//!   the horizon, σ_m·β·τ_s — the remnant of McRuer's operator, which grows
 //!   with the delay it must bridge, and the "repetitive correction" the
 //!   paper names as the cause of the steering effort under delay.
 //! - **Gain regression** (McRuer & Krendel 1974, *Mathematical Models of
 //!   Human Pilot Behavior*, AGARDograph 188: the crossover frequency falls
-//!   about as 1/delay to keep the phase margin): steering and pedal gains
-//!   are divided by 1 + α·t_d.
+//!   about as 1/delay to keep the phase margin): the steering gains are
+//!   divided by 1 + α·τ_s, the pedal gain by 1 + α·τ_p.
 //! - **A longer preview** (Vozar & Tilbury, "Driver modeling for
 //!   teleoperation with time delay": the ratio of lead to proportional gain
-//!   rises with latency): the far point's headway grows to T_far + γ·t_d.
+//!   rises with latency): the far point's headway grows to T_far + γ·τ_s.
 //! - **Speed choice that keeps the car controllable** (Davis, Smyth &
 //!   McDowell 2010, IEEE T-RO 26(3); Li, Tang, Zheng, Jayakumar & Ersal
 //!   2022, Human Factors 64(3), who extend the two-point model with speed
-//!   control for teleoperation): the wanted speed is divided by 1 + κ·t_d.
+//!   control for teleoperation): the wanted speed is divided by 1 + κ·τ_p.
 //!
 //! α, β, ε, σ_m, γ and κ are per participant; `ptgc-lab calibrate` fits the
 //! cohort's to the paper's DC results (its Table VI), never to PTGC's.
@@ -81,6 +93,8 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use road::{Centerline, wrap_angle};
 use serde::{Deserialize, Serialize};
+
+use crate::lag::{LagBank, LagConfig, MAX_INPUTS};
 
 /// The driver's eye ahead of the rear axle, m.
 const EYE_FORWARD: f64 = 1.3;
@@ -145,12 +159,13 @@ pub struct Participant {
     pub error_tolerance: f64,
     /// How strongly an error above tolerance lowers the speed.
     pub caution: f64,
-    /// α: how strongly the loop delay the station shows lowers the gains,
-    /// 1/s: steering and pedal gains are divided by 1 + α·t_d.
+    /// α: how strongly the perceived lag lowers the gains, 1/s: steering
+    /// gains are divided by 1 + α·τ_s, the pedal gain by 1 + α·τ_p.
     pub delay_adaptation: f64,
     /// Pedal per m/s of speed error.
     pub pedal_gain: f64,
-    /// β: how much of the loop delay the internal model predicts ahead.
+    /// β: how much of the perceived steering lag τ_s the internal model
+    /// predicts ahead.
     pub prediction: f64,
     /// ε: the internal model's error in the car's yaw response (0: exact,
     /// 0.2: it expects 20 % more turning than the car gives).
@@ -158,10 +173,10 @@ pub struct Participant {
     /// σ_m: how far the internal model's heading estimate wanders, rad per
     /// second of prediction horizon.
     pub model_noise: f64,
-    /// γ: how much the far point's headway grows per second of loop delay.
+    /// γ: how much the far point's headway grows per second of τ_s.
     pub far_time_per_delay: f64,
-    /// κ: how strongly the loop delay lowers the wanted speed, 1/s: the
-    /// speed is divided by 1 + κ·t_d.
+    /// κ: how strongly the perceived pedal lag lowers the wanted speed,
+    /// 1/s: the speed is divided by 1 + κ·τ_p.
     pub speed_adaptation: f64,
 }
 
@@ -438,8 +453,6 @@ pub struct View {
     pub yaw: f64,
     /// Speed, m/s.
     pub speed: f64,
-    /// The loop delay shown, s (0 until one is known).
-    pub loop_delay: f64,
 }
 
 /// What the operator's hands and feet do.
@@ -463,7 +476,6 @@ struct Percept {
     /// Offset from the lane's centre, m (positive: left of it).
     lane_error: f64,
     speed: f64,
-    loop_delay: f64,
     /// The speed the road ahead allows at the preferred lateral acceleration.
     turn_speed: f64,
 }
@@ -477,7 +489,6 @@ impl Percept {
             far: self.far + wrap_angle(other.far - self.far) * f,
             lane_error: mix(self.lane_error, other.lane_error),
             speed: mix(self.speed, other.speed),
-            loop_delay: mix(self.loop_delay, other.loop_delay),
             turn_speed: mix(self.turn_speed, other.turn_speed),
         }
     }
@@ -502,6 +513,36 @@ pub struct SimulatedOperator {
     steer: f64,
     difficulty: f64,
     last_time: Option<f64>,
+    lags: LearnedLags,
+}
+
+/// What an operator has learned of how late the car answers it: the
+/// internal models of its steering and of its pedals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedLags {
+    steering: LagBank,
+    pedals: LagBank,
+}
+
+impl LearnedLags {
+    /// Nothing learned yet.
+    fn new() -> Self {
+        Self {
+            steering: LagBank::new(LagConfig::default(), 1),
+            pedals: LagBank::new(LagConfig::default(), 3),
+        }
+    }
+
+    /// The perceived steering lag τ_s, s (0 before any evidence: a driver
+    /// new to the car expects it to answer at once).
+    pub fn steering(&self) -> f64 {
+        self.steering.estimate().unwrap_or(0.0)
+    }
+
+    /// The perceived pedal lag τ_p, s (0 before any evidence).
+    pub fn pedals(&self) -> f64 {
+        self.pedals.estimate().unwrap_or(0.0)
+    }
 }
 
 impl SimulatedOperator {
@@ -528,7 +569,23 @@ impl SimulatedOperator {
             steer: 0.0,
             difficulty: 0.0,
             last_time: None,
+            lags: LearnedLags::new(),
         }
+    }
+
+    /// This operator as it comes from a training drive by `trained`: it
+    /// keeps the lags it learned there (and goes on learning), nothing else.
+    pub fn trained_by(mut self, trained: &SimulatedOperator) -> Self {
+        self.lags = LearnedLags {
+            steering: trained.lags.steering.carried(),
+            pedals: trained.lags.pedals.carried(),
+        };
+        self
+    }
+
+    /// What it has learned of the car's lags so far.
+    pub fn lags(&self) -> &LearnedLags {
+        &self.lags
     }
 
     /// The participant.
@@ -575,19 +632,42 @@ impl SimulatedOperator {
         }
         self.update_difficulty(&seen, dt);
         let (throttle, brake) = self.pedals(&seen);
-        DriverInput {
+        let input = DriverInput {
             steering: (self.steer / self.car.max_steer).clamp(-1.0, 1.0),
             throttle,
             brake,
-        }
+        };
+        self.learn_lags(now, &input, view);
+        input
     }
 
-    /// Where the internal model puts the car β·t_d after the pose on the
+    /// The internal models learn from what the hands and feet did now and
+    /// what the screen shows.
+    fn learn_lags(&mut self, now: f64, input: &DriverInput, view: Option<&View>) {
+        let mut steering = [0.0; MAX_INPUTS];
+        steering[0] = self.steer.tan() / self.car.wheelbase;
+        let speed = view.map_or(0.0, |v| v.speed.max(0.0));
+        self.lags.steering.observe(
+            now,
+            steering,
+            view.map(|v| v.yaw),
+            speed,
+            std::f64::consts::TAU,
+        );
+        let mut pedals = [0.0; MAX_INPUTS];
+        pedals[..3].copy_from_slice(&[input.throttle, input.brake, 1.0]);
+        self.lags
+            .pedals
+            .observe(now, pedals, view.map(|v| v.speed), 1.0, f64::INFINITY);
+    }
+
+    /// Where the internal model puts the car β·τ_s after the pose on the
     /// screen: a kinematic bicycle at the shown speed, steered as the hands
-    /// steered from `now − t_d` on (what the shown state does not reflect
+    /// steered from `now − τ_s` on (what the shown state does not reflect
     /// yet), with the yaw response off by ε.
     fn predicted_pose(&self, now: f64, view: &View) -> (Point2<f64>, f64) {
-        let horizon = (self.participant.prediction * view.loop_delay).min(MODEL_HORIZON_MAX_S);
+        let lag = self.lags.steering();
+        let horizon = (self.participant.prediction * lag).min(MODEL_HORIZON_MAX_S);
         let heading_error = self.participant.model_noise * horizon * self.drift;
         let yaw_gain =
             (1.0 + self.participant.model_error) * view.speed.max(0.0) / self.car.wheelbase;
@@ -595,7 +675,7 @@ impl SimulatedOperator {
         let mut t = 0.0;
         while t < horizon {
             let step = MODEL_STEP_S.min(horizon - t);
-            let steer = self.steered_at(now - view.loop_delay + t);
+            let steer = self.steered_at(now - lag + t);
             position += Vector2::new(yaw.cos(), yaw.sin()) * view.speed.max(0.0) * step;
             yaw += yaw_gain * steer.tan() * step;
             t += step;
@@ -625,7 +705,7 @@ impl SimulatedOperator {
         };
         let speed = view.speed.max(0.0);
         let far_time =
-            self.participant.far_time + self.participant.far_time_per_delay * view.loop_delay;
+            self.participant.far_time + self.participant.far_time_per_delay * self.lags.steering();
         let far_distance = (far_time * speed).max(FAR_MIN_DISTANCE);
         let preview = (TURN_PREVIEW_S * speed).max(TURN_PREVIEW_MIN_M);
         let tightest = (0..=10)
@@ -647,7 +727,6 @@ impl SimulatedOperator {
             far: angle_to(far_distance),
             lane_error: rear.offset - self.lane_offset,
             speed,
-            loop_delay: view.loop_delay,
             turn_speed: turn_speed.min(1e3),
         }
     }
@@ -668,7 +747,7 @@ impl SimulatedOperator {
         let p = &self.participant;
         if let Some(last) = &self.acted_on {
             let noise: f64 = StandardNormal.sample(&mut self.rng);
-            let gain = 1.0 / self.gain_care(seen);
+            let gain = 1.0 / self.gain_care(self.lags.steering());
             self.intended += gain
                 * (p.k_far * wrap_angle(seen.far - last.far)
                     + p.k_near * wrap_angle(seen.near - last.near)
@@ -691,9 +770,9 @@ impl SimulatedOperator {
         self.difficulty += (error - self.difficulty) * (1.0 - (-dt / tau).exp());
     }
 
-    /// The divisor of the gains for the delay shown in `seen`.
-    fn gain_care(&self, seen: &Percept) -> f64 {
-        1.0 + self.participant.delay_adaptation * seen.loop_delay
+    /// The divisor of a loop's gains for its perceived `lag`.
+    fn gain_care(&self, lag: f64) -> f64 {
+        1.0 + self.participant.delay_adaptation * lag
     }
 
     /// How far the difficulty is above the tolerance, in tolerances.
@@ -702,17 +781,18 @@ impl SimulatedOperator {
         (self.difficulty - tolerance).max(0.0) / tolerance
     }
 
-    /// The speed the operator wants now, for what was seen in `seen`.
-    fn wanted_speed(&self, seen: &Percept) -> f64 {
+    /// The speed the operator wants now, for what was seen in `seen`, with
+    /// the pedals' perceived lag `pedal_lag`.
+    fn wanted_speed(&self, seen: &Percept, pedal_lag: f64) -> f64 {
         let p = &self.participant;
-        let care = (1.0 + p.speed_adaptation * seen.loop_delay)
+        let care = (1.0 + p.speed_adaptation * pedal_lag)
             * (1.0 + p.caution * self.excess_difficulty());
         (p.cruise_speed.min(seen.turn_speed) / care).max(MIN_SPEED)
     }
 
     fn pedals(&self, seen: &Percept) -> (f64, f64) {
-        let error = self.wanted_speed(seen) - seen.speed;
-        let gain = self.participant.pedal_gain / self.gain_care(seen);
+        let error = self.wanted_speed(seen, self.lags.pedals()) - seen.speed;
+        let gain = self.participant.pedal_gain / self.gain_care(self.lags.pedals());
         let throttle = if error > -0.3 {
             (gain * error + 0.12).clamp(0.0, 1.0)
         } else {
@@ -802,7 +882,6 @@ mod tests {
             position: Point2::new(50.0, lane - 1.0),
             yaw: 0.0,
             speed: 8.0,
-            loop_delay: 0.0,
         };
         let reaction = operator.participant().reaction_time;
         let first = operator.step(0.0, Some(&view));
@@ -822,23 +901,22 @@ mod tests {
     fn it_slows_for_turns_ahead_and_when_driving_gets_hard() {
         let (operator, _) = straight_operator();
         let p = operator.participant().clone();
-        let seen = |turn_speed: f64, loop_delay: f64| Percept {
+        let seen = |turn_speed: f64| Percept {
             time: 0.0,
             near: 0.0,
             far: 0.0,
             lane_error: 0.0,
             speed: 0.0,
-            loop_delay,
             turn_speed,
         };
-        assert_eq!(operator.wanted_speed(&seen(1e3, 0.0)), p.cruise_speed);
-        assert_eq!(operator.wanted_speed(&seen(9.0, 0.0)), 9.0);
-        let delayed = operator.wanted_speed(&seen(1e3, 1.0));
+        assert_eq!(operator.wanted_speed(&seen(1e3), 0.0), p.cruise_speed);
+        assert_eq!(operator.wanted_speed(&seen(9.0), 0.0), 9.0);
+        let delayed = operator.wanted_speed(&seen(1e3), 1.0);
         let expected = p.cruise_speed / (1.0 + p.speed_adaptation);
         assert!((delayed - expected).abs() < 1e-9, "{delayed}");
         let mut hard = operator;
         hard.difficulty = 3.0 * p.error_tolerance;
-        let slower = hard.wanted_speed(&seen(1e3, 0.0));
+        let slower = hard.wanted_speed(&seen(1e3), 0.0);
         let expected = (p.cruise_speed / (1.0 + 2.0 * p.caution)).max(MIN_SPEED);
         assert!((slower - expected).abs() < 1e-9, "{slower}");
     }

@@ -227,7 +227,6 @@ impl StationCore {
             position: nalgebra::Point2::new(s.world_from_vehicle.x, s.world_from_vehicle.y),
             yaw: s.world_from_vehicle.yaw,
             speed: s.speed,
-            loop_delay: s.measured_delay.map_or(0.0, |d| d.as_secs_f64()),
         })
     }
 
@@ -330,10 +329,7 @@ mod tests {
             }
         );
         let view = station.view().unwrap();
-        assert_eq!(
-            (view.position.x, view.yaw, view.loop_delay),
-            (1.0, 0.5, 0.4)
-        );
+        assert_eq!((view.position.x, view.yaw), (1.0, 0.5));
         let c = station.command(&DriverInput::default(), at(5_030), Buttons::DRIVING);
         let echo = c.echo.unwrap();
         assert_eq!(echo.vehicle_stamp, VehicleStamp::from_nanos(100_000_000));

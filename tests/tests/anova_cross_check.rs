@@ -279,6 +279,7 @@ fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
         repetitions: 3,
         seed: 3,
         threads: 2,
+        mc: None,
     };
     let rows: Vec<RunRow> = run_study(&config, &|| {})
         .unwrap()

@@ -108,14 +108,17 @@ fn stanley_step(bencher: Bencher) {
         .unwrap()
         .world
         .in_frame_of(&aligned.anchor.world);
-    let stanley = Stanley::new(StanleyConfig::for_vehicle(&VehicleParams::default())).unwrap();
+    let mut stanley =
+        Stanley::new(StanleyConfig::for_vehicle(&VehicleParams::default())).unwrap();
     bencher.bench_local(|| {
         stanley
             .track(
                 black_box(&trajectory),
                 aligned.delay,
                 black_box(&now),
+                0.0,
                 &aligned.input,
+                0.005,
             )
             .unwrap()
     });

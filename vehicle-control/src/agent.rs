@@ -33,7 +33,7 @@ use crate::aligner::{
 use crate::bev::Bev;
 use crate::gate::{GateConfig, LeaseChange, SafetyGate};
 use crate::predictor::{CommandInput, Horizon, PredictError, Predictor, PredictorInput};
-use crate::stanley::{Stanley, StanleyConfig, StanleyError, sample};
+use crate::stanley::{Stanley, StanleyConfig, StanleyError, Tracking, sample};
 use crate::vehicle::{CarState, Controls, VehicleParams};
 
 /// What is new at every start of the vehicle's software. The caller draws
@@ -69,11 +69,43 @@ pub struct AgentConfig {
     pub gate: GateConfig,
     /// The tracker.
     pub stanley: StanleyConfig,
+    /// Whether a new plan keeps the previous plan's frame; `None`: every
+    /// plan starts from the car's recorded state at its anchor.
+    pub stitching: Option<Stitching>,
     /// The predictor's horizon (default 2 s at 0.1 s).
     pub horizon: Horizon,
 }
 
+/// Plans stitched to the previous one, as Apollo's planner does
+/// (`modules/planning/common/trajectory_stitcher.cc`): a new plan starts
+/// from where the previous plan had the car at the new plan's anchor
+/// instant, rather than from where the car was, so the reference does not
+/// jump by the tracking error at every plan (20 Hz); the controller closes
+/// that error. Only where the car was further from the previous plan than
+/// these limits (in the previous plan's frame there) is the plan anchored
+/// at the car's state again.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stitching {
+    /// Largest sideways offset kept, m (Apollo: 0.5 m).
+    pub lateral_m: f64,
+    /// Largest offset along the path kept, m (Apollo: 2.5 m).
+    pub longitudinal_m: f64,
+}
+
+impl Default for Stitching {
+    /// Apollo's limits: 0.5 m sideways, 2.5 m along.
+    fn default() -> Self {
+        Self {
+            lateral_m: 0.5,
+            longitudinal_m: 2.5,
+        }
+    }
+}
+
 impl AgentConfig {
+    /// Whether plans are stitched by default.
+    pub const STITCHING: Option<Stitching> = None;
+
     /// Defaults for `params`' car, starting in PTGC.
     pub fn for_vehicle(vehicle_id: Id, params: &VehicleParams) -> Self {
         Self {
@@ -82,6 +114,7 @@ impl AgentConfig {
             aligner: AlignerConfig::default(),
             gate: GateConfig::for_vehicle(params),
             stanley: StanleyConfig::for_vehicle(params),
+            stitching: Self::STITCHING,
             horizon: Horizon::default(),
         }
     }
@@ -174,6 +207,9 @@ pub struct Step {
     pub safety: SafetyState,
     /// The framework in use.
     pub mode: ControlMode,
+    /// In PTGC with a plan, what the tracker decided and why (before the
+    /// gate's limits).
+    pub tracking: Option<Tracking>,
 }
 
 /// The core.
@@ -192,6 +228,7 @@ pub struct AgentCore {
     plan_generation: u64,
     not_in_control: u64,
     plan_failures: u64,
+    stitched: u64,
     state_seq: u64,
     guidance_seq: u64,
 }
@@ -222,6 +259,7 @@ impl AgentCore {
             plan_generation: 0,
             not_in_control: 0,
             plan_failures: 0,
+            stitched: 0,
             state_seq: 0,
             guidance_seq: 0,
         })
@@ -267,6 +305,11 @@ impl AgentCore {
     /// Plans the predictor could not make, or made invalid.
     pub fn plan_failures(&self) -> u64 {
         self.plan_failures
+    }
+
+    /// Plans stitched to the plan before them ([`Stitching`]).
+    pub fn plans_stitched(&self) -> u64 {
+        self.stitched
     }
 
     /// The car's recorded state at `stamp` (interpolated), if the history
@@ -341,7 +384,11 @@ impl AgentCore {
             .map_err(PlanError::from)
             .and_then(|trajectories| Self::checked(&request, trajectories));
         match checked {
-            Ok(plan) => {
+            Ok(mut plan) => {
+                if let Some(pose) = self.stitched_anchor(&plan) {
+                    plan.anchor.world = pose;
+                    self.stitched += 1;
+                }
                 self.plan = Some(plan);
                 self.plan_published = false;
                 Ok(())
@@ -351,6 +398,25 @@ impl AgentCore {
                 Err(e)
             }
         }
+    }
+
+    /// Where the current plan had the car at `next`'s anchor instant, if
+    /// `next` is to be stitched to it: stitching is on, and the car was
+    /// within its limits of that pose.
+    fn stitched_anchor(&self, next: &Plan) -> Option<PlanarState> {
+        let limits = self.config.stitching?;
+        let plan = self.plan.as_ref()?;
+        let since = next.anchor.stamp.checked_since(plan.anchor.stamp)?;
+        let (point, _) = sample(&plan.trajectories[plan.chosen].points, since).ok()?;
+        let planned = PlanarState {
+            x: point.x,
+            y: point.y,
+            yaw: point.yaw,
+            speed: next.anchor.world.speed,
+        }
+        .from_frame_of(&plan.anchor.world);
+        let off = next.anchor.world.in_frame_of(&planned);
+        (off.y.abs() <= limits.lateral_m && off.x.abs() <= limits.longitudinal_m).then_some(planned)
     }
 
     /// The plan `trajectories` make, if they keep the protocol's rules for
@@ -398,6 +464,7 @@ impl AgentCore {
     fn forget_plan(&mut self) {
         self.latest = None;
         self.plan = None;
+        self.stanley.reset();
         self.plan_generation += 1;
     }
 
@@ -413,49 +480,73 @@ impl AgentCore {
     /// One control step of `dt` seconds at `now` for the car in `car`.
     pub fn control(&mut self, now: VehicleStamp, car: &CarState, dt: f64) -> Step {
         let mode = self.gate.mode();
-        let wanted = match (&self.latest, mode) {
-            (None, _) => Controls {
-                brake: 1.0,
-                ..Controls::default()
-            },
-            (Some(latest), ControlMode::Dc) => controls(&latest.input),
-            (Some(latest), ControlMode::Ptgc) => self.track(now, car, &latest.input),
+        let (wanted, tracking) = match (&self.latest, mode) {
+            (None, _) => (STOP, None),
+            (Some(latest), ControlMode::Dc) => (controls(&latest.input), None),
+            (Some(latest), ControlMode::Ptgc) => {
+                let pedals = latest.input;
+                let tracking = self.track(now, car, &pedals, dt);
+                (tracking.map_or(STOP, |t| t.controls), tracking)
+            }
         };
+        if tracking.is_none() {
+            // The tracker's filter starts afresh when it next steers.
+            self.stanley.reset();
+        }
         let out = self.gate.apply(now, wanted, car.world.speed, car.accel, dt);
         Step {
             controls: out.controls,
             safety: out.state,
             mode,
+            tracking,
         }
     }
 
     /// PTGC: the plan from its preview point at t_d = now − anchor; past
-    /// the horizon (only in a minimal-risk stop) its last point.
-    fn track(&self, now: VehicleStamp, car: &CarState, pedals: &CommandInput) -> Controls {
-        let Some(plan) = &self.plan else {
-            // No plan yet: none has come back, or every one failed.
-            return Controls {
-                steering: 0.0,
-                throttle: 0.0,
-                brake: 1.0,
-            };
-        };
-        let t_d = now
-            .checked_since(plan.anchor.stamp)
-            .unwrap_or(Duration::ZERO)
-            .min(self.config.horizon.duration());
+    /// the horizon (only in a minimal-risk stop) its last point. `None`
+    /// (stop) with no plan yet — none has come back, or every one failed —,
+    /// or should a validated plan within its horizon not track: stop
+    /// rather than guess.
+    fn track(
+        &mut self,
+        now: VehicleStamp,
+        car: &CarState,
+        pedals: &CommandInput,
+        dt: f64,
+    ) -> Option<Tracking> {
+        let plan = self.plan.as_ref()?;
         let current = car.world.in_frame_of(&plan.anchor.world);
         let trajectory = &plan.trajectories[plan.chosen];
-        match self.stanley.track(trajectory, t_d, &current, pedals) {
-            Ok(tracking) => tracking.controls,
-            // A validated plan within its horizon always tracks; should it
-            // not, stop rather than guess.
-            Err(_) => Controls {
-                steering: 0.0,
-                throttle: 0.0,
-                brake: 1.0,
-            },
-        }
+        let age = self.plan_age(plan, now);
+        self.stanley
+            .track(trajectory, age, &current, car.yaw_rate, pedals, dt)
+            .ok()
+    }
+
+    /// t_d of `plan` at `now`: how long ago its anchor was, within the
+    /// horizon.
+    fn plan_age(&self, plan: &Plan, now: VehicleStamp) -> Duration {
+        now.checked_since(plan.anchor.stamp)
+            .unwrap_or(Duration::ZERO)
+            .min(self.config.horizon.duration())
+    }
+
+    /// Where the newest plan's preview point is at `now`, in the world
+    /// frame (its speed the plan's there): what the tracker steers for.
+    pub fn preview(&self, now: VehicleStamp) -> Option<PlanarState> {
+        let plan = self.plan.as_ref()?;
+        let (point, _) = sample(
+            &plan.trajectories[plan.chosen].points,
+            self.plan_age(plan, now),
+        )
+        .ok()?;
+        let in_anchor = PlanarState {
+            x: point.x,
+            y: point.y,
+            yaw: point.yaw,
+            speed: point.speed,
+        };
+        Some(in_anchor.from_frame_of(&plan.anchor.world))
     }
 
     /// The state to publish at `now` for the car in `car`.
@@ -512,6 +603,13 @@ impl AgentCore {
         })
     }
 }
+
+/// Stopped: no steering, full brake.
+const STOP: Controls = Controls {
+    steering: 0.0,
+    throttle: 0.0,
+    brake: 1.0,
+};
 
 fn controls(input: &CommandInput) -> Controls {
     Controls {
@@ -628,6 +726,48 @@ mod tests {
         assert_eq!(core.safety(at(1000)), SafetyState::EStop, "latched");
         let step = core.control(at(1000), &car(5.0), 0.05);
         assert_eq!((step.controls.throttle, step.controls.brake), (0.0, 1.0));
+    }
+
+    #[test]
+    fn a_plan_is_stitched_to_the_one_before_only_within_the_limits() {
+        let tight = Stitching {
+            lateral_m: 1e-6,
+            longitudinal_m: 1e-6,
+        };
+        for (limits, stitched) in [(Stitching::default(), 1), (tight, 0)] {
+            let (mut core, s) = core_with("s");
+            core.config.stitching = Some(limits);
+            let mut ctra = Ctra::for_vehicle(&VehicleParams::default());
+            // Steering left: the plan from 600 ms turns away from the
+            // straight line the car drove (0.11 rad, 5.5 cm by 800 ms).
+            let first = core
+                .on_command(&command(s, 1, 600, 0.5, false), at(1000))
+                .unwrap();
+            let predicted = first.plan.predict(&mut ctra, None);
+            core.take_plan(first.plan, predicted).unwrap();
+            let planned = core.preview(at(800)).unwrap();
+            assert!(planned.yaw > 0.1 && planned.y > 0.05, "{planned:?}");
+            let second = core
+                .on_command(&command(s, 2, 800, 0.5, false), at(1000))
+                .unwrap();
+            let predicted = second.plan.predict(&mut ctra, None);
+            core.take_plan(second.plan, predicted).unwrap();
+            assert_eq!(core.plans_stitched(), stitched);
+            // The new plan starts where the old one had the car, or where
+            // the car was.
+            let start = core.preview(at(800)).unwrap();
+            let expected = if stitched == 1 {
+                planned
+            } else {
+                car(4.0).world
+            };
+            assert!(
+                (start.x - expected.x).abs() < 1e-9
+                    && (start.y - expected.y).abs() < 1e-9
+                    && (start.yaw - expected.yaw).abs() < 1e-9,
+                "{start:?} vs {expected:?}"
+            );
+        }
     }
 
     #[test]

@@ -16,9 +16,22 @@
 //! Signs: the vehicle frame is x forward, y left; e > 0 when the path lies
 //! to the left of the car's front axle, θ_e = θ_p − θ_v > 0 when the path
 //! heads further left than the car; positive δ steers left (the simulated
-//! car's yaw rate is then positive), so eq. 15 applies as written:
-//! δ = θ_e + arcsin(k·e / max(v, v_floor)), the arcsin argument clamped to
-//! [−1, 1] and δ to the car's steering range.
+//! car's yaw rate is then positive).
+//!
+//! The law is Stanley's as Hoffmann, Tomlin, Montemerlo & Thrun wrote it
+//! ("Autonomous automobile trajectory tracking for off-road driving", ACC
+//! 2007) rather than eq. 15's arcsin, whose slope is infinite as k·e/v → 1
+//! so that one large error drives the wheels to the stop:
+//!
+//! δ = θ_e + arctan(k·e / (k_soft + v)) + k_yaw·(r_traj − r) ,
+//!
+//! k_soft a softening speed (the law stays finite at a standstill), r_traj
+//! = v·κ the path's yaw rate at the preview point and r the car's, the
+//! yaw-rate damping that replaces the tyres' (which fades with speed).
+//! The angle asked for then passes a first-order low-pass (the "steering
+//! damping" of the same paper, as Autoware filters its output) and is
+//! clamped to the car's steering range. Small errors decay as in eq. 19,
+//! e ∝ e^{−k·v/(v + k_soft)·t}.
 
 use std::time::Duration;
 
@@ -48,10 +61,15 @@ pub enum Longitudinal {
 /// The tracker's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StanleyConfig {
-    /// k of eq. 14, 1/s: the lateral error decays as e^{−k t} (eq. 19).
+    /// k of eq. 14, 1/s: the lateral error decays about as e^{−k t} (eq. 19).
     pub gain: f64,
-    /// Speed below which eq. 14 uses this speed instead, m/s.
-    pub speed_floor: f64,
+    /// k_soft, m/s: the cross-track term is arctan(k·e / (k_soft + v)).
+    pub softening: f64,
+    /// k_yaw, s: road-wheel angle per rad/s of the path's yaw rate over the
+    /// car's.
+    pub yaw_damping: f64,
+    /// Time constant of the low-pass on the angle asked for, s (0: none).
+    pub steer_filter: f64,
     /// Largest road-wheel angle, rad (normalised steering 1).
     pub max_steer: f64,
     /// Distance from the rear axle to the front axle, m.
@@ -61,12 +79,17 @@ pub struct StanleyConfig {
 }
 
 impl StanleyConfig {
-    /// Defaults for `params`' car: k = 1.5 1/s, v_floor = 2 m/s,
-    /// operator's pedals passed through.
+    /// Defaults for `params`' car: k = 0.25 1/s, k_soft = 1 m/s, k_yaw =
+    /// 1.2 s, no low-pass (chosen by `ptgc-lab tune-tracker` on generated
+    /// loops with operators drawn from the cohort's ranges, never on the
+    /// test road or with the cohort: `lab/results/tracker/`), operator's
+    /// pedals passed through.
     pub fn for_vehicle(params: &VehicleParams) -> Self {
         Self {
-            gain: 1.5,
-            speed_floor: 2.0,
+            gain: 0.25,
+            softening: 1.0,
+            yaw_damping: 1.2,
+            steer_filter: 0.0,
             max_steer: params.max_steer,
             wheelbase: params.wheelbase,
             longitudinal: Longitudinal::PassThrough,
@@ -79,7 +102,7 @@ impl StanleyConfig {
 pub enum StanleyError {
     /// A parameter is out of range.
     #[error(
-        "bad tracker parameters: needs gain > 0, speed_floor > 0, 0 < max_steer < π/2, wheelbase > 0, finite pedal gain"
+        "bad tracker parameters: needs gain > 0, softening > 0, yaw_damping >= 0, steer_filter >= 0, 0 < max_steer < π/2, wheelbase > 0, finite pedal gain"
     )]
     Config,
     /// The trajectory has no points.
@@ -112,12 +135,20 @@ pub struct Tracking {
     pub lateral_error: f64,
     /// θ_e = θ_p − θ_v, rad.
     pub heading_error: f64,
+    /// The part of `steer` that answers the heading error, rad (before the
+    /// steering range's clamp).
+    pub heading_term: f64,
+    /// The part of `steer` that answers the lateral error, rad (before the
+    /// steering range's clamp).
+    pub crosstrack_term: f64,
 }
 
-/// The Stanley tracker.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The Stanley tracker, with its steering filter's state.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Stanley {
     config: StanleyConfig,
+    /// The filtered road-wheel angle last asked for, rad.
+    filtered: Option<f64>,
 }
 
 impl Stanley {
@@ -127,17 +158,23 @@ impl Stanley {
             Longitudinal::PassThrough => true,
             Longitudinal::FollowSpeed { gain } => gain.is_finite() && gain >= 0.0,
         };
+        let nonnegative = |v: f64| v.is_finite() && v >= 0.0;
         let ok = config.gain > 0.0
             && config.gain.is_finite()
-            && config.speed_floor > 0.0
-            && config.speed_floor.is_finite()
+            && config.softening > 0.0
+            && config.softening.is_finite()
+            && nonnegative(config.yaw_damping)
+            && nonnegative(config.steer_filter)
             && config.max_steer > 0.0
             && config.max_steer < std::f64::consts::FRAC_PI_2
             && config.wheelbase > 0.0
             && config.wheelbase.is_finite()
             && pedal_ok;
         if ok {
-            Ok(Self { config })
+            Ok(Self {
+                config,
+                filtered: None,
+            })
         } else {
             Err(StanleyError::Config)
         }
@@ -148,16 +185,24 @@ impl Stanley {
         &self.config
     }
 
+    /// Forgets the steering filter's state (a new plan after none).
+    pub fn reset(&mut self) {
+        self.filtered = None;
+    }
+
     /// Controls that follow `trajectory` (anchored at s(t − t_d), anchor
     /// frame) from the preview point at `delay` = t_d, for the car in state
-    /// `vehicle` (s(t), anchor frame). `operator` gives the pedals for
+    /// `vehicle` (s(t), anchor frame) turning at `yaw_rate` (rad/s), `dt`
+    /// seconds after the last call. `operator` gives the pedals for
     /// [`Longitudinal::PassThrough`] (its steering is not used).
     pub fn track(
-        &self,
+        &mut self,
         trajectory: &Trajectory,
         delay: Duration,
         vehicle: &PlanarState,
+        yaw_rate: f64,
         operator: &CommandInput,
+        dt: f64,
     ) -> Result<Tracking, StanleyError> {
         let c = &self.config;
         let (preview, curvature) = sample(&trajectory.points, delay)?;
@@ -169,9 +214,20 @@ impl Stanley {
         let normal = Vector2::new(-theta_p.sin(), theta_p.cos());
         let lateral_error = (path_front - car_front).dot(&normal);
         let heading_error = wrap_angle(theta_p - vehicle.yaw);
-        let speed = vehicle.speed.max(c.speed_floor);
-        let steer = (heading_error + (c.gain * lateral_error / speed).clamp(-1.0, 1.0).asin())
-            .clamp(-c.max_steer, c.max_steer);
+        let speed = vehicle.speed.max(0.0);
+        let crosstrack_term = (c.gain * lateral_error / (c.softening + speed)).atan();
+        let yaw_rate = if yaw_rate.is_finite() { yaw_rate } else { 0.0 };
+        let damping = c.yaw_damping * (preview.speed.max(0.0) * curvature - yaw_rate);
+        let law = heading_error + crosstrack_term + damping;
+        let filtered = match self.filtered {
+            Some(last) if c.steer_filter > 0.0 => {
+                last + (law - last) * (1.0 - (-dt.max(0.0) / c.steer_filter).exp())
+            }
+            _ => law,
+        }
+        .clamp(-c.max_steer, c.max_steer);
+        self.filtered = Some(filtered);
+        let steer = filtered;
         let (throttle, brake) = match c.longitudinal {
             Longitudinal::PassThrough => (operator.throttle, operator.brake),
             Longitudinal::FollowSpeed { gain } => {
@@ -190,6 +246,8 @@ impl Stanley {
             preview: Point2::new(preview.x, preview.y),
             lateral_error,
             heading_error,
+            heading_term: heading_error,
+            crosstrack_term,
         })
     }
 }
@@ -283,7 +341,9 @@ mod tests {
                     yaw: 0.0,
                     speed: 8.0,
                 },
+                0.0,
                 &PEDALS,
+                0.005,
             )
             .unwrap();
         assert!((out.preview.x - 3.6).abs() < 1e-12 && out.preview.y == 0.0);
@@ -293,7 +353,7 @@ mod tests {
     }
 
     #[test]
-    fn a_path_to_the_left_steers_left_by_eq_15() {
+    fn a_path_to_the_left_steers_left_by_hoffmanns_law() {
         let k = tracker().config().gain;
         let car = PlanarState {
             x: 2.0,
@@ -302,10 +362,10 @@ mod tests {
             speed: 8.0,
         };
         let out = tracker()
-            .track(&straight(8.0), Duration::from_millis(250), &car, &PEDALS)
+            .track(&straight(8.0), Duration::from_millis(250), &car, 0.0, &PEDALS, 0.005)
             .unwrap();
         assert!((out.lateral_error - 0.5).abs() < 1e-12);
-        assert!((out.steer - (k * 0.5 / 8.0).asin()).abs() < 1e-12);
+        assert!((out.steer - (k * 0.5 / 9.0).atan()).abs() < 1e-12);
         assert!(out.controls.steering > 0.0);
         // Heading: car pointing 0.1 rad right of the path, on it.
         let car = PlanarState {
@@ -315,13 +375,13 @@ mod tests {
             speed: 8.0,
         };
         let out = tracker()
-            .track(&straight(8.0), Duration::from_millis(250), &car, &PEDALS)
+            .track(&straight(8.0), Duration::from_millis(250), &car, 0.0, &PEDALS, 0.005)
             .unwrap();
         assert!((out.heading_error - 0.1).abs() < 1e-12);
         // Its front axle is right of the path too.
         let e = 2.9 * 0.1f64.sin();
         assert!((out.lateral_error - e).abs() < 1e-12);
-        assert!((out.steer - (0.1 + (k * e / 8.0).asin())).abs() < 1e-12);
+        assert!((out.steer - (0.1 + (k * e / 9.0).atan())).abs() < 1e-12);
     }
 
     #[test]
@@ -352,7 +412,7 @@ mod tests {
         };
         let delay = Duration::from_millis(500);
         let car = ctra(&start, 8.0 / radius, 0.0, 0.5);
-        let out = tracker().track(&trajectory, delay, &car, &PEDALS).unwrap();
+        let out = tracker().track(&trajectory, delay, &car, 0.0, &PEDALS, 0.005).unwrap();
         // The chord curvature of a 0.8 m segment of R = 17 m is 1/R to 1e-4.
         let kinematic = (2.9 / radius).atan();
         assert!(
@@ -361,6 +421,64 @@ mod tests {
             out.steer
         );
         assert!(out.lateral_error.abs() < 1e-3, "{}", out.lateral_error);
+    }
+
+    #[test]
+    fn yaw_rate_beyond_the_paths_is_damped() {
+        let config = StanleyConfig {
+            yaw_damping: 0.2,
+            ..StanleyConfig::for_vehicle(&VehicleParams::default())
+        };
+        let on_path = PlanarState {
+            x: 2.0,
+            y: 0.0,
+            yaw: 0.0,
+            speed: 8.0,
+        };
+        // On a straight path, turning left at 0.1 rad/s: steer right by k_yaw·r.
+        let out = Stanley::new(config)
+            .unwrap()
+            .track(&straight(8.0), Duration::from_millis(250), &on_path, 0.1, &PEDALS, 0.005)
+            .unwrap();
+        assert!((out.steer + 0.2 * 0.1).abs() < 1e-12, "{}", out.steer);
+    }
+
+    #[test]
+    fn the_low_pass_follows_a_step_with_its_time_constant_and_resets() {
+        let config = StanleyConfig {
+            steer_filter: 0.1,
+            ..StanleyConfig::for_vehicle(&VehicleParams::default())
+        };
+        let mut stanley = Stanley::new(config).unwrap();
+        let heading = |yaw| PlanarState {
+            x: 2.0,
+            y: 0.0,
+            yaw,
+            speed: 8.0,
+        };
+        let delay = Duration::from_millis(250);
+        let track = |stanley: &mut Stanley, yaw, dt| {
+            stanley
+                .track(&straight(8.0), delay, &heading(yaw), 0.0, &PEDALS, dt)
+                .unwrap()
+                .steer
+        };
+        // The first call has nothing to filter: on the path, 0.
+        assert_eq!(track(&mut stanley, 0.0, 0.005), 0.0);
+        // Then the car points 0.1 rad right: the law asks for about 0.1 rad
+        // more (θ_e plus the cross-track term of the front axle's offset).
+        let law = Stanley::new(StanleyConfig::for_vehicle(&VehicleParams::default()))
+            .unwrap()
+            .track(&straight(8.0), delay, &heading(-0.1), 0.0, &PEDALS, 0.005)
+            .unwrap()
+            .steer;
+        let after_tau = track(&mut stanley, -0.1, 0.1);
+        assert!(
+            (after_tau - law * (1.0 - (-1.0f64).exp())).abs() < 1e-12,
+            "{after_tau} of {law}"
+        );
+        stanley.reset();
+        assert!((track(&mut stanley, -0.1, 0.005) - law).abs() < 1e-12);
     }
 
     #[test]
@@ -373,7 +491,7 @@ mod tests {
             speed: 0.0,
         };
         let out = tracker()
-            .track(&straight(0.0), Duration::ZERO, &far_right, &PEDALS)
+            .track(&straight(0.0), Duration::ZERO, &far_right, 0.0, &PEDALS, 0.005)
             .unwrap();
         assert_eq!(out.steer, max);
         assert_eq!(out.controls.steering, 1.0);
@@ -382,7 +500,7 @@ mod tests {
             ..far_right
         };
         let out = tracker()
-            .track(&straight(0.0), Duration::ZERO, &far_left, &PEDALS)
+            .track(&straight(0.0), Duration::ZERO, &far_left, 0.0, &PEDALS, 0.005)
             .unwrap();
         assert_eq!(out.controls.steering, -1.0);
     }
@@ -393,7 +511,7 @@ mod tests {
             longitudinal: Longitudinal::FollowSpeed { gain: 0.5 },
             ..StanleyConfig::for_vehicle(&VehicleParams::default())
         };
-        let stanley = Stanley::new(config).unwrap();
+        let mut stanley = Stanley::new(config).unwrap();
         let slow = PlanarState {
             x: 0.0,
             y: 0.0,
@@ -401,12 +519,12 @@ mod tests {
             speed: 7.0,
         };
         let out = stanley
-            .track(&straight(8.0), Duration::ZERO, &slow, &PEDALS)
+            .track(&straight(8.0), Duration::ZERO, &slow, 0.0, &PEDALS, 0.005)
             .unwrap();
         assert_eq!((out.controls.throttle, out.controls.brake), (0.5, 0.0));
         let fast = PlanarState { speed: 9.0, ..slow };
         let out = stanley
-            .track(&straight(8.0), Duration::ZERO, &fast, &PEDALS)
+            .track(&straight(8.0), Duration::ZERO, &fast, 0.0, &PEDALS, 0.005)
             .unwrap();
         assert_eq!((out.controls.throttle, out.controls.brake), (0.0, 0.5));
     }
@@ -424,17 +542,17 @@ mod tests {
             points: vec![],
         };
         assert_eq!(
-            tracker().track(&empty, Duration::ZERO, &car, &PEDALS),
+            tracker().track(&empty, Duration::ZERO, &car, 0.0, &PEDALS, 0.005),
             Err(StanleyError::EmptyTrajectory)
         );
         assert!(matches!(
-            tracker().track(&straight(5.0), Duration::from_millis(2100), &car, &PEDALS),
+            tracker().track(&straight(5.0), Duration::from_millis(2100), &car, 0.0, &PEDALS, 0.005),
             Err(StanleyError::BeyondHorizon { .. })
         ));
         let mut backwards = straight(5.0);
         backwards.points.swap(3, 4);
         assert_eq!(
-            tracker().track(&backwards, Duration::ZERO, &car, &PEDALS),
+            tracker().track(&backwards, Duration::ZERO, &car, 0.0, &PEDALS, 0.005),
             Err(StanleyError::BadTrajectory)
         );
         let config = StanleyConfig {
