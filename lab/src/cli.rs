@@ -30,11 +30,11 @@ use crate::batch::available_threads;
 use crate::calibrate::{self, Calibration, CalibrationConfig, Evaluation};
 use crate::compare;
 use crate::diagnose::{self, DiagnoseConfig};
-use crate::tune;
 use crate::report::{self, DrivenPath};
 use crate::stats::{self, Analysis, RunRow};
 use crate::study::{self, Arm, StudyConfig, StudyRun};
 use crate::table::{TableConfig, format_table, run_table};
+use crate::tune;
 use crate::{PredictorSpec, RunConfig, RunResult};
 
 /// `ptgc-lab`'s flags.
@@ -394,8 +394,9 @@ fn tune_tracker(args: &TuneArgs, cohort: Cohort) -> anyhow::Result<()> {
                         steer_filter,
                         ..base.stanley
                     };
-                    vehicle_control::stanley::Stanley::new(stanley)
-                        .with_context(|| format!("k {gain}, k_yaw {yaw_damping}, filter {steer_filter}"))?;
+                    vehicle_control::stanley::Stanley::new(stanley).with_context(|| {
+                        format!("k {gain}, k_yaw {yaw_damping}, filter {steer_filter}")
+                    })?;
                     let name = format!(
                         "k {gain}, k_yaw {yaw_damping} s, filter {steer_filter} s, {}",
                         if stitch { "stitched" } else { "re-anchored" }
@@ -463,7 +464,11 @@ fn record_commands(
         args.participant, args.delay_ms, config.network.name, args.seed
     );
     diagnose::write_arrivals(&args.out, &header, &arrivals)?;
-    println!("{} commands written to {}", arrivals.len(), args.out.display());
+    println!(
+        "{} commands written to {}",
+        arrivals.len(),
+        args.out.display()
+    );
     Ok(())
 }
 
@@ -541,7 +546,9 @@ fn study(
             _ => args.arms.contains(&Arm::Mc),
         };
         if wanted {
-            let path = study_report(&args, &config, from, &runs, &rows, predictor, suffix, seconds)?;
+            let path = study_report(
+                &args, &config, from, &runs, &rows, predictor, suffix, seconds,
+            )?;
             written.push(path.display().to_string());
         }
     }

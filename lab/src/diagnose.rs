@@ -133,8 +133,7 @@ impl SteeringLog {
             let at = |q| station_core::metrics::percentile(&values, q).unwrap_or(0.0);
             (at(0.5), at(0.95))
         };
-        let mean_abs =
-            |v: &[f64]| v.iter().map(|x| x.abs()).sum::<f64>() / (v.len().max(1) as f64);
+        let mean_abs = |v: &[f64]| v.iter().map(|x| x.abs()).sum::<f64>() / (v.len().max(1) as f64);
         let (heading, crosstrack) = (
             mean_abs(&self.heading_terms),
             mean_abs(&self.crosstrack_terms),

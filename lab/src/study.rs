@@ -320,7 +320,10 @@ mod tests {
         let jobs = schedule(&with_mc).unwrap();
         assert_eq!(jobs.len(), 9 * 3 * 16, "the paper's 11 tasks and MC's 5");
         let e = "tarce=x.csv".parse::<Arm>().unwrap_err();
-        assert!(e.contains("unknown arm") && e.contains("ctra, mc, radio"), "{e}");
+        assert!(
+            e.contains("unknown arm") && e.contains("ctra, mc, radio"),
+            "{e}"
+        );
         let e = schedule(&config(vec![Arm::Trace("/nonexistent/t.csv".into())]))
             .unwrap_err()
             .to_string();

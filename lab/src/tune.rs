@@ -36,6 +36,9 @@ pub struct SweepConfig {
     pub threads: usize,
 }
 
+/// Mean TCT (s), D2C (m²) and SE (°).
+pub type Means = (f64, f64, f64);
+
 /// One candidate's figures.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CandidateScore {
@@ -44,7 +47,7 @@ pub struct CandidateScore {
     /// Mean improvement over DC, % (eq. 20 over TCT, D2C, SE, then laps).
     pub score: f64,
     /// Mean TCT (s), D2C (m²), SE (°) of its valid laps.
-    pub means: (f64, f64, f64),
+    pub means: Means,
     /// Laps driven validly, of all.
     pub valid: (usize, usize),
 }
@@ -70,17 +73,16 @@ fn laps(config: &SweepConfig) -> Vec<(RoadNetwork, Participant, u64)> {
 pub fn sweep(
     config: &SweepConfig,
     done: &(dyn Fn() + Sync),
-) -> Result<(Vec<CandidateScore>, (f64, f64, f64)), LabError> {
+) -> Result<(Vec<CandidateScore>, Means), LabError> {
     let laps = laps(config);
-    let lap_config = |(network, operator, ms): &(RoadNetwork, Participant, u64),
-                      mode,
-                      tracker| RunConfig {
-        network: network.clone(),
-        seed: config.seed,
-        tracker,
-        time_limit: 200.0,
-        ..RunConfig::paper(mode, Duration::from_millis(*ms), operator.clone())
-    };
+    let lap_config =
+        |(network, operator, ms): &(RoadNetwork, Participant, u64), mode, tracker| RunConfig {
+            network: network.clone(),
+            seed: config.seed,
+            tracker,
+            time_limit: 200.0,
+            ..RunConfig::paper(mode, Duration::from_millis(*ms), operator.clone())
+        };
     let mut jobs: Vec<(usize, Option<usize>)> = (0..laps.len()).map(|i| (i, None)).collect();
     for c in 0..config.candidates.len() {
         jobs.extend((0..laps.len()).map(|i| (i, Some(c))));
@@ -111,7 +113,7 @@ pub fn sweep(
 }
 
 /// Mean TCT, D2C, SE of the valid laps.
-fn means(runs: &[RunResult]) -> (f64, f64, f64) {
+fn means(runs: &[RunResult]) -> Means {
     let valid: Vec<_> = runs.iter().filter(|r| r.metrics.is_valid()).collect();
     let n = valid.len().max(1) as f64;
     let m = |f: &dyn Fn(&RunResult) -> f64| valid.iter().map(|r| f(r)).sum::<f64>() / n;
@@ -147,7 +149,7 @@ fn score(name: &str, dc: &[RunResult], ptgc: &[RunResult]) -> CandidateScore {
 }
 
 /// The scores as a Markdown table, best first, with DC's means.
-pub fn format_scores(scores: &[CandidateScore], dc: (f64, f64, f64)) -> String {
+pub fn format_scores(scores: &[CandidateScore], dc: Means) -> String {
     let mut sorted = scores.to_vec();
     sorted.sort_by(|a, b| b.score.total_cmp(&a.score));
     let mut out = String::from(

@@ -33,9 +33,10 @@ fn p1(mode: ControlMode, ms: u64) -> RunConfig {
 
 #[test]
 fn the_trackers_steering_effort_on_a_recorded_sequence_does_not_rise() {
-    let arrivals =
-        read_arrivals(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/p1-dc-600ms.commands"))
-            .unwrap();
+    let arrivals = read_arrivals(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/p1-dc-600ms.commands"),
+    )
+    .unwrap();
     assert!(arrivals.len() > 500, "{}", arrivals.len());
     let (_, dc) = replay(&p1(ControlMode::Dc, 600), &arrivals).unwrap();
     let (_, ptgc) = replay(&p1(ControlMode::Ptgc, 600), &arrivals).unwrap();

@@ -282,8 +282,9 @@ fn solve(
         }
         for row in col + 1..n {
             let f = a[row][col] / a[col][col];
-            for k in col..n {
-                a[row][k] -= f * a[col][k];
+            let pivot_row = a[col];
+            for (v, p) in a[row].iter_mut().zip(pivot_row).take(n).skip(col) {
+                *v -= f * p;
             }
             b[row] -= f * b[col];
         }
@@ -305,7 +306,8 @@ mod tests {
     fn estimated(lag: f64, gain: f64, seconds: f64) -> f64 {
         let mut bank = LagBank::new(LagConfig::default(), 1);
         let dt = 0.05;
-        let u = |t: f64| 0.1 * (0.7 * t).sin() + 0.05 * (2.3 * t + 1.0).sin() + 0.03 * (5.1 * t).sin();
+        let u =
+            |t: f64| 0.1 * (0.7 * t).sin() + 0.05 * (2.3 * t + 1.0).sin() + 0.03 * (5.1 * t).sin();
         let mut heading = 0.0;
         let mut history: VecDeque<(f64, f64)> = VecDeque::new();
         let steps = (seconds / dt) as usize;
@@ -358,7 +360,10 @@ mod tests {
         xx[1] = [1.0, 3.0, 0.0];
         let xy = [3.0, 5.0, 0.0];
         let b = solve(&xx, &xy, 2).unwrap();
-        assert!((b[0] - 0.8).abs() < 1e-4 && (b[1] - 1.4).abs() < 1e-4, "{b:?}");
+        assert!(
+            (b[0] - 0.8).abs() < 1e-4 && (b[1] - 1.4).abs() < 1e-4,
+            "{b:?}"
+        );
         assert_eq!(solve(&[[0.0; MAX_INPUTS]; MAX_INPUTS], &xy, 2), None);
     }
 }

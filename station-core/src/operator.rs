@@ -785,8 +785,8 @@ impl SimulatedOperator {
     /// the pedals' perceived lag `pedal_lag`.
     fn wanted_speed(&self, seen: &Percept, pedal_lag: f64) -> f64 {
         let p = &self.participant;
-        let care = (1.0 + p.speed_adaptation * pedal_lag)
-            * (1.0 + p.caution * self.excess_difficulty());
+        let care =
+            (1.0 + p.speed_adaptation * pedal_lag) * (1.0 + p.caution * self.excess_difficulty());
         (p.cruise_speed.min(seen.turn_speed) / care).max(MIN_SPEED)
     }
 

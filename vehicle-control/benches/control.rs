@@ -108,8 +108,7 @@ fn stanley_step(bencher: Bencher) {
         .unwrap()
         .world
         .in_frame_of(&aligned.anchor.world);
-    let mut stanley =
-        Stanley::new(StanleyConfig::for_vehicle(&VehicleParams::default())).unwrap();
+    let mut stanley = Stanley::new(StanleyConfig::for_vehicle(&VehicleParams::default())).unwrap();
     bencher.bench_local(|| {
         stanley
             .track(

@@ -362,7 +362,14 @@ mod tests {
             speed: 8.0,
         };
         let out = tracker()
-            .track(&straight(8.0), Duration::from_millis(250), &car, 0.0, &PEDALS, 0.005)
+            .track(
+                &straight(8.0),
+                Duration::from_millis(250),
+                &car,
+                0.0,
+                &PEDALS,
+                0.005,
+            )
             .unwrap();
         assert!((out.lateral_error - 0.5).abs() < 1e-12);
         assert!((out.steer - (k * 0.5 / 9.0).atan()).abs() < 1e-12);
@@ -375,7 +382,14 @@ mod tests {
             speed: 8.0,
         };
         let out = tracker()
-            .track(&straight(8.0), Duration::from_millis(250), &car, 0.0, &PEDALS, 0.005)
+            .track(
+                &straight(8.0),
+                Duration::from_millis(250),
+                &car,
+                0.0,
+                &PEDALS,
+                0.005,
+            )
             .unwrap();
         assert!((out.heading_error - 0.1).abs() < 1e-12);
         // Its front axle is right of the path too.
@@ -412,7 +426,9 @@ mod tests {
         };
         let delay = Duration::from_millis(500);
         let car = ctra(&start, 8.0 / radius, 0.0, 0.5);
-        let out = tracker().track(&trajectory, delay, &car, 0.0, &PEDALS, 0.005).unwrap();
+        let out = tracker()
+            .track(&trajectory, delay, &car, 0.0, &PEDALS, 0.005)
+            .unwrap();
         // The chord curvature of a 0.8 m segment of R = 17 m is 1/R to 1e-4.
         let kinematic = (2.9 / radius).atan();
         assert!(
@@ -438,7 +454,14 @@ mod tests {
         // On a straight path, turning left at 0.1 rad/s: steer right by k_yaw·r.
         let out = Stanley::new(config)
             .unwrap()
-            .track(&straight(8.0), Duration::from_millis(250), &on_path, 0.1, &PEDALS, 0.005)
+            .track(
+                &straight(8.0),
+                Duration::from_millis(250),
+                &on_path,
+                0.1,
+                &PEDALS,
+                0.005,
+            )
             .unwrap();
         assert!((out.steer + 0.2 * 0.1).abs() < 1e-12, "{}", out.steer);
     }
@@ -491,7 +514,14 @@ mod tests {
             speed: 0.0,
         };
         let out = tracker()
-            .track(&straight(0.0), Duration::ZERO, &far_right, 0.0, &PEDALS, 0.005)
+            .track(
+                &straight(0.0),
+                Duration::ZERO,
+                &far_right,
+                0.0,
+                &PEDALS,
+                0.005,
+            )
             .unwrap();
         assert_eq!(out.steer, max);
         assert_eq!(out.controls.steering, 1.0);
@@ -500,7 +530,14 @@ mod tests {
             ..far_right
         };
         let out = tracker()
-            .track(&straight(0.0), Duration::ZERO, &far_left, 0.0, &PEDALS, 0.005)
+            .track(
+                &straight(0.0),
+                Duration::ZERO,
+                &far_left,
+                0.0,
+                &PEDALS,
+                0.005,
+            )
             .unwrap();
         assert_eq!(out.controls.steering, -1.0);
     }
@@ -546,7 +583,14 @@ mod tests {
             Err(StanleyError::EmptyTrajectory)
         );
         assert!(matches!(
-            tracker().track(&straight(5.0), Duration::from_millis(2100), &car, 0.0, &PEDALS, 0.005),
+            tracker().track(
+                &straight(5.0),
+                Duration::from_millis(2100),
+                &car,
+                0.0,
+                &PEDALS,
+                0.005
+            ),
             Err(StanleyError::BeyondHorizon { .. })
         ));
         let mut backwards = straight(5.0);

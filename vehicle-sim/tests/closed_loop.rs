@@ -617,9 +617,7 @@ fn stop_when_commands_end(
 #[test]
 fn when_commands_stop_the_car_comes_to_rest_within_the_configured_distance() {
     use protocol::{ControlMode, SafetyState};
-    let config = vehicle_control::gate::GateConfig::for_vehicle(
-        &VehicleParams::default(),
-    );
+    let config = vehicle_control::gate::GateConfig::for_vehicle(&VehicleParams::default());
     for mode in [ControlMode::Ptgc, ControlMode::Dc] {
         let (speed, distance, states, on_road) = stop_when_commands_end(mode, 8.0);
         let bound = config.stop_distance(speed);
