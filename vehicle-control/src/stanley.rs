@@ -426,8 +426,9 @@ mod tests {
         };
         let delay = Duration::from_millis(500);
         let car = ctra(&start, 8.0 / radius, 0.0, 0.5);
+        // The car turns as the circle does: nothing for the yaw-rate damping.
         let out = tracker()
-            .track(&trajectory, delay, &car, 0.0, &PEDALS, 0.005)
+            .track(&trajectory, delay, &car, 8.0 / radius, &PEDALS, 0.005)
             .unwrap();
         // The chord curvature of a 0.8 m segment of R = 17 m is 1/R to 1e-4.
         let kinematic = (2.9 / radius).atan();
