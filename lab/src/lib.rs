@@ -83,7 +83,7 @@ pub struct RunConfig {
     pub tracker: Tracker,
     /// How long the operator drives in the run's condition before the
     /// scored lap, s: it learns the lags it perceives
-    /// ([`station_core::operator::SimulatedOperator::trained_by`]); the car
+    /// ([`station_core::operator::SimulatedOperator::keep_training`]); the car
     /// then starts the lap afresh. 0: no training.
     pub training_s: f64,
 }
@@ -440,8 +440,7 @@ impl LockStep {
             while training.sim.time() < config.training_s {
                 training.step()?;
             }
-            let learned = std::mem::replace(&mut lap.operator, training.operator);
-            lap.operator = learned.trained_by(&lap.operator);
+            lap.operator.keep_training(&training.operator);
         }
         Ok(lap)
     }

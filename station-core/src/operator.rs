@@ -44,7 +44,7 @@
 //! and brake), give a perceived lag τ_s and τ_p. Under DC both come out
 //! near the loop delay; under PTGC steering answers sooner, the pedals
 //! (passed through) do not. A participant learns them in a training drive
-//! before its scored runs ([`SimulatedOperator::trained_by`]). Each
+//! before its scored runs ([`SimulatedOperator::keep_training`]). Each
 //! adaptation below is keyed on the lag of the loop it belongs to — the
 //! internal model, the steering gain and the far point on τ_s; the speed
 //! and the pedal gain on τ_p —, each of which people under delay are
@@ -573,14 +573,13 @@ impl SimulatedOperator {
         }
     }
 
-    /// This operator as it comes from a training drive by `trained`: it
-    /// keeps the lags it learned there (and goes on learning), nothing else.
-    pub fn trained_by(mut self, trained: &SimulatedOperator) -> Self {
+    /// Takes what `trained` learned in a training drive: the lags (this
+    /// operator goes on learning them), nothing else.
+    pub fn keep_training(&mut self, trained: &SimulatedOperator) {
         self.lags = LearnedLags {
             steering: trained.lags.steering.carried(),
             pedals: trained.lags.pedals.carried(),
         };
-        self
     }
 
     /// What it has learned of the car's lags so far.

@@ -352,6 +352,21 @@ mod tests {
         assert_eq!((out.controls.throttle, out.controls.brake), (0.3, 0.1));
     }
 
+    /// The shipped tracker on an 8 m/s straight from 250 ms, for `car`
+    /// turning at no rate.
+    fn on_straight(car: &PlanarState) -> Tracking {
+        tracker()
+            .track(
+                &straight(8.0),
+                Duration::from_millis(250),
+                car,
+                0.0,
+                &PEDALS,
+                0.005,
+            )
+            .unwrap()
+    }
+
     #[test]
     fn a_path_to_the_left_steers_left_by_hoffmanns_law() {
         let k = tracker().config().gain;
@@ -361,16 +376,7 @@ mod tests {
             yaw: 0.0,
             speed: 8.0,
         };
-        let out = tracker()
-            .track(
-                &straight(8.0),
-                Duration::from_millis(250),
-                &car,
-                0.0,
-                &PEDALS,
-                0.005,
-            )
-            .unwrap();
+        let out = on_straight(&car);
         assert!((out.lateral_error - 0.5).abs() < 1e-12);
         assert!((out.steer - (k * 0.5 / 9.0).atan()).abs() < 1e-12);
         assert!(out.controls.steering > 0.0);
@@ -381,16 +387,7 @@ mod tests {
             yaw: -0.1,
             speed: 8.0,
         };
-        let out = tracker()
-            .track(
-                &straight(8.0),
-                Duration::from_millis(250),
-                &car,
-                0.0,
-                &PEDALS,
-                0.005,
-            )
-            .unwrap();
+        let out = on_straight(&car);
         assert!((out.heading_error - 0.1).abs() < 1e-12);
         // Its front axle is right of the path too.
         let e = 2.9 * 0.1f64.sin();
