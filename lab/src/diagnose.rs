@@ -173,7 +173,7 @@ pub struct Arrival {
 /// vehicle received it.
 pub fn run_logged(config: &RunConfig) -> Result<(RunResult, SteeringLog, Vec<Arrival>), LabError> {
     let (predictor, _) = crate::predictor_of(config);
-    let mut lap = LockStep::trained(config, predictor)?;
+    let mut lap = LockStep::trained(config, predictor, config.predictor.needs_bev())?;
     lap.log = Some(SteeringLog::default());
     lap.arrivals = Some(Vec::new());
     lap.drive(config)?;

@@ -278,7 +278,7 @@ fn tilt(s: &VehicleSnapshot) -> f64 {
 /// Runs one lap.
 pub fn run(config: &RunConfig) -> Result<RunResult, LabError> {
     let (predictor, fallbacks) = predictor_of(config);
-    let mut lap = LockStep::trained(config, predictor)?;
+    let mut lap = LockStep::trained(config, predictor, config.predictor.needs_bev())?;
     lap.drive(config)?;
     Ok(lap.result(fallbacks.as_deref()))
 }
@@ -343,9 +343,9 @@ impl Predictor for Capturing {
     }
 }
 
-/// One lap as [`run`] drives it (with CTRA), recording the predictor's
-/// inputs, the BEVs (pooled to `bev_cells` a side) and the states for a
-/// dataset.
+/// One lap as [`run`] drives it (with CTRA, after the same training
+/// drive), recording the predictor's inputs, the BEVs (pooled to
+/// `bev_cells` a side) and the states for a dataset.
 pub fn run_capturing(
     config: &RunConfig,
     bev_cells: usize,
@@ -356,7 +356,7 @@ pub fn run_capturing(
         cells: bev_cells,
         seen: seen.clone(),
     };
-    let mut lap = LockStep::new(config, Some(Box::new(capturing)), true)?;
+    let mut lap = LockStep::trained(config, Some(Box::new(capturing)), true)?;
     lap.states = Some(Vec::new());
     lap.drive(config)?;
     let states = lap.states.take().unwrap_or_default();
@@ -422,12 +422,13 @@ impl LockStep {
     /// A lap whose operator has first driven `config.training_s` in the
     /// same condition (the road from its start, the same framework, delay
     /// and predictor, a predictor of its own), keeping only what it learned
-    /// of the lags; `predictor` (CTRA for `None`) plans the scored lap.
+    /// of the lags; `predictor` (CTRA for `None`) plans the scored lap;
+    /// `bev`: scan the LiDAR for it.
     fn trained(
         config: &RunConfig,
         predictor: Option<Box<dyn Predictor + Send>>,
+        bev: bool,
     ) -> Result<Self, LabError> {
-        let bev = config.predictor.needs_bev();
         let mut lap = Self::new(config, predictor, bev)?;
         if config.training_s > 0.0 {
             let training_config = RunConfig {
@@ -435,7 +436,9 @@ impl LockStep {
                 seed: config.seed ^ 0x7ea1_0000,
                 ..config.clone()
             };
-            let mut training = Self::new(&training_config, predictor_of(config).0, bev)?;
+            let (training_predictor, _) = predictor_of(config);
+            let training_bev = config.predictor.needs_bev();
+            let mut training = Self::new(&training_config, training_predictor, training_bev)?;
             training.claim(config.mode)?;
             while training.sim.time() < config.training_s {
                 training.step()?;
