@@ -63,7 +63,7 @@ for participant in $participants; do
         fi
         predictor=""
         if [ "$mode" = ptgc ]; then predictor=ctra; fi
-        echo "$participant,$mode,$predictor,$delay,$repetition,$row,$valid" >>"$csv"
+        echo "$participant,$mode,$predictor,$delay,$((repetition + 1)),$row,$valid" >>"$csv"
         echo "network-study: $participant $preset $mode #$repetition: $row valid=$valid"
       done
     done

@@ -168,7 +168,7 @@ mod tests {
             control: ControlMode::Dc,
             predictor: None,
             delay_ms: stats::Delay::Constant(400),
-            repetition: 0,
+            repetition: 1,
             tct_s: tct,
             d2c_m2: 300.0,
             se_deg: 2.5,

@@ -14,7 +14,9 @@
 //! ([`crate::RunConfig::training_s`]), and the operator's learned lags do
 //! not carry from run to run, so the shuffled order changes only which
 //! seed each run gets; it is kept so that runs are seeded as the paper's
-//! schedule would have them. Results go to `runs.csv` (one row
+//! schedule would have them. The shuffle is `station_core::study`'s, the
+//! one `operator-station study` drives people through: participant P3 there
+//! gets the third participant's order here. Results go to `runs.csv` (one row
 //! per run, [`crate::stats::RunRow`]), from which [`crate::report`] makes
 //! the statistics and figures.
 
@@ -24,11 +26,9 @@ use std::str::FromStr;
 use netem::delay::DelaySpec;
 use netem::trace::Trace;
 use protocol::ControlMode;
-use rand::SeedableRng;
-use rand::rngs::StdRng;
-use rand::seq::SliceRandom;
 use road::RoadNetwork;
 use station_core::operator::Cohort;
+use station_core::study::shuffled;
 
 use crate::batch::{Delay, Job, run_batch};
 use crate::calibrate::LEVELS_MS;
@@ -130,7 +130,8 @@ impl StudyRun {
                 Some(ms) => stats::Delay::Constant(ms),
                 None => stats::Delay::Named(self.job.delay.label()),
             },
-            repetition: self.job.repetition,
+            // The job counts repetitions from 0, runs.csv from 1.
+            repetition: self.job.repetition + 1,
             tct_s: m.tct,
             d2c_m2: m.d2c,
             se_deg: m.se,
@@ -217,12 +218,8 @@ pub fn schedule(config: &StudyConfig) -> Result<Vec<(usize, Job)>, LabError> {
     };
     let mut jobs = Vec::new();
     for (i, participant) in config.cohort.participants.iter().enumerate() {
-        let mut runs: Vec<(Task, u32)> = tasks
-            .iter()
-            .flat_map(|t| (0..config.repetitions).map(move |r| (t.clone(), r)))
-            .collect();
-        let mut rng = StdRng::seed_from_u64(config.seed ^ (i as u64).wrapping_mul(0x9e37_79b9));
-        runs.shuffle(&mut rng);
+        // The same order as `operator-station study` gives participant i + 1.
+        let runs = shuffled(&tasks, config.repetitions, config.seed, i);
         for (order, (task, repetition)) in runs.into_iter().enumerate() {
             jobs.push((
                 order,
@@ -230,7 +227,7 @@ pub fn schedule(config: &StudyConfig) -> Result<Vec<(usize, Job)>, LabError> {
                     participant: participant.clone(),
                     mode: task.mode,
                     delay: task.delay,
-                    repetition,
+                    repetition: repetition - 1,
                     seed: config.seed.wrapping_mul(1_000_003) + (i * 1000 + order) as u64,
                     predictor: if task.mc {
                         mc.clone()
@@ -306,6 +303,33 @@ mod tests {
         seeds.sort_unstable();
         seeds.dedup();
         assert_eq!(seeds.len(), jobs.len(), "every run its own seed");
+    }
+
+    #[test]
+    fn a_participant_at_the_station_drives_the_order_of_the_same_participant_here() {
+        let config = config(vec![Arm::Ctra]);
+        let jobs: Vec<Job> = schedule(&config)
+            .unwrap()
+            .into_iter()
+            .filter(|(_, j)| j.participant.name == "P3")
+            .map(|(_, job)| job)
+            .collect();
+        let design = station_core::study::Design::new(
+            "P3",
+            config.seed,
+            &station_core::study::paper_tasks(PREDICTOR, false),
+            config.repetitions,
+        )
+        .unwrap();
+        assert_eq!(jobs.len(), design.runs.len());
+        for (job, run) in jobs.iter().zip(&design.runs) {
+            assert_eq!(run.task.control, job.mode);
+            assert_eq!(
+                run.task.delay,
+                stats::Delay::Constant(job.delay.constant_ms().unwrap())
+            );
+            assert_eq!(run.repetition, job.repetition + 1);
+        }
     }
 
     #[test]

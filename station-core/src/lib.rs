@@ -9,9 +9,14 @@
 //!   its cohorts of participants;
 //! - [`lag`]: how late the car answers the operator's own actions, as the
 //!   operator learns it (a bank of internal models over candidate lags);
-//! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules.
+//! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules;
+//! - [`runs`]: `runs.csv`, the study's results, one row per run;
+//! - [`study`]: the study's design, the same for a simulated cohort and for
+//!   people: the tasks and each participant's shuffled order.
 
 pub mod lag;
 pub mod metrics;
 pub mod operator;
+pub mod runs;
 pub mod station;
+pub mod study;
