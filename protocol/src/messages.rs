@@ -898,6 +898,10 @@ pub enum ControlAction {
         /// Which camera.
         camera_id: Id,
     },
+    /// Put the simulated car back at the start of its road, at rest (an
+    /// experimenter's request between the runs of a study; the holder
+    /// only, with the car stopped). Since 1.3.
+    ResetToStart,
 }
 
 /// A station's request to the vehicle's control queryable.
@@ -928,6 +932,7 @@ impl ControlRequest {
             W::RequestKeyFrame(r) => ControlAction::RequestKeyFrame {
                 camera_id: id("control_request.request_key_frame.camera_id", r.camera_id)?,
             },
+            W::ResetToStart(_) => ControlAction::ResetToStart,
         };
         Ok(Self {
             station_id: id("control_request.station_id", raw.station_id)?,
@@ -952,6 +957,7 @@ impl ControlRequest {
                     camera_id: camera_id.to_string(),
                 })
             }
+            ControlAction::ResetToStart => W::ResetToStart(wire::ResetToStart {}),
         };
         wire::ControlRequest {
             station_id: self.station_id.to_string(),

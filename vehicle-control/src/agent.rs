@@ -20,8 +20,8 @@
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlMode, ControlReply, ControlRequest, FieldError, Guidance, Id, LeaseToken,
-    Pose2, SafetyState, Trajectory, VehicleStamp, VehicleState,
+    Command, ControlAction, ControlMode, ControlReply, ControlRequest, FieldError, Guidance, Id,
+    LeaseToken, Pose2, ReplyStatus, SafetyState, Trajectory, VehicleStamp, VehicleState,
 };
 use rand::rngs::StdRng;
 use rand::{Rng as _, SeedableRng as _};
@@ -231,6 +231,8 @@ pub struct AgentCore {
     stitched: u64,
     state_seq: u64,
     guidance_seq: u64,
+    /// A reset to the start was granted and not yet taken by the caller.
+    reset_pending: bool,
 }
 
 impl std::fmt::Debug for AgentCore {
@@ -262,7 +264,14 @@ impl AgentCore {
             stitched: 0,
             state_seq: 0,
             guidance_seq: 0,
+            reset_pending: false,
         })
+    }
+
+    /// Whether a reset to the start was granted since the last call: the
+    /// caller then puts the car back before the next step.
+    pub fn take_reset(&mut self) -> bool {
+        std::mem::take(&mut self.reset_pending)
     }
 
     /// The framework in use.
@@ -444,10 +453,21 @@ impl AgentCore {
         })
     }
 
-    /// Answers a control request received at `now`.
+    /// Answers a control request received at `now`. A granted
+    /// [`ControlAction::ResetToStart`] forgets the state history and the
+    /// plan (the car is about to be somewhere else) and is the caller's to
+    /// carry out ([`AgentCore::take_reset`]).
     pub fn on_request(&mut self, request: &ControlRequest, now: VehicleStamp) -> ControlReply {
         let fresh = self.fresh_token();
-        let (reply, change) = self.gate.on_request(request, now, fresh);
+        let speed = self.aligner.newest_state().map_or(0.0, |s| s.world.speed);
+        let (reply, change) = self.gate.on_request(request, now, fresh, speed);
+        if request.action == ControlAction::ResetToStart && reply.status == ReplyStatus::Accepted {
+            // Commands that echo a state from before the reset are refused
+            // as outside the history until the station shows a new one.
+            self.aligner.clear_history();
+            self.forget_plan();
+            self.reset_pending = true;
+        }
         if let LeaseChange::Granted(station) = change {
             // A new lease: its commands count afresh, from no plan.
             self.aligner.start_lease(&station);
@@ -623,7 +643,7 @@ fn controls(input: &CommandInput) -> Controls {
 mod tests {
     use super::*;
     use crate::predictor::Ctra;
-    use protocol::{ControlAction, Echo, StationStamp};
+    use protocol::{Echo, StationStamp};
 
     fn at(ms: u64) -> VehicleStamp {
         VehicleStamp::from_nanos(ms * 1_000_000)
@@ -697,7 +717,7 @@ mod tests {
                 .unwrap();
         }
         let reply = core.on_request(&request((station, None), ControlAction::Claim), at(1000));
-        assert_eq!(reply.status, protocol::ReplyStatus::Accepted);
+        assert_eq!(reply.status, ReplyStatus::Accepted);
         assert!(reply.lease.is_some());
         (core, (station, reply.lease))
     }
@@ -705,6 +725,34 @@ mod tests {
     fn plan_with_ctra(core: &mut AgentCore, request: PlanRequest) -> Result<(), PlanError> {
         let predicted = request.predict(&mut Ctra::default(), None);
         core.take_plan(request, predicted)
+    }
+
+    #[test]
+    fn a_reset_at_rest_forgets_the_history_so_old_echoes_are_refused() {
+        let (mut core, holder) = core_with("holder");
+        let reply = core.on_request(&request(holder, ControlAction::ResetToStart), at(1010));
+        assert_eq!(reply.status, ReplyStatus::Rejected, "moving at 5 m/s");
+        assert!(!core.take_reset());
+        let mut stopped = car(5.0);
+        stopped.world.speed = 0.0;
+        core.record_state(at(1050), &stopped).unwrap();
+        let reply = core.on_request(&request(holder, ControlAction::ResetToStart), at(1060));
+        assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
+        assert!(core.take_reset(), "the caller puts the car back");
+        assert!(!core.take_reset(), "once");
+        let e = core
+            .on_command(&command(holder, 1, 900, 0.0, false), at(1100))
+            .unwrap_err();
+        assert!(
+            matches!(e, CommandError::Rejected(Rejection::UnknownEcho(_))),
+            "{e:?}"
+        );
+        let mut at_start = car(0.0);
+        at_start.world.speed = 0.0;
+        core.record_state(at(1150), &at_start).unwrap();
+        core.record_state(at(1200), &at_start).unwrap();
+        core.on_command(&command(holder, 2, 1150, 0.0, false), at(1250))
+            .unwrap();
     }
 
     #[test]
@@ -825,7 +873,7 @@ mod tests {
             &request(("station1", None), ControlAction::SetMode(ControlMode::Dc)),
             at(1020),
         );
-        assert_eq!(reply.status, protocol::ReplyStatus::Rejected);
+        assert_eq!(reply.status, ReplyStatus::Rejected);
         assert_eq!(core.mode(), ControlMode::Ptgc);
     }
 

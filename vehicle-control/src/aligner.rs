@@ -285,6 +285,13 @@ impl Aligner {
         Ok(())
     }
 
+    /// Forgets the recorded states and commands (the car was moved): a
+    /// command is then paired only with a state recorded after this.
+    pub fn clear_history(&mut self) {
+        self.states.clear();
+        self.commands.clear();
+    }
+
     /// The newest recorded state.
     pub fn newest_state(&self) -> Option<&StateSample> {
         self.states.back()

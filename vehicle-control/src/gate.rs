@@ -20,7 +20,9 @@
 //!   (by request or a command's flag): stopping is always safe. Which peers
 //!   can reach it at all is the link's policy — in the secure mode only
 //!   authenticated station principals (Zenoh's access control);
-//! - anyone may ask for a key frame.
+//! - anyone may ask for a key frame;
+//! - only the holder may have the car put back at the start, and only at
+//!   rest.
 //!
 //! In the minimal-risk stop the gate brakes; what it does with steering is
 //! the caller's: in PTGC the tracker keeps following the rest of the last
@@ -235,13 +237,14 @@ impl SafetyGate {
     }
 
     /// Answers a control request; `fresh` is the token a new lease gets
-    /// (random, from the caller). The reply to a granted claim carries the
-    /// lease's token; no other reply does.
+    /// (random, from the caller), `speed` the car's now (m/s). The reply to
+    /// a granted claim carries the lease's token; no other reply does.
     pub fn on_request(
         &mut self,
         request: &ControlRequest,
         now: VehicleStamp,
         fresh: LeaseToken,
+        speed: f64,
     ) -> (ControlReply, LeaseChange) {
         let station = &request.station_id;
         let holder = self.controller(now).cloned();
@@ -274,9 +277,15 @@ impl SafetyGate {
                 Ok(())
             }
             ControlAction::RequestKeyFrame { .. } => Ok(()),
-            ControlAction::Release | ControlAction::SetMode(_) | ControlAction::ReleaseEStop => {
-                Err(not_the_holder(holder.as_ref(), station))
-            }
+            ControlAction::ResetToStart if is_holder && speed.abs() < AT_REST => Ok(()),
+            ControlAction::ResetToStart if is_holder => Err(format!(
+                "the car is moving ({:.1} m/s): it is put back at the start only at rest",
+                speed.abs()
+            )),
+            ControlAction::Release
+            | ControlAction::SetMode(_)
+            | ControlAction::ReleaseEStop
+            | ControlAction::ResetToStart => Err(not_the_holder(holder.as_ref(), station)),
         };
         if is_holder && let Some(lease) = self.lease.as_mut() {
             lease.last_heard = now;
@@ -453,6 +462,8 @@ mod tests {
         gate: SafetyGate,
         tokens: HashMap<String, LeaseToken>,
         next_token: u64,
+        /// The car's speed the requests see, m/s.
+        speed: f64,
     }
 
     impl Bench {
@@ -464,6 +475,7 @@ mod tests {
                 ),
                 tokens: HashMap::new(),
                 next_token: 0xC0FFEE,
+                speed: 0.0,
             }
         }
 
@@ -489,7 +501,7 @@ mod tests {
                 lease,
             };
             let fresh = LeaseToken::new(self.next_token).unwrap();
-            let (reply, _) = self.gate.on_request(&request, at(now), fresh);
+            let (reply, _) = self.gate.on_request(&request, at(now), fresh, self.speed);
             if let Some(token) = reply.lease {
                 self.tokens.insert(station.to_owned(), token);
             }
@@ -605,6 +617,28 @@ mod tests {
         loose.deadman = false;
         b.gate.on_command(&loose, at(2_100));
         assert_eq!(b.gate.state(at(2_200)), SafetyState::MinimalRiskStop);
+    }
+
+    #[test]
+    fn only_the_holder_has_the_car_put_back_and_only_at_rest() {
+        let mut b = Bench::new();
+        let reply = b.ask("a", ControlAction::ResetToStart, 0);
+        assert_eq!(reply.status, ReplyStatus::Rejected);
+        assert_eq!(reply.reason, "claim control first");
+        b.ask("a", ControlAction::Claim, 10);
+        let reply = b.ask("b", ControlAction::ResetToStart, 20);
+        assert_eq!(reply.reason, "a holds control");
+        b.speed = 3.0;
+        let reply = b.ask("a", ControlAction::ResetToStart, 30);
+        assert_eq!(reply.status, ReplyStatus::Rejected);
+        assert!(
+            reply.reason.contains("moving (3.0 m/s)"),
+            "{}",
+            reply.reason
+        );
+        b.speed = 0.02;
+        let reply = b.ask("a", ControlAction::ResetToStart, 40);
+        assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
     }
 
     #[test]

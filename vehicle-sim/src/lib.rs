@@ -186,6 +186,8 @@ pub struct Sim {
     static_scene: raycast::StaticScene,
     chassis: RigidBodyHandle,
     chassis_collider: ColliderHandle,
+    /// Where the chassis was placed at the start, for [`Sim::reset_car`].
+    start: Pose,
     car: DynamicRayCastVehicleController,
     actuators: Actuators,
     time: f64,
@@ -324,6 +326,7 @@ impl Sim {
         .density(0.0)
         .active_events(ActiveEvents::COLLISION_EVENTS);
         let (chassis, chassis_collider) = world.insert(chassis_body, chassis_shape);
+        let start = *world.bodies[chassis].position();
 
         let mut car = DynamicRayCastVehicleController::new(chassis);
         car.index_up_axis = 2;
@@ -364,6 +367,7 @@ impl Sim {
             static_scene,
             chassis,
             chassis_collider,
+            start,
             car,
             actuators: Actuators::default(),
             time: 0.0,
@@ -373,17 +377,41 @@ impl Sim {
             on_road: true,
             events: Vec::new(),
         };
-        // Let the suspension settle with the brakes on.
+        sim.settle();
+        sim.time = 0.0;
+        Ok(sim)
+    }
+
+    /// Lets the suspension settle with the brakes on, and forgets what
+    /// happened meanwhile.
+    fn settle(&mut self) {
         let hold = Controls {
             brake: 1.0,
             ..Controls::default()
         };
-        for _ in 0..config.physics_hz / 2 {
-            sim.physics_step(hold);
+        for _ in 0..self.config.physics_hz / 2 {
+            self.physics_step(hold);
         }
-        sim.time = 0.0;
-        sim.events.clear();
-        Ok(sim)
+        self.events.clear();
+    }
+
+    /// Puts the car back where it started, at rest, with its actuators
+    /// released and the suspension settled, as an experimenter puts the
+    /// car back at the start between runs. The world and the clock go on:
+    /// [`Sim::time`] is unchanged.
+    pub fn reset_car(&mut self) {
+        let time = self.time;
+        let body = &mut self.world.bodies[self.chassis];
+        body.set_position(self.start, true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(Vector::ZERO, true);
+        self.actuators = Actuators::default();
+        self.touching.clear();
+        self.on_curb = false;
+        self.on_road = true;
+        self.accel = 0.0;
+        self.settle();
+        self.time = time;
     }
 
     /// The road network.

@@ -80,6 +80,35 @@ fn the_car_accelerates_brakes_and_turns_left_for_positive_steering() {
 }
 
 #[test]
+fn a_car_put_back_at_the_start_is_where_and_as_it_was_at_boot() {
+    let mut sim = Sim::new(RoadNetwork::paper_test_road(), SimConfig::default()).unwrap();
+    let boot = sim.snapshot();
+    sim.run_for(6.0, drive(0.8, 0.2));
+    let away = sim.snapshot();
+    assert!((away.position - boot.position).norm() > 20.0 && away.speed > 5.0);
+    sim.reset_car();
+    let back = sim.snapshot();
+    assert!(
+        (back.position - boot.position).norm() < 0.01,
+        "{:?} against {:?}",
+        back.position,
+        boot.position
+    );
+    assert!(
+        (back.yaw - boot.yaw).abs() < 1e-3,
+        "{} against {}",
+        back.yaw,
+        boot.yaw
+    );
+    assert!(back.speed.abs() < 0.05 && back.yaw_rate.abs() < 0.01 && back.steer == 0.0);
+    assert_eq!(back.time, away.time, "the clock goes on");
+    assert!(sim.take_events().is_empty(), "placing the car is no event");
+    // It drives off again as from the start.
+    sim.run_for(2.0, drive(0.8, 0.0));
+    assert!(sim.snapshot().speed > 2.0);
+}
+
+#[test]
 fn the_turning_circle_matches_the_steering_geometry() {
     // At low speed a car follows its kinematic circle: R = wheelbase / tan(δ).
     let mut sim = Sim::new(straight_road(400.0, vec![]), SimConfig::default()).unwrap();

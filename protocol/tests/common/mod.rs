@@ -190,6 +190,7 @@ pub fn control_requests() -> Vec<ControlRequest> {
         ControlAction::RequestKeyFrame {
             camera_id: id("front"),
         },
+        ControlAction::ResetToStart,
     ]
     .into_iter()
     .enumerate()

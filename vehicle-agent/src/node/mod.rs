@@ -413,6 +413,10 @@ impl Node {
             self.sense(points);
         }
         self.take_inbound(arrived, &snapshot, now);
+        if self.core.take_reset() {
+            self.reset_car();
+            return;
+        }
         self.take_plans();
         let elapsed = self.clock.since_start(Instant::now());
         self.video.update(elapsed);
@@ -474,6 +478,16 @@ impl Node {
             );
             self.summary.stops.push(stop);
         }
+    }
+
+    /// Puts the car back at the start, as the holder asked; the step's
+    /// state is measured again at the next, from the start.
+    fn reset_car(&mut self) {
+        self.sim.reset_car();
+        self.last_position = self.sim.snapshot().position;
+        self.stops.last_command = None;
+        tracing::info!("the car is back at the start, as the station asked");
+        self.step += 1;
     }
 
     /// Counts and (rate-limited) logs a refusal.
