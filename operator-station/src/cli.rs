@@ -1,19 +1,20 @@
 //! `operator-station`'s command line: the flags, turned into a session's
 //! options, and the summary it prints. Without `--headless` a person drives
 //! at the window ([`crate::window`]); with it, the simulated operator
-//! (`--headless --operator P1`).
+//! (`--headless --operator P1`). `operator-station study` runs the paper's
+//! protocol around one participant ([`crate::study`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
-use clap::Parser;
+use clap::{Args, Parser, Subcommand};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use station_core::metrics::percentile;
-use station_core::operator::Cohort;
+use station_core::operator::{Cohort, Participant};
 use station_core::station::EchoSource;
 
 use crate::input::mapping::Mapping;
@@ -21,6 +22,7 @@ use crate::input::replay::Replay;
 use crate::session::geometry::RoadGeometry;
 use crate::session::person::{PersonOptions, WindowLink};
 use crate::session::{self, Driver, SessionOptions, SessionSummary};
+use crate::study::{self, StudyOptions};
 use crate::window::{self, WindowOptions, WindowReport};
 
 /// `operator-station`'s flags.
@@ -28,43 +30,33 @@ use crate::window::{self, WindowOptions, WindowReport};
 #[command(
     version,
     about = "The operator side of PTGC teleoperation",
-    after_help = "Given no --listen, --connect or --zenoh-config, it connects to tcp/127.0.0.1:7447."
+    after_help = "Given no --listen, --connect or --zenoh-config, it connects to tcp/127.0.0.1:7447.",
+    args_conflicts_with_subcommands = true
 )]
 pub struct Cli {
-    /// Drive with the simulated operator and no window (without it, a
-    /// person drives at the window).
-    #[arg(long)]
-    headless: bool,
-    /// The window: claim control at once, rather than at the button.
-    #[arg(long, conflicts_with = "headless")]
-    claim: bool,
-    /// The window: the mapping file of the wheel, pedals or gamepad
-    /// (default: a gamepad's standard layout; see the README).
-    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
-    input_map: Option<PathBuf>,
-    /// The window: play these recorded input events (JSON lines, as
-    /// --record-input writes them) instead of the real devices.
-    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
-    input_replay: Option<PathBuf>,
-    /// The window: record the devices' events to this file.
-    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
-    record_input: Option<PathBuf>,
-    /// The window: write it as a PNG (and what was drawn as FILE.json)
-    /// after --seconds, then close.
-    #[arg(
-        long,
-        value_name = "FILE",
-        conflicts_with = "headless",
-        requires = "seconds"
-    )]
-    screenshot: Option<PathBuf>,
-    /// Seconds after which the screenshot is taken; given several times,
-    /// one each (FILE-1.png, FILE-2.png, …).
-    #[arg(long, value_name = "N", requires = "screenshot")]
-    seconds: Vec<f64>,
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    drive: DriveArgs,
+}
+
+/// What else the station does.
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The paper's study protocol around one participant: a training, then
+    /// the 11 tasks × 3 repetitions in the participant's shuffled order,
+    /// each with the relay's delay and the vehicle's framework set, the car
+    /// put back at the start, validity decided, runs.csv appended; the same
+    /// command again resumes an interrupted session.
+    Study(StudyArgs),
+}
+
+/// The flags of both driving and a study.
+#[derive(Debug, Args)]
+struct Common {
     /// The simulated participant (a name in the cohort).
-    #[arg(long, default_value = "P1")]
-    operator: String,
+    #[arg(long)]
+    operator: Option<String>,
     /// Cohort file (default: the built-in nine participants).
     #[arg(long)]
     cohort: Option<PathBuf>,
@@ -80,28 +72,20 @@ pub struct Cli {
     /// This station's identifier.
     #[arg(long, default_value = "station1")]
     station_id: String,
-    /// DC or PTGC.
-    #[arg(long, value_enum, default_value = "ptgc")]
-    mode: ControlMode,
-    /// Laps to drive (headless: default 1; the window: until closed).
-    #[arg(long)]
-    laps: Option<u32>,
-    /// Give up after this many seconds (headless: default 600; the window:
-    /// none).
-    #[arg(long)]
-    time_limit: Option<f64>,
-    /// Seed of the operator's motor noise.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    /// The window: the mapping file of the wheel, pedals or gamepad
+    /// (default: a gamepad's standard layout; see the README).
+    #[arg(long, value_name = "FILE")]
+    input_map: Option<PathBuf>,
+    /// The window: write it as a PNG (and what was drawn as FILE.json)
+    /// after --seconds, then close.
+    #[arg(long, value_name = "FILE", requires = "seconds")]
+    screenshot: Option<PathBuf>,
+    /// Seconds after which the screenshot is taken; given several times,
+    /// one each (FILE-1.png, FILE-2.png, …).
+    #[arg(long, value_name = "N", requires = "screenshot")]
+    seconds: Vec<f64>,
     #[command(flatten)]
     endpoints: Endpoints,
-    /// No status line.
-    #[arg(long)]
-    quiet: bool,
-    /// Record the session to this MCAP file: every protocol message sent and
-    /// received, the pose and the predicted trajectories for Foxglove.
-    #[arg(long)]
-    record: Option<PathBuf>,
     /// Scheduling of the command path and its Zenoh threads: realtime
     /// (SCHED_FIFO) answers each state at once when video decoding and
     /// other programs keep the cores busy; auto uses it where permitted.
@@ -115,6 +99,87 @@ pub struct Cli {
     echo: Option<EchoSource>,
 }
 
+/// `operator-station study`'s flags.
+#[derive(Debug, Args)]
+struct StudyArgs {
+    /// The participant's id, ending in their number (P1 … P9, H07): the
+    /// number and --seed pick the order of the runs, as in `ptgc-lab study`.
+    #[arg(long)]
+    participant: String,
+    /// Where runs.csv, session.toml, experimenter.log and the recordings go
+    /// (a directory of another session is refused).
+    #[arg(long)]
+    out: PathBuf,
+    /// The netem relay's HTTP control (`netem --control ADDR`), host:port.
+    #[arg(long, value_name = "ADDR")]
+    relay_control: String,
+    /// The relay's link between station and vehicle (default: its only one).
+    #[arg(long, value_name = "NAME")]
+    relay_link: Option<String>,
+    /// Seed of the design's order.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Add the radio tasks (DC and PTGC on netem's `radio` profile).
+    #[arg(long)]
+    radio: bool,
+    /// PTGC's predictor as runs.csv names it: the vehicle's --predictor.
+    #[arg(long, default_value = "mc")]
+    predictor: String,
+    /// Training runs before the scored ones (0 ..= 3: DC at 0 ms, DC and
+    /// PTGC at 600 ms).
+    #[arg(long, default_value_t = 3)]
+    training_runs: usize,
+    /// A run not finished in this many seconds ends unfinished (invalid).
+    #[arg(long, default_value_t = 300.0)]
+    run_time_limit: f64,
+    /// Without a window: the simulated participant of --operator drives.
+    #[arg(long, requires = "operator")]
+    headless: bool,
+    #[command(flatten)]
+    common: Common,
+}
+
+/// The flags of driving.
+#[derive(Debug, Args)]
+struct DriveArgs {
+    /// Drive with the simulated operator and no window (without it, a
+    /// person drives at the window).
+    #[arg(long)]
+    headless: bool,
+    /// The window: claim control at once, rather than at the button.
+    #[arg(long, conflicts_with = "headless")]
+    claim: bool,
+    /// The window: play these recorded input events (JSON lines, as
+    /// --record-input writes them) instead of the real devices.
+    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
+    input_replay: Option<PathBuf>,
+    /// The window: record the devices' events to this file.
+    #[arg(long, value_name = "FILE", conflicts_with = "headless")]
+    record_input: Option<PathBuf>,
+    /// DC or PTGC.
+    #[arg(long, value_enum, default_value = "ptgc")]
+    mode: ControlMode,
+    /// Laps to drive (headless: default 1; the window: until closed).
+    #[arg(long)]
+    laps: Option<u32>,
+    /// Give up after this many seconds (headless: default 600; the window:
+    /// none).
+    #[arg(long)]
+    time_limit: Option<f64>,
+    /// Seed of the operator's motor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// No status line.
+    #[arg(long)]
+    quiet: bool,
+    /// Record the session to this MCAP file: every protocol message sent and
+    /// received, the pose and the predicted trajectories for Foxglove.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
 /// Whether every lap asked for was driven.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
@@ -126,23 +191,31 @@ pub enum Outcome {
 
 /// Runs what the flags ask for.
 pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
-    let window = (!cli.headless).then(|| WindowOptions {
-        screenshot: cli.screenshot.clone(),
-        seconds: cli.seconds.clone(),
-        title: format!(
-            "PTGC operator station: {} → {}",
-            cli.station_id, cli.vehicle_id
-        ),
-    });
-    let options = options(cli)?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
         .context("cannot handle Ctrl-C")?;
+    match cli.command {
+        Some(Command::Study(args)) => study(args, &stop),
+        None => drive(cli.drive, &stop),
+    }
+}
+
+/// Drives a session (`operator-station` without a subcommand).
+fn drive(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
+    let window = (!args.headless).then(|| window_options(&args.common, false));
+    let options = options(args)?;
     let summary = match window {
-        None => session::run(&options, &stop)?,
+        None => session::run(&options, stop)?,
         Some(window) => {
-            let (summary, report) = run_window(&options, window, &stop)?;
+            let Driver::Person(person) = &options.driver else {
+                bail!("the window needs a person's driver");
+            };
+            let link = person.window.clone();
+            let (summary, report) = with_window(&options, window, link, stop, {
+                let options = options.clone();
+                move |stop| Ok(session::run(&options, stop)?)
+            })?;
             print_window_report(&report);
             summary
         }
@@ -160,25 +233,57 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
     )
 }
 
-/// The session on its own thread, the window on this one (windowing
-/// systems want the main thread).
-fn run_window(
+/// Runs a participant's study session (`operator-station study`).
+fn study(args: StudyArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
+    let window = (!args.headless).then(|| window_options(&args.common, true));
+    let link = window.as_ref().map(|_| WindowLink::default());
+    let options = study_options(args, link.clone())?;
+    let summary = match (window, link) {
+        (Some(window), Some(link)) => {
+            let (summary, report) = with_window(&options.session, window, link, stop, {
+                let options = options.clone();
+                move |stop| Ok(study::run(&options, stop)?)
+            })?;
+            print_window_report(&report);
+            summary
+        }
+        _ => study::run(&options, stop)?,
+    };
+    Ok(if summary.scored.0 == summary.scored.1 {
+        Outcome::Completed
+    } else {
+        Outcome::Incomplete
+    })
+}
+
+fn window_options(common: &Common, study: bool) -> WindowOptions {
+    WindowOptions {
+        screenshot: common.screenshot.clone(),
+        seconds: common.seconds.clone(),
+        title: format!(
+            "PTGC operator station: {} → {}",
+            common.station_id, common.vehicle_id
+        ),
+        study,
+    }
+}
+
+/// `work` on its own thread, the window on this one (windowing systems
+/// want the main thread); the window closes when `work` ends.
+fn with_window<T: Send + 'static>(
     options: &SessionOptions,
     window: WindowOptions,
+    link: WindowLink,
     stop: &Arc<AtomicBool>,
-) -> anyhow::Result<(SessionSummary, WindowReport)> {
-    let Driver::Person(person) = &options.driver else {
-        bail!("the window needs a person's driver");
-    };
-    let link = person.window.clone();
+    work: impl FnOnce(&AtomicBool) -> anyhow::Result<T> + Send + 'static,
+) -> anyhow::Result<(T, WindowReport)> {
     let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
-    let session = {
-        let options = options.clone();
+    let worker = {
         let stop = stop.clone();
         std::thread::Builder::new()
             .name("station-session".into())
             .spawn(move || {
-                let result = session::run(&options, &stop);
+                let result = work(&stop);
                 // The window closes when the session ends.
                 stop.store(true, Ordering::Relaxed);
                 result
@@ -192,11 +297,11 @@ fn run_window(
         window::run(window, &road, link, stop.clone())
     }));
     stop.store(true, Ordering::Relaxed);
-    let summary = session
+    let result = worker
         .join()
         .map_err(|_| anyhow::anyhow!("the session's thread panicked"))??;
     let report = report.map_err(|_| anyhow::anyhow!("the window failed (see the panic above); the session was ended and its recording finished"))?;
-    Ok((summary, report?))
+    Ok((result, report?))
 }
 
 fn print_window_report(report: &WindowReport) {
@@ -225,75 +330,176 @@ pub fn init_logging() {
 /// A session without a time limit still ends some day.
 const NO_TIME_LIMIT: Duration = Duration::from_secs(366 * 24 * 3600);
 
-fn options(cli: Cli) -> anyhow::Result<SessionOptions> {
-    let driver = if cli.headless {
-        let cohort = match &cli.cohort {
-            Some(path) => Cohort::load(path)?,
-            None => Cohort::default_cohort(),
-        };
-        let participant = cohort
-            .participant(&cli.operator)
-            .context("--operator")?
-            .clone();
-        Driver::Simulated {
-            participant,
-            seed: cli.seed,
-        }
-    } else {
-        if let Some(bad) = cli.seconds.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
-            bail!("--seconds is {bad}; allowed: more than 0 s");
-        }
-        if cli.seconds.windows(2).any(|w| w[1] <= w[0]) {
-            bail!("--seconds are {:?}; allowed: increasing times", cli.seconds);
-        }
-        let mapping = match &cli.input_map {
-            Some(path) => Mapping::load(path)?,
-            None => Mapping::default(),
-        };
-        Driver::Person(Box::new(PersonOptions {
-            mapping,
-            replay: cli.input_replay.as_deref().map(Replay::load).transpose()?,
-            record_input: cli.record_input.clone(),
-            claim: cli.claim,
-            window: WindowLink::default(),
-        }))
+/// The simulated participant `--operator` names.
+fn participant(common: &Common, name: &str) -> anyhow::Result<Participant> {
+    let cohort = match &common.cohort {
+        Some(path) => Cohort::load(path)?,
+        None => Cohort::default_cohort(),
     };
-    let laps = match (cli.laps, cli.headless) {
-        (Some(0), _) => bail!("--laps is 0; allowed: at least 1"),
-        (Some(laps), _) => Some(laps),
-        (None, true) => Some(1),
-        (None, false) => None,
+    Ok(cohort.participant(name).context("--operator")?.clone())
+}
+
+/// A person at the window: the mapping, and the screenshots' times checked.
+fn person(
+    common: &Common,
+    replay: Option<&Path>,
+    record_input: Option<PathBuf>,
+    claim: bool,
+    window: WindowLink,
+) -> anyhow::Result<Driver> {
+    let mapping = match &common.input_map {
+        Some(path) => Mapping::load(path)?,
+        None => Mapping::default(),
     };
-    let time_limit = match (cli.time_limit, cli.headless) {
-        (Some(t), _) if !(t.is_finite() && t > 0.0 && t < NO_TIME_LIMIT.as_secs_f64()) => {
-            bail!("--time-limit is {t}; allowed: more than 0 s, less than a year")
+    Ok(Driver::Person(Box::new(PersonOptions {
+        mapping,
+        replay: replay.map(Replay::load).transpose()?,
+        record_input,
+        claim,
+        window,
+    })))
+}
+
+/// The screenshots' times, checked; the window's flags refused headless.
+fn check_window_flags(common: &Common, headless: bool) -> anyhow::Result<()> {
+    if headless {
+        for (given, flag) in [
+            (common.input_map.is_some(), "--input-map"),
+            (common.screenshot.is_some(), "--screenshot"),
+        ] {
+            if given {
+                bail!("{flag} is for the window; not with --headless");
+            }
         }
-        (Some(t), _) => Duration::from_secs_f64(t),
-        (None, true) => Duration::from_secs(600),
-        (None, false) => NO_TIME_LIMIT,
-    };
-    let echo = cli.echo.unwrap_or(if cli.headless {
+    }
+    if let Some(bad) = common
+        .seconds
+        .iter()
+        .find(|s| !(s.is_finite() && **s > 0.0))
+    {
+        bail!("--seconds is {bad}; allowed: more than 0 s");
+    }
+    if common.seconds.windows(2).any(|w| w[1] <= w[0]) {
+        bail!(
+            "--seconds are {:?}; allowed: increasing times",
+            common.seconds
+        );
+    }
+    Ok(())
+}
+
+/// The session's options from the flags both kinds of session have.
+fn session_options(
+    common: Common,
+    driver: Driver,
+    headless: bool,
+) -> anyhow::Result<SessionOptions> {
+    let echo = common.echo.unwrap_or(if headless {
         EchoSource::State
     } else {
         EchoSource::Video
     });
     Ok(SessionOptions {
-        road: cli.road,
-        lane: cli.lane,
-        vehicle_id: Id::new(&cli.vehicle_id).context("--vehicle-id")?,
-        station_id: Id::new(&cli.station_id).context("--station-id")?,
-        endpoints: cli
+        road: common.road,
+        lane: common.lane,
+        vehicle_id: Id::new(&common.vehicle_id).context("--vehicle-id")?,
+        station_id: Id::new(&common.station_id).context("--station-id")?,
+        endpoints: common
             .endpoints
             .or_connect_to_loopback()
-            .or_principal(&cli.station_id),
+            .or_principal(&common.station_id),
         driver,
-        mode: cli.mode,
+        mode: ControlMode::Ptgc,
+        laps: None,
+        time_limit: NO_TIME_LIMIT,
+        status: false,
+        record: None,
+        priority: common.priority,
+        echo,
+        run_start: None,
+    })
+}
+
+fn options(args: DriveArgs) -> anyhow::Result<SessionOptions> {
+    check_window_flags(&args.common, args.headless)?;
+    let driver = if args.headless {
+        Driver::Simulated {
+            participant: participant(
+                &args.common,
+                args.common.operator.as_deref().unwrap_or("P1"),
+            )?,
+            seed: args.seed,
+            window: None,
+        }
+    } else {
+        person(
+            &args.common,
+            args.input_replay.as_deref(),
+            args.record_input.clone(),
+            args.claim,
+            WindowLink::default(),
+        )?
+    };
+    let laps = match (args.laps, args.headless) {
+        (Some(0), _) => bail!("--laps is 0; allowed: at least 1"),
+        (Some(laps), _) => Some(laps),
+        (None, true) => Some(1),
+        (None, false) => None,
+    };
+    let time_limit = match (args.time_limit, args.headless) {
+        (Some(t), _) => seconds("--time-limit", t)?,
+        (None, true) => Duration::from_secs(600),
+        (None, false) => NO_TIME_LIMIT,
+    };
+    Ok(SessionOptions {
+        mode: args.mode,
         laps,
         time_limit,
-        status: cli.headless && !cli.quiet,
-        record: cli.record,
-        priority: cli.priority,
-        echo,
+        status: args.headless && !args.quiet,
+        record: args.record,
+        ..session_options(args.common, driver, args.headless)?
+    })
+}
+
+/// A time limit from seconds given by `flag`.
+fn seconds(flag: &str, t: f64) -> anyhow::Result<Duration> {
+    if !(t.is_finite() && t > 0.0 && t < NO_TIME_LIMIT.as_secs_f64()) {
+        bail!("{flag} is {t}; allowed: more than 0 s, less than a year")
+    }
+    Ok(Duration::from_secs_f64(t))
+}
+
+fn study_options(args: StudyArgs, window: Option<WindowLink>) -> anyhow::Result<StudyOptions> {
+    check_window_flags(&args.common, args.headless)?;
+    let training = study::training_tasks(&args.predictor).len();
+    if args.training_runs > training {
+        bail!(
+            "--training-runs is {}; allowed: 0 ..= {training}",
+            args.training_runs
+        );
+    }
+    let driver = match (&args.common.operator, window) {
+        // A simulated participant stands in, at the window or headless.
+        (Some(name), window) => Driver::Simulated {
+            participant: participant(&args.common, name)?,
+            seed: args.seed,
+            window,
+        },
+        (None, Some(window)) => person(&args.common, None, None, false, window)?,
+        (None, None) => bail!("--headless needs --operator (a simulated participant)"),
+    };
+    let run_time_limit = seconds("--run-time-limit", args.run_time_limit)?;
+    Ok(StudyOptions {
+        participant: args.participant,
+        out: args.out,
+        seed: args.seed,
+        radio: args.radio,
+        predictor: args.predictor,
+        training_runs: args.training_runs,
+        relay: args.relay_control,
+        relay_link: args.relay_link,
+        run_time_limit,
+        session: session_options(args.common, driver, args.headless)?,
     })
 }
 

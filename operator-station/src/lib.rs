@@ -10,13 +10,20 @@
 //!   file, the keyboard, recorded event sequences;
 //! - [`video`]: the video, decoded on its own thread; only the newest frame
 //!   is shown;
+//! - [`study`]: `operator-station study`, the paper's protocol around a
+//!   person (or a simulated participant standing in): the training, the
+//!   shuffled runs, the relay's delay and the vehicle's mode set for each,
+//!   validity, `runs.csv`, resuming, the experimenter's view;
+//! - [`relay`]: the netem relay's HTTP control, as the study sets it;
 //! - [`cli`]: the flags and the summary.
 
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
 pub mod cli;
 pub mod input;
+pub mod relay;
 pub mod session;
+pub mod study;
 pub mod video;
 pub mod window;
 

@@ -116,6 +116,22 @@ impl Recorder {
         })
     }
 
+    /// A metadata record `name` with `entries` (what the recording is of:
+    /// a study's participant and task, for instance).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: &[(String, String)],
+    ) -> Result<(), RecordError> {
+        let metadata = mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: entries.iter().cloned().collect(),
+        };
+        self.writer
+            .write_metadata(&metadata)
+            .map_err(|e| self.error(e))
+    }
+
     fn error(&self, e: impl std::fmt::Display) -> RecordError {
         RecordError::Write {
             path: self.path.clone(),

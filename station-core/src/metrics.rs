@@ -60,7 +60,7 @@ impl std::fmt::Display for Invalid {
 }
 
 /// The metrics of one lap.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LapMetrics {
     /// The lap was completed.
     pub completed: bool,

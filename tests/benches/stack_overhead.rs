@@ -77,6 +77,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         driver: Driver::Simulated {
             participant: Cohort::default_cohort().participants[0].clone(),
             seed: 1,
+            window: None,
         },
         mode: ControlMode::Ptgc,
         laps: Some(1),
@@ -85,6 +86,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         record: None,
         priority: realtime::Priority::Auto,
         echo,
+        run_start: None,
     };
     let summary = session::run(&station, &Arc::new(AtomicBool::new(false))).unwrap();
     stop.store(true, Ordering::Relaxed);

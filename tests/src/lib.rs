@@ -164,6 +164,7 @@ pub fn station_options(vehicle: &str, endpoints: Endpoints) -> SessionOptions {
         driver: Driver::Simulated {
             participant: Cohort::default_cohort().participants[0].clone(),
             seed: 1,
+            window: None,
         },
         mode: ControlMode::Ptgc,
         laps: Some(1),
@@ -172,6 +173,7 @@ pub fn station_options(vehicle: &str, endpoints: Endpoints) -> SessionOptions {
         record: None,
         priority: realtime::Priority::Auto,
         echo: EchoSource::State,
+        run_start: None,
     }
 }
 

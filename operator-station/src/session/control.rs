@@ -228,6 +228,16 @@ impl ControlClient {
         }
     }
 
+    /// Asks the vehicle to put the car back at the start, and waits for
+    /// the answer.
+    pub(crate) fn reset_to_start(
+        &self,
+        station: &mut StationCore,
+        recording: &mut Recording,
+    ) -> Result<ControlReply, RequestError> {
+        self.request(station, recording, ControlAction::ResetToStart)
+    }
+
     /// Sends `action` to the vehicle's control queryable and waits for the
     /// reply to it.
     fn request(
@@ -260,7 +270,8 @@ impl ControlClient {
         Err(RequestError::NoReply)
     }
 
-    fn error(&self, reason: String) -> StationError {
+    /// A control failure of this session's vehicle.
+    pub(crate) fn error(&self, reason: String) -> StationError {
         StationError::Control {
             vehicle: self.vehicle_id.clone(),
             reason,

@@ -20,6 +20,7 @@ mod control;
 pub(crate) mod geometry;
 mod links;
 pub mod person;
+mod run_start;
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -45,7 +46,8 @@ use control::ControlClient;
 pub use control::RequestError;
 use geometry::RoadGeometry;
 use links::{Inbound, Links};
-use person::{HISTORY_SECONDS, HistoryPoint, Person, PersonOptions};
+use person::{HISTORY_SECONDS, HistoryPoint, Person, PersonOptions, WindowLink};
+pub use run_start::RunStart;
 
 /// Commands per second.
 pub const COMMAND_HZ: u32 = 20;
@@ -64,12 +66,15 @@ const WHEELBASE: f64 = 2.9;
 /// Who drives.
 #[derive(Debug, Clone)]
 pub enum Driver {
-    /// The simulated operator, headless.
+    /// The simulated operator, headless or shown at a window (standing
+    /// in for a person in a study).
     Simulated {
         /// Who (a participant of a cohort).
         participant: Participant,
         /// Seeds the operator's motor noise.
         seed: u64,
+        /// The window it is shown at, if any.
+        window: Option<WindowLink>,
     },
     /// A person at the window.
     Person(Box<PersonOptions>),
@@ -107,6 +112,10 @@ pub struct SessionOptions {
     /// or the frame on the screen (the vehicle then measures the video
     /// path's loop delay).
     pub echo: EchoSource,
+    /// A run of a study: control claimed by the session, the car put back
+    /// at the start and the run started before the lap counts; the time
+    /// limit then counts from the start of the lap.
+    pub run_start: Option<RunStart>,
 }
 
 /// Why a session failed.
@@ -216,7 +225,7 @@ pub struct SessionSummary {
 /// refuses or does not answer); a person claims it from the window.
 pub fn run(options: &SessionOptions, stop: &AtomicBool) -> Result<SessionSummary, StationError> {
     let mut session = Session::start(options)?;
-    if matches!(session.driver, Driving::Simulated(_)) {
+    if matches!(session.driver, Driving::Simulated(_)) || options.run_start.is_some() {
         session.control.claim(
             &mut session.station,
             &mut session.recording,
@@ -225,11 +234,18 @@ pub fn run(options: &SessionOptions, stop: &AtomicBool) -> Result<SessionSummary
         )?;
     }
     session.begin_driving();
+    if let Some(start) = &options.run_start
+        && let Err(e) = session.prepare(start, stop)
+    {
+        // What was recorded so far is kept.
+        session.finish();
+        return Err(e);
+    }
     while !stop.load(Ordering::Relaxed)
         && options
             .laps
             .is_none_or(|laps| session.summary.laps.len() < laps as usize)
-        && session.epoch.elapsed() < options.time_limit
+        && session.lap_started.elapsed() < options.time_limit
     {
         session.turn();
     }
@@ -268,8 +284,17 @@ struct Session<'a> {
     states_lost: u64,
     /// Delay and speed, for the window's plot.
     history: VecDeque<HistoryPoint>,
+    /// The window the session fills, if any.
+    window: Option<WindowLink>,
+    /// A study's run is being prepared: the commands brake and the states
+    /// do not count for the lap.
+    holding: bool,
+    /// States in a row that showed the car back at the start, at rest.
+    settled: u32,
     /// The station's clock starts here.
     epoch: Instant,
+    /// The lap (the run) began here.
+    lap_started: Instant,
     next_command: Instant,
     status: StatusLine,
     link: LinkWatch,
@@ -292,6 +317,10 @@ impl<'a> Session<'a> {
     /// threads start: they inherit it), opens Zenoh, creates the recording.
     fn start(options: &'a SessionOptions) -> Result<Self, StationError> {
         let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
+        let window = match &options.driver {
+            Driver::Person(person) => Some(person.window.clone()),
+            Driver::Simulated { window, .. } => window.clone(),
+        };
         let (inbox_tx, inbox) = mpsc::channel::<Inbound>();
         let (sample_tx, samples) = mpsc::channel();
         // Key-frame requests on their own, so they go out while control is
@@ -307,10 +336,7 @@ impl<'a> Session<'a> {
                 let _ = key_tx.send(camera);
             },
             options.record.is_some(),
-            match &options.driver {
-                Driver::Person(person) => Some(person.window.pictures.clone()),
-                Driver::Simulated { .. } => None,
-            },
+            window.as_ref().map(|w| w.pictures.clone()),
         )?;
         let resolved = options.priority.resolve()?;
         if let Some(warning) = &resolved.fallback {
@@ -330,24 +356,14 @@ impl<'a> Session<'a> {
             replies,
         );
         let driver = match &options.driver {
-            Driver::Simulated { participant, seed } => {
-                Driving::Simulated(Box::new(SimulatedOperator::new(
-                    participant.clone(),
-                    road.line.clone(),
-                    road.lane_offset,
-                    KnownCar {
-                        max_steer: MAX_STEER,
-                        wheelbase: WHEELBASE,
-                    },
-                    *seed,
-                )))
-            }
-            Driver::Person(person) => {
-                let person = Person::new(person, options.mode)?;
-                lock(&person.window.screen).video = Some(video.counts.clone());
-                Driving::Person(Box::new(person))
-            }
+            Driver::Simulated {
+                participant, seed, ..
+            } => Driving::Simulated(Box::new(simulated_operator(&road, participant, *seed))),
+            Driver::Person(person) => Driving::Person(Box::new(Person::new(person, options.mode)?)),
         };
+        if let Some(window) = &window {
+            lock(&window.screen).video = Some(video.counts.clone());
+        }
         Ok(Self {
             driver,
             lap: LapRecorder::new(road.line.clone(), road.lane_offset),
@@ -366,7 +382,11 @@ impl<'a> Session<'a> {
             last_state_seq: None,
             states_lost: 0,
             history: VecDeque::new(),
+            window,
+            holding: false,
+            settled: 0,
             epoch: Instant::now(),
+            lap_started: Instant::now(),
             next_command: Instant::now(),
             status: StatusLine::new(),
             link: LinkWatch::default(),
@@ -377,6 +397,7 @@ impl<'a> Session<'a> {
     /// line, once control is claimed.
     fn begin_driving(&mut self) {
         self.epoch = Instant::now();
+        self.lap_started = self.epoch;
         self.next_command = Instant::now();
         self.status = StatusLine::new();
     }
@@ -427,7 +448,7 @@ impl<'a> Session<'a> {
             Driving::Person(_) => self.person_requests(),
         }
         self.send_command(now);
-        if matches!(self.driver, Driving::Person(_)) {
+        if self.window.is_some() {
             self.fill_screen();
         } else if self.options.status {
             let silent = self
@@ -513,6 +534,10 @@ impl<'a> Session<'a> {
         }
         if self.summary.safety.last() != Some(&safety) {
             self.summary.safety.push(safety);
+        }
+        if self.holding {
+            self.note_held(&sample, speed);
+            return self.station.echo_source() == EchoSource::State;
         }
         self.lap.add(&sample);
         if self.lap.is_complete() {
@@ -665,6 +690,8 @@ impl<'a> Session<'a> {
         let seconds = now.as_nanos() as f64 * 1e-9;
         let held = self.held();
         let (input, buttons) = match &mut self.driver {
+            // Preparing a run: the foot on the brake, whoever drives.
+            _ if self.holding => (run_start::BRAKE, Buttons::DRIVING),
             Driving::Simulated(operator) => {
                 (operator.step(seconds, view.as_ref()), Buttons::DRIVING)
             }
@@ -742,11 +769,13 @@ impl<'a> Session<'a> {
     /// Puts what the window draws into its screen.
     fn fill_screen(&mut self) {
         let held = self.held();
-        let Driving::Person(person) = &self.driver else {
+        let Some(window) = &self.window else {
             return;
         };
-        let mut screen = lock(&person.window.screen);
-        person.fill(&mut screen);
+        let mut screen = lock(&window.screen);
+        if let Driving::Person(person) = &self.driver {
+            person.fill(&mut screen);
+        }
         screen.state = self.station.shown().cloned();
         screen.held = held;
         screen.guidance.clone_from(&self.guidance);
@@ -809,6 +838,24 @@ impl<'a> Session<'a> {
         summary.recording = self.recording.finish();
         summary
     }
+}
+
+/// The simulated operator of `participant` on `road`.
+fn simulated_operator(
+    road: &RoadGeometry,
+    participant: &Participant,
+    seed: u64,
+) -> SimulatedOperator {
+    SimulatedOperator::new(
+        participant.clone(),
+        road.line.clone(),
+        road.lane_offset,
+        KnownCar {
+            max_steer: MAX_STEER,
+            wheelbase: WHEELBASE,
+        },
+        seed,
+    )
 }
 
 /// Records a video sample as received, with its Foxglove view.

@@ -7,6 +7,7 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -118,11 +119,24 @@ pub struct Screen {
     pub laps: Vec<LapMetrics>,
     /// The video's counts.
     pub video: Option<Arc<VideoCounts>>,
+    /// A study's word to the participant (what comes next, how the last
+    /// run went), shown over the video; None outside a study.
+    pub study: Option<StudyPrompt>,
     /// From an input change (a key change the window saw, a device's event
     /// by its time stamp, a replayed event by its time in the replay) to the
     /// first command after it on the wire, ms, the most recent
     /// [`LATENCIES_KEPT`].
     pub input_to_command_ms: VecDeque<f64>,
+}
+
+/// What a study tells the participant; never the delay or the framework.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct StudyPrompt {
+    /// The words.
+    pub text: String,
+    /// The run waits for the participant's start (the window's button or
+    /// Enter).
+    pub waiting: bool,
 }
 
 impl Screen {
@@ -147,6 +161,8 @@ pub struct WindowLink {
     pub keys: Arc<Mutex<KeysAt>>,
     /// The newest decoded picture.
     pub pictures: PictureSlot,
+    /// The person pressed the study's start button (taken by the session).
+    pub start: Arc<AtomicBool>,
 }
 
 impl WindowLink {
@@ -331,6 +347,7 @@ fn describe(action: &ControlAction) -> String {
         ControlAction::EngageEStop => "emergency stop".into(),
         ControlAction::ReleaseEStop => "emergency stop release".into(),
         ControlAction::RequestKeyFrame { camera_id } => format!("key frame of {camera_id}"),
+        ControlAction::ResetToStart => "back to the start".into(),
     }
 }
 

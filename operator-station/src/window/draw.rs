@@ -10,7 +10,7 @@ use super::overlay::FrameCamera;
 use super::{OnScreen, STALE_AFTER, VideoRate};
 use crate::input::InUse;
 use crate::session::geometry::RoadGeometry;
-use crate::session::person::Screen;
+use crate::session::person::{Screen, StudyPrompt};
 use crate::video::{Picture, VideoCounts};
 
 /// The followed trajectory.
@@ -223,6 +223,68 @@ pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, 
         screen.states_lost, lost_frames, bad
     ));
     ui.separator();
+    input_panel(ui, screen);
+    let (lap, fraction) = screen.lap;
+    ui.label(format!(
+        "lap {lap}: {:3.0} % · {} done",
+        100.0 * fraction,
+        screen.laps.len()
+    ));
+    if let Some(last) = screen.laps.last() {
+        ui.label(format!(
+            "last lap: TCT {:.1} s, D2C {:.1} m², SE {:.2}°",
+            last.tct, last.d2c, last.se
+        ));
+    }
+    ui.separator();
+    for notice in screen.notices.iter().rev().take(3) {
+        ui.small(notice);
+    }
+}
+
+/// The study's words to the participant, over the video.
+pub(super) fn study_prompt(ctx: &egui::Context, prompt: &StudyPrompt) {
+    egui::Window::new("study")
+        .title_bar(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, Vec2::ZERO)
+        .default_width(520.0)
+        .show(ctx, |ui| {
+            ui.label(egui::RichText::new(&prompt.text).size(22.0).strong());
+        });
+}
+
+/// The HUD of a study's participant: speed, steering, safety, the link's
+/// loss, the input, the lap's progress — never the framework, the delay or
+/// the figures that would tell them.
+pub(super) fn participant_hud(ui: &mut egui::Ui, screen: &Screen) {
+    let big = |text: String| egui::RichText::new(text).size(26.0).strong();
+    match &screen.state {
+        Some(s) => {
+            ui.label(big(format!("{:5.1} km/h", s.speed * 3.6)));
+            ui.label(format!(
+                "steering angle {:+5.1}°",
+                s.steering_angle.to_degrees()
+            ));
+            ui.label(format!("safety {:?}", s.safety));
+        }
+        None => {
+            ui.label(big("no state yet".into()));
+        }
+    }
+    if let Some(lost) = screen.link_lost_for {
+        ui.colored_label(
+            Color32::from_rgb(255, 80, 80),
+            big(format!("LINK LOST {:.1} s", lost.as_secs_f64())),
+        );
+    }
+    ui.separator();
+    input_panel(ui, screen);
+    ui.label(format!("lap: {:3.0} %", 100.0 * screen.lap.1));
+}
+
+/// The input going out: the device, steering, the pedals, the dead-man.
+fn input_panel(ui: &mut egui::Ui, screen: &Screen) {
     if let Some(input) = &screen.input {
         let device = input.device.as_deref().unwrap_or("none");
         let in_use = match input.in_use {
@@ -250,22 +312,6 @@ pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, 
         if let Some(notice) = &input.notice {
             ui.colored_label(Color32::from_rgb(255, 80, 80), notice);
         }
-    }
-    let (lap, fraction) = screen.lap;
-    ui.label(format!(
-        "lap {lap}: {:3.0} % · {} done",
-        100.0 * fraction,
-        screen.laps.len()
-    ));
-    if let Some(last) = screen.laps.last() {
-        ui.label(format!(
-            "last lap: TCT {:.1} s, D2C {:.1} m², SE {:.2}°",
-            last.tct, last.d2c, last.se
-        ));
-    }
-    ui.separator();
-    for notice in screen.notices.iter().rev().take(3) {
-        ui.small(notice);
     }
 }
 
@@ -356,8 +402,8 @@ impl MiniMap {
     }
 }
 
-/// Loop delay and speed over the last 30 s.
-pub(super) fn plots(ui: &mut egui::Ui, screen: &Screen) {
+/// Loop delay (not in a study) and speed over the last 30 s.
+pub(super) fn plots(ui: &mut egui::Ui, screen: &Screen, study: bool) {
     let newest = screen.history.back().map_or(0.0, |p| p.t);
     let delay: Vec<[f64; 2]> = screen
         .history
@@ -371,21 +417,22 @@ pub(super) fn plots(ui: &mut egui::Ui, screen: &Screen) {
         .collect();
     let width = ui.available_width() / 2.0 - 8.0;
     let height = ui.available_height();
+    let plots = [
+        (
+            "delay",
+            "loop delay, ms",
+            delay,
+            Color32::from_rgb(255, 160, 0),
+        ),
+        (
+            "speed",
+            "speed, km/h",
+            speed,
+            Color32::from_rgb(80, 160, 255),
+        ),
+    ];
     ui.horizontal(|ui| {
-        for (id, label, points, color) in [
-            (
-                "delay",
-                "loop delay, ms",
-                delay,
-                Color32::from_rgb(255, 160, 0),
-            ),
-            (
-                "speed",
-                "speed, km/h",
-                speed,
-                Color32::from_rgb(80, 160, 255),
-            ),
-        ] {
+        for (id, label, points, color) in plots.into_iter().skip(usize::from(study)) {
             ui.allocate_ui(Vec2::new(width, height), |ui| {
                 Plot::new(id)
                     .height(height)

@@ -62,6 +62,10 @@ pub struct WindowOptions {
     pub seconds: Vec<f64>,
     /// The window's title.
     pub title: String,
+    /// A study's participant drives: no control buttons, and neither the
+    /// framework nor the delay is shown; the study's words and its start
+    /// button are.
+    pub study: bool,
 }
 
 /// Runs the window until it is closed (or its screenshots are written);
@@ -278,6 +282,8 @@ impl VideoRate {
 
 struct StationApp {
     link: WindowLink,
+    /// A study's participant drives (see [`WindowOptions::study`]).
+    study: bool,
     map: draw::MiniMap,
     report: Arc<Mutex<WindowReport>>,
     stop: Arc<AtomicBool>,
@@ -327,6 +333,7 @@ impl StationApp {
         };
         Self {
             link,
+            study: options.study,
             map,
             report,
             stop,
@@ -397,19 +404,22 @@ impl StationApp {
             down: i.key_down(Key::ArrowDown) || i.key_down(Key::S),
             e_stop: i.key_down(Key::Space),
         });
-        let (claim, toggle) = ctx.input(|i| (i.key_pressed(Key::C), i.key_pressed(Key::M)));
+        let (claim, toggle, enter) = ctx.input(|i| {
+            (
+                i.key_pressed(Key::C),
+                i.key_pressed(Key::M),
+                i.key_pressed(Key::Enter),
+            )
+        });
         if keys.e_stop && !self.keys.e_stop {
             self.link.request(Request::EngageEStop);
         }
-        if claim {
-            self.link.request(Request::Claim);
-        }
-        if toggle {
-            let mode = match self.screen.mode_wanted {
-                Some(ControlMode::Dc) => ControlMode::Ptgc,
-                _ => ControlMode::Dc,
-            };
-            self.link.request(Request::SetMode(mode));
+        if self.study {
+            if enter {
+                self.start_run();
+            }
+        } else {
+            self.control_keys(claim, toggle);
         }
         if keys != self.keys {
             self.keys = keys;
@@ -420,9 +430,50 @@ impl StationApp {
         }
     }
 
-    /// The controls along the top.
+    /// C claims control, M switches the framework.
+    fn control_keys(&self, claim: bool, toggle: bool) {
+        if claim {
+            self.link.request(Request::Claim);
+        }
+        if toggle {
+            let mode = match self.screen.mode_wanted {
+                Some(ControlMode::Dc) => ControlMode::Ptgc,
+                _ => ControlMode::Dc,
+            };
+            self.link.request(Request::SetMode(mode));
+        }
+    }
+
+    /// The participant starts the run the study waits for.
+    fn start_run(&self) {
+        if self.screen.study.as_ref().is_some_and(|p| p.waiting) {
+            self.link.start.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// The controls along the top: in a study only the start and the
+    /// emergency stop.
     fn controls(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
+            if self.study {
+                let waiting = self.screen.study.as_ref().is_some_and(|p| p.waiting);
+                if ui
+                    .add_enabled(waiting, egui::Button::new("Start (Enter)"))
+                    .clicked()
+                {
+                    self.start_run();
+                }
+            } else {
+                self.control_buttons(ui);
+            }
+            ui.separator();
+            self.emergency_stop(ui);
+        });
+    }
+
+    /// Claim, release and the framework.
+    fn control_buttons(&mut self, ui: &mut egui::Ui) {
+        {
             let held = self.screen.held;
             if ui
                 .add_enabled(!held, egui::Button::new("Claim control (C)"))
@@ -451,7 +502,12 @@ impl StationApp {
                     self.link.request(Request::SetMode(mode));
                 }
             }
-            ui.separator();
+        }
+    }
+
+    /// The emergency stop and its confirmed release.
+    fn emergency_stop(&mut self, ui: &mut egui::Ui) {
+        {
             let stop = egui::Button::new(
                 egui::RichText::new("EMERGENCY STOP (Space)")
                     .strong()
@@ -481,7 +537,7 @@ impl StationApp {
             {
                 self.confirm_release = true;
             }
-        });
+        }
     }
 
     /// Asks for the next screenshot when its time has come, and writes
@@ -631,12 +687,19 @@ impl eframe::App for StationApp {
         }
         egui::Panel::top("controls").show(ui, |ui| self.controls(ui));
         egui::Panel::right("hud").exact_size(330.0).show(ui, |ui| {
-            draw::hud(ui, &self.screen, &self.on_screen, &self.video_rate);
+            if self.study {
+                draw::participant_hud(ui, &self.screen);
+            } else {
+                draw::hud(ui, &self.screen, &self.on_screen, &self.video_rate);
+            }
             self.map.show(ui, &self.screen);
         });
         egui::Panel::bottom("plots")
             .exact_size(170.0)
-            .show(ui, |ui| draw::plots(ui, &self.screen));
+            .show(ui, |ui| draw::plots(ui, &self.screen, self.study));
+        if let Some(prompt) = &self.screen.study {
+            draw::study_prompt(&ctx, prompt);
+        }
         // No panel background under the video: software rendering pays for
         // every pixel painted.
         let video_rect = egui::CentralPanel::no_frame()

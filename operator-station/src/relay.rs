@@ -1,0 +1,300 @@
+//! The netem relay's HTTP control (`netem --control ADDR`), as a study
+//! uses it: each task's delay set on both directions of the link between
+//! station and vehicle (netem's presets `rtt-N`, N ms round trip, and
+//! `radio`), and what the relay applied, for the experimenter.
+
+use std::time::Duration;
+
+use serde::Deserialize;
+use station_core::runs::Delay;
+
+/// How long one request to the relay may take.
+const TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Why the relay could not be controlled.
+#[derive(Debug, thiserror::Error)]
+pub enum RelayError {
+    /// Nothing answered, or not over HTTP.
+    #[error(
+        "the relay's control at {url}: {source}; is netem running with --control at that address?"
+    )]
+    Request {
+        /// What was asked.
+        url: String,
+        /// What the HTTP client said.
+        source: Box<ureq::Error>,
+    },
+    /// The relay refused (its `{"error": …}` names what was wrong).
+    #[error("the relay's control at {url} answered {status}: {body}")]
+    Status {
+        /// What was asked.
+        url: String,
+        /// The HTTP status.
+        status: u16,
+        /// The answer.
+        body: String,
+    },
+    /// The answer was not the JSON the relay serves.
+    #[error("the relay's control at {url} answered something that is not netem's JSON: {source}")]
+    Json {
+        /// What was asked.
+        url: String,
+        /// What the parser said.
+        source: serde_json::Error,
+    },
+    /// The link to set is not one of the relay's.
+    #[error("the relay has the links {links:?}: {what}")]
+    Link {
+        /// The relay's links.
+        links: Vec<String>,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// The relay's control and the link a study sets.
+#[derive(Debug)]
+pub struct RelayControl {
+    agent: ureq::Agent,
+    base: String,
+    link: String,
+}
+
+/// What the relay applied on the link, each way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Applied {
+    /// The profile now, in netem's words, station → vehicle.
+    pub forward: String,
+    /// And vehicle → station.
+    pub reverse: String,
+    /// The median delay it applied since it started, ms, each way.
+    pub p50_ms: (f64, f64),
+}
+
+#[derive(Deserialize)]
+struct Links {
+    links: Vec<String>,
+}
+
+#[derive(Deserialize)]
+struct Stats {
+    links: Vec<LinkStats>,
+}
+
+#[derive(Deserialize)]
+struct LinkStats {
+    name: String,
+    forward: DirectionStats,
+    reverse: DirectionStats,
+}
+
+#[derive(Deserialize)]
+struct DirectionStats {
+    profile: String,
+    applied_delay: Percentiles,
+}
+
+#[derive(Deserialize)]
+struct Percentiles {
+    p50_ms: f64,
+}
+
+impl RelayControl {
+    /// The control at `addr` (`host:port`), for `link` — or the relay's
+    /// only link when none is named.
+    pub fn connect(addr: &str, link: Option<&str>) -> Result<Self, RelayError> {
+        let agent: ureq::Agent = ureq::Agent::config_builder()
+            .timeout_global(Some(TIMEOUT))
+            .http_status_as_error(false)
+            .build()
+            .into();
+        let mut relay = Self {
+            agent,
+            base: format!("http://{addr}"),
+            link: String::new(),
+        };
+        let links: Links = relay.json(&relay.get("/links")?.1, "/links")?;
+        relay.link = match link {
+            Some(name) if links.links.iter().any(|l| l == name) => name.to_owned(),
+            Some(name) => {
+                return Err(RelayError::Link {
+                    links: links.links,
+                    what: format!("no link {name:?}"),
+                });
+            }
+            None => match links.links.as_slice() {
+                [only] => only.clone(),
+                _ => {
+                    return Err(RelayError::Link {
+                        links: links.links,
+                        what: "name the one between station and vehicle with --relay-link".into(),
+                    });
+                }
+            },
+        };
+        Ok(relay)
+    }
+
+    /// The link it sets.
+    pub fn link(&self) -> &str {
+        &self.link
+    }
+
+    /// Sets `delay` (a loop delay: half of it each way; or `radio`) on both
+    /// directions from the next packet on.
+    pub fn set_delay(&self, delay: &Delay) -> Result<(), RelayError> {
+        let preset = match delay {
+            Delay::Constant(ms) => format!("rtt-{ms}"),
+            Delay::Named(name) => name.clone(),
+        };
+        let path = format!("/links/{}/both/profile", self.link);
+        let url = self.url(&path);
+        let response = self
+            .agent
+            .put(&url)
+            .header("Content-Type", "application/toml")
+            .send(format!("preset = {preset:?}\n"))
+            .map_err(|e| RelayError::Request {
+                url: url.clone(),
+                source: Box::new(e),
+            })?;
+        Self::body(url, response).map(|_| ())
+    }
+
+    /// What the relay applied on the link.
+    pub fn applied(&self) -> Result<Applied, RelayError> {
+        let stats: Stats = self.json(&self.get("/stats")?.1, "/stats")?;
+        let link = stats
+            .links
+            .into_iter()
+            .find(|l| l.name == self.link)
+            .ok_or_else(|| RelayError::Link {
+                links: vec![],
+                what: format!("the stats have no link {:?}", self.link),
+            })?;
+        Ok(Applied {
+            forward: link.forward.profile,
+            reverse: link.reverse.profile,
+            p50_ms: (
+                link.forward.applied_delay.p50_ms,
+                link.reverse.applied_delay.p50_ms,
+            ),
+        })
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+
+    fn get(&self, path: &str) -> Result<(String, String), RelayError> {
+        let url = self.url(path);
+        let response = self
+            .agent
+            .get(&url)
+            .call()
+            .map_err(|e| RelayError::Request {
+                url: url.clone(),
+                source: Box::new(e),
+            })?;
+        Self::body(url.clone(), response).map(|body| (url, body))
+    }
+
+    /// The body of a successful answer.
+    fn body(
+        url: String,
+        mut response: ureq::http::Response<ureq::Body>,
+    ) -> Result<String, RelayError> {
+        let status = response.status().as_u16();
+        let body = response
+            .body_mut()
+            .read_to_string()
+            .map_err(|e| RelayError::Request {
+                url: url.clone(),
+                source: Box::new(e),
+            })?;
+        if status == 200 {
+            Ok(body)
+        } else {
+            Err(RelayError::Status { url, status, body })
+        }
+    }
+
+    fn json<T: serde::de::DeserializeOwned>(
+        &self,
+        body: &str,
+        path: &str,
+    ) -> Result<T, RelayError> {
+        serde_json::from_str(body).map_err(|source| RelayError::Json {
+            url: self.url(path),
+            source,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+
+    use super::*;
+
+    fn relay(links: &[&str]) -> Relay {
+        let profile = RawProfile::parse("preset = \"rtt-0\"")
+            .unwrap()
+            .validate("test")
+            .unwrap();
+        Relay::start(RelayConfig {
+            links: links
+                .iter()
+                .map(|name| LinkConfig {
+                    name: (*name).into(),
+                    proto: Proto::Tcp,
+                    listen: "127.0.0.1:0".parse().unwrap(),
+                    upstream: "127.0.0.1:9".parse().unwrap(),
+                    forward: profile.clone(),
+                    reverse: profile.clone(),
+                    seed: 1,
+                })
+                .collect(),
+            control: Some("127.0.0.1:0".parse().unwrap()),
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_task_s_delay_is_set_on_both_directions_of_the_only_link() {
+        let relay = relay(&["radio-link"]);
+        let addr = relay.control_addr().unwrap().to_string();
+        let control = RelayControl::connect(&addr, None).unwrap();
+        assert_eq!(control.link(), "radio-link");
+        control.set_delay(&Delay::Constant(600)).unwrap();
+        let applied = control.applied().unwrap();
+        assert!(
+            applied.forward.contains("300") && applied.reverse.contains("300"),
+            "{applied:?}"
+        );
+        control.set_delay(&Delay::Named("radio".into())).unwrap();
+        assert!(control.applied().unwrap().forward.contains("radio"));
+        let e = control
+            .set_delay(&Delay::Named("carrier-pigeon".into()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("400") && e.contains("carrier-pigeon"), "{e}");
+    }
+
+    #[test]
+    fn a_wrong_link_or_address_is_said_by_name() {
+        let relay = relay(&["a", "b"]);
+        let addr = relay.control_addr().unwrap().to_string();
+        let e = RelayControl::connect(&addr, None).unwrap_err().to_string();
+        assert!(e.contains("--relay-link") && e.contains("\"a\""), "{e}");
+        let e = RelayControl::connect(&addr, Some("c"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no link \"c\""), "{e}");
+        assert_eq!(RelayControl::connect(&addr, Some("b")).unwrap().link(), "b");
+        drop(relay);
+        let e = RelayControl::connect(&addr, None).unwrap_err().to_string();
+        assert!(e.contains("is netem running with --control"), "{e}");
+    }
+}
