@@ -12,6 +12,7 @@
 //! - `ptgc-lab perturb-cohort`, `ptgc-lab generate-road`: a cohort and a
 //!   road the calibration did not see.
 
+use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
@@ -31,7 +32,7 @@ use crate::calibrate::{self, Calibration, CalibrationConfig, Evaluation};
 use crate::compare;
 use crate::diagnose::{self, DiagnoseConfig};
 use crate::report::{self, DrivenPath};
-use crate::stats::{self, Analysis, RunRow};
+use crate::stats::{self, Analysis, Cell, RunRow};
 use crate::study::{self, Arm, StudyConfig, StudyRun};
 use crate::table::{TableConfig, format_table, run_table};
 use crate::tune;
@@ -63,6 +64,11 @@ enum Cmd {
     /// The paper's study: 9 participants × 11 tasks × 3 repetitions in a
     /// shuffled order, with statistics, report and figures.
     Study(StudyArgs),
+    /// Analyse runs.csv files — one per participant of a study with people
+    /// (`operator-station study`), or a simulated cohort's — together, as
+    /// `study` analyses its own: report.md (report-PREDICTOR.md for a
+    /// predictor other than CTRA) and the figures.
+    Report(ReportArgs),
     /// Runs over the network (a runs.csv of scripts/network-study.sh)
     /// beside the same tasks run lock-step.
     Compare(CompareArgs),
@@ -185,6 +191,18 @@ struct StudyArgs {
     /// Runs at once (default: the cores there are).
     #[arg(long)]
     threads: Option<usize>,
+}
+
+/// `ptgc-lab report`'s flags.
+#[derive(Debug, Args)]
+struct ReportArgs {
+    /// The runs.csv files (their runs together; a run in two files is
+    /// refused).
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// Where the reports and the figures go.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// `ptgc-lab compare`'s flags.
@@ -322,6 +340,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Run(args) => one_lap(args, network, &cohort),
         Cmd::Table(args) => table(args, network, cohort),
         Cmd::Study(args) => study(args, network, cohort, cli.cohort.as_deref()),
+        Cmd::Report(args) => report_runs(&args, &network),
         Cmd::Compare(args) => compare_runs(&args, &network, &cohort),
         Cmd::PerturbCohort(args) => perturb(&args, &cohort, cli.cohort.as_deref()),
         Cmd::GenerateRoad(args) => {
@@ -472,6 +491,81 @@ fn record_commands(
     Ok(())
 }
 
+/// The runs of `files` together; a run in two of them is refused.
+fn read_all_runs(files: &[PathBuf]) -> anyhow::Result<Vec<RunRow>> {
+    let mut rows: Vec<RunRow> = Vec::new();
+    let mut seen: HashMap<(String, Cell, u32), &Path> = HashMap::new();
+    for file in files {
+        for row in stats::read_runs(file)? {
+            let key = (row.participant.clone(), Cell::of(&row), row.repetition);
+            if let Some(first) = seen.insert(key, file) {
+                bail!(
+                    "{}: {} {} repetition {} is also in {}",
+                    file.display(),
+                    row.participant,
+                    Cell::of(&row),
+                    row.repetition,
+                    first.display()
+                );
+            }
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+fn report_runs(args: &ReportArgs, network: &RoadNetwork) -> anyhow::Result<()> {
+    let rows = read_all_runs(&args.runs)?;
+    let predictors: BTreeSet<&str> = rows.iter().filter_map(|r| r.predictor.as_deref()).collect();
+    if predictors.is_empty() {
+        bail!("the files have no PTGC run to set beside DC");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let files: Vec<String> = args.runs.iter().map(|f| f.display().to_string()).collect();
+    let context = report::Context {
+        title: "The paper's study, from runs.csv files".to_owned(),
+        source: format!("Runs: {}.", files.join(", ")),
+    };
+    for predictor in predictors {
+        let suffix = if predictor == study::PREDICTOR {
+            String::new()
+        } else {
+            format!("-{predictor}")
+        };
+        let text = match Analysis::new(&rows, predictor) {
+            Ok(analysis) => {
+                let overall = stats::overall_by_participant(&rows, &analysis)?;
+                let figures = report::figures(
+                    &args.out.join(format!("figures{suffix}")),
+                    &analysis,
+                    &overall,
+                    network,
+                    &[],
+                )?;
+                let relative: Vec<PathBuf> = figures
+                    .iter()
+                    .filter_map(|f| f.strip_prefix(&args.out).ok().map(Path::to_path_buf))
+                    .collect();
+                report::markdown(&context, &rows, &analysis, &overall, &relative)
+            }
+            Err(e) => {
+                let of_predictor: Vec<RunRow> = rows
+                    .iter()
+                    .filter(|r| r.predictor.as_deref().is_none_or(|p| p == predictor))
+                    .cloned()
+                    .collect();
+                report::descriptive(&context, &of_predictor, &e.to_string())
+            }
+        };
+        let path = args.out.join(format!("report{suffix}.md"));
+        std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
+        print!("{text}");
+        println!("\n{} written", path.display());
+    }
+    Ok(())
+}
+
 fn compare_runs(args: &CompareArgs, network: &RoadNetwork, cohort: &Cohort) -> anyhow::Result<()> {
     let network_rows = stats::read_runs(&args.runs)?;
     let twin = compare::lock_step_twin(
@@ -588,16 +682,19 @@ fn study_report(
         .filter_map(|f| f.strip_prefix(&args.out).ok().map(Path::to_path_buf))
         .collect();
     let context = report::Context {
-        cohort: from.map_or("the default cohort".to_owned(), |p| p.display().to_string()),
-        road: config.network.name.clone(),
-        arms: args
-            .arms
-            .iter()
-            .map(ToString::to_string)
-            .collect::<Vec<_>>()
-            .join(", "),
-        seed: args.seed,
-        seconds,
+        title: "The paper's study with the simulated cohort (lock-step)".to_owned(),
+        source: format!(
+            "Cohort: {}; road: {}; arms: {}; seed {}; {} runs in {seconds:.0} s.",
+            from.map_or("the default cohort".to_owned(), |p| p.display().to_string()),
+            config.network.name,
+            args.arms
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", "),
+            args.seed,
+            rows.len(),
+        ),
     };
     let text = report::markdown(&context, rows, &analysis, &overall, &relative);
     let report_path = args.out.join(format!("report{suffix}.md"));

@@ -20,7 +20,7 @@ use road::{Centerline, RoadNetwork};
 
 use crate::calibrate::{self, LEVELS_MS};
 use crate::stats::{
-    Analysis, Effect, Metric, MetricAnalysis, OverallImprovement, RunRow, valid_spread,
+    Analysis, Cell, Effect, Metric, MetricAnalysis, OverallImprovement, RunRow, valid_spread,
 };
 
 /// The paper's two-way RM-ANOVA (Tables III–V): (F, P) of Control, Delay
@@ -80,16 +80,11 @@ pub enum ReportError {
 /// What the report says about how the study was run.
 #[derive(Debug, Clone)]
 pub struct Context {
-    /// The cohort's name (its file, or "the default cohort").
-    pub cohort: String,
-    /// The road's name.
-    pub road: String,
-    /// The arms run.
-    pub arms: String,
-    /// Seed of the study.
-    pub seed: u64,
-    /// Wall time, s.
-    pub seconds: f64,
+    /// The report's title.
+    pub title: String,
+    /// Where the runs come from, one sentence or more (cohort, road, arms,
+    /// seed, runs and time; or the files read).
+    pub source: String,
 }
 
 fn metric_name(metric: Metric) -> &'static str {
@@ -120,6 +115,49 @@ fn effect_row(name: &str, ours: &Effect, paper: (f64, f64)) -> String {
     )
 }
 
+/// The report where the tests cannot be made (a single participant, runs
+/// that are not yet the whole design): `why`, and each task's runs, valid
+/// runs and the valid runs' mean ± SD of the three metrics.
+pub fn descriptive(context: &Context, rows: &[RunRow], why: &str) -> String {
+    let mut out = String::new();
+    let participants: std::collections::BTreeSet<&str> =
+        rows.iter().map(|r| r.participant.as_str()).collect();
+    let _ = writeln!(
+        out,
+        "# {}\n\n{}\n\n{} runs of {} participant(s) ({}). The paper's tests were not made: {why}\n\n\
+         | task | runs | valid | TCT (s) | D2C (m²) | SE (°) |\n|---|---|---|---|---|---|",
+        context.title,
+        context.source,
+        rows.len(),
+        participants.len(),
+        participants.into_iter().collect::<Vec<_>>().join(", "),
+    );
+    let mut cells: Vec<Cell> = rows.iter().map(Cell::of).collect();
+    cells.sort_by(|a, b| {
+        (a.control != ControlMode::Dc, &a.predictor, &a.delay).cmp(&(
+            b.control != ControlMode::Dc,
+            &b.predictor,
+            &b.delay,
+        ))
+    });
+    cells.dedup();
+    for cell in cells {
+        let runs: Vec<&RunRow> = rows.iter().filter(|r| cell.contains(r)).collect();
+        let valid = runs.iter().filter(|r| r.valid).count();
+        let _ = write!(out, "| {cell} | {} | {valid} |", runs.len());
+        for metric in Metric::ALL {
+            let (mean, sd, n) = valid_spread(&runs, metric);
+            if n == 0 {
+                out.push_str(" – |");
+            } else {
+                let _ = write!(out, " {mean:.1} ± {sd:.1} |");
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
 /// The report as Markdown: Tables III–VII beside the paper's, the other
 /// arms' comparisons, and the figures' files (relative to the report).
 pub fn markdown(
@@ -133,16 +171,11 @@ pub fn markdown(
     let c = &analysis.counts;
     let _ = writeln!(
         out,
-        "# The paper's study with the simulated cohort (lock-step)\n\n\
-         Cohort: {}; road: {}; arms: {}; seed {}; {} runs in {:.0} s.\n\
+        "# {}\n\n{}\n\
          PTGC's predictor here: {}. Analysed: {} records of the design, {} valid, {} used \
          (participants with a valid run in every task: {} of {}).\n",
-        context.cohort,
-        context.road,
-        context.arms,
-        context.seed,
-        rows.len(),
-        context.seconds,
+        context.title,
+        context.source,
         analysis.predictor,
         c.records,
         c.valid,
