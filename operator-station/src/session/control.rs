@@ -62,6 +62,9 @@ pub(crate) struct ControlClient {
     replies: Sender<Inbound>,
     /// When control was last claimed (None: a claim may go out at once).
     last_claim: Option<Instant>,
+    /// How long a claim refused for another's live lease is tried again
+    /// (zero: the refusal ends the claim).
+    lapse_wait: Duration,
     /// Times control was lost and claimed back.
     pub(crate) reclaims: u64,
 }
@@ -84,8 +87,16 @@ impl ControlClient {
             key_frames,
             replies,
             last_claim: None,
+            lapse_wait: Duration::ZERO,
             reclaims: 0,
         }
+    }
+
+    /// Tries a claim refused for a live lease again for up to `wait` (a
+    /// station restarted after a crash waits for its old lease to lapse).
+    pub(crate) fn waiting_for_lapse(mut self, wait: Duration) -> Self {
+        self.lapse_wait = wait;
+        self
     }
 
     /// Claims control, trying until the vehicle answers (it may not be up
@@ -98,6 +109,7 @@ impl ControlClient {
         endpoints: &[String],
     ) -> Result<(), StationError> {
         let start = Instant::now();
+        let mut refused_before = None;
         loop {
             if stop.load(Ordering::Relaxed) {
                 return Err(self.error("stopped before the vehicle answered".into()));
@@ -106,6 +118,16 @@ impl ControlClient {
             self.ask_for_key_frames(station, recording);
             match self.request(station, recording, ControlAction::Claim) {
                 Ok(reply) if reply.status == ReplyStatus::Accepted => break,
+                Ok(reply) if reply.controller_id.is_some() && start.elapsed() < self.lapse_wait => {
+                    if refused_before.replace(()).is_none() {
+                        tracing::warn!(
+                            "claim refused: {}; trying again for up to {:.0} s, until that lease lapses",
+                            reply.reason,
+                            self.lapse_wait.as_secs_f64()
+                        );
+                    }
+                    std::thread::sleep(Duration::from_millis(500));
+                }
                 Ok(reply) => return Err(self.error(format!("claim refused: {}", reply.reason))),
                 Err(e) if start.elapsed() > CONNECT_TIMEOUT => {
                     return Err(self.error(format!(
@@ -123,6 +145,12 @@ impl ControlClient {
             return Err(self.error(format!("mode refused: {}", reply.reason)));
         }
         self.last_claim = Some(Instant::now());
+        if refused_before.is_some() {
+            tracing::info!(
+                "control claimed after {:.1} s",
+                start.elapsed().as_secs_f64()
+            );
+        }
         Ok(())
     }
 

@@ -354,7 +354,12 @@ impl<'a> Session<'a> {
             options.mode,
             key_frames,
             replies,
-        );
+        )
+        .waiting_for_lapse(if options.run_start.is_some() {
+            run_start::LAPSE_WAIT
+        } else {
+            Duration::ZERO
+        });
         let driver = match &options.driver {
             Driver::Simulated {
                 participant, seed, ..

@@ -33,6 +33,10 @@ const AT_START: f64 = 1.0;
 /// States at the start and at rest before the run may begin (half a second
 /// at 20 Hz: the reset is done and the suspension settled).
 const SETTLED_STATES: u32 = 10;
+/// How long a study's run waits for a lease that is not its own to lapse
+/// (the vehicle lets a silent one go after 5 s): its station's own, when it
+/// was restarted after a crash.
+pub(super) const LAPSE_WAIT: Duration = Duration::from_secs(15);
 /// How often a refused reset (the car still rolling) is asked for again.
 const RESET_RETRY: Duration = Duration::from_millis(500);
 

@@ -230,7 +230,15 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
         }
         relay.set_delay(&next.task.delay)?;
         view.starting(next, &relay);
-        let summary = drive(options, &mut state, next, stop)?;
+        let summary = match drive(options, &mut state, next, stop) {
+            Ok(summary) => summary,
+            // The window closed or Ctrl-C while the run was prepared.
+            Err(_) if stop.load(Ordering::Relaxed) => {
+                interrupted = true;
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         let Some(metrics) = lap_of(&summary) else {
             // Stopped before the lap began: nothing to count.
             interrupted = true;

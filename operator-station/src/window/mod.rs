@@ -274,8 +274,9 @@ impl VideoRate {
         }
         let frames = VideoCounts::get(&counts.shown);
         let bytes = VideoCounts::get(&counts.bytes);
-        self.fps = (frames - self.frames) as f64 / elapsed;
-        self.kbit_s = (bytes - self.bytes) as f64 * 8.0 / 1e3 / elapsed;
+        // A study's next run is a new session, whose counts start from 0.
+        self.fps = frames.saturating_sub(self.frames) as f64 / elapsed;
+        self.kbit_s = bytes.saturating_sub(self.bytes) as f64 * 8.0 / 1e3 / elapsed;
         (self.frames, self.bytes, self.since) = (frames, bytes, Instant::now());
     }
 }
