@@ -93,8 +93,8 @@ struct Common {
     priority: realtime::Priority,
     /// What the commands echo, so what loop delay the vehicle measures:
     /// the state the simulated operator drives by, or the video frame on
-    /// the screen (the delay of the video path). Default: state headless,
-    /// video at the window (a person drives by the video).
+    /// the screen (the delay of the video path). Default: state for the
+    /// simulated operator, video for a person at the window.
     #[arg(long, value_enum)]
     echo: Option<EchoSource>,
 }
@@ -389,15 +389,12 @@ fn check_window_flags(common: &Common, headless: bool) -> anyhow::Result<()> {
 }
 
 /// The session's options from the flags both kinds of session have.
-fn session_options(
-    common: Common,
-    driver: Driver,
-    headless: bool,
-) -> anyhow::Result<SessionOptions> {
-    let echo = common.echo.unwrap_or(if headless {
-        EchoSource::State
-    } else {
-        EchoSource::Video
+fn session_options(common: Common, driver: Driver) -> anyhow::Result<SessionOptions> {
+    // A person drives by the video; the simulated operator by the state,
+    // at the window too.
+    let echo = common.echo.unwrap_or(match driver {
+        Driver::Person(_) => EchoSource::Video,
+        Driver::Simulated { .. } => EchoSource::State,
     });
     Ok(SessionOptions {
         road: common.road,
@@ -457,7 +454,7 @@ fn options(args: DriveArgs) -> anyhow::Result<SessionOptions> {
         time_limit,
         status: args.headless && !args.quiet,
         record: args.record,
-        ..session_options(args.common, driver, args.headless)?
+        ..session_options(args.common, driver)?
     })
 }
 
@@ -499,7 +496,7 @@ fn study_options(args: StudyArgs, window: Option<WindowLink>) -> anyhow::Result<
         relay: args.relay_control,
         relay_link: args.relay_link,
         run_time_limit,
-        session: session_options(args.common, driver, args.headless)?,
+        session: session_options(args.common, driver)?,
     })
 }
 

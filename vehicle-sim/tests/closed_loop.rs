@@ -566,6 +566,7 @@ fn stop_when_commands_end(
         },
         stamp(0.0),
         LeaseToken::new(0x1ea5e).unwrap(),
+        0.0,
     );
     let lease = reply.lease;
     let dt = 1.0 / f64::from(sim.config().physics_hz);

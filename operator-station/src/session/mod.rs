@@ -65,6 +65,10 @@ const WHEELBASE: f64 = 2.9;
 
 /// Who drives.
 #[derive(Debug, Clone)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one per session's options, never many of them"
+)]
 pub enum Driver {
     /// The simulated operator, headless or shown at a window (standing
     /// in for a person in a study).
@@ -165,7 +169,8 @@ pub struct SessionSummary {
     pub laps: Vec<LapMetrics>,
     /// The lap in progress when the session ended, if any was started.
     pub unfinished: Option<LapMetrics>,
-    /// The loop delays the vehicle reported, ms, one per state shown.
+    /// The loop delays the vehicle reported, ms, one per state shown (in a
+    /// study's run, from the start of its lap).
     pub delays_ms: Vec<f64>,
     /// States shown, and older ones dropped.
     pub states_shown: u64,

@@ -152,6 +152,16 @@ impl Next {
         }
     }
 
+    /// Its label as a sentence begins.
+    fn title(&self) -> String {
+        let label = self.label();
+        let mut chars = label.chars();
+        chars
+            .next()
+            .map(|c| c.to_uppercase().chain(chars).collect())
+            .unwrap_or_default()
+    }
+
     /// The file stem of its recordings.
     fn stem(&self) -> String {
         match self.scored {
@@ -223,6 +233,8 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     let window = window_of(&options.session);
     let mut driven_now = 0;
     let mut interrupted = false;
+    // How the last run went, said again with what comes next.
+    let mut verdict: Option<String> = None;
     for next in &queue {
         if stop.load(Ordering::Relaxed) {
             interrupted = true;
@@ -230,7 +242,7 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
         }
         relay.set_delay(&next.task.delay)?;
         view.starting(next, &relay);
-        let summary = match drive(options, &mut state, next, stop) {
+        let summary = match drive(options, &mut state, next, verdict.as_deref(), stop) {
             Ok(summary) => summary,
             // The window closed or Ctrl-C while the run was prepared.
             Err(_) if stop.load(Ordering::Relaxed) => {
@@ -262,12 +274,14 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
             }
         }
         view.finished(next, &metrics, &summary, &rows, &relay);
+        let said = after_run(next, &metrics);
         if let Some(window) = &window {
             lock(&window.screen).study = Some(StudyPrompt {
-                text: after_run(next, &metrics),
+                text: format!("{said} The next run is being prepared."),
                 waiting: false,
             });
         }
+        verdict = Some(said);
     }
     let summary = StudySummary {
         scored: (rows.len(), design.runs.len()),
@@ -293,6 +307,7 @@ fn drive(
     options: &StudyOptions,
     state: &mut SessionState,
     next: &Next,
+    verdict: Option<&str>,
     stop: &AtomicBool,
 ) -> Result<SessionSummary, StudyError> {
     state.attempts += 1;
@@ -304,7 +319,10 @@ fn drive(
         time_limit: options.run_time_limit,
         record: Some(record),
         run_start: Some(RunStart {
-            prompt: before_run(next),
+            prompt: match verdict {
+                Some(said) => format!("{said}\n\n{}", before_run(next)),
+                None => before_run(next),
+            },
             metadata: metadata(options, next),
         }),
         ..options.session.clone()
@@ -386,14 +404,9 @@ fn before_run(next: &Next) -> String {
         Some(_) => "",
         None => " (practice: not scored)",
     };
-    let label = next.label();
-    let mut label = label.chars();
-    let label: String = label
-        .next()
-        .map(|c| c.to_uppercase().chain(label).collect())
-        .unwrap_or_default();
     format!(
-        "{label}{what}. Drive one lap, keeping to your lane, as quickly and as accurately as you can. Press Start (Enter) when you are ready."
+        "{}{what}. Drive one lap, keeping to your lane, as quickly and as accurately as you can. Press Start (Enter) when you are ready.",
+        next.title()
     )
 }
 
@@ -406,10 +419,7 @@ fn after_run(next: &Next, m: &LapMetrics) -> String {
     } else {
         format!("not valid ({})", invalid.join(", "))
     };
-    format!(
-        "{} done: {verdict}. The next run is being prepared.",
-        next.label()
-    )
+    format!("{} done: {verdict}.", next.title())
 }
 
 #[cfg(test)]
