@@ -66,7 +66,11 @@ pub enum StatsError {
     /// Too few participants have a valid run in every task.
     #[error(
         "{used} participant(s) with a valid run in every task, at least 2 needed; dropped: {}",
-        dropped.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
+        if dropped.is_empty() {
+            "none".to_owned()
+        } else {
+            dropped.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
+        }
     )]
     TooFewParticipants {
         /// Participants left.
