@@ -93,7 +93,7 @@ fn tasks() -> Vec<(ControlMode, Option<&'static str>, Delay)> {
 
 /// The runs of the synthetic study. P9 was too slow in every run of DC
 /// at 1000 ms, so the analysis drops P9; other runs are invalid at
-/// random, only in repetitions 1 and 2 (so nobody else loses a task), half
+/// random, only in repetitions 2 and 3 (so nobody else loses a task), half
 /// of them unfinished (NaN) and half with wild values, which would show in
 /// any mean that took them in.
 fn study(seed: u64) -> Vec<RunRow> {
@@ -114,7 +114,7 @@ fn study(seed: u64) -> Vec<RunRow> {
                 Delay::Constant(ms) => ms as f64 / 1000.0,
                 Delay::Named(_) => 0.365,
             };
-            for repetition in 0..REPETITIONS {
+            for repetition in 1..=REPETITIONS {
                 let mut metrics = [0.0; 3];
                 for (k, m) in MODELS.iter().enumerate() {
                     let per_s = match control {
@@ -129,7 +129,7 @@ fn study(seed: u64) -> Vec<RunRow> {
                 let too_slow =
                     p == PARTICIPANTS - 1 && control == ControlMode::Dc && seconds == 1.0;
                 let mut valid = !too_slow;
-                if repetition > 0 && rng.random_bool(0.08) {
+                if repetition > 1 && rng.random_bool(0.08) {
                     valid = false;
                     let wild = if rng.random_bool(0.5) { f64::NAN } else { 50.0 };
                     metrics = metrics.map(|v| v * wild);

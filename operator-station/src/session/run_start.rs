@@ -30,9 +30,12 @@ const PREPARE_TIMEOUT: Duration = Duration::from_secs(60);
 const AT_REST: f64 = 0.05;
 /// Back at the start: this close to the start of the lane, m.
 const AT_START: f64 = 1.0;
-/// States at the start and at rest before the run may begin (half a second
-/// at 20 Hz: the reset is done and the suspension settled).
-const SETTLED_STATES: u32 = 10;
+/// States at the start and at rest before the run may begin: 2.25 s at
+/// 20 Hz, so the reset is done, the suspension settled, and the 2 s of
+/// history a learned predictor reads (forgotten at the reset) are the car at
+/// rest at the start rather than missing (it would leave the first 2 s of
+/// the lap to CTRA).
+const SETTLED_STATES: u32 = 45;
 /// How long a study's run waits for a lease that is not its own to lapse
 /// (the vehicle lets a silent one go after 5 s): its station's own, when it
 /// was restarted after a crash.
