@@ -7,7 +7,9 @@
 //! station claims control and sets the framework before driving, prints a
 //! status line each second, and the laps' metrics at the end, from the
 //! states the vehicle published; with a person, control is claimed and
-//! released from the window, whose requests never hold up a command.
+//! released from the window, whose requests never hold up a command. A run
+//! of a study (`run_start`) claims control itself, puts the car back at
+//! the start and waits for the participant before its lap counts.
 //!
 //! A session is a list of named steps (`Session::turn`): wait for the
 //! inbox, take the states, the video's events and control replies, then —
@@ -226,8 +228,10 @@ pub struct SessionSummary {
 }
 
 /// Runs a session until its laps are done, the time limit passes or `stop`
-/// is set. Headless, control is claimed first (an error if the vehicle
-/// refuses or does not answer); a person claims it from the window.
+/// is set. The simulated operator's session, and a study's run whoever
+/// drives, claim control first (an error if the vehicle refuses or does not
+/// answer); a person outside a study claims it from the window. A study's
+/// run is prepared ([`RunStart`]) before its lap counts.
 pub fn run(options: &SessionOptions, stop: &AtomicBool) -> Result<SessionSummary, StationError> {
     let mut session = Session::start(options)?;
     if matches!(session.driver, Driving::Simulated(_)) || options.run_start.is_some() {
