@@ -1,7 +1,8 @@
 //! The netem relay's HTTP control (`netem --control ADDR`), as a study
 //! uses it: each task's delay set on both directions of the link between
 //! station and vehicle (netem's presets `rtt-N`, N ms round trip, and
-//! `radio`), and what the relay applied, for the experimenter.
+//! `radio`), and what the relay applied, for the experimenter: the mean
+//! delay of a run's packets, from the relay's counts before and after it.
 
 use std::time::Duration;
 
@@ -67,8 +68,25 @@ pub struct Applied {
     pub forward: String,
     /// And vehicle → station.
     pub reverse: String,
-    /// The median delay it applied since it started, ms, each way.
-    pub p50_ms: (f64, f64),
+    /// Packets delayed since it started and their mean delay, ms: station →
+    /// vehicle.
+    pub forward_delayed: (u64, f64),
+    /// And vehicle → station.
+    pub reverse_delayed: (u64, f64),
+}
+
+impl Applied {
+    /// The mean delay the relay applied, ms, each way, to the packets
+    /// between `before` and this (None where none passed).
+    pub fn mean_since(&self, before: &Self) -> (Option<f64>, Option<f64>) {
+        let since = |(n1, m1): (u64, f64), (n0, m0): (u64, f64)| {
+            (n1 > n0).then(|| (n1 as f64 * m1 - n0 as f64 * m0) / (n1 - n0) as f64)
+        };
+        (
+            since(self.forward_delayed, before.forward_delayed),
+            since(self.reverse_delayed, before.reverse_delayed),
+        )
+    }
 }
 
 #[derive(Deserialize)]
@@ -96,7 +114,8 @@ struct DirectionStats {
 
 #[derive(Deserialize)]
 struct Percentiles {
-    p50_ms: f64,
+    count: u64,
+    mean_ms: f64,
 }
 
 impl RelayControl {
@@ -175,9 +194,13 @@ impl RelayControl {
         Ok(Applied {
             forward: link.forward.profile,
             reverse: link.reverse.profile,
-            p50_ms: (
-                link.forward.applied_delay.p50_ms,
-                link.reverse.applied_delay.p50_ms,
+            forward_delayed: (
+                link.forward.applied_delay.count,
+                link.forward.applied_delay.mean_ms,
+            ),
+            reverse_delayed: (
+                link.reverse.applied_delay.count,
+                link.reverse.applied_delay.mean_ms,
             ),
         })
     }
@@ -273,6 +296,7 @@ mod tests {
             applied.forward.contains("300") && applied.reverse.contains("300"),
             "{applied:?}"
         );
+        assert_eq!(applied.mean_since(&applied), (None, None), "no packet");
         control.set_delay(&Delay::Named("radio".into())).unwrap();
         assert!(control.applied().unwrap().forward.contains("radio"));
         let e = control
@@ -280,6 +304,20 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("400") && e.contains("carrier-pigeon"), "{e}");
+    }
+
+    #[test]
+    fn a_run_s_mean_delay_comes_from_the_counts_before_and_after_it() {
+        let at = |n, mean| Applied {
+            forward: String::new(),
+            reverse: String::new(),
+            forward_delayed: (n, mean),
+            reverse_delayed: (n, 0.0),
+        };
+        // 10 packets at 100 ms on average, then 20 more: 30 at 200 ms.
+        let (forward, reverse) = at(30, 200.0).mean_since(&at(10, 100.0));
+        assert!((forward.unwrap() - 250.0).abs() < 1e-9);
+        assert_eq!(reverse, Some(0.0));
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //! read-only, and the same lines appended to `DIR/experimenter.log`. It
 //! says what the participant is not told: each run's condition (framework,
 //! predictor, delay, repetition), the progress through the design, the
-//! last runs' metrics and validity, the relay's profile and the median
-//! delay it applied, and the loop delay the vehicle measured in the run.
+//! last runs' metrics and validity, the relay's profile and the mean delay
+//! it gave the run's packets, and the loop delay the vehicle measured in the
+//! run.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write as _;
@@ -13,7 +14,7 @@ use station_core::metrics::{LapMetrics, percentile};
 use station_core::runs::{Cell, RunRow};
 
 use super::{Next, SessionState, StudyError, StudySummary};
-use crate::relay::RelayControl;
+use crate::relay::{Applied, RelayControl};
 use crate::session::SessionSummary;
 
 /// The log's name in the study's directory.
@@ -26,6 +27,8 @@ const LAST_RUNS: usize = 5;
 pub struct Experimenter {
     participant: String,
     log: File,
+    /// What the relay had applied when the run began.
+    before: Option<Applied>,
 }
 
 impl Experimenter {
@@ -43,6 +46,7 @@ impl Experimenter {
         Ok(Self {
             participant: participant.to_owned(),
             log,
+            before: None,
         })
     }
 
@@ -81,9 +85,12 @@ impl Experimenter {
 
     /// A run is about to be prepared.
     pub(super) fn starting(&mut self, next: &Next, relay: &RelayControl) {
-        let profile = relay
-            .applied()
-            .map_or_else(|e| format!("relay not read: {e}"), |a| a.forward);
+        let applied = relay.applied();
+        let profile = match &applied {
+            Ok(a) => a.forward.clone(),
+            Err(e) => format!("relay not read: {e}"),
+        };
+        self.before = applied.ok();
         self.say(&format!(
             "{}: {} — relay link {}: {profile}",
             next.label(),
@@ -103,15 +110,19 @@ impl Experimenter {
     ) {
         let at =
             |q| percentile(&summary.delays_ms, q).map_or("–".to_owned(), |d| format!("{d:.0}"));
-        let applied = relay.applied().map_or_else(
-            |e| format!("relay not read: {e}"),
-            |a| {
+        let ms = |mean: Option<f64>| mean.map_or("–".to_owned(), |m| format!("{m:.0}"));
+        let applied = match (relay.applied(), self.before.take()) {
+            (Ok(after), Some(before)) => {
+                let (forward, reverse) = after.mean_since(&before);
                 format!(
-                    "relay applied p50 {:.0}/{:.0} ms each way since it started",
-                    a.p50_ms.0, a.p50_ms.1
+                    "the relay delayed the run's packets by {} ms to the vehicle, {} ms back (means)",
+                    ms(forward),
+                    ms(reverse)
                 )
-            },
-        );
+            }
+            (Err(e), _) => format!("relay not read: {e}"),
+            (Ok(_), None) => "relay not read before the run".to_owned(),
+        };
         self.say(&format!(
             "{} done: {} · {} · loop delay measured by the vehicle p50 {} ms, p95 {} ms · {applied}",
             next.label(),
