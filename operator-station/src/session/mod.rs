@@ -835,7 +835,10 @@ impl<'a> Session<'a> {
         summary.states_stale = received.stale;
         summary.reclaims = self.control.reclaims;
         let progress = self.lap.metrics();
-        if progress.lap_fraction > 0.0
+        // A study's run that began counts, however far it got.
+        let began =
+            progress.lap_fraction > 0.0 || self.options.run_start.is_some() && !self.holding;
+        if began
             && self
                 .options
                 .laps

@@ -206,27 +206,10 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     } else {
         Vec::new()
     };
-    let remaining: Vec<Next> = design
-        .remaining(&rows)
-        .map_err(|error| StudyError::Design {
-            error,
-            path: runs_csv.clone(),
-        })?
-        .into_iter()
-        .map(|run| Next {
-            task: run.task.clone(),
-            scored: Some((run.order, run.repetition)),
-            number: (run.order, design.runs.len()),
-        })
-        .collect();
-    let training = training_tasks(&options.predictor);
-    let training_runs = options.training_runs.min(training.len());
-    let next_training = (state.training_done..training_runs).map(|i| Next {
-        task: training[i].clone(),
-        scored: None,
-        number: (i + 1, training_runs),
-    });
-    let queue: Vec<Next> = next_training.chain(remaining).collect();
+    let training_runs = options
+        .training_runs
+        .min(training_tasks(&options.predictor).len());
+    let queue = queue(options, &design, &rows, &state, &runs_csv)?;
     let relay = RelayControl::connect(&options.relay, options.relay_link.as_deref())?;
     let mut view = Experimenter::open(&options.out, &options.participant)?;
     view.resumed(&state, rows.len(), design.runs.len(), training_runs);
@@ -292,6 +275,38 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     };
     view.ended(&summary);
     Ok(summary)
+}
+
+/// The runs still to drive: the training's, then the design's.
+fn queue(
+    options: &StudyOptions,
+    design: &Design,
+    rows: &[RunRow],
+    state: &SessionState,
+    runs_csv: &Path,
+) -> Result<Vec<Next>, StudyError> {
+    let remaining = design
+        .remaining(rows)
+        .map_err(|error| StudyError::Design {
+            error,
+            path: runs_csv.to_owned(),
+        })?
+        .into_iter()
+        .map(|run| Next {
+            task: run.task.clone(),
+            scored: Some((run.order, run.repetition)),
+            number: (run.order, design.runs.len()),
+        });
+    let training = training_tasks(&options.predictor);
+    let training_runs = options.training_runs.min(training.len());
+    Ok((state.training_done..training_runs)
+        .map(|i| Next {
+            task: training[i].clone(),
+            scored: None,
+            number: (i + 1, training_runs),
+        })
+        .chain(remaining)
+        .collect())
 }
 
 /// The window the session's driver is at, if any.
