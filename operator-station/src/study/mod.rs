@@ -185,10 +185,6 @@ fn mode_name(mode: ControlMode) -> &'static str {
 /// Runs the participant's session (or what is left of it) until it is
 /// done or `stop` is set.
 pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, StudyError> {
-    std::fs::create_dir_all(options.out.join("recordings")).map_err(|e| StudyError::File {
-        path: options.out.clone(),
-        message: format!("cannot create it: {e}"),
-    })?;
     let runs_csv = options.out.join("runs.csv");
     let design = Design::new(
         &options.participant,
@@ -199,6 +195,10 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     .map_err(|error| StudyError::Design {
         error,
         path: options.out.clone(),
+    })?;
+    std::fs::create_dir_all(options.out.join("recordings")).map_err(|e| StudyError::File {
+        path: options.out.clone(),
+        message: format!("cannot create it: {e}"),
     })?;
     let mut state = SessionState::load_or_create(&options.out, options)?;
     let mut rows = if runs_csv.exists() {
