@@ -412,7 +412,8 @@ pub(crate) fn font() -> Result<(), ReportError> {
     .map_err(|reason| ReportError::Font { path, reason })
 }
 
-/// Draws the figures into `dir` (each as PNG and SVG); their paths.
+/// Draws the figures into `dir` (each as PNG and SVG; Fig. 9 only where
+/// `paths` has some); their paths.
 pub fn figures(
     dir: &Path,
     analysis: &Analysis,
@@ -431,6 +432,10 @@ pub fn figures(
         ("fig11-overall-improvement", (600, 450)),
         ("fig9-paths-800ms", (800, 800)),
     ] {
+        if name.starts_with("fig9") && paths.is_empty() {
+            // No driven paths (a report from runs.csv files): no Fig. 9.
+            continue;
+        }
         for ext in ["png", "svg"] {
             let path = dir.join(format!("{name}.{ext}"));
             let shown = path.display().to_string();
