@@ -161,12 +161,13 @@ impl Experimenter {
             "ended"
         };
         self.say(&format!(
-            "{how}: training {}/{}, {}/{} scored runs in {}",
+            "{how}: training {}/{}, {}/{} scored runs in {} ({} runs driven in this sitting)",
             summary.training.0,
             summary.training.1,
             summary.scored.0,
             summary.scored.1,
-            summary.runs_csv.display()
+            summary.runs_csv.display(),
+            summary.driven_now
         ));
     }
 }

@@ -10,6 +10,9 @@
 //! emergency stop and its deliberate release), the video with the predicted
 //! trajectories drawn in by the camera's projection ([`overlay`]), the HUD
 //! and the mini-map on the right, delay and speed over the last 30 s below.
+//! A study's participant ([`WindowOptions::study`]) sees the same without
+//! the framework, the delay and the metrics: only Start and the emergency
+//! stop along the top, the study's words over the video.
 //!
 //! `--screenshot FILE --seconds N` writes the window as a PNG after N
 //! seconds, with `FILE.json` beside it saying what was drawn: the video's
@@ -474,70 +477,66 @@ impl StationApp {
 
     /// Claim, release and the framework.
     fn control_buttons(&mut self, ui: &mut egui::Ui) {
+        let held = self.screen.held;
+        if ui
+            .add_enabled(!held, egui::Button::new("Claim control (C)"))
+            .clicked()
         {
-            let held = self.screen.held;
-            if ui
-                .add_enabled(!held, egui::Button::new("Claim control (C)"))
-                .clicked()
-            {
-                self.link.request(Request::Claim);
-            }
-            if ui
-                .add_enabled(
-                    held || self.screen.wants_control,
-                    egui::Button::new("Release control"),
-                )
-                .clicked()
-            {
-                self.link.request(Request::Release);
-            }
-            ui.separator();
-            ui.label("Mode (M):");
-            let wanted = self.screen.mode_wanted;
-            for mode in [ControlMode::Dc, ControlMode::Ptgc] {
-                let label = match mode {
-                    ControlMode::Dc => "DC",
-                    ControlMode::Ptgc => "PTGC",
-                };
-                if ui.selectable_label(wanted == Some(mode), label).clicked() {
-                    self.link.request(Request::SetMode(mode));
-                }
+            self.link.request(Request::Claim);
+        }
+        if ui
+            .add_enabled(
+                held || self.screen.wants_control,
+                egui::Button::new("Release control"),
+            )
+            .clicked()
+        {
+            self.link.request(Request::Release);
+        }
+        ui.separator();
+        ui.label("Mode (M):");
+        let wanted = self.screen.mode_wanted;
+        for mode in [ControlMode::Dc, ControlMode::Ptgc] {
+            let label = match mode {
+                ControlMode::Dc => "DC",
+                ControlMode::Ptgc => "PTGC",
+            };
+            if ui.selectable_label(wanted == Some(mode), label).clicked() {
+                self.link.request(Request::SetMode(mode));
             }
         }
     }
 
     /// The emergency stop and its confirmed release.
     fn emergency_stop(&mut self, ui: &mut egui::Ui) {
+        let stop = egui::Button::new(
+            egui::RichText::new("EMERGENCY STOP (Space)")
+                .strong()
+                .color(egui::Color32::WHITE),
+        )
+        .fill(egui::Color32::from_rgb(200, 0, 0));
+        if ui.add(stop).clicked() {
+            self.link.request(Request::EngageEStop);
+        }
+        let latched = self
+            .screen
+            .state
+            .as_ref()
+            .is_some_and(|s| s.safety == SafetyState::EStop);
+        if self.confirm_release {
+            ui.label("Release the emergency stop?");
+            if ui.button("Yes, release").clicked() {
+                self.link.request(Request::ReleaseEStop);
+                self.confirm_release = false;
+            }
+            if ui.button("No").clicked() {
+                self.confirm_release = false;
+            }
+        } else if ui
+            .add_enabled(latched, egui::Button::new("Release emergency stop…"))
+            .clicked()
         {
-            let stop = egui::Button::new(
-                egui::RichText::new("EMERGENCY STOP (Space)")
-                    .strong()
-                    .color(egui::Color32::WHITE),
-            )
-            .fill(egui::Color32::from_rgb(200, 0, 0));
-            if ui.add(stop).clicked() {
-                self.link.request(Request::EngageEStop);
-            }
-            let latched = self
-                .screen
-                .state
-                .as_ref()
-                .is_some_and(|s| s.safety == SafetyState::EStop);
-            if self.confirm_release {
-                ui.label("Release the emergency stop?");
-                if ui.button("Yes, release").clicked() {
-                    self.link.request(Request::ReleaseEStop);
-                    self.confirm_release = false;
-                }
-                if ui.button("No").clicked() {
-                    self.confirm_release = false;
-                }
-            } else if ui
-                .add_enabled(latched, egui::Button::new("Release emergency stop…"))
-                .clicked()
-            {
-                self.confirm_release = true;
-            }
+            self.confirm_release = true;
         }
     }
 
