@@ -491,6 +491,14 @@ fn record_commands(
     Ok(())
 }
 
+/// The figures' paths relative to the report's directory `out`.
+fn relative_to(out: &Path, figures: &[PathBuf]) -> Vec<PathBuf> {
+    figures
+        .iter()
+        .filter_map(|f| f.strip_prefix(out).ok().map(Path::to_path_buf))
+        .collect()
+}
+
 /// The runs of `files` together; a run in two of them is refused.
 fn read_all_runs(files: &[PathBuf]) -> anyhow::Result<Vec<RunRow>> {
     let mut rows: Vec<RunRow> = Vec::new();
@@ -543,10 +551,7 @@ fn report_runs(args: &ReportArgs, network: &RoadNetwork) -> anyhow::Result<()> {
                     network,
                     &[],
                 )?;
-                let relative: Vec<PathBuf> = figures
-                    .iter()
-                    .filter_map(|f| f.strip_prefix(&args.out).ok().map(Path::to_path_buf))
-                    .collect();
+                let relative = relative_to(&args.out, &figures);
                 report::markdown(&context, &rows, &analysis, &overall, &relative)
             }
             Err(e) => {
@@ -677,10 +682,7 @@ fn study_report(
         &config.network,
         &paths,
     )?;
-    let relative: Vec<PathBuf> = figures
-        .iter()
-        .filter_map(|f| f.strip_prefix(&args.out).ok().map(Path::to_path_buf))
-        .collect();
+    let relative = relative_to(&args.out, &figures);
     let context = report::Context {
         title: "The paper's study with the simulated cohort (lock-step)".to_owned(),
         source: format!(

@@ -208,10 +208,9 @@ fn drive(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
     let summary = match window {
         None => session::run(&options, stop)?,
         Some(window) => {
-            let Driver::Person(person) = &options.driver else {
+            let Some(link) = options.driver.window().cloned() else {
                 bail!("the window needs a person's driver");
             };
-            let link = person.window.clone();
             let (summary, report) = with_window(&options, window, link, stop, {
                 let options = options.clone();
                 move |stop| Ok(session::run(&options, stop)?)

@@ -109,11 +109,12 @@ struct LinkStats {
 #[derive(Deserialize)]
 struct DirectionStats {
     profile: String,
-    applied_delay: Percentiles,
+    applied_delay: AppliedDelay,
 }
 
+/// Of netem's applied-delay percentiles, what a run's mean needs.
 #[derive(Deserialize)]
-struct Percentiles {
+struct AppliedDelay {
     count: u64,
     mean_ms: f64,
 }
@@ -132,7 +133,7 @@ impl RelayControl {
             base: format!("http://{addr}"),
             link: String::new(),
         };
-        let links: Links = relay.json(&relay.get("/links")?.1, "/links")?;
+        let links: Links = relay.json(&relay.get("/links")?, "/links")?;
         relay.link = match link {
             Some(name) if links.links.iter().any(|l| l == name) => name.to_owned(),
             Some(name) => {
@@ -182,7 +183,7 @@ impl RelayControl {
 
     /// What the relay applied on the link.
     pub fn applied(&self) -> Result<Applied, RelayError> {
-        let stats: Stats = self.json(&self.get("/stats")?.1, "/stats")?;
+        let stats: Stats = self.json(&self.get("/stats")?, "/stats")?;
         let link = stats
             .links
             .into_iter()
@@ -209,7 +210,7 @@ impl RelayControl {
         format!("{}{path}", self.base)
     }
 
-    fn get(&self, path: &str) -> Result<(String, String), RelayError> {
+    fn get(&self, path: &str) -> Result<String, RelayError> {
         let url = self.url(path);
         let response = self
             .agent
@@ -219,7 +220,7 @@ impl RelayControl {
                 url: url.clone(),
                 source: Box::new(e),
             })?;
-        Self::body(url.clone(), response).map(|body| (url, body))
+        Self::body(url, response)
     }
 
     /// The body of a successful answer.

@@ -232,42 +232,41 @@ pub fn read_runs(path: &Path) -> Result<Vec<RunRow>, RunsError> {
     Ok(rows)
 }
 
-/// Writes `rows` as `runs.csv` (header [`RUNS_HEADER`]) in one step: the
-/// rows go to `FILE.partial` beside it, which is synced to the disk and then
-/// renamed over `path`, so a crash or a power cut at any point leaves the
-/// old file or the new one whole, never half of one.
+/// Writes `rows` as `runs.csv` (header [`RUNS_HEADER`]) in one step
+/// ([`write_whole`]): a crash or a power cut at any point leaves the old
+/// file or the new one whole, never half of one.
 pub fn write_runs(path: &Path, rows: &[RunRow]) -> Result<(), RunsError> {
-    let partial = partial_path(path);
-    let io = |source| RunsError::Io {
-        path: partial.clone(),
-        source,
-    };
-    let file = std::fs::File::create(&partial).map_err(io)?;
-    let mut writer = csv::Writer::from_writer(file);
+    let mut writer = csv::Writer::from_writer(Vec::new());
     for row in rows {
-        writer.serialize(row).map_err(|e| csv_error(&partial, e))?;
+        writer.serialize(row).map_err(|e| csv_error(path, e))?;
     }
-    let mut file = writer.into_inner().map_err(|e| io(e.into_error()))?;
-    file.flush().map_err(io)?;
-    file.sync_all().map_err(io)?;
-    std::fs::rename(&partial, path).map_err(|source| RunsError::Io {
+    let bytes = writer.into_inner().map_err(|e| RunsError::Io {
+        path: path.to_owned(),
+        source: e.into_error(),
+    })?;
+    write_whole(path, &bytes).map_err(|source| RunsError::Io {
         path: path.to_owned(),
         source,
-    })?;
-    // The rename itself is durable once the directory is synced.
+    })
+}
+
+/// Replaces `path` with `bytes` whole: they go to `FILE.partial` beside it,
+/// which is synced to the disk and renamed over `path`, and the directory is
+/// synced so the rename lasts too. A study's files are written this way.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut name = path.file_name().unwrap_or_default().to_owned();
+    name.push(".partial");
+    let partial = path.with_file_name(name);
+    let mut file = std::fs::File::create(&partial)?;
+    file.write_all(bytes)?;
+    file.sync_all()?;
+    std::fs::rename(&partial, path)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
         && let Ok(dir) = std::fs::File::open(dir)
     {
         let _ = dir.sync_all();
     }
     Ok(())
-}
-
-/// Where [`write_runs`] writes before it renames: `FILE.partial`.
-fn partial_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_owned();
-    name.push(".partial");
-    path.with_file_name(name)
 }
 
 /// The fields of `record` (of [`RUNS_HEADER`]'s columns, as `write_runs`

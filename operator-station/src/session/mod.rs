@@ -86,6 +86,16 @@ pub enum Driver {
     Person(Box<PersonOptions>),
 }
 
+impl Driver {
+    /// The window the driver is at, if any.
+    pub fn window(&self) -> Option<&WindowLink> {
+        match self {
+            Self::Person(person) => Some(&person.window),
+            Self::Simulated { window, .. } => window.as_ref(),
+        }
+    }
+}
+
 /// How the session runs.
 #[derive(Debug, Clone)]
 pub struct SessionOptions {
@@ -326,10 +336,7 @@ impl<'a> Session<'a> {
     /// threads start: they inherit it), opens Zenoh, creates the recording.
     fn start(options: &'a SessionOptions) -> Result<Self, StationError> {
         let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
-        let window = match &options.driver {
-            Driver::Person(person) => Some(person.window.clone()),
-            Driver::Simulated { window, .. } => window.clone(),
-        };
+        let window = options.driver.window().cloned();
         let (inbox_tx, inbox) = mpsc::channel::<Inbound>();
         let (sample_tx, samples) = mpsc::channel();
         // Key-frame requests on their own, so they go out while control is

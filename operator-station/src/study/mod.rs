@@ -39,8 +39,8 @@ use station_core::study::{Design, REPETITIONS, StudyError as DesignError, paper_
 
 use crate::lock;
 use crate::relay::{RelayControl, RelayError};
-use crate::session::person::{StudyPrompt, WindowLink};
-use crate::session::{self, Driver, RunStart, SessionOptions, SessionSummary, StationError};
+use crate::session::person::StudyPrompt;
+use crate::session::{self, RunStart, SessionOptions, SessionSummary, StationError};
 pub use state::SessionState;
 use view::Experimenter;
 
@@ -206,14 +206,14 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     } else {
         Vec::new()
     };
-    let training_runs = options
-        .training_runs
-        .min(training_tasks(&options.predictor).len());
-    let queue = queue(options, &design, &rows, &state, &runs_csv)?;
+    let training = training_tasks(&options.predictor);
+    let training = &training[..options.training_runs.min(training.len())];
+    let training_runs = training.len();
+    let queue = queue(training, &design, &rows, &state, &runs_csv)?;
     let relay = RelayControl::connect(&options.relay, options.relay_link.as_deref())?;
     let mut view = Experimenter::open(&options.out, &options.participant)?;
     view.resumed(&state, rows.len(), design.runs.len(), training_runs);
-    let window = window_of(&options.session);
+    let window = options.session.driver.window();
     let mut driven_now = 0;
     let mut interrupted = false;
     // How the last run went, said again with what comes next.
@@ -258,7 +258,7 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
         }
         view.finished(next, &metrics, &summary, &rows, &relay);
         let said = after_run(next, &metrics);
-        if let Some(window) = &window {
+        if let Some(window) = window {
             lock(&window.screen).study = Some(StudyPrompt {
                 text: format!("{said} The next run is being prepared."),
                 waiting: false,
@@ -277,9 +277,9 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     Ok(summary)
 }
 
-/// The runs still to drive: the training's, then the design's.
+/// The runs still to drive: the rest of `training`, then the design's.
 fn queue(
-    options: &StudyOptions,
+    training: &[Cell],
     design: &Design,
     rows: &[RunRow],
     state: &SessionState,
@@ -297,24 +297,17 @@ fn queue(
             scored: Some((run.order, run.repetition)),
             number: (run.order, design.runs.len()),
         });
-    let training = training_tasks(&options.predictor);
-    let training_runs = options.training_runs.min(training.len());
-    Ok((state.training_done..training_runs)
-        .map(|i| Next {
-            task: training[i].clone(),
+    Ok(training
+        .iter()
+        .enumerate()
+        .skip(state.training_done)
+        .map(|(i, task)| Next {
+            task: task.clone(),
             scored: None,
-            number: (i + 1, training_runs),
+            number: (i + 1, training.len()),
         })
         .chain(remaining)
         .collect())
-}
-
-/// The window the session's driver is at, if any.
-fn window_of(session: &SessionOptions) -> Option<WindowLink> {
-    match &session.driver {
-        Driver::Person(person) => Some(person.window.clone()),
-        Driver::Simulated { window, .. } => window.clone(),
-    }
 }
 
 /// Drives one run: its session from the study's template.

@@ -1,12 +1,12 @@
 //! `DIR/session.toml`: whose session a study directory holds, with which
 //! design, and how far its training got (the scored runs are in
-//! `runs.csv`). Written whole by rename, like `runs.csv`, so a crash leaves
-//! the old file or the new one.
+//! `runs.csv`). Written whole by rename (`station_core::runs::write_whole`),
+//! like `runs.csv`, so a crash leaves the old file or the new one.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use station_core::runs::write_whole;
 
 use super::{StudyError, StudyOptions};
 
@@ -101,18 +101,11 @@ impl SessionState {
     /// Writes the state to `dir/session.toml`, whole.
     pub fn save(&self, dir: &Path) -> Result<(), StudyError> {
         let path = dir.join(FILE);
-        let partial = dir.join(format!("{FILE}.partial"));
         let text = toml::to_string(self).map_err(|e| StudyError::File {
             path: path.clone(),
             message: e.to_string(),
         })?;
-        let write = || -> std::io::Result<()> {
-            let mut file = std::fs::File::create(&partial)?;
-            file.write_all(text.as_bytes())?;
-            file.sync_all()?;
-            std::fs::rename(&partial, &path)
-        };
-        write().map_err(|e| file_error(&path, e))
+        write_whole(&path, text.as_bytes()).map_err(|e| file_error(&path, e))
     }
 }
 

@@ -6,6 +6,7 @@ use station_core::operator::Cohort;
 use station_core::station::EchoSource;
 
 use super::*;
+use crate::session::Driver;
 
 fn options(out: &Path) -> StudyOptions {
     StudyOptions {

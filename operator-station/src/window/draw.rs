@@ -4,7 +4,7 @@
 use eframe::egui::{self, Color32, FontId, Pos2, Rect, Sense, Stroke, Vec2, pos2};
 use egui_plot::{Line, Plot, PlotPoints};
 use nalgebra::Point2;
-use protocol::{ControlMode, Pose2};
+use protocol::{ControlMode, Pose2, VehicleState};
 
 use super::overlay::FrameCamera;
 use super::{OnScreen, STALE_AFTER, VideoRate};
@@ -150,40 +150,23 @@ fn bar(ui: &mut egui::Ui, label: &str, value: f64, color: Color32) {
 /// Speed, steering, pedals, delay, link, mode, safety, holder, input, lap,
 /// notices.
 pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, video: &VideoRate) {
-    let big = |text: String| egui::RichText::new(text).size(26.0).strong();
-    match &screen.state {
-        Some(s) => {
-            ui.label(big(format!("{:5.1} km/h", s.speed * 3.6)));
-            ui.label(format!(
-                "steering angle {:+5.1}°",
-                s.steering_angle.to_degrees()
-            ));
-            let delay = s.measured_delay.map_or("not measured yet".to_owned(), |d| {
-                format!("{:.0} ms", d.as_secs_f64() * 1e3)
-            });
-            ui.label(big(format!("delay {delay}")));
-            let mode = match s.mode {
-                ControlMode::Dc => "DC",
-                ControlMode::Ptgc => "PTGC",
-            };
-            ui.label(format!("mode {mode} · safety {:?}", s.safety));
-            let holder = match &s.controller_id {
-                Some(id) if screen.held => format!("{id} (this station)"),
-                Some(id) => id.to_string(),
-                None => "nobody".into(),
-            };
-            ui.label(format!("control: {holder}"));
-        }
-        None => {
-            ui.label(big("no state yet".into()));
-        }
-    }
-    if let Some(lost) = screen.link_lost_for {
-        ui.colored_label(
-            Color32::from_rgb(255, 80, 80),
-            big(format!("LINK LOST {:.1} s", lost.as_secs_f64())),
-        );
-    }
+    car_and_link(ui, screen, |ui, s| {
+        let delay = s.measured_delay.map_or("not measured yet".to_owned(), |d| {
+            format!("{:.0} ms", d.as_secs_f64() * 1e3)
+        });
+        ui.label(big(format!("delay {delay}")));
+        let mode = match s.mode {
+            ControlMode::Dc => "DC",
+            ControlMode::Ptgc => "PTGC",
+        };
+        ui.label(format!("mode {mode} · safety {:?}", s.safety));
+        let holder = match &s.controller_id {
+            Some(id) if screen.held => format!("{id} (this station)"),
+            Some(id) => id.to_string(),
+            None => "nobody".into(),
+        };
+        ui.label(format!("control: {holder}"));
+    });
     ui.separator();
     let frame_age = shown.as_ref().map_or("–".to_owned(), |s| {
         format!("{} ms", s.picture.arrived.elapsed().as_millis())
@@ -258,7 +241,26 @@ pub(super) fn study_prompt(ctx: &egui::Context, prompt: &StudyPrompt) {
 /// loss, the input, the lap's progress — never the framework, the delay or
 /// the figures that would tell them.
 pub(super) fn participant_hud(ui: &mut egui::Ui, screen: &Screen) {
-    let big = |text: String| egui::RichText::new(text).size(26.0).strong();
+    car_and_link(ui, screen, |ui, s| {
+        ui.label(format!("safety {:?}", s.safety));
+    });
+    ui.separator();
+    input_panel(ui, screen);
+    ui.label(format!("lap: {:3.0} %", 100.0 * screen.lap.1));
+}
+
+/// Text the HUD shows large.
+fn big(text: String) -> egui::RichText {
+    egui::RichText::new(text).size(26.0).strong()
+}
+
+/// The head of both HUDs: speed and steering, then `details` of the state
+/// (or that none came yet), and the link's loss.
+fn car_and_link(
+    ui: &mut egui::Ui,
+    screen: &Screen,
+    details: impl FnOnce(&mut egui::Ui, &VehicleState),
+) {
     match &screen.state {
         Some(s) => {
             ui.label(big(format!("{:5.1} km/h", s.speed * 3.6)));
@@ -266,7 +268,7 @@ pub(super) fn participant_hud(ui: &mut egui::Ui, screen: &Screen) {
                 "steering angle {:+5.1}°",
                 s.steering_angle.to_degrees()
             ));
-            ui.label(format!("safety {:?}", s.safety));
+            details(ui, s);
         }
         None => {
             ui.label(big("no state yet".into()));
@@ -278,9 +280,6 @@ pub(super) fn participant_hud(ui: &mut egui::Ui, screen: &Screen) {
             big(format!("LINK LOST {:.1} s", lost.as_secs_f64())),
         );
     }
-    ui.separator();
-    input_panel(ui, screen);
-    ui.label(format!("lap: {:3.0} %", 100.0 * screen.lap.1));
 }
 
 /// The input going out: the device, steering, the pedals, the dead-man.
