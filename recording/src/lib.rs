@@ -11,20 +11,38 @@
 //!   world), `/lidar` (`foxglove.PointCloud`), `/camera`
 //!   (`foxglove.CompressedVideo`, h264).
 //!
-//! Messages are written in compressed chunks; [`Recorder::finish`] writes
-//! the summary and footer, so a recording is complete once it returns. The
-//! binaries call it on Ctrl-C and SIGTERM too.
+//! Messages are written in compressed chunks, each closed and handed to the
+//! operating system at least once a second ([`CHUNK_PERIOD`]), so a writer
+//! killed outright loses at most the last second: [`read::Readout`] reads
+//! such a file and [`read::recover`] rewrites it whole. [`Recorder::finish`]
+//! writes the summary and footer, so a recording is complete once it
+//! returns; the binaries call it on Ctrl-C and SIGTERM too.
+//!
+//! A [`Recording`] can also show the same channels live
+//! ([`Recording::live`]): each message goes to a Foxglove [`Context`] as
+//! well, whose sinks (the binaries' WebSocket server) drop what a slow
+//! viewer cannot take, so a viewer never holds up the writer.
 
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use foxglove::Encode;
+pub use foxglove::Context;
+use foxglove::{Encode, PartialMetadata, RawChannel};
 use protocol::{Guidance, Pose2, VehicleState, VideoFrame};
 
+pub mod read;
 pub mod views;
+
+/// The longest a written message waits in an open chunk: what a crash of
+/// the writer can lose.
+pub const CHUNK_PERIOD: Duration = Duration::from_secs(1);
+
+/// A schema as the writer takes it: name, encoding, data.
+pub type SchemaRef<'a> = (&'a str, &'a str, &'a [u8]);
 
 /// The Foxglove views' topics.
 pub mod topics {
@@ -36,6 +54,9 @@ pub mod topics {
     pub const LIDAR: &str = "/lidar";
     /// The driver's view (`foxglove.CompressedVideo`, h264).
     pub const CAMERA: &str = "/camera";
+    /// The vehicle's state as plottable values: speed, steering, loop delay,
+    /// safety state (JSON, [`crate::views::status`]).
+    pub const STATUS: &str = "/status";
 }
 
 /// Why recording failed.
@@ -82,6 +103,8 @@ pub struct Recorder {
     schemas: HashMap<String, u16>,
     channels: HashMap<String, (u16, u32)>,
     counts: Vec<(String, u64)>,
+    /// When the last chunk was closed.
+    flushed: Instant,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -113,6 +136,7 @@ impl Recorder {
             schemas: HashMap::new(),
             channels: HashMap::new(),
             counts: Vec::new(),
+            flushed: Instant::now(),
         })
     }
 
@@ -132,6 +156,25 @@ impl Recorder {
             .map_err(|e| self.error(e))
     }
 
+    /// An attachment `name` (a file the recording carries: the road it was
+    /// driven on, for instance).
+    pub fn attach(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
+        let attachment = mcap::Attachment {
+            log_time,
+            create_time: log_time,
+            name: name.to_owned(),
+            media_type: media_type.to_owned(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        self.writer.attach(&attachment).map_err(|e| self.error(e))
+    }
+
     fn error(&self, e: impl std::fmt::Display) -> RecordError {
         RecordError::Write {
             path: self.path.clone(),
@@ -139,19 +182,21 @@ impl Recorder {
         }
     }
 
-    fn channel(
+    /// The id of `topic`'s channel, declared with `schema` (None: none) the
+    /// first time.
+    pub(crate) fn channel(
         &mut self,
         topic: &str,
-        schema: (&str, &str, &[u8]),
+        schema: Option<SchemaRef<'_>>,
         encoding: &str,
     ) -> Result<u16, RecordError> {
         if let Some((id, _)) = self.channels.get(topic) {
             return Ok(*id);
         }
-        let (name, schema_encoding, data) = schema;
-        let schema_id = match self.schemas.get(name) {
-            Some(id) => *id,
-            None => {
+        let schema_id = match schema {
+            None => 0,
+            Some((name, _, _)) if self.schemas.contains_key(name) => self.schemas[name],
+            Some((name, schema_encoding, data)) => {
                 let id = self
                     .writer
                     .add_schema(name, schema_encoding, data)
@@ -169,7 +214,9 @@ impl Recorder {
         Ok(id)
     }
 
-    fn write(
+    /// Writes a message on `topic`'s channel `id`, closing the chunk when
+    /// it has been open for [`CHUNK_PERIOD`].
+    pub(crate) fn write(
         &mut self,
         topic: &str,
         id: u16,
@@ -194,6 +241,10 @@ impl Recorder {
         if let Some((_, n)) = self.counts.iter_mut().find(|(t, _)| t == topic) {
             *n += 1;
         }
+        if self.flushed.elapsed() >= CHUNK_PERIOD {
+            self.writer.flush().map_err(|e| self.error(e))?;
+            self.flushed = Instant::now();
+        }
         Ok(())
     }
 
@@ -205,15 +256,7 @@ impl Recorder {
         log_time: u64,
         envelope: &[u8],
     ) -> Result<(), RecordError> {
-        let id = self.channel(
-            topic,
-            (
-                protocol::ENVELOPE_NAME,
-                "protobuf",
-                protocol::FILE_DESCRIPTOR_SET,
-            ),
-            "protobuf",
-        )?;
+        let id = self.channel(topic, Some(ENVELOPE), "protobuf")?;
         self.write(topic, id, log_time, envelope)
     }
 
@@ -229,7 +272,7 @@ impl Recorder {
         };
         let id = self.channel(
             topic,
-            (&schema.name, &schema.encoding, &schema.data),
+            Some((&schema.name, &schema.encoding, &schema.data)),
             &T::get_message_encoding(),
         )?;
         let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
@@ -247,14 +290,95 @@ impl Recorder {
     }
 }
 
-/// A session's recording, if one was asked for: a write error is reported
-/// once and ends the recording (what was written is finished and kept), so
-/// the session it records goes on.
-#[derive(Debug)]
+/// A message as both outputs take it.
+struct Out<'a> {
+    topic: &'a str,
+    schema: SchemaRef<'a>,
+    encoding: &'a str,
+    log_time: u64,
+    data: &'a [u8],
+}
+
+/// The protocol's schema: every protocol message is a `ptgc.v1.Envelope`.
+const ENVELOPE: SchemaRef<'static> = (
+    protocol::ENVELOPE_NAME,
+    "protobuf",
+    protocol::FILE_DESCRIPTOR_SET,
+);
+
+/// A Foxglove message encoded: its schema's name, encoding and data, the
+/// message's encoding, the bytes.
+struct Encoded {
+    schema: foxglove::Schema,
+    encoding: String,
+    data: Vec<u8>,
+}
+
+fn encoded<T: Encode>(message: &T) -> Option<Encoded> {
+    let schema = T::get_schema()?;
+    let mut data = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+    message.encode(&mut data).ok()?;
+    Some(Encoded {
+        schema,
+        encoding: T::get_message_encoding(),
+        data,
+    })
+}
+
+/// The live view's channels in a Foxglove [`Context`], made as their first
+/// message comes.
+struct Live {
+    context: Arc<Context>,
+    channels: HashMap<String, Arc<RawChannel>>,
+}
+
+impl Live {
+    fn log(&mut self, out: &Out<'_>) {
+        let channel = match self.channels.get(out.topic) {
+            Some(channel) => channel,
+            None => {
+                let (name, encoding, data) = out.schema;
+                let built = foxglove::ChannelBuilder::new(out.topic)
+                    .context(&self.context)
+                    .message_encoding(out.encoding)
+                    .schema(foxglove::Schema::new(name, encoding, data.to_vec()))
+                    .build_raw();
+                match built {
+                    Ok(channel) => self.channels.entry(out.topic.to_owned()).or_insert(channel),
+                    Err(e) => {
+                        tracing::warn!("live view: no channel {}: {e}", out.topic);
+                        return;
+                    }
+                }
+            }
+        };
+        channel.log_with_meta(
+            out.data,
+            PartialMetadata {
+                log_time: Some(out.log_time),
+            },
+        );
+    }
+}
+
+/// A session's recording, if one was asked for, and its live view, if one
+/// was: a write error is reported once and ends the recording (what was
+/// written is finished and kept), so the session it records goes on.
 pub struct Recording {
     who: &'static str,
     recorder: Option<Recorder>,
+    live: Option<Live>,
     finished: Option<RecordingSummary>,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording")
+            .field("who", &self.who)
+            .field("recorder", &self.recorder)
+            .field("live", &self.live.is_some())
+            .finish_non_exhaustive()
+    }
 }
 
 impl Recording {
@@ -263,16 +387,27 @@ impl Recording {
         Ok(Self {
             who,
             recorder: path.map(Recorder::create).transpose()?,
+            live: None,
             finished: None,
         })
     }
 
-    /// Whether it is recording.
-    pub fn is_on(&self) -> bool {
-        self.recorder.is_some()
+    /// Shows every message recorded from now on live too, on the same
+    /// channels, through `context`'s sinks.
+    pub fn live(&mut self, context: Arc<Context>) {
+        self.live = Some(Live {
+            context,
+            channels: HashMap::new(),
+        });
     }
 
-    /// Runs `f` on the recorder, if recording.
+    /// Whether it is recording or showing live.
+    pub fn is_on(&self) -> bool {
+        self.recorder.is_some() || self.live.is_some()
+    }
+
+    /// Runs `f` on the recorder, if recording (not on the live view: the
+    /// file's own records, such as its metadata).
     pub fn with(&mut self, f: impl FnOnce(&mut Recorder) -> Result<(), RecordError>) {
         let Some(recorder) = self.recorder.as_mut() else {
             return;
@@ -283,22 +418,68 @@ impl Recording {
         }
     }
 
+    fn out(&mut self, out: &Out<'_>) {
+        if let Some(live) = self.live.as_mut() {
+            live.log(out);
+        }
+        self.with(|r| {
+            let id = r.channel(out.topic, Some(out.schema), out.encoding)?;
+            r.write(out.topic, id, out.log_time, out.data)
+        });
+    }
+
+    fn envelope(&mut self, topic: &str, log_time: u64, data: &[u8]) {
+        self.out(&Out {
+            topic,
+            schema: ENVELOPE,
+            encoding: "protobuf",
+            log_time,
+            data,
+        });
+    }
+
+    /// A Foxglove message on `topic` at `log_time`.
+    pub fn foxglove<T: Encode>(&mut self, topic: &str, log_time: u64, message: &T) {
+        let Some(e) = encoded(message) else {
+            tracing::error!("{}: {topic}: a Foxglove message that does not encode", self.who);
+            return;
+        };
+        self.out(&Out {
+            topic,
+            schema: (&e.schema.name, &e.schema.encoding, &e.schema.data),
+            encoding: &e.encoding,
+            log_time,
+            data: &e.data,
+        });
+    }
+
     /// A protocol message (an encoded envelope) sent or received on `key`,
     /// now.
     pub fn message(&mut self, key: &str, bytes: &[u8]) {
-        self.with(|r| r.protocol(key, wall_nanos(), bytes));
+        self.message_at(key, wall_nanos(), bytes);
+    }
+
+    /// A protocol message (an encoded envelope) on `key` at `wall` (ns since
+    /// the UNIX epoch): a command when it arrived, for instance.
+    pub fn message_at(&mut self, key: &str, wall: u64, bytes: &[u8]) {
+        self.envelope(key, wall, bytes);
     }
 
     /// A state sent or received on `key`, now, and the pose as [`topics::TF`].
     pub fn state(&mut self, key: &str, bytes: &[u8], state: &VehicleState) {
         let wall = wall_nanos();
-        self.with(|r| {
-            r.protocol(key, wall, bytes)?;
-            r.foxglove(
-                topics::TF,
-                wall,
-                &views::transform(wall, &state.world_from_vehicle),
-            )
+        self.envelope(key, wall, bytes);
+        self.foxglove(
+            topics::TF,
+            wall,
+            &views::transform(wall, &state.world_from_vehicle),
+        );
+        self.out(&Out {
+            topic: topics::STATUS,
+            schema: views::STATUS_SCHEMA,
+            encoding: "json",
+            log_time: wall,
+            data: views::status(state).as_bytes(),
         });
     }
 
@@ -313,46 +494,38 @@ impl Recording {
         world_from_anchor: Option<&Pose2>,
     ) {
         let wall = wall_nanos();
-        self.with(|r| {
-            r.protocol(key, wall, bytes)?;
-            match world_from_anchor {
-                Some(anchor) => r.foxglove(
-                    topics::GUIDANCE,
-                    wall,
-                    &views::guidance(wall, anchor, guidance),
-                ),
-                None => Ok(()),
-            }
-        });
+        self.envelope(key, wall, bytes);
+        if let Some(anchor) = world_from_anchor {
+            self.foxglove(
+                topics::GUIDANCE,
+                wall,
+                &views::guidance(wall, anchor, guidance),
+            );
+        }
     }
 
     /// A video frame sent or received on `key` at `wall` (ns since the UNIX
     /// epoch), and as [`topics::CAMERA`].
     pub fn video(&mut self, key: &str, wall: u64, bytes: &[u8], frame: &VideoFrame) {
-        self.with(|r| {
-            r.protocol(key, wall, bytes)?;
-            r.foxglove(topics::CAMERA, wall, &views::video(wall, frame))
-        });
+        self.envelope(key, wall, bytes);
+        self.foxglove(topics::CAMERA, wall, &views::video(wall, frame));
     }
 
     /// A part of a video frame as it arrived, on `key`, and, where it
     /// completed its frame, the frame's Foxglove view (a part alone does
     /// not decode).
     pub fn video_part(&mut self, key: &str, wall: u64, bytes: &[u8], whole: Option<&VideoFrame>) {
-        self.with(|r| {
-            r.protocol(key, wall, bytes)?;
-            match whole {
-                Some(frame) => r.foxglove(topics::CAMERA, wall, &views::video(wall, frame)),
-                None => Ok(()),
-            }
-        });
+        self.envelope(key, wall, bytes);
+        if let Some(frame) = whole {
+            self.foxglove(topics::CAMERA, wall, &views::video(wall, frame));
+        }
     }
 
     /// A LiDAR frame (x, y, z in the vehicle frame, intensity), now, as
     /// [`topics::LIDAR`].
     pub fn lidar(&mut self, points: &[[f32; 4]]) {
         let wall = wall_nanos();
-        self.with(|r| r.foxglove(topics::LIDAR, wall, &views::point_cloud(wall, points)));
+        self.foxglove(topics::LIDAR, wall, &views::point_cloud(wall, points));
     }
 
     fn stop(&mut self) {

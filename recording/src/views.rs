@@ -8,7 +8,7 @@ use foxglove::messages::{
     Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3, line_primitive,
     packed_element_field,
 };
-use protocol::{Guidance, Pose2, VideoFrame};
+use protocol::{Guidance, Pose2, VehicleState, VideoFrame};
 
 /// The camera frame's name (x right, y down, z forward in the image).
 pub const CAMERA: &str = "camera";
@@ -145,4 +145,41 @@ pub fn video(nanos: u64, frame: &VideoFrame) -> CompressedVideo {
         data: frame.payload.clone().into(),
         format: "h264".to_owned(),
     }
+}
+
+/// The JSON schema of [`status`]: name, encoding, data.
+pub const STATUS_SCHEMA: crate::SchemaRef<'static> = (
+    "ptgc.Status",
+    "jsonschema",
+    br#"{"title":"ptgc.Status","type":"object","properties":{"stamp_s":{"type":"number"},"speed_kmh":{"type":"number"},"steering_deg":{"type":"number"},"loop_delay_ms":{"type":["number","null"]},"mode":{"type":"string"},"safety":{"type":"string"},"safety_level":{"type":"integer"},"controller":{"type":["string","null"]},"holder_refusals":{"type":"integer"}}}"#,
+);
+
+/// The state's plottable values as JSON ([`STATUS_SCHEMA`]): speed,
+/// road-wheel steering, the loop delay the vehicle measured, the framework
+/// and the safety state (also as a number, 0 idle … 4 emergency stop, to
+/// plot).
+pub fn status(state: &VehicleState) -> String {
+    let delay = state
+        .measured_delay
+        .map_or("null".to_owned(), |d| format!("{:.3}", d.as_secs_f64() * 1e3));
+    let controller = state
+        .controller_id
+        .as_ref()
+        .map_or("null".to_owned(), |id| format!("\"{id}\""));
+    let safety_level = match state.safety {
+        protocol::SafetyState::Idle => 0,
+        protocol::SafetyState::Nominal => 1,
+        protocol::SafetyState::Degraded => 2,
+        protocol::SafetyState::MinimalRiskStop => 3,
+        protocol::SafetyState::EStop => 4,
+    };
+    format!(
+        r#"{{"stamp_s":{:.6},"speed_kmh":{:.3},"steering_deg":{:.3},"loop_delay_ms":{delay},"mode":"{:?}","safety":"{:?}","safety_level":{safety_level},"controller":{controller},"holder_refusals":{}}}"#,
+        state.stamp.as_nanos() as f64 * 1e-9,
+        state.speed * 3.6,
+        state.steering_angle.to_degrees(),
+        state.mode,
+        state.safety,
+        state.holder_refusals,
+    )
 }
