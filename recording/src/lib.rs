@@ -34,6 +34,9 @@ pub use foxglove::Context;
 use foxglove::{Encode, PartialMetadata, RawChannel};
 use protocol::{Guidance, Pose2, VehicleState, VideoFrame};
 
+#[cfg(feature = "live")]
+pub mod live;
+pub mod meta;
 pub mod read;
 pub mod views;
 

@@ -283,20 +283,13 @@ fn positive(field: String, value: f64, max: f64) -> Result<(), RoadError> {
     }
 }
 
+/// The text of the paper's test road file (`road/roads/ptgc-test-road.toml`).
+pub const PAPER_TEST_ROAD: &str = include_str!("../roads/ptgc-test-road.toml");
+
 impl RoadNetwork {
     /// Reads and checks a road file.
     pub fn load(path: &Path) -> Result<Self, RoadError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RoadError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::parse(&text).map_err(|error| match error {
-            RoadError::Parse { source, .. } => RoadError::Parse {
-                path: path.display().to_string(),
-                source,
-            },
-            other => other,
-        })
+        Self::load_or_test_road_with_text(Some(path)).map(|(network, _)| network)
     }
 
     /// Parses and checks the text of a road file.
@@ -339,7 +332,7 @@ impl RoadNetwork {
     /// four lanes, six turns of radius 17–45 m.
     pub fn paper_test_road() -> Self {
         // The file is part of the crate and checked by the tests.
-        Self::parse(include_str!("../roads/ptgc-test-road.toml"))
+        Self::parse(PAPER_TEST_ROAD)
             .unwrap_or_else(|e| unreachable!("the shipped test road is valid: {e}"))
     }
 
@@ -347,6 +340,26 @@ impl RoadNetwork {
     /// what every program runs on by default.
     pub fn load_or_test_road(path: Option<&Path>) -> Result<Self, RoadError> {
         path.map_or_else(|| Ok(Self::paper_test_road()), Self::load)
+    }
+
+    /// As [`Self::load_or_test_road`], with the file's text beside the
+    /// network (what a recording carries, so it can be driven again).
+    pub fn load_or_test_road_with_text(path: Option<&Path>) -> Result<(Self, String), RoadError> {
+        let Some(path) = path else {
+            return Ok((Self::paper_test_road(), PAPER_TEST_ROAD.to_owned()));
+        };
+        let text = std::fs::read_to_string(path).map_err(|source| RoadError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let network = Self::parse(&text).map_err(|error| match error {
+            RoadError::Parse { source, .. } => RoadError::Parse {
+                path: path.display().to_string(),
+                source,
+            },
+            other => other,
+        })?;
+        Ok((network, text))
     }
 
     /// Checks the rules a file cannot express in its types.

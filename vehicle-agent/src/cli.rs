@@ -5,6 +5,7 @@
 //!   core, Zenoh);
 //! - `vehicle-agent sim`: a preview of the simulated world and its sensors.
 
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -74,6 +75,13 @@ struct RunArgs {
     /// predictor/weights/); the card NAME.toml must lie beside them.
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// Serve the session live to Foxglove (its WebSocket protocol) at ADDR,
+    /// 127.0.0.1:8765 when the flag comes alone: the channels a recording
+    /// has. The protocol has no authentication: an address other than
+    /// loopback lets anyone who reaches it watch.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = recording::live::VEHICLE_DEFAULT)]
+    foxglove: Option<SocketAddr>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -172,6 +180,7 @@ fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {
         stations: args.stations,
         predictor: args.predictor,
         weights: args.weights,
+        foxglove: args.foxglove,
     })
 }
 

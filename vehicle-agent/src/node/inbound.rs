@@ -34,7 +34,12 @@ impl Node {
                     let bytes = sample.payload().to_bytes();
                     match Command::decode(&bytes) {
                         Ok(command) => {
-                            self.recording.message(&self.links.keys.command(), &bytes);
+                            // At its arrival, as the core takes it.
+                            self.recording.message_at(
+                                &self.links.keys.command(),
+                                self.clock.wall(at),
+                                &bytes,
+                            );
                             self.on_command(&command, self.clock.stamp(at), snapshot);
                         }
                         Err(e) => self.refuse(&decode_reason("command", &e), &e),

@@ -15,12 +15,14 @@
 
 mod inbound;
 mod links;
+mod metadata;
 mod outbound;
 mod planner;
 mod refusals;
 mod video;
 
 use std::collections::HashMap;
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +34,7 @@ use predictor::{Choice, Fallback, FallbackNotices, Learned};
 use protocol::refusals::Refusals;
 use protocol::session::{Endpoints, SessionError};
 use protocol::{ControlMode, Id, SafetyState, VehicleStamp};
+use recording::live::{LiveError, LiveServer};
 use recording::{RecordError, Recording, RecordingSummary};
 use road::{RoadError, RoadNetwork};
 use vehicle_control::agent::{AgentConfig, AgentCore, Boot, Step};
@@ -87,6 +90,8 @@ pub struct NodeOptions {
     pub predictor: Choice,
     /// A learned predictor's weights (None: the shipped ones).
     pub weights: Option<PathBuf>,
+    /// Serve the session live to Foxglove here.
+    pub foxglove: Option<SocketAddr>,
 }
 
 /// The BEV the learned predictor reads, rasterised from the car's LiDAR;
@@ -111,17 +116,25 @@ type Chosen = (
     Option<Sensing>,
 );
 
+/// The learned predictor's weights file `options` ask for (None: CTRA).
+fn weights_path(options: &NodeOptions) -> Option<PathBuf> {
+    match options.predictor {
+        Choice::Ctra => None,
+        Choice::Learned(kind) => Some(
+            options
+                .weights
+                .clone()
+                .unwrap_or_else(|| predictor::shipped(kind)),
+        ),
+    }
+}
+
 /// The predictor `options` ask for.
 fn choose_predictor(options: &NodeOptions, params: &VehicleParams) -> Result<Chosen, NodeError> {
     let ctra = Ctra::for_vehicle(params);
-    let kind = match options.predictor {
-        Choice::Ctra => return Ok((Box::new(ctra), None, None)),
-        Choice::Learned(kind) => kind,
+    let Some(path) = weights_path(options) else {
+        return Ok((Box::new(ctra), None, None));
     };
-    let path = options
-        .weights
-        .clone()
-        .unwrap_or_else(|| predictor::shipped(kind));
     let learned = Learned::load(&path)?;
     tracing::info!(
         "predictor {} (N = {}) from {}, trained {} epochs on {}",
@@ -163,6 +176,9 @@ pub enum NodeError {
     /// The recording could not be created.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The live view could not start.
+    #[error(transparent)]
+    Live(#[from] LiveError),
     /// The control core refused its configuration.
     #[error("control core: {0}")]
     Core(#[from] StanleyError),
@@ -252,10 +268,19 @@ fn fresh_boot() -> Boot {
 #[derive(Debug, Clone, Copy)]
 struct Clock {
     start: Instant,
+    /// The wall clock at `start`, ns since the UNIX epoch (as recorded).
+    start_wall: u64,
     dt: Duration,
 }
 
 impl Clock {
+    /// `at` on the wall clock as the recording counts it: from the start's
+    /// wall time on the monotonic clock.
+    fn wall(&self, at: Instant) -> u64 {
+        self.start_wall
+            .saturating_add(at.duration_since(self.start).as_nanos() as u64)
+    }
+
     fn stamp(&self, at: Instant) -> VehicleStamp {
         vehicle_clock(at.duration_since(self.start))
     }
@@ -290,6 +315,9 @@ struct Node {
     /// The camera's frames under congestion control.
     video: VideoOut,
     recording: Recording,
+    /// The live view, where one was asked for (it shows what `recording`
+    /// logs).
+    live: Option<LiveServer>,
     /// The LiDAR, where the recording or the learned predictor reads it:
     /// one scan at each state publication (20 Hz) serves both.
     lidar: Option<Lidar>,
@@ -313,7 +341,7 @@ impl Node {
     /// the core, opens Zenoh, then creates the recording (so a failed start
     /// leaves no empty file).
     fn start(options: &NodeOptions) -> Result<Self, NodeError> {
-        let network = RoadNetwork::load_or_test_road(options.road.as_deref())?;
+        let (network, road_text) = RoadNetwork::load_or_test_road_with_text(options.road.as_deref())?;
         let camera_id = Id::new(CAMERA_ID).unwrap_or_else(|e| unreachable!("{CAMERA_ID}: {e}"));
         let camera = if options.camera {
             let settings = StreamSettings {
@@ -325,6 +353,11 @@ impl Node {
         } else {
             None
         };
+        // Before the real-time policy is taken: its threads must not inherit it.
+        let live = options
+            .foxglove
+            .map(|addr| LiveServer::serve(addr, &format!("vehicle {}", options.vehicle_id)))
+            .transpose()?;
         let resolved = options.priority.resolve()?;
         if let Some(warning) = &resolved.fallback {
             tracing::warn!("{warning}");
@@ -340,13 +373,12 @@ impl Node {
         let params = sim.config().vehicle;
         let physics_hz = sim.config().physics_hz;
         let (predictor, fallbacks, sensing) = choose_predictor(options, &params)?;
-        let core = AgentCore::new(
-            AgentConfig {
-                mode: options.mode,
-                ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
-            },
-            fresh_boot(),
-        )?;
+        let agent = AgentConfig {
+            mode: options.mode,
+            ..AgentConfig::for_vehicle(options.vehicle_id.clone(), &params)
+        };
+        let boot = fresh_boot();
+        let core = AgentCore::new(agent.clone(), boot.clone())?;
         let planner = Planner::start(predictor).map_err(NodeError::Planner)?;
         let links = Links::open(options, &camera_id)?;
         tracing::info!(
@@ -356,7 +388,24 @@ impl Node {
             links.keys.state(),
             resolved.scheduling
         );
-        let recording = Recording::new("vehicle-agent", options.record.as_deref())?;
+        let start = Instant::now();
+        let start_wall = recording::wall_nanos();
+        let mut recording = Recording::new("vehicle-agent", options.record.as_deref())?;
+        let weights = weights_path(options);
+        let described = metadata::Described {
+            options,
+            road_text: &road_text,
+            physics_hz,
+            params: &params,
+            agent: &agent,
+            boot,
+            weights: weights.as_deref(),
+            clock_start_unix_ns: start_wall,
+        };
+        recording.with(|r| described.write(r));
+        if let Some(live) = &live {
+            recording.live(live.context());
+        }
         let lidar =
             (recording.is_on() || sensing.is_some()).then(|| Lidar::new(LidarConfig::hdl32e(), 1));
         Ok(Self {
@@ -372,13 +421,15 @@ impl Node {
             camera,
             video: VideoOut::new(),
             recording,
+            live,
             lidar,
             sensing,
             fallbacks,
             refusals: Refusals::default(),
             summary: NodeSummary::default(),
             clock: Clock {
-                start: Instant::now(),
+                start,
+                start_wall,
                 dt: Duration::from_secs(1) / physics_hz,
             },
             step: 0,
@@ -502,6 +553,9 @@ impl Node {
         self.summary.video = self.video.summary;
         self.summary.plans_skipped = self.planner.skipped();
         self.summary.recording = self.recording.finish();
+        if let Some(live) = self.live {
+            live.stop();
+        }
         // The camera thread ends before the session closes.
         drop(self.camera);
         self.links.close();

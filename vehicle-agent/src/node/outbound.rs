@@ -1,7 +1,9 @@
 //! What the vehicle sends, at 20 Hz: the state, the guidance (the plan for
 //! the station's overlay), the camera's frames (in parts, paced by the
 //! congestion control); each recorded with its Foxglove view (a frame
-//! whole), and the LiDAR into the recording only.
+//! whole), and the LiDAR into the recording only. While no station
+//! watches, the camera still makes frames for the recording, the vehicle's
+//! black box ([`super::video::BLACK_BOX`]).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -12,6 +14,7 @@ use vehicle_sim::VehicleSnapshot;
 use vehicle_sim::lidar::LidarPoint;
 
 use super::Node;
+use super::video::BLACK_BOX;
 
 impl Node {
     /// Publishes and records the state at `now`.
@@ -58,10 +61,11 @@ impl Node {
         }
     }
 
-    /// Asks the camera for a frame of the car as it is at `now`, where a
-    /// station watches and the congestion control wants one (`elapsed` since
-    /// the start). Nobody watching, nothing is sent, so the estimate does
-    /// not decay for want of reports.
+    /// Asks the camera for a frame of the car as it is at `now`: where a
+    /// station watches, when the congestion control wants one (`elapsed`
+    /// since the start); nobody watching, for the recording alone at the
+    /// black box's quality (nothing is sent, so the estimate does not decay
+    /// for want of reports).
     pub(super) fn capture(
         &mut self,
         now: VehicleStamp,
@@ -71,11 +75,21 @@ impl Node {
         let Some(camera) = &self.camera else {
             return;
         };
-        if !self.links.video_watched() || !self.video.frame_due(elapsed) {
+        let watched = self.links.video_watched();
+        let quality = if watched {
+            if !self.video.frame_due(elapsed) {
+                return;
+            }
+            self.video.quality()
+        } else if self.recording.is_on() && self.video.black_box_due(elapsed) {
+            BLACK_BOX
+        } else {
             return;
-        }
-        if camera.capture(now, snapshot.world_from_vehicle, self.video.quality()) {
-            self.video.requested(elapsed);
+        };
+        if camera.capture(now, snapshot.world_from_vehicle, quality) {
+            if watched {
+                self.video.requested(elapsed);
+            }
         } else {
             self.summary.frames_dropped += 1;
         }
@@ -128,7 +142,8 @@ impl Node {
     }
 
     /// Records the frames the camera has finished, whole, with the rate
-    /// they were made at, and queues them to go out in parts.
+    /// they were made at, and, where a station watches, queues them to go
+    /// out in parts.
     pub(super) fn take_frames(&mut self) {
         while let Some(frame) = self.camera.as_ref().and_then(|c| c.try_frame()) {
             let mut frame = match frame {
@@ -138,7 +153,9 @@ impl Node {
                     continue;
                 }
             };
-            frame.rate = Some(self.video.rate());
+            let watched = self.links.video_watched();
+            // The rate the station's frames went out at; none for the black box's.
+            frame.rate = watched.then(|| self.video.rate());
             match frame.encode() {
                 Ok(bytes) => {
                     self.recording.video(
@@ -147,8 +164,10 @@ impl Node {
                         &bytes,
                         &frame,
                     );
-                    self.summary.frames += 1;
-                    self.video.queue(frame);
+                    if watched {
+                        self.summary.frames += 1;
+                        self.video.queue(frame);
+                    }
                 }
                 Err(e) => tracing::error!("video frame does not encode: {e}"),
             }

@@ -30,10 +30,20 @@ pub struct VideoSummary {
     pub rung: usize,
 }
 
+/// The recording's video while no station watches (the vehicle's black
+/// box): 400 × 300 at 10 fps, 250 kbit/s, made for the file only.
+pub(super) const BLACK_BOX: Quality = Quality {
+    divisor: 2,
+    fps: 10.0,
+    bitrate_bps: 250_000,
+};
+
 /// The video's sender and the frames whose parts are still going out.
 pub(super) struct VideoOut {
     sender: VideoSender,
     frames: VecDeque<VideoFrame>,
+    /// When the last frame for the recording alone was asked for.
+    black_box_asked: Option<Duration>,
     pub(super) summary: VideoSummary,
 }
 
@@ -42,6 +52,7 @@ impl VideoOut {
         Self {
             sender: VideoSender::new(Config::default(), Ladder::default()),
             frames: VecDeque::new(),
+            black_box_asked: None,
             summary: VideoSummary::default(),
         }
     }
@@ -85,6 +96,19 @@ impl VideoOut {
         let due = self.sender.frame_due(now);
         if !due && self.sender.plan().pause_until.is_some() {
             self.summary.frames_held += 1;
+        }
+        due
+    }
+
+    /// Whether a frame for the recording alone ([`BLACK_BOX`]) is due at
+    /// `now`, nobody watching; if so, it counts as asked for.
+    pub(super) fn black_box_due(&mut self, now: Duration) -> bool {
+        let period = Duration::from_secs_f32(1.0 / BLACK_BOX.fps);
+        let due = self
+            .black_box_asked
+            .is_none_or(|at| now.saturating_sub(at) >= period);
+        if due {
+            self.black_box_asked = Some(now);
         }
         due
     }
