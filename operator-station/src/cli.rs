@@ -4,6 +4,7 @@
 //! (`--headless --operator P1`). `operator-station study` runs the paper's
 //! protocol around one participant ([`crate::study`]).
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -176,6 +177,13 @@ struct DriveArgs {
     /// received, the pose and the predicted trajectories for Foxglove.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Serve the session live to Foxglove (its WebSocket protocol) at ADDR,
+    /// 127.0.0.1:8766 when the flag comes alone: the channels a recording
+    /// has. The protocol has no authentication: an address other than
+    /// loopback lets anyone who reaches it watch.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = recording::live::STATION_DEFAULT)]
+    foxglove: Option<SocketAddr>,
     #[command(flatten)]
     common: Common,
 }
@@ -410,6 +418,7 @@ fn session_options(common: Common, driver: Driver) -> anyhow::Result<SessionOpti
         time_limit: NO_TIME_LIMIT,
         status: false,
         record: None,
+        foxglove: None,
         priority: common.priority,
         echo,
         run_start: None,
@@ -453,6 +462,7 @@ fn options(args: DriveArgs) -> anyhow::Result<SessionOptions> {
         time_limit,
         status: args.headless && !args.quiet,
         record: args.record,
+        foxglove: args.foxglove,
         ..session_options(args.common, driver)?
     })
 }

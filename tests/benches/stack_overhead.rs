@@ -57,6 +57,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         stations: vec!["station1".to_owned()],
         predictor: predictor::Choice::Ctra,
         weights: None,
+        foxglove: None,
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());
@@ -84,6 +85,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         time_limit: Duration::from_secs(20),
         status: false,
         record: None,
+        foxglove: None,
         priority: realtime::Priority::Auto,
         echo,
         run_start: None,

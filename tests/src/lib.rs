@@ -66,6 +66,7 @@ impl Vehicle {
             stations: vec!["station1".to_owned()],
             predictor: predictor::Choice::Ctra,
             weights: None,
+            foxglove: None,
         }
     }
 
@@ -171,6 +172,7 @@ pub fn station_options(vehicle: &str, endpoints: Endpoints) -> SessionOptions {
         time_limit: Duration::from_secs(150),
         status: false,
         record: None,
+        foxglove: None,
         priority: realtime::Priority::Auto,
         echo: EchoSource::State,
         run_start: None,

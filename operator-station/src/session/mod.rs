@@ -25,6 +25,7 @@ pub mod person;
 mod run_start;
 
 use std::collections::VecDeque;
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver};
@@ -36,6 +37,8 @@ use protocol::{
     ControlMode, ControlReply, Guidance, Id, Message, Pose2, SafetyState, StationStamp,
     VehicleStamp, VehicleState, VideoRate,
 };
+use recording::live::{LiveError, LiveServer};
+use recording::meta::{self, build, station};
 use recording::{RecordError, Recording, RecordingSummary};
 use station_core::metrics::{LapMetrics, LapRecorder};
 use station_core::operator::{KnownCar, Participant, SimulatedOperator};
@@ -121,6 +124,8 @@ pub struct SessionOptions {
     pub status: bool,
     /// Record the session to this MCAP file.
     pub record: Option<PathBuf>,
+    /// Serve the session live to Foxglove here.
+    pub foxglove: Option<SocketAddr>,
     /// Scheduling of the command path and Zenoh's threads (the video
     /// decoding stays time-shared, so it yields to them).
     pub priority: realtime::Priority,
@@ -166,6 +171,9 @@ pub enum StationError {
         /// What happened.
         reason: String,
     },
+    /// The live view could not start.
+    #[error(transparent)]
+    Live(#[from] LiveError),
 }
 
 impl From<zenoh::Error> for StationError {
@@ -237,6 +245,30 @@ pub struct SessionSummary {
     pub recording: Option<RecordingSummary>,
 }
 
+/// What the station's recording says of itself ([`recording::meta`]).
+fn describe(recorder: &mut recording::Recorder, options: &SessionOptions) -> Result<(), RecordError> {
+    recorder.metadata(
+        meta::BUILD,
+        &[
+            (build::VERSION.into(), env!("CARGO_PKG_VERSION").into()),
+            (build::PROGRAM.into(), "operator-station".into()),
+        ],
+    )?;
+    let driver = match &options.driver {
+        Driver::Simulated { participant, .. } => participant.name.clone(),
+        Driver::Person(_) => "person".to_owned(),
+    };
+    recorder.metadata(
+        meta::STATION,
+        &[
+            (station::STATION_ID.into(), options.station_id.to_string()),
+            (station::VEHICLE_ID.into(), options.vehicle_id.to_string()),
+            (station::DRIVER.into(), driver),
+            (station::MODE.into(), format!("{:?}", options.mode)),
+        ],
+    )
+}
+
 /// Runs a session until its laps are done, the time limit passes or `stop`
 /// is set. The simulated operator's session, and a study's run whoever
 /// drives, claim control first (an error if the vehicle refuses or does not
@@ -288,6 +320,9 @@ struct Session<'a> {
     driver: Driving,
     lap: LapRecorder,
     recording: Recording,
+    /// The live view, where one was asked for (it shows what `recording`
+    /// logs).
+    live: Option<LiveServer>,
     /// States and what the video thread tells, in one inbox: whichever
     /// comes first is answered first.
     inbox: Receiver<Inbound>,
@@ -354,6 +389,11 @@ impl<'a> Session<'a> {
             options.record.is_some(),
             window.as_ref().map(|w| w.pictures.clone()),
         )?;
+        // Before the real-time policy is taken: its threads must not inherit it.
+        let live = options
+            .foxglove
+            .map(|addr| LiveServer::serve(addr, &format!("station {}", options.station_id)))
+            .transpose()?;
         let resolved = options.priority.resolve()?;
         if let Some(warning) = &resolved.fallback {
             tracing::warn!("{warning}");
@@ -385,10 +425,16 @@ impl<'a> Session<'a> {
         if let Some(window) = &window {
             lock(&window.screen).video = Some(video.counts.clone());
         }
+        let mut recording = Recording::new("operator-station", options.record.as_deref())?;
+        recording.with(|r| describe(r, options));
+        if let Some(live) = &live {
+            recording.live(live.context());
+        }
         Ok(Self {
             driver,
             lap: LapRecorder::new(road.line.clone(), road.lane_offset),
-            recording: Recording::new("operator-station", options.record.as_deref())?,
+            recording,
+            live,
             options,
             road,
             links,
@@ -860,6 +906,9 @@ impl<'a> Session<'a> {
         }
         summary.seconds = self.epoch.elapsed().as_secs_f64();
         summary.recording = self.recording.finish();
+        if let Some(live) = self.live.take() {
+            live.stop();
+        }
         summary
     }
 }

@@ -35,6 +35,7 @@ fn options(out: &Path) -> StudyOptions {
             time_limit: Duration::from_secs(1),
             status: false,
             record: None,
+            foxglove: None,
             priority: realtime::Priority::Normal,
             echo: EchoSource::State,
             run_start: None,
