@@ -88,6 +88,12 @@ enum Cmd {
     /// Drive one DC lap and write the commands as the vehicle received
     /// them (`t_ns,envelope hex`), for open-loop replays and tests.
     RecordCommands(RecordCommandsArgs),
+    /// Drive a vehicle's recording again through its core, lock-stepped:
+    /// the recorded lap's metrics beside the replay's, and, with --mode,
+    /// --predictor or the tracker's settings, a what-if beside both.
+    Replay(crate::replay_cli::ReplayArgs),
+    /// Rewrite a recording whose writer was killed as a whole, indexed MCAP.
+    Recover(crate::replay_cli::RecoverArgs),
     /// Choose PTGC's tracker: a grid of gains in PTGC(CTRA) against DC,
     /// with operators drawn from the cohort's ranges on generated loops
     /// (never the cohort, never the test road).
@@ -351,6 +357,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Diagnose(args) => diagnose(&args, network, &cohort),
         Cmd::RecordCommands(args) => record_commands(&args, network, &cohort),
         Cmd::TuneTracker(args) => tune_tracker(&args, cohort),
+        Cmd::Replay(args) => crate::replay_cli::replay(&args),
+        Cmd::Recover(args) => crate::replay_cli::recover(&args),
     }
 }
 

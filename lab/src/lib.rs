@@ -19,6 +19,8 @@ pub mod dataset;
 pub mod diagnose;
 pub mod fig4;
 pub mod predict_cli;
+pub mod replay;
+pub mod replay_cli;
 pub mod report;
 pub mod stats;
 pub mod study;

@@ -473,7 +473,14 @@ fn draw<DB: DrawingBackend>(
             }
         }
         "fig11-overall-improvement" => overall_bars(root, overall).map_err(|e| e.to_string())?,
-        _ => path_plot(root, network, paths).map_err(|e| e.to_string())?,
+        _ => path_plot(
+            root,
+            network,
+            0,
+            "Driven path at 800 ms against the lane's centre",
+            paths,
+        )
+        .map_err(|e| e.to_string())?,
     }
     root.present().map_err(|e| e.to_string())
 }
@@ -619,14 +626,70 @@ fn overall_bars<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Draws `paths` into `stem`.png and `stem`.svg against the centre of
+/// `lane` of `network`'s first road, under `caption`; the files written.
+pub fn paths_figure(
+    stem: &Path,
+    caption: &str,
+    network: &RoadNetwork,
+    lane: u32,
+    paths: &[DrivenPath],
+) -> Result<Vec<PathBuf>, ReportError> {
+    font()?;
+    let mut written = Vec::new();
+    for ext in ["png", "svg"] {
+        let path = stem.with_extension(ext);
+        let draw_err = |reason: String| ReportError::Draw {
+            path: path.display().to_string(),
+            reason,
+        };
+        if ext == "png" {
+            let root = BitMapBackend::new(&path, (800, 800)).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
+            path_plot(&root, network, lane, caption, paths).map_err(|e| draw_err(e.to_string()))?;
+            root.present().map_err(|e| draw_err(e.to_string()))?;
+        } else {
+            let root = SVGBackend::new(&path, (800, 800)).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
+            path_plot(&root, network, lane, caption, paths).map_err(|e| draw_err(e.to_string()))?;
+            root.present().map_err(|e| draw_err(e.to_string()))?;
+        }
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// A path's colour: DC's, a recording's grey, and PTGC's for the first
+/// other path, then orange.
+fn path_colour(paths: &[DrivenPath], i: usize) -> RGBColor {
+    let label = &paths[i].label;
+    if label.starts_with("DC") {
+        return DC_COLOUR;
+    }
+    if label.starts_with("recorded") {
+        return RGBColor(120, 120, 120);
+    }
+    let others_before = paths[..i]
+        .iter()
+        .filter(|p| !p.label.starts_with("DC") && !p.label.starts_with("recorded"))
+        .count();
+    if others_before == 0 {
+        PTGC_COLOUR
+    } else {
+        RGBColor(230, 130, 20)
+    }
+}
+
 fn path_plot<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     network: &RoadNetwork,
+    lane: u32,
+    caption: &str,
     paths: &[DrivenPath],
 ) -> DrawResult<DB> {
     let road = &network.roads[0];
     let line = Centerline::new(road);
-    let lane = line.sample(1.0, road.cross_section.forward_lane_center(0));
+    let lane = line.sample(1.0, road.cross_section.forward_lane_center(lane));
     let all: Vec<&Point2<f64>> = lane
         .iter()
         .chain(paths.iter().flat_map(|p| &p.points))
@@ -642,10 +705,7 @@ fn path_plot<DB: DrawingBackend>(
     let span = (x1 - x0).max(y1 - y0) * 1.05 + 1.0;
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     let mut chart = ChartBuilder::on(area)
-        .caption(
-            "Driven path at 800 ms against the lane's centre",
-            ("sans-serif", 20),
-        )
+        .caption(caption, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(35)
         .y_label_area_size(50)
@@ -665,12 +725,8 @@ fn path_plot<DB: DrawingBackend>(
         ))?
         .label("lane centre")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
-    for path in paths {
-        let colour = if path.label.starts_with("DC") {
-            DC_COLOUR
-        } else {
-            PTGC_COLOUR
-        };
+    for (i, path) in paths.iter().enumerate() {
+        let colour = path_colour(paths, i);
         chart
             .draw_series(LineSeries::new(
                 path.points.iter().map(|p| (p.x, p.y)),

@@ -60,6 +60,10 @@ pub mod topics {
     /// The vehicle's state as plottable values: speed, steering, loop delay,
     /// safety state (JSON, [`crate::views::status`]).
     pub const STATUS: &str = "/status";
+    /// When the vehicle's core took each plan its planning thread made
+    /// (JSON, [`crate::views::plan_taken`]): what a replay needs to give the
+    /// plans back when the vehicle did.
+    pub const PLANS: &str = "/plans";
 }
 
 /// Why recording failed.
@@ -522,6 +526,19 @@ impl Recording {
         if let Some(frame) = whole {
             self.foxglove(topics::CAMERA, wall, &views::video(wall, frame));
         }
+    }
+
+    /// The core took the plan anchored at `anchor` at `taken`, now, as
+    /// [`topics::PLANS`].
+    pub fn plan_taken(&mut self, anchor: protocol::VehicleStamp, taken: protocol::VehicleStamp) {
+        let wall = wall_nanos();
+        self.out(&Out {
+            topic: topics::PLANS,
+            schema: views::PLAN_TAKEN_SCHEMA,
+            encoding: "json",
+            log_time: wall,
+            data: views::plan_taken(anchor, taken).as_bytes(),
+        });
     }
 
     /// A LiDAR frame (x, y, z in the vehicle frame, intensity), now, as

@@ -183,3 +183,20 @@ pub fn status(state: &VehicleState) -> String {
         state.holder_refusals,
     )
 }
+
+/// The JSON schema of [`plan_taken`]: name, encoding, data.
+pub const PLAN_TAKEN_SCHEMA: crate::SchemaRef<'static> = (
+    "ptgc.PlanTaken",
+    "jsonschema",
+    br#"{"title":"ptgc.PlanTaken","type":"object","properties":{"anchor_ns":{"type":"integer"},"taken_ns":{"type":"integer"}}}"#,
+);
+
+/// A plan taken by the vehicle's core: its anchor's stamp and the core's
+/// time when it took it, both ns on the vehicle clock.
+pub fn plan_taken(anchor: protocol::VehicleStamp, taken: protocol::VehicleStamp) -> String {
+    format!(
+        r#"{{"anchor_ns":{},"taken_ns":{}}}"#,
+        anchor.as_nanos(),
+        taken.as_nanos()
+    )
+}

@@ -95,10 +95,12 @@ impl Node {
         }
     }
 
-    /// Gives the core the plans the planning thread made; a failed one is
-    /// counted (the command drove the car all the same).
-    pub(super) fn take_plans(&mut self) {
+    /// Gives the core the plans the planning thread made, at `now`, and
+    /// records when; a failed one is counted (the command drove the car all
+    /// the same).
+    pub(super) fn take_plans(&mut self, now: VehicleStamp) {
         for (request, predicted) in self.planner.plans() {
+            self.recording.plan_taken(request.anchor(), now);
             if let Err(e) = self.core.take_plan(request, predicted) {
                 self.refuse("no plan", &e);
             }

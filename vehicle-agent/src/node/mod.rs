@@ -468,7 +468,7 @@ impl Node {
             self.reset_car();
             return;
         }
-        self.take_plans();
+        self.take_plans(now);
         let elapsed = self.clock.since_start(Instant::now());
         self.video.update(elapsed);
         self.report_fallbacks();

@@ -1,0 +1,667 @@
+//! `ptgc-lab replay`: a recorded networked session driven again through the
+//! vehicle's core, lock-stepped.
+//!
+//! From a vehicle-side recording (`vehicle-agent run --record`): the road
+//! it carries, the car, the boot (so the recorded claims are granted the
+//! tokens the recorded commands carry), and every command and control
+//! request at the vehicle-clock time it reached the core — a command at its
+//! arrival ([`recording::meta::vehicle::COMMAND_TIME`]), a request at the
+//! step that answered it. They go into [`AgentCore`] on the simulated car in
+//! the order the vehicle's step took them: the inputs due by the step,
+//! then the reset a granted request asked for, the state history, the
+//! control and the physics step; the state at 20 Hz.
+//!
+//! Where it differs from the drive it replays: each plan is predicted at
+//! once, at its command, where the vehicle's planning thread gave it back
+//! some steps later; the steps run on their nominal times, where the
+//! vehicle's ran up to a few milliseconds late. [`Comparison`] measures
+//! how far that takes the lap.
+//!
+//! What-if: the framework, the predictor and the tracker may differ from
+//! the recorded ones ([`Settings`]); the commands stay what the operator
+//! sent, so nobody answers what the other car does (an open-loop replay).
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use nalgebra::Point2;
+use predictor::{Choice, Fallback, Learned};
+use protocol::{
+    Command, ControlAction, ControlMode, ControlRequest, Id, Message, VehicleStamp, VehicleState,
+};
+use recording::meta::{self, vehicle as key};
+use recording::read::{End, Readout};
+use road::RoadNetwork;
+use station_core::metrics::{LapMetrics, LapRecorder, Sample};
+use vehicle_control::agent::{AgentConfig, AgentCore, Boot, PlanRequest, Stitching};
+use vehicle_control::bev::{Bev, BevConfig};
+use vehicle_control::predictor::{Ctra, Predictor};
+use vehicle_control::stanley::StanleyConfig;
+use vehicle_control::vehicle::VehicleParams;
+use vehicle_control::vehicle_clock;
+use vehicle_sim::bev::BevRasterizer;
+use vehicle_sim::lidar::{Lidar, LidarConfig};
+use vehicle_sim::{Sim, SimConfig};
+
+/// States the vehicle publishes per second (`vehicle-agent`'s rate).
+const STATE_HZ: u32 = 20;
+
+/// Why a recording cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The file could not be read as a recording.
+    #[error(transparent)]
+    Read(#[from] recording::read::ReadError),
+    /// The file lacks what replay needs.
+    #[error("{path}: {what}")]
+    Lacks {
+        /// The file.
+        path: PathBuf,
+        /// What is missing or wrong.
+        what: String,
+    },
+    /// The simulation refused the recorded road or car.
+    #[error("{0}")]
+    Sim(#[from] vehicle_sim::SimError),
+    /// The control core refused its configuration.
+    #[error("control core: {0}")]
+    Core(#[from] vehicle_control::stanley::StanleyError),
+    /// The learned predictor's weights.
+    #[error("--predictor: {0}")]
+    Predictor(#[from] predictor::LoadError),
+}
+
+/// What reached the vehicle's core.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A command, at its arrival.
+    Command(Command),
+    /// A control request, at the step that answered it.
+    Request(ControlRequest),
+}
+
+/// A vehicle-side recording, as replay reads it.
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    /// The file.
+    pub path: PathBuf,
+    /// The road it carries.
+    pub network: RoadNetwork,
+    /// The vehicle's identifier.
+    pub vehicle_id: Id,
+    /// The lane the car started in.
+    pub start_lane: u32,
+    /// Physics steps per second.
+    pub physics_hz: u32,
+    /// The car.
+    pub params: VehicleParams,
+    /// The framework at the start.
+    pub mode: ControlMode,
+    /// The predictor (`ctra`, `mc`, …) and its weights file.
+    pub predictor: Choice,
+    /// The weights file the vehicle loaded and its hash (None: CTRA).
+    pub weights: Option<(PathBuf, String)>,
+    /// The tracker as the vehicle printed it.
+    pub tracker: String,
+    /// The boot.
+    pub boot: Boot,
+    /// What reached the core, by vehicle-clock time (ns), in order.
+    pub inputs: Vec<(u64, Input)>,
+    /// The states the vehicle published.
+    pub states: Vec<VehicleState>,
+    /// When the core took each plan (taken, anchor), ns on the vehicle
+    /// clock; None where the file does not say.
+    pub plans: Option<Vec<(u64, u64)>>,
+    /// Whether the file was whole.
+    pub end: End,
+}
+
+fn lacks(path: &Path, what: impl Into<String>) -> ReplayError {
+    ReplayError::Lacks {
+        path: path.to_owned(),
+        what: what.into(),
+    }
+}
+
+impl Recorded {
+    /// Reads `path`; a file cut short (a crash) gives what was whole.
+    pub fn read(path: &Path) -> Result<Self, ReplayError> {
+        let readout = Readout::of(path)?;
+        let meta = readout.metadata.get(meta::VEHICLE).ok_or_else(|| {
+            lacks(
+                path,
+                format!(
+                    "no `{}` metadata: not a vehicle's recording (a station's holds what it sent \
+                     and received, not what the vehicle did), or one made before recordings \
+                     described themselves",
+                    meta::VEHICLE
+                ),
+            )
+        })?;
+        let get = |k: &str| {
+            meta.get(k).map(String::as_str).ok_or_else(|| {
+                lacks(path, format!("`{}` metadata without `{k}`", meta::VEHICLE))
+            })
+        };
+        let parse_err = |k: &str, e: &dyn std::fmt::Display| {
+            lacks(path, format!("`{}.{k}`: {e}", meta::VEHICLE))
+        };
+        let road = readout
+            .attachments
+            .iter()
+            .find(|a| a.name == meta::ROAD_ATTACHMENT)
+            .ok_or_else(|| lacks(path, format!("no `{}` attachment", meta::ROAD_ATTACHMENT)))?;
+        let road_hash = meta::sha256_hex(&road.data);
+        if road_hash != get(key::ROAD_SHA256)? {
+            return Err(lacks(
+                path,
+                "the attached road does not match the hash the vehicle recorded",
+            ));
+        }
+        let road_text = std::str::from_utf8(&road.data)
+            .map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
+        let network =
+            RoadNetwork::parse(road_text).map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
+        let vehicle_id = Id::new(get(key::VEHICLE_ID)?).map_err(|e| parse_err(key::VEHICLE_ID, &e))?;
+        let number = |k: &str| -> Result<u64, ReplayError> {
+            get(k)?.parse().map_err(|e| parse_err(k, &e))
+        };
+        let mode = match get(key::MODE)? {
+            "Dc" => ControlMode::Dc,
+            "Ptgc" => ControlMode::Ptgc,
+            other => return Err(parse_err(key::MODE, &format!("`{other}` is no framework"))),
+        };
+        let predictor: Choice = get(key::PREDICTOR)?
+            .parse()
+            .map_err(|e: String| parse_err(key::PREDICTOR, &e))?;
+        let weights = match get(key::WEIGHTS)? {
+            "" => None,
+            w => Some((PathBuf::from(w), get(key::WEIGHTS_SHA256)?.to_owned())),
+        };
+        let params: VehicleParams = toml::from_str(get(key::VEHICLE_PARAMS)?)
+            .map_err(|e| parse_err(key::VEHICLE_PARAMS, &e))?;
+        let boot = Boot {
+            id: number(key::BOOT_ID)?,
+            lease_seed: hex::decode(get(key::LEASE_SEED)?)
+                .ok()
+                .and_then(|b| <[u8; 32]>::try_from(b).ok())
+                .ok_or_else(|| parse_err(key::LEASE_SEED, &"not 32 bytes of hex"))?,
+        };
+        if get(key::COMMAND_TIME)? != "arrival" {
+            return Err(parse_err(key::COMMAND_TIME, &"not `arrival`"));
+        }
+        let clock_start = number(key::CLOCK_START_UNIX_NS)?;
+        let keys = protocol::keys::VehicleKeys::new(&vehicle_id);
+        let on_clock = |log_time: u64| {
+            vehicle_clock(Duration::from_nanos(log_time.saturating_sub(clock_start))).as_nanos()
+        };
+        let mut inputs = Vec::new();
+        for m in readout.on_topic(&keys.command()) {
+            let command = Command::decode(&m.data)
+                .map_err(|e| lacks(path, format!("a recorded command does not decode: {e}")))?;
+            inputs.push((on_clock(m.log_time), Input::Command(command)));
+        }
+        // Requests and the replies to them share the key; the replies are
+        // what the core said, not what reached it.
+        for m in readout.on_topic(&keys.control()) {
+            if let Ok(request) = ControlRequest::decode(&m.data) {
+                inputs.push((on_clock(m.log_time), Input::Request(request)));
+            }
+        }
+        // In time; a command before a request of the same instant, as the
+        // inbox took them.
+        inputs.sort_by_key(|(t, input)| (*t, matches!(input, Input::Request(_))));
+        let states = readout
+            .on_topic(&keys.state())
+            .filter_map(|m| VehicleState::decode(&m.data).ok())
+            .collect();
+        let plans = readout
+            .channels
+            .values()
+            .any(|c| c.topic == recording::topics::PLANS)
+            .then(|| {
+                readout
+                    .on_topic(recording::topics::PLANS)
+                    .filter_map(|m| {
+                        let v: serde_json::Value = serde_json::from_slice(&m.data).ok()?;
+                        Some((v["taken_ns"].as_u64()?, v["anchor_ns"].as_u64()?))
+                    })
+                    .collect()
+            });
+        Ok(Self {
+            path: path.to_owned(),
+            network,
+            vehicle_id,
+            start_lane: number(key::START_LANE)? as u32,
+            physics_hz: number(key::PHYSICS_HZ)? as u32,
+            params,
+            mode,
+            predictor,
+            weights,
+            tracker: get(key::TRACKER)?.to_owned(),
+            boot,
+            inputs,
+            states,
+            plans,
+            end: readout.end,
+        })
+    }
+
+    /// The tracker the vehicle ran, where it is the shipped one (the
+    /// recording prints it; a changed one is not read back).
+    pub fn shipped_tracker(&self) -> Option<(StanleyConfig, Option<Stitching>)> {
+        let agent = AgentConfig::for_vehicle(self.vehicle_id.clone(), &self.params);
+        (format!("{:?} {:?}", agent.stanley, agent.stitching) == self.tracker)
+            .then_some((agent.stanley, agent.stitching))
+    }
+}
+
+/// How a replay drives: the recorded settings, or others (what-if).
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// The framework (the recorded requests to set one are given this one).
+    pub mode: ControlMode,
+    /// The predictor, and where a learned one's weights are.
+    pub predictor: Choice,
+    /// A learned predictor's weights (None: the shipped ones).
+    pub weights: Option<PathBuf>,
+    /// The tracker's law.
+    pub stanley: StanleyConfig,
+    /// Plans stitched, or not.
+    pub stitching: Option<Stitching>,
+}
+
+impl Settings {
+    /// The recorded settings; an error where the recording's tracker is not
+    /// the shipped one (it cannot be read back).
+    pub fn recorded(recorded: &Recorded) -> Result<Self, ReplayError> {
+        let (stanley, stitching) = recorded.shipped_tracker().ok_or_else(|| {
+            lacks(
+                &recorded.path,
+                format!(
+                    "recorded with a tracker other than this build's ({}); give the tracker's \
+                     settings",
+                    recorded.tracker
+                ),
+            )
+        })?;
+        Ok(Self {
+            mode: recorded.mode,
+            predictor: recorded.predictor,
+            weights: recorded.weights.as_ref().map(|(p, _)| p.clone()),
+            stanley,
+            stitching,
+        })
+    }
+
+    /// `PTGC(MC)`, `DC`, …
+    pub fn label(&self) -> String {
+        match self.mode {
+            ControlMode::Dc => "DC".to_owned(),
+            ControlMode::Ptgc => format!("PTGC({})", self.predictor.to_string().to_uppercase()),
+        }
+    }
+}
+
+/// One lap of a drive, recorded or replayed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lap {
+    /// The paper's metrics.
+    pub metrics: LapMetrics,
+    /// The first state's and the last state's vehicle time, s.
+    pub span: (f64, f64),
+}
+
+/// A drive as states: the laps it drove and where it went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drive {
+    /// What drove: `recorded`, `PTGC(MC)`, …
+    pub label: String,
+    /// Its laps, from the first state with a control holder.
+    pub laps: Vec<Lap>,
+    /// The lap in progress when the states ended, if any.
+    pub unfinished: Option<Lap>,
+    /// (seq, position) at every state.
+    pub path: Vec<(u64, Point2<f64>)>,
+}
+
+/// Measures laps from states as the station does: a lap begins at the
+/// first state after control was claimed, each next one where the last
+/// ended.
+struct Laps {
+    line: road::Centerline,
+    lane_offset: f64,
+    recorder: Option<LapRecorder>,
+    started: f64,
+    last: f64,
+    done: Vec<Lap>,
+}
+
+impl Laps {
+    fn new(network: &RoadNetwork, lane: u32) -> Self {
+        let road = &network.roads[0];
+        Self {
+            line: road::Centerline::new(road),
+            lane_offset: road.cross_section.forward_lane_center(lane),
+            recorder: None,
+            started: 0.0,
+            last: 0.0,
+            done: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, state: &VehicleState, on_road: bool) {
+        let time = state.stamp.as_nanos() as f64 * 1e-9;
+        self.last = time;
+        if state.controller_id.is_none() && self.recorder.is_none() {
+            return;
+        }
+        let recorder = self.recorder.get_or_insert_with(|| {
+            self.started = time;
+            LapRecorder::new(self.line.clone(), self.lane_offset)
+        });
+        let pose = &state.world_from_vehicle;
+        recorder.add(&Sample {
+            time,
+            position: Point2::new(pose.x, pose.y),
+            steer: state.steering_angle,
+            on_road,
+            tilt: 0.0,
+        });
+        if recorder.is_complete() {
+            self.done.push(Lap {
+                metrics: recorder.metrics(),
+                span: (self.started, time),
+            });
+            self.started = time;
+            self.recorder = Some(LapRecorder::new(self.line.clone(), self.lane_offset));
+        }
+    }
+
+    fn drive(self, label: String, path: Vec<(u64, Point2<f64>)>) -> Drive {
+        let unfinished = self
+            .recorder
+            .filter(|r| r.progress() > 0.0)
+            .map(|r| Lap {
+                metrics: r.metrics(),
+                span: (self.started, self.last),
+            });
+        Drive {
+            label,
+            laps: self.done,
+            unfinished,
+            path,
+        }
+    }
+}
+
+/// The recorded drive, measured from its states.
+pub fn recorded_drive(recorded: &Recorded) -> Result<Drive, ReplayError> {
+    let sim = Sim::new(recorded.network.clone(), sim_config(recorded))?;
+    let mut laps = Laps::new(&recorded.network, recorded.start_lane);
+    let mut path = Vec::new();
+    for state in &recorded.states {
+        let p = Point2::new(state.world_from_vehicle.x, state.world_from_vehicle.y);
+        laps.add(state, sim.is_on_carriageway(&p));
+        path.push((state.seq, p));
+    }
+    Ok(laps.drive("recorded".to_owned(), path))
+}
+
+fn sim_config(recorded: &Recorded) -> SimConfig {
+    SimConfig {
+        physics_hz: recorded.physics_hz,
+        vehicle: recorded.params,
+        start_lane: recorded.start_lane,
+        ..SimConfig::default()
+    }
+}
+
+/// The predictor `settings` ask for, and whether it reads the BEV.
+fn predictor(
+    settings: &Settings,
+    params: &VehicleParams,
+) -> Result<(Box<dyn Predictor + Send>, bool), ReplayError> {
+    let ctra = Ctra::for_vehicle(params);
+    let kind = match settings.predictor {
+        Choice::Ctra => return Ok((Box::new(ctra), false)),
+        Choice::Learned(kind) => kind,
+    };
+    let path = settings
+        .weights
+        .clone()
+        .unwrap_or_else(|| predictor::shipped(kind));
+    let learned = Learned::load(&path)?;
+    let context = learned.model().config().kind.context();
+    Ok((Box::new(Fallback::new(learned, ctra)), context))
+}
+
+/// The vehicle's LiDAR and the BEV it makes, where the predictor reads one.
+struct Sensing {
+    lidar: Lidar,
+    rasterizer: BevRasterizer,
+    bev: Bev,
+}
+
+/// A replay in progress: the car, the core, the predictor, what is still
+/// to reach the core.
+struct Replayer<'a> {
+    recorded: &'a Recorded,
+    sim: Sim,
+    core: AgentCore,
+    predictor: Box<dyn Predictor + Send>,
+    sensing: Option<Sensing>,
+    inputs: VecDeque<&'a (u64, Input)>,
+    /// When the vehicle took each plan (taken, anchor), where the replay
+    /// gives them back at those times; None: each at its command.
+    takes: Option<VecDeque<(u64, u64)>>,
+    /// Plans made, waiting for their recorded take: (anchor, request, plan).
+    pending: VecDeque<(u64, PlanRequest, Planned)>,
+    dt_ns: u64,
+    laps: Laps,
+    path: Vec<(u64, Point2<f64>)>,
+    mode: ControlMode,
+}
+
+/// A prediction as the core takes it.
+type Planned = Result<Vec<protocol::Trajectory>, vehicle_control::predictor::PredictError>;
+
+/// Drives `recorded`'s inputs again with `settings`, until the last input
+/// plus a second (or the recorded states' end, if later). With the
+/// recorded predictor, each plan is given to the core when the vehicle's
+/// core took it, and a plan the vehicle's planning thread skipped is not
+/// given at all; with another, each at its command.
+pub fn replay(recorded: &Recorded, settings: &Settings) -> Result<Drive, ReplayError> {
+    let (predictor, reads_bev) = predictor(settings, &recorded.params)?;
+    let same_predictor = settings.predictor == recorded.predictor
+        && settings.weights == recorded.weights.as_ref().map(|(p, _)| p.clone());
+    let mut replayer = Replayer {
+        recorded,
+        sim: Sim::new(recorded.network.clone(), sim_config(recorded))?,
+        core: AgentCore::new(
+            AgentConfig {
+                mode: settings.mode,
+                stanley: settings.stanley,
+                stitching: settings.stitching,
+                ..AgentConfig::for_vehicle(recorded.vehicle_id.clone(), &recorded.params)
+            },
+            recorded.boot.clone(),
+        )?,
+        predictor,
+        // The vehicle's LiDAR, with its seed.
+        sensing: reads_bev.then(|| Sensing {
+            lidar: Lidar::new(LidarConfig::hdl32e(), 1),
+            rasterizer: BevRasterizer::new(BevConfig::default()),
+            bev: Bev::empty(),
+        }),
+        inputs: recorded.inputs.iter().collect(),
+        takes: recorded
+            .plans
+            .as_ref()
+            .filter(|_| same_predictor)
+            .map(|p| p.iter().copied().collect()),
+        pending: VecDeque::new(),
+        dt_ns: 1_000_000_000 / u64::from(recorded.physics_hz),
+        laps: Laps::new(&recorded.network, recorded.start_lane),
+        path: Vec::new(),
+        mode: settings.mode,
+    };
+    let end = recorded
+        .inputs
+        .last()
+        .map(|(t, _)| *t)
+        .max(recorded.states.last().map(|s| s.stamp.as_nanos()))
+        .unwrap_or(0)
+        + 1_000_000_000;
+    let mut step = 0;
+    while vehicle_clock(Duration::from_nanos(step * replayer.dt_ns)).as_nanos() <= end {
+        replayer.step(step);
+        step += 1;
+    }
+    Ok(replayer.laps.drive(settings.label(), replayer.path))
+}
+
+impl Replayer<'_> {
+    /// One physics step as the vehicle's: the scan (at the states' rate),
+    /// the inputs due, a reset asked for, the plans due, the state history,
+    /// the control and the physics, the state.
+    fn step(&mut self, step: u64) {
+        let now = vehicle_clock(Duration::from_nanos(step * self.dt_ns));
+        let per_state = u64::from(self.recorded.physics_hz / STATE_HZ);
+        let car = self.sim.snapshot().car_state();
+        if step.is_multiple_of(per_state)
+            && let Some(s) = self.sensing.as_mut()
+        {
+            s.rasterizer.rasterize(&s.lidar.scan(&self.sim), &mut s.bev);
+        }
+        self.take_inputs(now);
+        if self.core.take_reset() {
+            self.sim.reset_car();
+            return;
+        }
+        self.take_plans(now);
+        // Only a clock that went backwards: the step's time only grows.
+        let _ = self.core.record_state(now, &car);
+        let out = self.core.control(now, &car, self.dt_ns as f64 * 1e-9);
+        self.sim.step(out.controls);
+        drop(self.sim.take_events());
+        if step.is_multiple_of(per_state) {
+            let state = self.core.vehicle_state(now, &car);
+            let p = Point2::new(state.world_from_vehicle.x, state.world_from_vehicle.y);
+            self.laps.add(&state, self.sim.is_on_carriageway(&p));
+            self.path.push((state.seq, p));
+        }
+    }
+
+    /// Whether something the vehicle did at `at` (on its clock) fell in the
+    /// step due at `now`: its steps ran a little late, never a step late.
+    fn in_step(&self, at: u64, now: VehicleStamp) -> bool {
+        at < now.as_nanos() + self.dt_ns
+    }
+
+    /// The commands that arrived by `now` and the requests its step answered.
+    fn take_inputs(&mut self, now: VehicleStamp) {
+        while let Some((at, input)) = self.inputs.front().copied() {
+            let due = match input {
+                Input::Command(_) => *at <= now.as_nanos(),
+                Input::Request(_) => self.in_step(*at, now),
+            };
+            if !due {
+                break;
+            }
+            self.inputs.pop_front();
+            match input {
+                Input::Command(command) => self.command(command, VehicleStamp::from_nanos(*at)),
+                Input::Request(request) => {
+                    let _ = self.core.on_request(&with_mode(request, self.mode), now);
+                }
+            }
+        }
+    }
+
+    /// A command, and its plan predicted at once.
+    fn command(&mut self, command: &Command, at: VehicleStamp) {
+        let Ok(accepted) = self.core.on_command(command, at) else {
+            return;
+        };
+        let bev = self.sensing.as_ref().map(|s| &s.bev);
+        let predicted = accepted.plan.predict(&mut *self.predictor, bev);
+        if self.takes.is_some() {
+            self.pending
+                .push_back((accepted.plan.anchor().as_nanos(), accepted.plan, predicted));
+        } else {
+            // A failed plan is counted by the core, as on the vehicle.
+            let _ = self.core.take_plan(accepted.plan, predicted);
+        }
+    }
+
+    /// The plans the vehicle took in this step: each the oldest waiting with
+    /// its anchor; those asked for before it were skipped, as the vehicle's
+    /// planning thread skipped them.
+    fn take_plans(&mut self, now: VehicleStamp) {
+        let Some(takes) = self.takes.as_mut() else {
+            return;
+        };
+        let dt = self.dt_ns;
+        while let Some(&(taken, anchor)) = takes.front() {
+            if taken >= now.as_nanos() + dt {
+                break;
+            }
+            takes.pop_front();
+            if let Some(i) = self.pending.iter().position(|(a, _, _)| *a == anchor) {
+                self.pending.drain(..i);
+                if let Some((_, request, predicted)) = self.pending.pop_front() {
+                    let _ = self.core.take_plan(request, predicted);
+                }
+            }
+        }
+    }
+}
+
+/// `request`, asking for `mode` where it sets one.
+fn with_mode(request: &ControlRequest, mode: ControlMode) -> ControlRequest {
+    let mut request = request.clone();
+    if let ControlAction::SetMode(m) = &mut request.action {
+        *m = mode;
+    }
+    request
+}
+
+/// How close one drive came to another.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Comparison {
+    /// RMS distance between the positions of the states both have (by
+    /// seq), m.
+    pub path_rms: f64,
+    /// The largest of those distances, m.
+    pub path_max: f64,
+    /// States compared.
+    pub states: usize,
+}
+
+/// `b`'s path against `a`'s.
+pub fn compare(a: &Drive, b: &Drive) -> Comparison {
+    let mut sum = 0.0;
+    let mut max: f64 = 0.0;
+    let mut n = 0;
+    let mut j = 0;
+    for (seq, p) in &a.path {
+        while j < b.path.len() && b.path[j].0 < *seq {
+            j += 1;
+        }
+        if let Some((s, q)) = b.path.get(j)
+            && s == seq
+        {
+            let d = (p - q).norm();
+            sum += d * d;
+            max = max.max(d);
+            n += 1;
+        }
+    }
+    Comparison {
+        path_rms: if n > 0 { (sum / n as f64).sqrt() } else { f64::NAN },
+        path_max: max,
+        states: n,
+    }
+}
