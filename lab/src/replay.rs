@@ -11,11 +11,12 @@
 //! then the reset a granted request asked for, the state history, the
 //! control and the physics step; the state at 20 Hz.
 //!
-//! Where it differs from the drive it replays: each plan is predicted at
-//! once, at its command, where the vehicle's planning thread gave it back
-//! some steps later; the steps run on their nominal times, where the
-//! vehicle's ran up to a few milliseconds late. [`Comparison`] measures
-//! how far that takes the lap.
+//! Each step runs at the time the vehicle's ran (its recorded `/steps`),
+//! and each plan, predicted at its command, is given to the core at the
+//! step the vehicle's core took it (`/plans`), so a replay of the recorded
+//! settings drives the recorded lap again; what is left to differ is the
+//! BEV's LiDAR noise and the predictor's arithmetic on another machine.
+//! [`Comparison`] measures it.
 //!
 //! What-if: the framework, the predictor and the tracker may differ from
 //! the recorded ones ([`Settings`]); the commands stay what the operator
@@ -113,6 +114,9 @@ pub struct Recorded {
     /// When the core took each plan (taken, anchor), ns on the vehicle
     /// clock; None where the file does not say.
     pub plans: Option<Vec<(u64, u64)>>,
+    /// When each physics step ran, ns on the vehicle clock, by step (0: not
+    /// recorded).
+    pub steps: Vec<u64>,
     /// Whether the file was whole.
     pub end: End,
 }
@@ -191,6 +195,9 @@ impl Recorded {
         if get(key::COMMAND_TIME)? != "arrival" {
             return Err(parse_err(key::COMMAND_TIME, &"not `arrival`"));
         }
+        if get(key::REQUEST_TIME)? != "step" {
+            return Err(parse_err(key::REQUEST_TIME, &"not `step`"));
+        }
         let clock_start = number(key::CLOCK_START_UNIX_NS)?;
         let keys = protocol::keys::VehicleKeys::new(&vehicle_id);
         let on_clock = |log_time: u64| {
@@ -229,6 +236,22 @@ impl Recorded {
                     })
                     .collect()
             });
+        let mut steps: Vec<u64> = Vec::new();
+        for m in readout.on_topic(recording::topics::STEPS) {
+            let Ok(v) = serde_json::from_slice::<serde_json::Value>(&m.data) else {
+                continue;
+            };
+            let (Some(first), Some(times)) = (v["first"].as_u64(), v["now_ns"].as_array()) else {
+                continue;
+            };
+            for (i, t) in times.iter().enumerate() {
+                let step = (first as usize).saturating_add(i);
+                if step >= steps.len() {
+                    steps.resize(step + 1, 0);
+                }
+                steps[step] = t.as_u64().unwrap_or(0);
+            }
+        }
         Ok(Self {
             path: path.to_owned(),
             network,
@@ -244,6 +267,7 @@ impl Recorded {
             inputs,
             states,
             plans,
+            steps,
             end: readout.end,
         })
     }
@@ -515,8 +539,20 @@ pub fn replay(recorded: &Recorded, settings: &Settings) -> Result<Drive, ReplayE
         .unwrap_or(0)
         + 1_000_000_000;
     let mut step = 0;
-    while vehicle_clock(Duration::from_nanos(step * replayer.dt_ns)).as_nanos() <= end {
-        replayer.step(step);
+    let mut last = 0;
+    loop {
+        // When the vehicle's step ran; on time where the file does not say.
+        let nominal = vehicle_clock(Duration::from_nanos(step * replayer.dt_ns)).as_nanos();
+        let now = match recorded.steps.get(step as usize) {
+            Some(&t) if t > 0 => t,
+            _ => nominal,
+        }
+        .max(last + 1);
+        if now > end {
+            break;
+        }
+        replayer.step(step, VehicleStamp::from_nanos(now));
+        last = now;
         step += 1;
     }
     Ok(replayer.laps.drive(settings.label(), replayer.path))
@@ -526,8 +562,7 @@ impl Replayer<'_> {
     /// One physics step as the vehicle's: the scan (at the states' rate),
     /// the inputs due, a reset asked for, the plans due, the state history,
     /// the control and the physics, the state.
-    fn step(&mut self, step: u64) {
-        let now = vehicle_clock(Duration::from_nanos(step * self.dt_ns));
+    fn step(&mut self, step: u64, now: VehicleStamp) {
         let per_state = u64::from(self.recorded.physics_hz / STATE_HZ);
         let car = self.sim.snapshot().car_state();
         if step.is_multiple_of(per_state)
@@ -554,20 +589,10 @@ impl Replayer<'_> {
         }
     }
 
-    /// Whether something the vehicle did at `at` (on its clock) fell in the
-    /// step due at `now`: its steps ran a little late, never a step late.
-    fn in_step(&self, at: u64, now: VehicleStamp) -> bool {
-        at < now.as_nanos() + self.dt_ns
-    }
-
-    /// The commands that arrived by `now` and the requests its step answered.
+    /// The commands that arrived by `now` and the requests answered then.
     fn take_inputs(&mut self, now: VehicleStamp) {
         while let Some((at, input)) = self.inputs.front().copied() {
-            let due = match input {
-                Input::Command(_) => *at <= now.as_nanos(),
-                Input::Request(_) => self.in_step(*at, now),
-            };
-            if !due {
+            if *at > now.as_nanos() {
                 break;
             }
             self.inputs.pop_front();
@@ -603,9 +628,8 @@ impl Replayer<'_> {
         let Some(takes) = self.takes.as_mut() else {
             return;
         };
-        let dt = self.dt_ns;
         while let Some(&(taken, anchor)) = takes.front() {
-            if taken >= now.as_nanos() + dt {
+            if taken > now.as_nanos() {
                 break;
             }
             takes.pop_front();

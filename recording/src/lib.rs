@@ -64,6 +64,10 @@ pub mod topics {
     /// (JSON, [`crate::views::plan_taken`]): what a replay needs to give the
     /// plans back when the vehicle did.
     pub const PLANS: &str = "/plans";
+    /// When each of the vehicle's physics steps ran, on its clock (JSON,
+    /// [`crate::views::steps`]): a replay runs each step at the time the
+    /// vehicle's did.
+    pub const STEPS: &str = "/steps";
 }
 
 /// Why recording failed.
@@ -538,6 +542,19 @@ impl Recording {
             encoding: "json",
             log_time: wall,
             data: views::plan_taken(anchor, taken).as_bytes(),
+        });
+    }
+
+    /// When physics steps `first`, `first + 1`, … ran (`now`, their times on
+    /// the vehicle clock), now, as [`topics::STEPS`].
+    pub fn steps(&mut self, first: u64, now: &[protocol::VehicleStamp]) {
+        let wall = wall_nanos();
+        self.out(&Out {
+            topic: topics::STEPS,
+            schema: views::STEPS_SCHEMA,
+            encoding: "json",
+            log_time: wall,
+            data: views::steps(first, now).as_bytes(),
         });
     }
 

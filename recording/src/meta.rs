@@ -63,6 +63,9 @@ pub mod vehicle {
     pub const CLOCK_START_UNIX_NS: &str = "clock_start_unix_ns";
     /// What a command's log time is: `arrival`, when it reached the vehicle.
     pub const COMMAND_TIME: &str = "command_log_time";
+    /// What a control request's (and its reply's) log time is: `step`, the
+    /// time of the physics step that answered it.
+    pub const REQUEST_TIME: &str = "request_log_time";
 }
 
 /// The keys of [`super::STATION`].

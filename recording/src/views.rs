@@ -200,3 +200,17 @@ pub fn plan_taken(anchor: protocol::VehicleStamp, taken: protocol::VehicleStamp)
         taken.as_nanos()
     )
 }
+
+/// The JSON schema of [`steps`]: name, encoding, data.
+pub const STEPS_SCHEMA: crate::SchemaRef<'static> = (
+    "ptgc.Steps",
+    "jsonschema",
+    br#"{"title":"ptgc.Steps","type":"object","properties":{"first":{"type":"integer"},"now_ns":{"type":"array","items":{"type":"integer"}}}}"#,
+);
+
+/// Physics steps `first`, `first + 1`, … and when each ran, ns on the
+/// vehicle clock.
+pub fn steps(first: u64, now: &[protocol::VehicleStamp]) -> String {
+    let times: Vec<String> = now.iter().map(|t| t.as_nanos().to_string()).collect();
+    format!(r#"{{"first":{first},"now_ns":[{}]}}"#, times.join(","))
+}

@@ -47,7 +47,7 @@ impl Node {
                 }
                 Inbound::Request(query) => {
                     if let Some(reply) = self.on_request(&query, now) {
-                        self.reply(&query, &reply);
+                        self.reply(&query, &reply, now);
                     }
                 }
                 Inbound::VideoReport(sample) => {
@@ -121,7 +121,12 @@ impl Node {
         };
         match ControlRequest::decode(&payload) {
             Ok(request) => {
-                self.recording.message(&self.links.keys.control(), &payload);
+                // At the step that answers it, as the core takes it.
+                self.recording.message_at(
+                    &self.links.keys.control(),
+                    self.clock.wall_of(now),
+                    &payload,
+                );
                 if let (ControlAction::RequestKeyFrame { camera_id }, Some(camera)) =
                     (&request.action, &self.camera)
                     && *camera_id == self.links.camera_id
@@ -145,11 +150,11 @@ impl Node {
         }
     }
 
-    fn reply(&mut self, query: &Query, reply: &ControlReply) {
+    fn reply(&mut self, query: &Query, reply: &ControlReply, now: VehicleStamp) {
         let key = self.links.keys.control();
         match reply.encode() {
             Ok(bytes) => {
-                self.recording.message(&key, &bytes);
+                self.recording.message_at(&key, self.clock.wall_of(now), &bytes);
                 if let Err(e) = query.reply(key, bytes).wait() {
                     tracing::warn!("could not answer a control request: {e}");
                 }

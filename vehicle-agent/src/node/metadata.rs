@@ -78,6 +78,7 @@ impl Described<'_> {
                 self.clock_start_unix_ns.to_string(),
             ),
             (vehicle::COMMAND_TIME, "arrival".to_owned()),
+            (vehicle::REQUEST_TIME, "step".to_owned()),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_owned(), v))

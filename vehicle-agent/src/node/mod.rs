@@ -281,6 +281,12 @@ impl Clock {
             .saturating_add(at.duration_since(self.start).as_nanos() as u64)
     }
 
+    /// A vehicle stamp on the wall clock, as [`Self::wall`] counts it.
+    fn wall_of(&self, stamp: VehicleStamp) -> u64 {
+        let since_start = stamp.as_nanos().saturating_sub(vehicle_clock(Duration::ZERO).as_nanos());
+        self.start_wall.saturating_add(since_start)
+    }
+
     fn stamp(&self, at: Instant) -> VehicleStamp {
         vehicle_clock(at.duration_since(self.start))
     }
@@ -329,6 +335,8 @@ struct Node {
     summary: NodeSummary,
     clock: Clock,
     step: u64,
+    /// When the steps since the last recorded ran.
+    step_times: Vec<VehicleStamp>,
     per_state: u64,
     last_position: Point2<f64>,
     last_safety: SafetyState,
@@ -433,6 +441,7 @@ impl Node {
                 dt: Duration::from_secs(1) / physics_hz,
             },
             step: 0,
+            step_times: Vec::new(),
             per_state: u64::from(physics_hz / STATE_HZ),
             last_safety: SafetyState::Idle,
         })
@@ -452,6 +461,7 @@ impl Node {
             self.summary.late_steps += 1;
         }
         let now = self.clock.stamp(Instant::now());
+        self.record_step(now);
         let snapshot = self.sim.snapshot();
         let car = snapshot.car_state();
         // The scan of the car as published and recorded at this step.
@@ -528,6 +538,20 @@ impl Node {
                 stop.bound
             );
             self.summary.stops.push(stop);
+        }
+    }
+
+    /// Keeps this step's time for the recording, which takes the last
+    /// states' worth at each state.
+    fn record_step(&mut self, now: VehicleStamp) {
+        if !self.recording.is_on() {
+            return;
+        }
+        self.step_times.push(now);
+        if self.step_times.len() as u64 >= self.per_state {
+            let first = self.step + 1 - self.step_times.len() as u64;
+            self.recording.steps(first, &self.step_times);
+            self.step_times.clear();
         }
     }
 
