@@ -386,7 +386,8 @@ impl<'a> Session<'a> {
             move |camera| {
                 let _ = key_tx.send(camera);
             },
-            options.record.is_some(),
+            // The parts for the recording or the live view.
+            options.record.is_some() || options.foxglove.is_some(),
             window.as_ref().map(|w| w.pictures.clone()),
         )?;
         // Before the real-time policy is taken: its threads must not inherit it.
