@@ -144,9 +144,9 @@ impl Recorded {
             )
         })?;
         let get = |k: &str| {
-            meta.get(k).map(String::as_str).ok_or_else(|| {
-                lacks(path, format!("`{}` metadata without `{k}`", meta::VEHICLE))
-            })
+            meta.get(k)
+                .map(String::as_str)
+                .ok_or_else(|| lacks(path, format!("`{}` metadata without `{k}`", meta::VEHICLE)))
         };
         let parse_err = |k: &str, e: &dyn std::fmt::Display| {
             lacks(path, format!("`{}.{k}`: {e}", meta::VEHICLE))
@@ -163,14 +163,14 @@ impl Recorded {
                 "the attached road does not match the hash the vehicle recorded",
             ));
         }
-        let road_text = std::str::from_utf8(&road.data)
-            .map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
+        let road_text =
+            std::str::from_utf8(&road.data).map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
         let network =
             RoadNetwork::parse(road_text).map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
-        let vehicle_id = Id::new(get(key::VEHICLE_ID)?).map_err(|e| parse_err(key::VEHICLE_ID, &e))?;
-        let number = |k: &str| -> Result<u64, ReplayError> {
-            get(k)?.parse().map_err(|e| parse_err(k, &e))
-        };
+        let vehicle_id =
+            Id::new(get(key::VEHICLE_ID)?).map_err(|e| parse_err(key::VEHICLE_ID, &e))?;
+        let number =
+            |k: &str| -> Result<u64, ReplayError> { get(k)?.parse().map_err(|e| parse_err(k, &e)) };
         let mode = match get(key::MODE)? {
             "Dc" => ControlMode::Dc,
             "Ptgc" => ControlMode::Ptgc,
@@ -404,13 +404,10 @@ impl Laps {
     }
 
     fn drive(self, label: String, path: Vec<(u64, Point2<f64>)>) -> Drive {
-        let unfinished = self
-            .recorder
-            .filter(|r| r.progress() > 0.0)
-            .map(|r| Lap {
-                metrics: r.metrics(),
-                span: (self.started, self.last),
-            });
+        let unfinished = self.recorder.filter(|r| r.progress() > 0.0).map(|r| Lap {
+            metrics: r.metrics(),
+            span: (self.started, self.last),
+        });
         Drive {
             label,
             laps: self.done,
@@ -684,7 +681,11 @@ pub fn compare(a: &Drive, b: &Drive) -> Comparison {
         }
     }
     Comparison {
-        path_rms: if n > 0 { (sum / n as f64).sqrt() } else { f64::NAN },
+        path_rms: if n > 0 {
+            (sum / n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
         path_max: max,
         states: n,
     }

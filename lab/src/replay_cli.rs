@@ -260,8 +260,14 @@ fn write_report(
         &paths,
     )?;
     let mut md = format!("# Replay\n\n```\n{text}```\n\n");
-    for f in figures.iter().filter(|f| f.extension().is_some_and(|e| e == "png")) {
-        let name = f.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+    for f in figures
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "png"))
+    {
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default();
         let _ = writeln!(md, "![paths]({name})");
     }
     crate::cli::write_file(&dir.join("replay.md"), &md)

@@ -55,8 +55,12 @@ pub mod topics {
     pub const GUIDANCE: &str = "/guidance";
     /// The LiDAR in the vehicle frame (`foxglove.PointCloud`).
     pub const LIDAR: &str = "/lidar";
-    /// The driver's view (`foxglove.CompressedVideo`, h264).
+    /// The driver's view (`foxglove.CompressedVideo`, h264); the camera's
+    /// mount is on [`TF`] (vehicle → camera, the optical frame).
     pub const CAMERA: &str = "/camera";
+    /// The driver's view's camera model (`foxglove.CameraCalibration`), so
+    /// Foxglove's image panel draws the trajectories into the picture.
+    pub const CAMERA_CALIBRATION: &str = "/camera/calibration";
     /// The vehicle's state as plottable values: speed, steering, loop delay,
     /// safety state (JSON, [`crate::views::status`]).
     pub const STATUS: &str = "/status";
@@ -452,7 +456,10 @@ impl Recording {
     /// A Foxglove message on `topic` at `log_time`.
     pub fn foxglove<T: Encode>(&mut self, topic: &str, log_time: u64, message: &T) {
         let Some(e) = encoded(message) else {
-            tracing::error!("{}: {topic}: a Foxglove message that does not encode", self.who);
+            tracing::error!(
+                "{}: {topic}: a Foxglove message that does not encode",
+                self.who
+            );
             return;
         };
         self.out(&Out {
@@ -519,6 +526,18 @@ impl Recording {
     /// epoch), and as [`topics::CAMERA`].
     pub fn video(&mut self, key: &str, wall: u64, bytes: &[u8], frame: &VideoFrame) {
         self.envelope(key, wall, bytes);
+        self.camera(wall, frame);
+    }
+
+    /// A whole frame's Foxglove views: the picture, the camera's mount and
+    /// model.
+    fn camera(&mut self, wall: u64, frame: &VideoFrame) {
+        self.foxglove(topics::TF, wall, &views::camera_mount(wall, frame));
+        self.foxglove(
+            topics::CAMERA_CALIBRATION,
+            wall,
+            &views::calibration(wall, frame),
+        );
         self.foxglove(topics::CAMERA, wall, &views::video(wall, frame));
     }
 
@@ -528,7 +547,7 @@ impl Recording {
     pub fn video_part(&mut self, key: &str, wall: u64, bytes: &[u8], whole: Option<&VideoFrame>) {
         self.envelope(key, wall, bytes);
         if let Some(frame) = whole {
-            self.foxglove(topics::CAMERA, wall, &views::video(wall, frame));
+            self.camera(wall, frame);
         }
     }
 

@@ -80,16 +80,6 @@ impl LiveServer {
         self.context.clone()
     }
 
-    /// Where it listens (the port chosen, where 0 was asked for).
-    pub fn addr(&self) -> SocketAddr {
-        self.addr
-    }
-
-    /// Viewers connected now.
-    pub fn viewers(&self) -> usize {
-        self.handle.client_count()
-    }
-
     /// Stops serving; viewers are disconnected.
     pub fn stop(self) {
         drop(self.handle.stop());

@@ -4,9 +4,9 @@
 //! (rear axle, x forward, y left, z up).
 
 use foxglove::messages::{
-    Color, CompressedVideo, FrameTransform, LinePrimitive, PackedElementField, Point3, PointCloud,
-    Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3, line_primitive,
-    packed_element_field,
+    CameraCalibration, Color, CompressedVideo, FrameTransform, LinePrimitive, PackedElementField,
+    Point3, PointCloud, Pose, Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3,
+    line_primitive, packed_element_field,
 };
 use protocol::{Guidance, Pose2, VehicleState, VideoFrame};
 
@@ -147,6 +147,72 @@ pub fn video(nanos: u64, frame: &VideoFrame) -> CompressedVideo {
     }
 }
 
+/// The Hamilton product `a ⊗ b` of quaternions (x, y, z, w).
+fn multiply(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let [ax, ay, az, aw] = a;
+    let [bx, by, bz, bw] = b;
+    [
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ]
+}
+
+/// The rotation of roll, pitch, yaw (about x, then y, then z of the
+/// parent), as (x, y, z, w).
+fn euler(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
+    let half = |a: f64| ((a / 2.0).sin(), (a / 2.0).cos());
+    let (sr, cr) = half(roll);
+    let (sp, cp) = half(pitch);
+    let (sy, cy) = half(yaw);
+    multiply(
+        multiply([0.0, 0.0, sy, cy], [0.0, sp, 0.0, cp]),
+        [sr, 0.0, 0.0, cr],
+    )
+}
+
+/// The optical frame in the camera's body frame (x forward, y left, z up):
+/// x right, y down, z forward.
+const OPTICAL: [f64; 4] = [-0.5, 0.5, -0.5, 0.5];
+
+/// vehicle → [`CAMERA`] (the optical frame, as Foxglove's image panel
+/// projects with it) for `frame`'s mount.
+pub fn camera_mount(nanos: u64, frame: &VideoFrame) -> FrameTransform {
+    let m = frame.vehicle_from_camera;
+    let [x, y, z, w] = multiply(euler(m.roll, m.pitch, m.yaw), OPTICAL);
+    FrameTransform {
+        timestamp: Some(timestamp(nanos)),
+        parent_frame_id: VEHICLE.to_owned(),
+        child_frame_id: CAMERA.to_owned(),
+        translation: Some(Vector3 {
+            x: m.x,
+            y: m.y,
+            z: m.z,
+        }),
+        rotation: Some(Quaternion { x, y, z, w }),
+    }
+}
+
+/// `frame`'s camera model (a pinhole without distortion), for Foxglove's
+/// image panel to draw the 3-D topics (the trajectories) into the picture.
+pub fn calibration(nanos: u64, frame: &VideoFrame) -> CameraCalibration {
+    let k = frame.intrinsics;
+    CameraCalibration {
+        timestamp: Some(timestamp(nanos)),
+        frame_id: CAMERA.to_owned(),
+        width: frame.width,
+        height: frame.height,
+        distortion_model: "plumb_bob".to_owned(),
+        d: vec![0.0; 5],
+        k: vec![k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![
+            k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
+    }
+}
+
 /// The JSON schema of [`status`]: name, encoding, data.
 pub const STATUS_SCHEMA: crate::SchemaRef<'static> = (
     "ptgc.Status",
@@ -159,9 +225,9 @@ pub const STATUS_SCHEMA: crate::SchemaRef<'static> = (
 /// and the safety state (also as a number, 0 idle … 4 emergency stop, to
 /// plot).
 pub fn status(state: &VehicleState) -> String {
-    let delay = state
-        .measured_delay
-        .map_or("null".to_owned(), |d| format!("{:.3}", d.as_secs_f64() * 1e3));
+    let delay = state.measured_delay.map_or("null".to_owned(), |d| {
+        format!("{:.3}", d.as_secs_f64() * 1e3)
+    });
     let controller = state
         .controller_id
         .as_ref()
@@ -213,4 +279,30 @@ pub const STEPS_SCHEMA: crate::SchemaRef<'static> = (
 pub fn steps(first: u64, now: &[protocol::VehicleStamp]) -> String {
     let times: Vec<String> = now.iter().map(|t| t.as_nanos().to_string()).collect();
     format!(r#"{{"first":{first},"now_ns":[{}]}}"#, times.join(","))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+        let p = multiply(
+            multiply(q, [v[0], v[1], v[2], 0.0]),
+            [-q[0], -q[1], -q[2], q[3]],
+        );
+        [p[0], p[1], p[2]]
+    }
+
+    #[test]
+    fn the_optical_frame_looks_forward_with_its_y_down() {
+        // Optical z (the view) is the body's x, optical x (right) the
+        // body's -y, optical y (down) the body's -z.
+        let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+        assert!(close(rotate(OPTICAL, [0.0, 0.0, 1.0]), [1.0, 0.0, 0.0]));
+        assert!(close(rotate(OPTICAL, [1.0, 0.0, 0.0]), [0.0, -1.0, 0.0]));
+        assert!(close(rotate(OPTICAL, [0.0, 1.0, 0.0]), [0.0, 0.0, -1.0]));
+        // A yaw of 90°: forward becomes left.
+        let q = euler(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        assert!(close(rotate(q, [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0]));
+    }
 }

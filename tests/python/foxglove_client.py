@@ -41,8 +41,12 @@ kept the connection (the summary's "stall"), closes and exits 0; exit 1 if the
 expected topics were never advertised or something failed to decode. A viewer
 that stops reading must not grow the server's memory.
 
+``--read-for S``: once every expected topic is decoded, it goes on reading
+and decoding everything for S seconds (or until the server closes): a viewer
+at full rate, for the benchmark.
+
 Usage: foxglove_client.py URL [--timeout S] [--expect TOPIC ...] [--stall S]
-                          [--json-out FILE]
+                          [--read-for S] [--json-out FILE]
 """
 
 import argparse
@@ -452,6 +456,17 @@ async def stall(ws, client, seconds):
     return report
 
 
+async def keep_reading(ws, client, seconds):
+    """Go on reading and decoding everything for `seconds`, or until the
+    server ends the session."""
+    try:
+        async with asyncio.timeout(seconds):
+            while True:
+                await client.handle(ws, await ws.recv())
+    except (TimeoutError, websockets.ConnectionClosed):
+        pass
+
+
 async def run(args):
     client = Client(args.expect or [])
     stalling = args.stall is not None
@@ -467,6 +482,8 @@ async def run(args):
         print(f"the server closed the connection: {e}", file=sys.stderr)
     if result == "ok" and stalling:
         stall_report = await stall(ws, client, args.stall)
+    elif result == "ok" and args.read_for:
+        await keep_reading(ws, client, args.read_for)
     await ws.close()
     if result == "ok" and client.errors:
         result = "errors"
@@ -506,6 +523,9 @@ def main(argv=None):
                         "(default: every advertised channel)")
     parser.add_argument("--stall", type=float, metavar="S",
                         help="once subscribed, read nothing for S seconds, then close")
+    parser.add_argument("--read-for", type=float, metavar="S",
+                        help="once every expected topic is decoded, go on reading and "
+                        "decoding everything for S seconds (or until the server closes)")
     parser.add_argument("--json-out", metavar="FILE", help="also write the summary here")
     args = parser.parse_args(argv)
     try:

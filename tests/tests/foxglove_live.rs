@@ -3,7 +3,8 @@
 //! `protobuf`, the protocol from its spec) connects to a running vehicle
 //! (camera on) and to the station driving it, subscribes to every channel
 //! and decodes at least one message of each with the schema the server
-//! advertised.
+//! advertised; the layout for Foxglove (`docs/foxglove-layout.json`) shows
+//! only topics and fields the vehicle serves.
 
 #![allow(
     clippy::unwrap_used,
@@ -25,7 +26,10 @@ use vehicle_agent::node::NodeOptions;
 
 fn client(addr: SocketAddr, expect: &[String]) -> Child {
     Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/foxglove_client.py"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/python/foxglove_client.py"
+        ))
         .arg(format!("ws://{addr}"))
         .args(["--timeout", "60", "--expect"])
         .args(expect)
@@ -44,6 +48,44 @@ fn decoded(child: Child, side: &str) -> serde_json::Value {
         String::from_utf8_lossy(&output.stdout)
     );
     serde_json::from_slice(&output.stdout).unwrap()
+}
+
+/// Every topic `docs/foxglove-layout.json` shows, and every field it
+/// plots, is one the vehicle's live view served.
+fn layout_names_what_the_vehicle_serves(seen: &serde_json::Value) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/foxglove-layout.json");
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut shown = Vec::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        for key in ["imageTopic", "calibrationTopic"] {
+            if let Some(t) = panel["imageMode"][key].as_str() {
+                shown.push((t.to_owned(), None));
+            }
+        }
+        if let Some(topics) = panel["topics"].as_object() {
+            shown.extend(topics.keys().map(|t| (t.clone(), None)));
+        }
+        for plotted in panel["paths"].as_array().into_iter().flatten() {
+            let (topic, field) = plotted["value"].as_str().unwrap().split_once('.').unwrap();
+            shown.push((topic.to_owned(), Some(field.to_owned())));
+        }
+    }
+    assert!(shown.len() >= 8, "{shown:?}");
+    for (topic, field) in shown {
+        let t = &seen["topics"][&topic];
+        assert!(
+            t["decoded"].as_u64().unwrap_or(0) >= 1,
+            "the layout's {topic}: {t}"
+        );
+        if let Some(field) = field {
+            let fields = t["first_fields"].as_array().unwrap();
+            assert!(
+                fields.iter().any(|f| f == field.as_str()),
+                "the layout plots {topic}.{field}; the vehicle sends {fields:?}"
+            );
+        }
+    }
 }
 
 fn topics(list: &[&str]) -> Vec<String> {
@@ -66,7 +108,14 @@ fn a_foxglove_client_decodes_every_channel_of_the_vehicle_and_the_station() {
     let keys = VehicleKeys::new(&Id::new("car1").unwrap());
     let camera = Id::new("front").unwrap();
     let mut on_vehicle = topics(&[
-        "/tf", "/status", "/lidar", "/plans", "/steps", "/guidance", "/camera",
+        "/tf",
+        "/status",
+        "/lidar",
+        "/plans",
+        "/steps",
+        "/guidance",
+        "/camera",
+        "/camera/calibration",
     ]);
     // The vehicle's client is there before the station claims control.
     on_vehicle.extend([
@@ -95,7 +144,13 @@ fn a_foxglove_client_decodes_every_channel_of_the_vehicle_and_the_station() {
     wait_for_listener(station_view.port());
     // The station claimed control as it started, before a client could
     // connect: its control channel is not expected (the vehicle's is).
-    let mut on_station = topics(&["/tf", "/status", "/guidance", "/camera"]);
+    let mut on_station = topics(&[
+        "/tf",
+        "/status",
+        "/guidance",
+        "/camera",
+        "/camera/calibration",
+    ]);
     on_station.extend([
         keys.state(),
         keys.command(),
@@ -116,10 +171,20 @@ fn a_foxglove_client_decodes_every_channel_of_the_vehicle_and_the_station() {
             );
         }
     }
-    assert_eq!(seen["topics"]["/camera"]["schemaName"], "foxglove.CompressedVideo");
-    assert_eq!(seen["topics"]["/lidar"]["schemaName"], "foxglove.PointCloud");
-    assert_eq!(seen["topics"][keys.state()]["schemaName"], "ptgc.v1.Envelope");
+    assert_eq!(
+        seen["topics"]["/camera"]["schemaName"],
+        "foxglove.CompressedVideo"
+    );
+    assert_eq!(
+        seen["topics"]["/lidar"]["schemaName"],
+        "foxglove.PointCloud"
+    );
+    assert_eq!(
+        seen["topics"][keys.state()]["schemaName"],
+        "ptgc.v1.Envelope"
+    );
     assert_eq!(seen["server"]["name"], "vehicle car1");
+    layout_names_what_the_vehicle_serves(&seen);
     let summary = station.join().unwrap().unwrap();
     assert_eq!(summary.laps.len(), 1, "the lap driven while watched");
     vehicle.stop();

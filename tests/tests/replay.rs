@@ -49,7 +49,10 @@ fn station(port: u16, time_limit: u32) -> Child {
 }
 
 fn lab(args: &[&str]) -> Output {
-    let output = Command::new(binary("ptgc-lab")).args(args).output().unwrap();
+    let output = Command::new(binary("ptgc-lab"))
+        .args(args)
+        .output()
+        .unwrap();
     assert!(
         output.status.success(),
         "ptgc-lab {args:?}: {}",
@@ -60,7 +63,10 @@ fn lab(args: &[&str]) -> Output {
 
 /// The number after `label` in `line` (`TCT -0.16 %` → -0.16).
 fn number_after(line: &str, label: &str) -> f64 {
-    let rest = &line[line.find(label).unwrap_or_else(|| panic!("{label} in {line}")) + label.len()..];
+    let rest = &line[line
+        .find(label)
+        .unwrap_or_else(|| panic!("{label} in {line}"))
+        + label.len()..];
     rest.trim_start()
         .split(|c: char| c.is_whitespace() || c == ',')
         .next()
@@ -77,11 +83,13 @@ fn a_recorded_session_replays_to_its_lap_and_a_what_if_beside_it() {
     let mut agent = vehicle(port, &record);
     let output = station(port, 120).wait_with_output().unwrap();
     assert!(output.status.success(), "the station's lap");
-    assert!(Command::new("kill")
-        .args(["-TERM", &agent.id().to_string()])
-        .status()
-        .unwrap()
-        .success());
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &agent.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
     assert!(agent.wait().unwrap().success());
 
     let out = dir.path().join("report");
@@ -167,7 +175,9 @@ fn a_vehicle_killed_mid_session_leaves_a_recording_that_replays_and_recovers() {
     let output = lab(&["replay", record.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&output.stdout).into_owned();
     assert!(
-        text.contains(&format!("the file is cut short after {messages_before} messages")),
+        text.contains(&format!(
+            "the file is cut short after {messages_before} messages"
+        )),
         "{text}"
     );
     assert!(text.contains("PTGC(MC)     unfinished lap"), "{text}");
@@ -180,13 +190,13 @@ fn a_vehicle_killed_mid_session_leaves_a_recording_that_replays_and_recovers() {
         recovered.to_str().unwrap(),
     ]);
     let text = String::from_utf8_lossy(&output.stdout).into_owned();
-    assert!(text.contains(&format!("{messages_before} messages")), "{text}");
+    assert!(
+        text.contains(&format!("{messages_before} messages")),
+        "{text}"
+    );
     let bytes = std::fs::read(&recovered).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("indexed");
-    assert_eq!(
-        summary.stats.unwrap().message_count,
-        messages_before as u64
-    );
+    assert_eq!(summary.stats.unwrap().message_count, messages_before as u64);
     // Foxglove's Python reader opens it indexed and decodes every message.
     let output = Command::new(python())
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/python/read_mcap.py"))

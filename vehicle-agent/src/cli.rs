@@ -90,7 +90,7 @@ enum Command {
     /// core (DC or PTGC behind the safety gate) and Zenoh. Peer mode; listens
     /// on tcp/127.0.0.1:7447 unless told otherwise; multicast scouting off
     /// unless --scouting.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// Drive the simulated car along a road with a scripted lane follower and
     /// write its sensors' output: camera PNGs, BEV PNGs, the H.264 stream and
     /// the trajectory (CSV).
@@ -125,7 +125,7 @@ struct SimArgs {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => {
-            let options = node_options(args).context("vehicle-agent run")?;
+            let options = node_options(*args).context("vehicle-agent run")?;
             let stop = stop_on_signal().context("vehicle-agent run")?;
             let summary = node::run(&options, &stop).context("vehicle-agent run")?;
             print_node_summary(&summary);

@@ -245,8 +245,25 @@ pub struct SessionSummary {
     pub recording: Option<RecordingSummary>,
 }
 
+/// The recording `options` ask for, described, and shown by `live` where
+/// there is one.
+fn open_recording(
+    options: &SessionOptions,
+    live: Option<&LiveServer>,
+) -> Result<Recording, StationError> {
+    let mut recording = Recording::new("operator-station", options.record.as_deref())?;
+    recording.with(|r| describe(r, options));
+    if let Some(live) = live {
+        recording.live(live.context());
+    }
+    Ok(recording)
+}
+
 /// What the station's recording says of itself ([`recording::meta`]).
-fn describe(recorder: &mut recording::Recorder, options: &SessionOptions) -> Result<(), RecordError> {
+fn describe(
+    recorder: &mut recording::Recorder,
+    options: &SessionOptions,
+) -> Result<(), RecordError> {
     recorder.metadata(
         meta::BUILD,
         &[
@@ -426,15 +443,10 @@ impl<'a> Session<'a> {
         if let Some(window) = &window {
             lock(&window.screen).video = Some(video.counts.clone());
         }
-        let mut recording = Recording::new("operator-station", options.record.as_deref())?;
-        recording.with(|r| describe(r, options));
-        if let Some(live) = &live {
-            recording.live(live.context());
-        }
         Ok(Self {
             driver,
             lap: LapRecorder::new(road.line.clone(), road.lane_offset),
-            recording,
+            recording: open_recording(options, live.as_ref())?,
             live,
             options,
             road,

@@ -154,7 +154,8 @@ impl Node {
         let key = self.links.keys.control();
         match reply.encode() {
             Ok(bytes) => {
-                self.recording.message_at(&key, self.clock.wall_of(now), &bytes);
+                self.recording
+                    .message_at(&key, self.clock.wall_of(now), &bytes);
                 if let Err(e) = query.reply(key, bytes).wait() {
                     tracing::warn!("could not answer a control request: {e}");
                 }

@@ -6,8 +6,9 @@
 
 use std::path::Path;
 
+use recording::live::LiveServer;
 use recording::meta::{self, build, sha256_hex, vehicle};
-use recording::{RecordError, Recorder};
+use recording::{RecordError, Recorder, Recording};
 use vehicle_control::agent::{AgentConfig, Boot};
 use vehicle_control::vehicle::VehicleParams;
 
@@ -85,8 +86,19 @@ impl Described<'_> {
         .collect()
     }
 
+    /// The recording `--record` asks for, with these records in it, and
+    /// shown by `live` where there is one.
+    pub fn recording(&self, live: Option<&LiveServer>) -> Result<Recording, RecordError> {
+        let mut recording = Recording::new("vehicle-agent", self.options.record.as_deref())?;
+        recording.with(|r| self.write(r));
+        if let Some(live) = live {
+            recording.live(live.context());
+        }
+        Ok(recording)
+    }
+
     /// Writes the build's and the vehicle's records and attaches the road.
-    pub fn write(&self, recorder: &mut Recorder) -> Result<(), RecordError> {
+    fn write(&self, recorder: &mut Recorder) -> Result<(), RecordError> {
         recorder.metadata(
             meta::BUILD,
             &[

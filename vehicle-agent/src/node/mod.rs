@@ -254,6 +254,23 @@ pub fn run(options: &NodeOptions, stop: &AtomicBool) -> Result<NodeSummary, Node
     Ok(node.finish())
 }
 
+/// The camera's stream, where `options` ask for it.
+fn start_camera(
+    options: &NodeOptions,
+    network: &RoadNetwork,
+    camera_id: &Id,
+) -> Result<Option<CameraStream>, NodeError> {
+    if !options.camera {
+        return Ok(None);
+    }
+    let settings = StreamSettings {
+        camera_id: camera_id.clone(),
+        vehicle_from_camera: vehicle_from_camera(),
+        bitrate_bps: CAMERA_BITRATE_BPS,
+    };
+    Ok(Some(CameraStream::start(network, settings)?))
+}
+
 /// This start's boot id and lease seed, from the operating system's
 /// randomness.
 fn fresh_boot() -> Boot {
@@ -283,7 +300,9 @@ impl Clock {
 
     /// A vehicle stamp on the wall clock, as [`Self::wall`] counts it.
     fn wall_of(&self, stamp: VehicleStamp) -> u64 {
-        let since_start = stamp.as_nanos().saturating_sub(vehicle_clock(Duration::ZERO).as_nanos());
+        let since_start = stamp
+            .as_nanos()
+            .saturating_sub(vehicle_clock(Duration::ZERO).as_nanos());
         self.start_wall.saturating_add(since_start)
     }
 
@@ -349,18 +368,10 @@ impl Node {
     /// the core, opens Zenoh, then creates the recording (so a failed start
     /// leaves no empty file).
     fn start(options: &NodeOptions) -> Result<Self, NodeError> {
-        let (network, road_text) = RoadNetwork::load_or_test_road_with_text(options.road.as_deref())?;
+        let (network, road_text) =
+            RoadNetwork::load_or_test_road_with_text(options.road.as_deref())?;
         let camera_id = Id::new(CAMERA_ID).unwrap_or_else(|e| unreachable!("{CAMERA_ID}: {e}"));
-        let camera = if options.camera {
-            let settings = StreamSettings {
-                camera_id: camera_id.clone(),
-                vehicle_from_camera: vehicle_from_camera(),
-                bitrate_bps: CAMERA_BITRATE_BPS,
-            };
-            Some(CameraStream::start(&network, settings)?)
-        } else {
-            None
-        };
+        let camera = start_camera(options, &network, &camera_id)?;
         // Before the real-time policy is taken: its threads must not inherit it.
         let live = options
             .foxglove
@@ -398,9 +409,8 @@ impl Node {
         );
         let start = Instant::now();
         let start_wall = recording::wall_nanos();
-        let mut recording = Recording::new("vehicle-agent", options.record.as_deref())?;
         let weights = weights_path(options);
-        let described = metadata::Described {
+        let recording = metadata::Described {
             options,
             road_text: &road_text,
             physics_hz,
@@ -409,11 +419,8 @@ impl Node {
             boot,
             weights: weights.as_deref(),
             clock_start_unix_ns: start_wall,
-        };
-        recording.with(|r| described.write(r));
-        if let Some(live) = &live {
-            recording.live(live.context());
         }
+        .recording(live.as_ref())?;
         let lidar =
             (recording.is_on() || sensing.is_some()).then(|| Lidar::new(LidarConfig::hdl32e(), 1));
         Ok(Self {
