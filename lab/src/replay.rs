@@ -690,3 +690,67 @@ pub fn compare(a: &Drive, b: &Drive) -> Comparison {
         states: n,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use recording::Recorder;
+
+    fn refused(write: impl FnOnce(&mut Recorder)) -> String {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("file.mcap");
+        let mut recorder = Recorder::create(&path).unwrap();
+        write(&mut recorder);
+        recorder.finish().unwrap();
+        Recorded::read(&path).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_station_recording_is_refused_as_not_the_vehicles() {
+        let e = refused(|r| {
+            r.metadata(meta::STATION, &[("station_id".into(), "station1".into())])
+                .unwrap();
+        });
+        assert!(
+            e.contains("no `ptgc.vehicle` metadata: not a vehicle's recording"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_recording_without_its_road_or_with_another_road_is_refused() {
+        let e = refused(|r| {
+            r.metadata(meta::VEHICLE, &[(key::ROAD_SHA256.into(), "00".into())])
+                .unwrap();
+        });
+        assert!(e.contains("no `road.toml` attachment"), "{e}");
+        let e = refused(|r| {
+            r.metadata(meta::VEHICLE, &[(key::ROAD_SHA256.into(), "00".into())])
+                .unwrap();
+            r.attach(
+                meta::ROAD_ATTACHMENT,
+                "application/toml",
+                0,
+                road::PAPER_TEST_ROAD.as_bytes(),
+            )
+            .unwrap();
+        });
+        assert!(e.contains("does not match the hash"), "{e}");
+        let e = refused(|r| {
+            let hash = meta::sha256_hex(road::PAPER_TEST_ROAD.as_bytes());
+            r.metadata(meta::VEHICLE, &[(key::ROAD_SHA256.into(), hash)])
+                .unwrap();
+            r.attach(
+                meta::ROAD_ATTACHMENT,
+                "application/toml",
+                0,
+                road::PAPER_TEST_ROAD.as_bytes(),
+            )
+            .unwrap();
+        });
+        assert!(
+            e.contains("`ptgc.vehicle` metadata without `vehicle_id`"),
+            "{e}"
+        );
+    }
+}

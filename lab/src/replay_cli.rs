@@ -194,6 +194,12 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         recorded.inputs.len() - commands,
         ending(&recorded.end)
     );
+    if recorded.steps.is_empty() || recorded.plans.is_none() {
+        text += "the file does not say when the vehicle's steps ran or when it took its plans \
+                 (a recording from before they were recorded): the replay runs the steps on \
+                 time and takes each plan at its command, so it drives near the recorded lap, \
+                 not on it\n";
+    }
     let original = replay::recorded_drive(&recorded)?;
     text += &drive_lines(&original, None);
     let again = replay::replay(&recorded, &settings)?;

@@ -275,26 +275,6 @@ impl Recorder {
         self.write(topic, id, log_time, envelope)
     }
 
-    /// Records a Foxglove message on `topic` at `log_time`.
-    pub fn foxglove<T: Encode>(
-        &mut self,
-        topic: &str,
-        log_time: u64,
-        message: &T,
-    ) -> Result<(), RecordError> {
-        let Some(schema) = T::get_schema() else {
-            return Err(self.error(format!("{topic}: a Foxglove type without a schema")));
-        };
-        let id = self.channel(
-            topic,
-            Some((&schema.name, &schema.encoding, &schema.data)),
-            &T::get_message_encoding(),
-        )?;
-        let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
-        message.encode(&mut buf).map_err(|e| self.error(e))?;
-        self.write(topic, id, log_time, &buf)
-    }
-
     /// Writes the summary and footer: the file is complete.
     pub fn finish(mut self) -> Result<RecordingSummary, RecordError> {
         self.writer.finish().map_err(|e| self.error(e))?;
@@ -610,7 +590,7 @@ mod tests {
     fn a_recording_reads_back_with_its_schemas_and_counts() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("session.mcap");
-        let mut recorder = Recorder::create(&path).unwrap();
+        let mut recording = Recording::new("test", Some(&path)).unwrap();
         let command = Command {
             station_id: Id::new("station1").unwrap(),
             seq: 1,
@@ -624,9 +604,7 @@ mod tests {
             lease: None,
         };
         for i in 0..3 {
-            recorder
-                .protocol("teleop/car1/cmd", 1_000 + i, &command.encode().unwrap())
-                .unwrap();
+            recording.message_at("teleop/car1/cmd", 1_000 + i, &command.encode().unwrap());
         }
         let tf = FrameTransform {
             timestamp: Some(Timestamp::new(1, 2)),
@@ -644,8 +622,8 @@ mod tests {
                 w: 1.0,
             }),
         };
-        recorder.foxglove("/tf", 2_000, &tf).unwrap();
-        let summary = recorder.finish().unwrap();
+        recording.foxglove("/tf", 2_000, &tf);
+        let summary = recording.finish().unwrap();
         assert_eq!(
             summary.messages,
             vec![("teleop/car1/cmd".to_owned(), 3), ("/tf".to_owned(), 1)]

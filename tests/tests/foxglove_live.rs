@@ -184,6 +184,13 @@ fn a_foxglove_client_decodes_every_channel_of_the_vehicle_and_the_station() {
         "ptgc.v1.Envelope"
     );
     assert_eq!(seen["server"]["name"], "vehicle car1");
+    // The vehicle's black box: frames for the recording (and the live view)
+    // before any station watched.
+    let first = |topic: &str| seen["topics"][topic]["first_log_time_ns"].as_u64().unwrap();
+    assert!(
+        first("/camera") < first(&keys.command()),
+        "no frame before the station came: {seen}"
+    );
     layout_names_what_the_vehicle_serves(&seen);
     let summary = station.join().unwrap().unwrap();
     assert_eq!(summary.laps.len(), 1, "the lap driven while watched");
