@@ -22,7 +22,7 @@
 //! the recorded ones ([`Settings`]); the commands stay what the operator
 //! sent, so nobody answers what the other car does (an open-loop replay).
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -114,9 +114,8 @@ pub struct Recorded {
     /// When the core took each plan (taken, anchor), ns on the vehicle
     /// clock; None where the file does not say.
     pub plans: Option<Vec<(u64, u64)>>,
-    /// When each physics step ran, ns on the vehicle clock, by step (0: not
-    /// recorded).
-    pub steps: Vec<u64>,
+    /// When each physics step ran, ns on the vehicle clock, by step.
+    pub steps: BTreeMap<u64, u64>,
     /// Whether the file was whole.
     pub end: End,
 }
@@ -132,142 +131,60 @@ impl Recorded {
     /// Reads `path`; a file cut short (a crash) gives what was whole.
     pub fn read(path: &Path) -> Result<Self, ReplayError> {
         let readout = Readout::of(path)?;
-        let meta = readout.metadata.get(meta::VEHICLE).ok_or_else(|| {
-            lacks(
-                path,
-                format!(
-                    "no `{}` metadata: not a vehicle's recording (a station's holds what it sent \
-                     and received, not what the vehicle did), or one made before recordings \
-                     described themselves",
-                    meta::VEHICLE
-                ),
-            )
-        })?;
-        let get = |k: &str| {
-            meta.get(k)
-                .map(String::as_str)
-                .ok_or_else(|| lacks(path, format!("`{}` metadata without `{k}`", meta::VEHICLE)))
-        };
-        let parse_err = |k: &str, e: &dyn std::fmt::Display| {
-            lacks(path, format!("`{}.{k}`: {e}", meta::VEHICLE))
-        };
-        let road = readout
-            .attachments
-            .iter()
-            .find(|a| a.name == meta::ROAD_ATTACHMENT)
-            .ok_or_else(|| lacks(path, format!("no `{}` attachment", meta::ROAD_ATTACHMENT)))?;
-        let road_hash = meta::sha256_hex(&road.data);
-        if road_hash != get(key::ROAD_SHA256)? {
-            return Err(lacks(
-                path,
-                "the attached road does not match the hash the vehicle recorded",
+        let meta = Meta::of(&readout, path)?;
+        let network = road(&readout, &meta)?;
+        let vehicle_id =
+            Id::new(meta.get(key::VEHICLE_ID)?).map_err(|e| meta.bad(key::VEHICLE_ID, &e))?;
+        let physics_hz = meta.number(key::PHYSICS_HZ)?;
+        if physics_hz < u64::from(STATE_HZ) || !physics_hz.is_multiple_of(u64::from(STATE_HZ)) {
+            return Err(meta.bad(
+                key::PHYSICS_HZ,
+                &format!("{physics_hz} is no multiple of {STATE_HZ} Hz"),
             ));
         }
-        let road_text =
-            std::str::from_utf8(&road.data).map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
-        let network =
-            RoadNetwork::parse(road_text).map_err(|e| parse_err(meta::ROAD_ATTACHMENT, &e))?;
-        let vehicle_id =
-            Id::new(get(key::VEHICLE_ID)?).map_err(|e| parse_err(key::VEHICLE_ID, &e))?;
-        let number =
-            |k: &str| -> Result<u64, ReplayError> { get(k)?.parse().map_err(|e| parse_err(k, &e)) };
-        let mode = match get(key::MODE)? {
+        let mode = match meta.get(key::MODE)? {
             "Dc" => ControlMode::Dc,
             "Ptgc" => ControlMode::Ptgc,
-            other => return Err(parse_err(key::MODE, &format!("`{other}` is no framework"))),
+            other => return Err(meta.bad(key::MODE, &format!("`{other}` is no framework"))),
         };
-        let predictor: Choice = get(key::PREDICTOR)?
+        let predictor: Choice = meta
+            .get(key::PREDICTOR)?
             .parse()
-            .map_err(|e: String| parse_err(key::PREDICTOR, &e))?;
-        let weights = match get(key::WEIGHTS)? {
+            .map_err(|e: String| meta.bad(key::PREDICTOR, &e))?;
+        let weights = match meta.get(key::WEIGHTS)? {
             "" => None,
-            w => Some((PathBuf::from(w), get(key::WEIGHTS_SHA256)?.to_owned())),
+            w => Some((PathBuf::from(w), meta.get(key::WEIGHTS_SHA256)?.to_owned())),
         };
-        let params: VehicleParams = toml::from_str(get(key::VEHICLE_PARAMS)?)
-            .map_err(|e| parse_err(key::VEHICLE_PARAMS, &e))?;
+        let params: VehicleParams = toml::from_str(meta.get(key::VEHICLE_PARAMS)?)
+            .map_err(|e| meta.bad(key::VEHICLE_PARAMS, &e))?;
         let boot = Boot {
-            id: number(key::BOOT_ID)?,
-            lease_seed: hex::decode(get(key::LEASE_SEED)?)
+            id: meta.number(key::BOOT_ID)?,
+            lease_seed: hex::decode(meta.get(key::LEASE_SEED)?)
                 .ok()
                 .and_then(|b| <[u8; 32]>::try_from(b).ok())
-                .ok_or_else(|| parse_err(key::LEASE_SEED, &"not 32 bytes of hex"))?,
+                .ok_or_else(|| meta.bad(key::LEASE_SEED, &"not 32 bytes of hex"))?,
         };
-        if get(key::COMMAND_TIME)? != "arrival" {
-            return Err(parse_err(key::COMMAND_TIME, &"not `arrival`"));
-        }
-        if get(key::REQUEST_TIME)? != "step" {
-            return Err(parse_err(key::REQUEST_TIME, &"not `step`"));
-        }
-        let clock_start = number(key::CLOCK_START_UNIX_NS)?;
         let keys = protocol::keys::VehicleKeys::new(&vehicle_id);
-        let on_clock = |log_time: u64| {
-            vehicle_clock(Duration::from_nanos(log_time.saturating_sub(clock_start))).as_nanos()
-        };
-        let mut inputs = Vec::new();
-        for m in readout.on_topic(&keys.command()) {
-            let command = Command::decode(&m.data)
-                .map_err(|e| lacks(path, format!("a recorded command does not decode: {e}")))?;
-            inputs.push((on_clock(m.log_time), Input::Command(command)));
-        }
-        // Requests and the replies to them share the key; the replies are
-        // what the core said, not what reached it.
-        for m in readout.on_topic(&keys.control()) {
-            if let Ok(request) = ControlRequest::decode(&m.data) {
-                inputs.push((on_clock(m.log_time), Input::Request(request)));
-            }
-        }
-        // In time; a command before a request of the same instant, as the
-        // inbox took them.
-        inputs.sort_by_key(|(t, input)| (*t, matches!(input, Input::Request(_))));
-        let states = readout
-            .on_topic(&keys.state())
-            .filter_map(|m| VehicleState::decode(&m.data).ok())
-            .collect();
-        let plans = readout
-            .channels
-            .values()
-            .any(|c| c.topic == recording::topics::PLANS)
-            .then(|| {
-                readout
-                    .on_topic(recording::topics::PLANS)
-                    .filter_map(|m| {
-                        let v: serde_json::Value = serde_json::from_slice(&m.data).ok()?;
-                        Some((v["taken_ns"].as_u64()?, v["anchor_ns"].as_u64()?))
-                    })
-                    .collect()
-            });
-        let mut steps: Vec<u64> = Vec::new();
-        for m in readout.on_topic(recording::topics::STEPS) {
-            let Ok(v) = serde_json::from_slice::<serde_json::Value>(&m.data) else {
-                continue;
-            };
-            let (Some(first), Some(times)) = (v["first"].as_u64(), v["now_ns"].as_array()) else {
-                continue;
-            };
-            for (i, t) in times.iter().enumerate() {
-                let step = (first as usize).saturating_add(i);
-                if step >= steps.len() {
-                    steps.resize(step + 1, 0);
-                }
-                steps[step] = t.as_u64().unwrap_or(0);
-            }
-        }
         Ok(Self {
             path: path.to_owned(),
             network,
-            vehicle_id,
-            start_lane: number(key::START_LANE)? as u32,
-            physics_hz: number(key::PHYSICS_HZ)? as u32,
+            start_lane: u32::try_from(meta.number(key::START_LANE)?)
+                .map_err(|e| meta.bad(key::START_LANE, &e))?,
+            physics_hz: physics_hz as u32,
             params,
             mode,
             predictor,
             weights,
-            tracker: get(key::TRACKER)?.to_owned(),
+            tracker: meta.get(key::TRACKER)?.to_owned(),
             boot,
-            inputs,
-            states,
-            plans,
-            steps,
+            inputs: inputs(&readout, &keys, &meta)?,
+            states: readout
+                .on_topic(&keys.state())
+                .filter_map(|m| VehicleState::decode(&m.data).ok())
+                .collect(),
+            plans: plans(&readout),
+            steps: steps(&readout),
+            vehicle_id,
             end: readout.end,
         })
     }
@@ -279,6 +196,143 @@ impl Recorded {
         (format!("{:?} {:?}", agent.stanley, agent.stitching) == self.tracker)
             .then_some((agent.stanley, agent.stitching))
     }
+}
+
+/// The vehicle's metadata record, read with errors that name the key.
+struct Meta<'a> {
+    entries: &'a BTreeMap<String, String>,
+    path: &'a Path,
+}
+
+impl<'a> Meta<'a> {
+    fn of(readout: &'a Readout, path: &'a Path) -> Result<Self, ReplayError> {
+        let entries = readout.metadata.get(meta::VEHICLE).ok_or_else(|| {
+            lacks(
+                path,
+                format!(
+                    "no `{}` metadata: not a vehicle's recording (a station's holds what it sent \
+                     and received, not what the vehicle did), or one made before recordings \
+                     described themselves",
+                    meta::VEHICLE
+                ),
+            )
+        })?;
+        let meta = Self { entries, path };
+        for (k, want) in [(key::COMMAND_TIME, "arrival"), (key::REQUEST_TIME, "step")] {
+            if meta.get(k)? != want {
+                return Err(meta.bad(k, &format!("not `{want}`")));
+            }
+        }
+        Ok(meta)
+    }
+
+    fn get(&self, k: &str) -> Result<&'a str, ReplayError> {
+        self.entries.get(k).map(String::as_str).ok_or_else(|| {
+            lacks(
+                self.path,
+                format!("`{}` metadata without `{k}`", meta::VEHICLE),
+            )
+        })
+    }
+
+    fn number(&self, k: &str) -> Result<u64, ReplayError> {
+        self.get(k)?.parse().map_err(|e| self.bad(k, &e))
+    }
+
+    fn bad(&self, k: &str, e: &dyn std::fmt::Display) -> ReplayError {
+        lacks(self.path, format!("`{}.{k}`: {e}", meta::VEHICLE))
+    }
+}
+
+/// The road the recording carries, checked against its recorded hash.
+fn road(readout: &Readout, meta: &Meta<'_>) -> Result<RoadNetwork, ReplayError> {
+    let road = readout
+        .attachments
+        .iter()
+        .find(|a| a.name == meta::ROAD_ATTACHMENT)
+        .ok_or_else(|| {
+            lacks(
+                meta.path,
+                format!("no `{}` attachment", meta::ROAD_ATTACHMENT),
+            )
+        })?;
+    if meta::sha256_hex(&road.data) != meta.get(key::ROAD_SHA256)? {
+        return Err(lacks(
+            meta.path,
+            "the attached road does not match the hash the vehicle recorded",
+        ));
+    }
+    let text = std::str::from_utf8(&road.data).map_err(|e| meta.bad(meta::ROAD_ATTACHMENT, &e))?;
+    RoadNetwork::parse(text).map_err(|e| meta.bad(meta::ROAD_ATTACHMENT, &e))
+}
+
+/// What reached the core, on the vehicle clock, in the order it took them.
+fn inputs(
+    readout: &Readout,
+    keys: &protocol::keys::VehicleKeys,
+    meta: &Meta<'_>,
+) -> Result<Vec<(u64, Input)>, ReplayError> {
+    let clock_start = meta.number(key::CLOCK_START_UNIX_NS)?;
+    let on_clock = |log_time: u64| {
+        vehicle_clock(Duration::from_nanos(log_time.saturating_sub(clock_start))).as_nanos()
+    };
+    let mut inputs = Vec::new();
+    for m in readout.on_topic(&keys.command()) {
+        let command = Command::decode(&m.data).map_err(|e| {
+            lacks(
+                meta.path,
+                format!("a recorded command does not decode: {e}"),
+            )
+        })?;
+        inputs.push((on_clock(m.log_time), Input::Command(command)));
+    }
+    // Requests and the replies to them share the key; the replies are what
+    // the core said, not what reached it.
+    for m in readout.on_topic(&keys.control()) {
+        if let Ok(request) = ControlRequest::decode(&m.data) {
+            inputs.push((on_clock(m.log_time), Input::Request(request)));
+        }
+    }
+    // In time; a command before a request of the same instant, as the inbox
+    // took them.
+    inputs.sort_by_key(|(t, input)| (*t, matches!(input, Input::Request(_))));
+    Ok(inputs)
+}
+
+/// When the core took each plan (taken, anchor), where the file says.
+fn plans(readout: &Readout) -> Option<Vec<(u64, u64)>> {
+    let recorded = readout
+        .channels
+        .values()
+        .any(|c| c.topic == recording::topics::PLANS);
+    recorded.then(|| {
+        readout
+            .on_topic(recording::topics::PLANS)
+            .filter_map(|m| {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).ok()?;
+                Some((v["taken_ns"].as_u64()?, v["anchor_ns"].as_u64()?))
+            })
+            .collect()
+    })
+}
+
+/// When each physics step ran, by step, where the file says.
+fn steps(readout: &Readout) -> BTreeMap<u64, u64> {
+    let mut steps = BTreeMap::new();
+    for m in readout.on_topic(recording::topics::STEPS) {
+        let Ok(v) = serde_json::from_slice::<serde_json::Value>(&m.data) else {
+            continue;
+        };
+        let (Some(first), Some(times)) = (v["first"].as_u64(), v["now_ns"].as_array()) else {
+            continue;
+        };
+        for (i, t) in times.iter().enumerate() {
+            if let (Some(step), Some(t)) = (first.checked_add(i as u64), t.as_u64()) {
+                steps.insert(step, t);
+            }
+        }
+    }
+    steps
 }
 
 /// How a replay drives: the recorded settings, or others (what-if).
@@ -540,11 +594,12 @@ pub fn replay(recorded: &Recorded, settings: &Settings) -> Result<Drive, ReplayE
     loop {
         // When the vehicle's step ran; on time where the file does not say.
         let nominal = vehicle_clock(Duration::from_nanos(step * replayer.dt_ns)).as_nanos();
-        let now = match recorded.steps.get(step as usize) {
-            Some(&t) if t > 0 => t,
-            _ => nominal,
-        }
-        .max(last + 1);
+        let now = recorded
+            .steps
+            .get(&step)
+            .copied()
+            .unwrap_or(nominal)
+            .max(last + 1);
         if now > end {
             break;
         }
@@ -696,6 +751,15 @@ mod tests {
     use super::*;
     use recording::Recorder;
 
+    /// A vehicle record with the road's hash `hash`, and no more.
+    fn vehicle_meta(hash: &str) -> Vec<(String, String)> {
+        vec![
+            (key::ROAD_SHA256.into(), hash.into()),
+            (key::COMMAND_TIME.into(), "arrival".into()),
+            (key::REQUEST_TIME.into(), "step".into()),
+        ]
+    }
+
     fn refused(write: impl FnOnce(&mut Recorder)) -> String {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("file.mcap");
@@ -720,13 +784,11 @@ mod tests {
     #[test]
     fn a_recording_without_its_road_or_with_another_road_is_refused() {
         let e = refused(|r| {
-            r.metadata(meta::VEHICLE, &[(key::ROAD_SHA256.into(), "00".into())])
-                .unwrap();
+            r.metadata(meta::VEHICLE, &vehicle_meta("00")).unwrap();
         });
         assert!(e.contains("no `road.toml` attachment"), "{e}");
         let e = refused(|r| {
-            r.metadata(meta::VEHICLE, &[(key::ROAD_SHA256.into(), "00".into())])
-                .unwrap();
+            r.metadata(meta::VEHICLE, &vehicle_meta("00")).unwrap();
             r.attach(
                 meta::ROAD_ATTACHMENT,
                 "application/toml",
@@ -738,8 +800,7 @@ mod tests {
         assert!(e.contains("does not match the hash"), "{e}");
         let e = refused(|r| {
             let hash = meta::sha256_hex(road::PAPER_TEST_ROAD.as_bytes());
-            r.metadata(meta::VEHICLE, &[(key::ROAD_SHA256.into(), hash)])
-                .unwrap();
+            r.metadata(meta::VEHICLE, &vehicle_meta(&hash)).unwrap();
             r.attach(
                 meta::ROAD_ATTACHMENT,
                 "application/toml",

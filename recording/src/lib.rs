@@ -6,10 +6,13 @@
 //!   `ptgc.v1.Envelope`, encoding `protobuf`, with the compiled schema
 //!   ([`protocol::FILE_DESCRIPTOR_SET`]) so any reader can decode it.
 //! - Views for Foxglove use its well-known schemas (protobuf, from the
-//!   `foxglove` crate): `/tf` (`foxglove.FrameTransform`, world → vehicle),
-//!   `/guidance` (`foxglove.SceneUpdate`, the predicted trajectories in the
-//!   world), `/lidar` (`foxglove.PointCloud`), `/camera`
-//!   (`foxglove.CompressedVideo`, h264).
+//!   `foxglove` crate): `/tf` (`foxglove.FrameTransform`, world → vehicle
+//!   and vehicle → camera), `/guidance` (`foxglove.SceneUpdate`, the
+//!   predicted trajectories in the world), `/lidar` (`foxglove.PointCloud`),
+//!   `/camera` (`foxglove.CompressedVideo`, h264) and its
+//!   `/camera/calibration`; JSON ones the plottable `/status`, and the
+//!   vehicle's `/plans` and `/steps` for a replay ([`topics`]).
+//! - What the recording is of is in its metadata ([`meta`]).
 //!
 //! Messages are written in compressed chunks, each closed and handed to the
 //! operating system at least once a second ([`CHUNK_PERIOD`]), so a writer

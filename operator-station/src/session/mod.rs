@@ -22,6 +22,7 @@ mod control;
 pub(crate) mod geometry;
 mod links;
 pub mod person;
+mod recorded;
 mod run_start;
 
 use std::collections::VecDeque;
@@ -38,7 +39,6 @@ use protocol::{
     VehicleStamp, VehicleState, VideoRate,
 };
 use recording::live::{LiveError, LiveServer};
-use recording::meta::{self, build, station};
 use recording::{RecordError, Recording, RecordingSummary};
 use station_core::metrics::{LapMetrics, LapRecorder};
 use station_core::operator::{KnownCar, Participant, SimulatedOperator};
@@ -245,47 +245,6 @@ pub struct SessionSummary {
     pub recording: Option<RecordingSummary>,
 }
 
-/// The recording `options` ask for, described, and shown by `live` where
-/// there is one.
-fn open_recording(
-    options: &SessionOptions,
-    live: Option<&LiveServer>,
-) -> Result<Recording, StationError> {
-    let mut recording = Recording::new("operator-station", options.record.as_deref())?;
-    recording.with(|r| describe(r, options));
-    if let Some(live) = live {
-        recording.live(live.context());
-    }
-    Ok(recording)
-}
-
-/// What the station's recording says of itself ([`recording::meta`]).
-fn describe(
-    recorder: &mut recording::Recorder,
-    options: &SessionOptions,
-) -> Result<(), RecordError> {
-    recorder.metadata(
-        meta::BUILD,
-        &[
-            (build::VERSION.into(), env!("CARGO_PKG_VERSION").into()),
-            (build::PROGRAM.into(), "operator-station".into()),
-        ],
-    )?;
-    let driver = match &options.driver {
-        Driver::Simulated { participant, .. } => participant.name.clone(),
-        Driver::Person(_) => "person".to_owned(),
-    };
-    recorder.metadata(
-        meta::STATION,
-        &[
-            (station::STATION_ID.into(), options.station_id.to_string()),
-            (station::VEHICLE_ID.into(), options.vehicle_id.to_string()),
-            (station::DRIVER.into(), driver),
-            (station::MODE.into(), format!("{:?}", options.mode)),
-        ],
-    )
-}
-
 /// Runs a session until its laps are done, the time limit passes or `stop`
 /// is set. The simulated operator's session, and a study's run whoever
 /// drives, claim control first (an error if the vehicle refuses or does not
@@ -446,7 +405,7 @@ impl<'a> Session<'a> {
         Ok(Self {
             driver,
             lap: LapRecorder::new(road.line.clone(), road.lane_offset),
-            recording: open_recording(options, live.as_ref())?,
+            recording: recorded::open(options, live.as_ref())?,
             live,
             options,
             road,
