@@ -5,8 +5,8 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use netem::delay::DelaySpec;
-use netem::radio::RadioSpec;
+use netem_core::delay::DelaySpec;
+use netem_core::radio::RadioSpec;
 use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Participant;

@@ -33,7 +33,7 @@ use std::time::Duration;
 
 use diagnose::{Arrival, SteeringLog};
 use nalgebra::Point2;
-use netem::delay::{DelayProcess, DelaySpec};
+use netem_core::delay::{DelayProcess, DelaySpec};
 use predictor::{Fallback, FallbackNotices, Learned};
 use protocol::{
     Command, ControlAction, ControlMode, Id, IdError, ReplyStatus, StationStamp, VehicleStamp,

@@ -23,8 +23,8 @@
 use std::path::PathBuf;
 use std::str::FromStr;
 
-use netem::delay::DelaySpec;
-use netem::trace::Trace;
+use netem_core::delay::DelaySpec;
+use netem_core::trace::Trace;
 use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Cohort;

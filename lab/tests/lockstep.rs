@@ -5,8 +5,8 @@
 
 use std::time::Duration;
 
-use netem::delay::DelaySpec;
-use netem::radio::RadioSpec;
+use netem_core::delay::DelaySpec;
+use netem_core::radio::RadioSpec;
 use protocol::ControlMode;
 use ptgc_lab::table::{TableConfig, TableRun, run_table};
 use ptgc_lab::{PredictorSpec, RunConfig, run};

@@ -31,9 +31,10 @@
 //!   [`mahimahi`]; `mm-link`'s byte accounting, so recorded cellular traces replay;
 //!   `netem/traces/` ships a generated cellular-like pair). **Outages** ([`outage`]):
 //!   one-shot and periodic windows, plus live ones through the control interface.
-//! - Everything that decides is sans-IO ([`impair::Impairment`] takes `now`); the
-//!   relay ([`relay`]) wraps it with OS threads and blocking sockets (see there for why
-//!   not tokio: its 1 ms timer resolution).
+//! - Everything that decides is sans-IO ([`impair::Impairment`] takes `now`) and is
+//!   its own crate, `netem-core` (its modules are re-exported here); the relay
+//!   ([`relay`]) wraps it with OS threads and blocking sockets (see there for why not
+//!   tokio: its 1 ms timer resolution).
 //!
 //! ## Live control: HTTP/1.1 on loopback
 //! `--control 127.0.0.1:9901` (or `control = "…"` in the file; loopback only) serves,
@@ -113,18 +114,12 @@
 
 pub mod config;
 pub mod control;
-pub mod delay;
-pub mod impair;
 pub mod log;
-pub mod loss;
-pub mod mahimahi;
-pub mod outage;
-pub mod profile;
-pub mod radio;
-pub mod rate;
 pub mod relay;
 pub mod stats;
-pub mod trace;
+
+// The impairment core is its own crate; its modules are netem's too.
+pub use netem_core::{delay, impair, loss, mahimahi, outage, profile, radio, rate, trace};
 
 pub use config::{Args, Command, ConfigError};
 pub use profile::{Profile, ProfileError, RawProfile};

@@ -16,13 +16,29 @@ use std::process::Command;
 
 /// The sans-IO cores: they run unchanged on a real vehicle, in the lab and
 /// in tests.
-const CORES: &[&str] = &["vehicle-control", "station-core", "predictor", "congestion"];
+const CORES: &[&str] = &[
+    "vehicle-control",
+    "station-core",
+    "predictor",
+    "congestion",
+    "netem-core",
+];
 /// Crates that do I/O: networking, async runtimes, the GPU, the video
 /// codec, the physics engine and its geometry.
 const IO_CRATES: &[&str] = &["zenoh", "tokio", "wgpu", "openh264", "rapier3d", "parry3d"];
 /// What the lab must not compile: it runs the cores on the simulated car
-/// (rapier and parry are its world), but no network, GPU or video.
-const NOT_IN_THE_LAB: &[&str] = &["zenoh", "tokio", "wgpu", "openh264"];
+/// (rapier and parry are its world), but no network, GPU or video, and of
+/// netem only its impairment core (not the relay's HTTP control, its
+/// scheduling or its statistics).
+const NOT_IN_THE_LAB: &[&str] = &[
+    "zenoh",
+    "tokio",
+    "wgpu",
+    "openh264",
+    "tiny_http",
+    "realtime",
+    "hdrhistogram",
+];
 
 fn workspace_manifest() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.toml"))
@@ -118,7 +134,11 @@ fn no_core_reaches_an_io_crate_through_its_dependencies() {
 #[test]
 fn the_lab_compiles_no_network_gpu_or_video_crate() {
     let closure = dependency_closure("ptgc-lab");
-    assert!(closure.contains("vehicle-control") && closure.contains("station-core"));
+    assert!(
+        closure.contains("vehicle-control")
+            && closure.contains("station-core")
+            && closure.contains("netem-core")
+    );
     let io: Vec<&String> = closure
         .iter()
         .filter(|name| is_one_of(name, NOT_IN_THE_LAB))

@@ -298,7 +298,9 @@ impl RawRate {
     }
 }
 
-pub(crate) fn location(text: &str, e: &toml::de::Error) -> String {
+/// Where in `text` the TOML error `e` is, as ` (line N)` to append to its
+/// message (empty where the parser gives no place).
+pub fn location(text: &str, e: &toml::de::Error) -> String {
     match e.span() {
         Some(span) => {
             let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
