@@ -436,6 +436,17 @@ impl Recording {
         });
     }
 
+    /// A JSON message with `schema` on `topic` at `log_time`.
+    fn json(&mut self, topic: &str, schema: SchemaRef<'_>, log_time: u64, text: &str) {
+        self.out(&Out {
+            topic,
+            schema,
+            encoding: "json",
+            log_time,
+            data: text.as_bytes(),
+        });
+    }
+
     /// A Foxglove message on `topic` at `log_time`.
     pub fn foxglove<T: Encode>(&mut self, topic: &str, log_time: u64, message: &T) {
         let Some(e) = encoded(message) else {
@@ -475,13 +486,12 @@ impl Recording {
             wall,
             &views::transform(wall, &state.world_from_vehicle),
         );
-        self.out(&Out {
-            topic: topics::STATUS,
-            schema: views::STATUS_SCHEMA,
-            encoding: "json",
-            log_time: wall,
-            data: views::status(state).as_bytes(),
-        });
+        self.json(
+            topics::STATUS,
+            views::STATUS_SCHEMA,
+            wall,
+            &views::status(state),
+        );
     }
 
     /// Guidance sent or received on `key`, now, and, where the pose it is
@@ -538,26 +548,24 @@ impl Recording {
     /// [`topics::PLANS`].
     pub fn plan_taken(&mut self, anchor: protocol::VehicleStamp, taken: protocol::VehicleStamp) {
         let wall = wall_nanos();
-        self.out(&Out {
-            topic: topics::PLANS,
-            schema: views::PLAN_TAKEN_SCHEMA,
-            encoding: "json",
-            log_time: wall,
-            data: views::plan_taken(anchor, taken).as_bytes(),
-        });
+        self.json(
+            topics::PLANS,
+            views::PLAN_TAKEN_SCHEMA,
+            wall,
+            &views::plan_taken(anchor, taken),
+        );
     }
 
     /// When physics steps `first`, `first + 1`, … ran (`now`, their times on
     /// the vehicle clock), now, as [`topics::STEPS`].
     pub fn steps(&mut self, first: u64, now: &[protocol::VehicleStamp]) {
         let wall = wall_nanos();
-        self.out(&Out {
-            topic: topics::STEPS,
-            schema: views::STEPS_SCHEMA,
-            encoding: "json",
-            log_time: wall,
-            data: views::steps(first, now).as_bytes(),
-        });
+        self.json(
+            topics::STEPS,
+            views::STEPS_SCHEMA,
+            wall,
+            &views::steps(first, now),
+        );
     }
 
     /// A LiDAR frame (x, y, z in the vehicle frame, intensity), now, as

@@ -17,14 +17,14 @@
 )]
 
 use std::net::SocketAddr;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use operator_station::session;
 use protocol::session::Endpoints;
-use ptgc_tests::{Vehicle, free_port, python, station_options, wait_for_listener};
+use ptgc_tests::{Vehicle, foxglove_client, free_port, station_options, wait_for_listener};
 use recording::read::Readout;
 use station_core::metrics::percentile;
 use vehicle_agent::node::NodeOptions;
@@ -59,12 +59,7 @@ fn viewer(addr: SocketAddr, viewer: Viewer) -> Option<Child> {
         Viewer::Stalled(s) => vec!["--stall".into(), s.to_string()],
     };
     Some(
-        Command::new(python())
-            .arg(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/python/foxglove_client.py"
-            ))
-            .arg(format!("ws://{addr}"))
+        foxglove_client(addr)
             .args([
                 "--timeout",
                 "30",

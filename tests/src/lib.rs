@@ -188,6 +188,20 @@ pub fn python() -> PathBuf {
     )
 }
 
+/// The independent Foxglove WebSocket viewer
+/// (`tests/python/foxglove_client.py`) of the live view at `addr`; the
+/// caller adds its flags and where its output goes.
+pub fn foxglove_client(addr: SocketAddr) -> Command {
+    let mut command = Command::new(python());
+    command
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/python/foxglove_client.py"
+        ))
+        .arg(format!("ws://{addr}"));
+    command
+}
+
 /// Runs the attacker (`tests/python/attacker.py`: Zenoh's Python client
 /// and the schema alone) with `args` (endpoint, vehicle, options); what it
 /// reports.

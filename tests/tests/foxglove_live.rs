@@ -13,7 +13,7 @@
 )]
 
 use std::net::SocketAddr;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -21,16 +21,11 @@ use operator_station::session::{self, SessionOptions};
 use protocol::Id;
 use protocol::keys::VehicleKeys;
 use protocol::session::Endpoints;
-use ptgc_tests::{Vehicle, free_port, python, station_options, wait_for_listener};
+use ptgc_tests::{Vehicle, foxglove_client, free_port, python, station_options, wait_for_listener};
 use vehicle_agent::node::NodeOptions;
 
 fn client(addr: SocketAddr, expect: &[String]) -> Child {
-    Command::new(python())
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/python/foxglove_client.py"
-        ))
-        .arg(format!("ws://{addr}"))
+    foxglove_client(addr)
         .args(["--timeout", "60", "--expect"])
         .args(expect)
         .stdout(Stdio::piped())

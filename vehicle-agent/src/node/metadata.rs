@@ -28,10 +28,6 @@ pub(super) struct Described<'a> {
     pub clock_start_unix_ns: u64,
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 impl Described<'_> {
     /// The entries of [`meta::VEHICLE`].
     fn entries(&self) -> Vec<(String, String)> {
@@ -73,7 +69,7 @@ impl Described<'_> {
                 format!("{:?} {:?}", self.agent.stanley, self.agent.stitching),
             ),
             (vehicle::BOOT_ID, self.boot.id.to_string()),
-            (vehicle::LEASE_SEED, hex(&self.boot.lease_seed)),
+            (vehicle::LEASE_SEED, hex::encode(self.boot.lease_seed)),
             (
                 vehicle::CLOCK_START_UNIX_NS,
                 self.clock_start_unix_ns.to_string(),
