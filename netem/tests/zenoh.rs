@@ -203,8 +203,10 @@ async fn outage_recovers(proto: Proto) {
         "traffic did not recover: {} rounds after the outage",
         after.len()
     );
-    // Back to the profile's 20 ms round trip: never under it, and the median where it
-    // was before the outage.
+    // Back to the profile's 20 ms round trip: never under it, the median within the
+    // same bound as before the outage, and no more than one trip's lateness above
+    // where it was (CI saw 24 ms before and 30 ms after on a host busy with other
+    // work; a relay still draining a backlog is hundreds of ms late).
     let (m_ahead, m_after) = (median(&ahead), median(&after));
     eprintln!("median round trip {m_ahead:.3} ms before the outage, {m_after:.3} ms after");
     assert!(
@@ -216,7 +218,7 @@ async fn outage_recovers(proto: Proto) {
         "median round trip before the outage {m_ahead:.3} ms: {ahead:?}"
     );
     assert!(
-        (m_after - m_ahead).abs() < 5.0,
+        m_after <= 20.0 + 2.0 * MEDIAN_LATE_MS && m_after - m_ahead < MEDIAN_LATE_MS,
         "median round trip {m_after:.3} ms after the outage, {m_ahead:.3} ms before: {after:?}"
     );
     let during = rounds
