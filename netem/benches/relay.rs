@@ -42,7 +42,7 @@ fn pair(through_relay: bool) -> (Option<Relay>, TcpStream, TcpStream) {
             ..Default::default()
         })
         .unwrap();
-        let a = relay.listen_addr("b").unwrap();
+        let a = relay.handle().listen_addr("b").unwrap();
         (Some(relay), a)
     } else {
         (None, sink.local_addr().unwrap())

@@ -160,9 +160,9 @@ fn run(proto: &str, name: &str, text: &str, priority: Priority, dur: Duration) {
         ..Default::default()
     })
     .unwrap();
-    let epoch = relay.epoch();
+    let epoch = relay.handle().epoch();
     let base = Instant::now();
-    let to = relay.listen_addr("s").unwrap();
+    let to = relay.handle().listen_addr("s").unwrap();
     let n = (dur.as_micros() / EVERY.as_micros()) as u64;
     let sender = std::thread::spawn(move || {
         let mut msg = [0u8; MSG];
@@ -238,7 +238,7 @@ fn run(proto: &str, name: &str, text: &str, priority: Priority, dur: Duration) {
         let measured = (*recv - *sent).as_secs_f64() * 1e3;
         dev.push(measured - scheduled);
     }
-    let snapshot = relay.stats();
+    let snapshot = relay.handle().stats();
     let stats = snapshot.links[0].forward.clone();
     let mut abs: Vec<f64> = dev.iter().map(|d| d.abs()).collect();
     println!(

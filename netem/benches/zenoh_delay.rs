@@ -77,7 +77,7 @@ fn main() {
                 stall_summary(&stalls),
                 rounds.len() - n,
                 rounds.len(),
-                b.relay.stats().links[0].forward.send_lateness
+                b.relay.handle().stats().links[0].forward.send_lateness
             );
         });
     }

@@ -1,5 +1,6 @@
 //! Configuration: the TOML profile file and the command-line flags, both turned into
-//! a validated [`RelayConfig`] at this one boundary.
+//! a validated [`Config`] (the relay's [`RelayConfig`] and the control interface's
+//! address) at this one boundary.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -10,6 +11,15 @@ use serde::Deserialize;
 use crate::mahimahi::GenSpec;
 use crate::profile::{PRESETS, ProfileError, RawDelay, RawLoss, RawProfile, RawRateStep};
 use crate::relay::{LinkConfig, Priority, Proto, RelayConfig};
+
+/// What the `netem` binary runs: a relay and, optionally, its HTTP control interface.
+#[derive(Debug, Clone, Default)]
+pub struct Config {
+    /// The relay.
+    pub relay: RelayConfig,
+    /// Loopback address of the HTTP control interface, if any.
+    pub control: Option<SocketAddr>,
+}
 
 /// Errors building the configuration.
 #[derive(Debug, thiserror::Error)]
@@ -367,35 +377,35 @@ impl Args {
     }
 
     /// Turn flags (and the profile file they name) into a validated configuration.
-    pub fn to_config(&self) -> Result<RelayConfig, ConfigError> {
+    pub fn to_config(&self) -> Result<Config, ConfigError> {
         let mut cfg = match &self.profile {
             Some(path) => load_file(path, self.seed)?,
-            None => RelayConfig::default(),
+            None => Config::default(),
         };
         let o = COMMAND_LINE;
         let flags = self.flag_profile()?;
         if let Some(p) = &flags
             && self.links.is_empty()
         {
-            override_links(&mut cfg, p)?;
+            override_links(&mut cfg.relay, p)?;
         }
         let profile = flags.unwrap_or_default();
-        let base = cfg.links.len();
+        let base = cfg.relay.links.len();
         for (i, spec) in self.links.iter().enumerate() {
             let link = self.flag_link(spec, base + i, &profile)?;
-            cfg.links.push(link);
+            cfg.relay.links.push(link);
         }
         if let Some(c) = &self.control {
             cfg.control = Some(parse_control(o, c)?);
         }
         if self.log.is_some() {
-            cfg.log = self.log.clone();
+            cfg.relay.log = self.log.clone();
         }
         if let Some(p) = self.priority {
-            cfg.priority = p;
+            cfg.relay.priority = p;
         }
-        check_names(o, &cfg)?;
-        if cfg.links.is_empty() {
+        check_names(o, &cfg.relay)?;
+        if cfg.relay.links.is_empty() {
             return Err(ConfigError::NoLinks);
         }
         Ok(cfg)
@@ -476,7 +486,7 @@ fn check_names(origin: &str, cfg: &RelayConfig) -> Result<(), ConfigError> {
 }
 
 /// Load and validate a profile file.
-pub fn load_file(path: &Path, default_seed: u64) -> Result<RelayConfig, ConfigError> {
+pub fn load_file(path: &Path, default_seed: u64) -> Result<Config, ConfigError> {
     let p = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
         path: p.clone(),
@@ -492,7 +502,7 @@ pub fn parse_file(
     origin: &str,
     base: &Path,
     default_seed: u64,
-) -> Result<RelayConfig, ConfigError> {
+) -> Result<Config, ConfigError> {
     let raw: RawFile = toml::from_str(text).map_err(|e| ConfigError::Syntax {
         path: origin.to_string(),
         message: e.message().to_string() + &crate::profile::location(text, &e),
@@ -526,21 +536,23 @@ pub fn parse_file(
             seed: l.seed.unwrap_or(seed.wrapping_add(1000 * i as u64)),
         });
     }
-    let cfg = RelayConfig {
+    let relay = RelayConfig {
         links,
-        control: raw
-            .control
-            .as_deref()
-            .map(|c| parse_control(origin, c))
-            .transpose()?,
         log: raw
             .log
             .map(|l| if l.is_relative() { base.join(l) } else { l }),
         priority: raw.priority.unwrap_or_default(),
     };
-    check_names(origin, &cfg)?;
+    check_names(origin, &relay)?;
     let _ = PRESETS;
-    Ok(cfg)
+    Ok(Config {
+        relay,
+        control: raw
+            .control
+            .as_deref()
+            .map(|c| parse_control(origin, c))
+            .transpose()?,
+    })
 }
 
 #[cfg(test)]
@@ -594,8 +606,8 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
     #[test]
     fn profile_file_layers_defaults_both_and_direction() {
         let cfg = parse_file(FILE, "lab.toml", Path::new("."), 1).unwrap();
-        assert_eq!(cfg.links.len(), 2);
-        let z = &cfg.links[0];
+        assert_eq!(cfg.relay.links.len(), 2);
+        let z = &cfg.relay.links[0];
         assert_eq!((z.name.as_str(), z.proto), ("zenoh", Proto::Tcp));
         assert_eq!(
             z.forward.delay,
@@ -605,7 +617,7 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
         );
         assert!(matches!(z.reverse.delay, DelaySpec::Radio(_)));
         assert_eq!(z.seed, 9);
-        let u = &cfg.links[1];
+        let u = &cfg.relay.links[1];
         assert_eq!(u.name, "link1");
         assert_eq!(
             u.forward.delay,
@@ -614,10 +626,10 @@ both = { delay = { kind = "constant", ms = 5 }, loss = { kind = "bernoulli", p =
             }
         );
         assert_eq!(u.reverse.loss, crate::loss::LossSpec::Bernoulli { p: 0.01 });
-        assert_eq!(cfg.priority, Priority::Auto);
+        assert_eq!(cfg.relay.priority, Priority::Auto);
         let rt = FILE.replacen("seed = 9", "seed = 9\npriority = \"realtime\"", 1);
         let cfg = parse_file(&rt, "lab.toml", Path::new("."), 1).unwrap();
-        assert_eq!(cfg.priority, Priority::Realtime);
+        assert_eq!(cfg.relay.priority, Priority::Realtime);
     }
 
     #[test]
@@ -676,7 +688,7 @@ upstream = "127.0.0.1:1"
 reverse = { rate_trace = "cell.up" }
 "#;
         let cfg = parse_file(text, "lab.toml", dir.path(), 1).unwrap();
-        let l = &cfg.links[0];
+        let l = &cfg.relay.links[0];
         let cap = |p: &crate::Profile| p.rate.as_ref().unwrap().capacity.clone();
         assert!(matches!(cap(&l.forward), Capacity::Steps(_)));
         let Capacity::Trace(t) = cap(&l.reverse) else {
@@ -708,7 +720,7 @@ reverse = { rate_trace = "cell.up" }
         let Some(RateSpec {
             capacity: Capacity::Steps(steps),
             ..
-        }) = &cfg.links[0].reverse.rate
+        }) = &cfg.relay.links[0].reverse.rate
         else {
             panic!("no steps")
         };
@@ -750,9 +762,9 @@ reverse = { rate_trace = "cell.up" }
         ])
         .unwrap();
         let cfg = a.to_config().unwrap();
-        assert_eq!(cfg.links[0].name, "z");
+        assert_eq!(cfg.relay.links[0].name, "z");
         assert_eq!(
-            cfg.links[0].forward.delay,
+            cfg.relay.links[0].forward.delay,
             DelaySpec::Uniform {
                 min: Duration::from_millis(90),
                 max: Duration::from_millis(110),
@@ -760,7 +772,7 @@ reverse = { rate_trace = "cell.up" }
             }
         );
         assert_eq!(
-            cfg.links[0].reverse.loss,
+            cfg.relay.links[0].reverse.loss,
             crate::loss::LossSpec::Bernoulli { p: 0.02 }
         );
         let err = |args: &[&str]| {

@@ -25,20 +25,23 @@
 //! is closed. A request declaring a body over 64 MiB is left unanswered: tiny_http
 //! would allocate the whole declared length to discard it, and abort the process.
 //!
-//! The serving thread waits for requests in slices of 50 ms and returns once the relay
-//! stops. Each request is handled on a short-lived thread of its own: tiny_http has no
+//! [`ControlServer::start`] serves a running relay through its [`RelayHandle`]; the
+//! serving thread waits for requests in slices of 50 ms and returns once the server
+//! is dropped. Each request is handled on a short-lived thread of its own: tiny_http has no
 //! socket timeouts, so a client that stalls mid-body holds that thread only, never the
 //! server or the relay's shutdown.
 
 use std::io::{Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use tiny_http::{Header, Request, Response, Server};
 
 use crate::profile::{RawProfile, RawRate};
-use crate::relay::{DirSel, RelayError, Shared, Stop};
+use crate::relay::{DirSel, RelayError, RelayHandle};
 
 const MAX_HEADER: usize = 16 * 1024;
 const MAX_BODY: usize = 1024 * 1024;
@@ -51,23 +54,86 @@ const POLL: Duration = Duration::from_millis(50);
 /// Pause before serving again after tiny_http's accept thread gave up (e.g. `EMFILE`).
 const RESTART_AFTER: Duration = Duration::from_secs(1);
 
-pub(crate) fn serve(listener: TcpListener, shared: Arc<Shared>, stop: Arc<Stop>) {
-    while !stop.stopped() {
+/// The control interface could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    /// Its address could not be bound.
+    #[error("control interface: cannot listen on {addr}: {error}")]
+    Bind {
+        /// Address.
+        addr: SocketAddr,
+        /// Cause.
+        error: std::io::Error,
+    },
+    /// Its thread could not be spawned.
+    #[error("control interface: cannot spawn its thread: {0}")]
+    Spawn(std::io::Error),
+}
+
+/// The HTTP control interface of a relay, served until dropped.
+#[derive(Debug)]
+pub struct ControlServer {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl ControlServer {
+    /// Bind `addr` and serve `relay` from a thread of its own.
+    pub fn start(addr: SocketAddr, relay: RelayHandle) -> Result<Self, ControlError> {
+        let bind_err = |error| ControlError::Bind { addr, error };
+        let listener = TcpListener::bind(addr).map_err(bind_err)?;
+        let bound = listener.local_addr().map_err(bind_err)?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("netem-control".into())
+            .spawn(move || serve(&listener, &relay, &s))
+            .map_err(ControlError::Spawn)?;
+        Ok(Self {
+            addr: bound,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The bound address.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+}
+
+impl Drop for ControlServer {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Serve until `stop`, serving again after [`RESTART_AFTER`] when accepting fails.
+fn serve(listener: &TcpListener, relay: &RelayHandle, stop: &AtomicBool) {
+    let stopped = || stop.load(Ordering::Acquire);
+    while !stopped() {
         // tiny_http takes the listener; a clone keeps the socket for a restart.
         match listener.try_clone() {
             Ok(l) => match Server::from_listener(l, None) {
-                Ok(server) => serve_until_error(&server, &shared, &stop),
+                Ok(server) => serve_until_error(&server, relay, stop),
                 Err(e) => tracing::warn!("control: cannot serve: {e}"),
             },
             Err(e) => tracing::warn!("control: cannot serve: {e}"),
         }
-        stop.sleep_until(Instant::now() + RESTART_AFTER);
+        let again = Instant::now() + RESTART_AFTER;
+        while !stopped() && Instant::now() < again {
+            std::thread::sleep(POLL);
+        }
     }
 }
 
-/// Hand each request to a thread of its own until the relay stops or accepting fails.
-fn serve_until_error(server: &Server, shared: &Arc<Shared>, stop: &Stop) {
-    while !stop.stopped() {
+/// Hand each request to a thread of its own until `stop` or accepting fails.
+fn serve_until_error(server: &Server, relay: &RelayHandle, stop: &AtomicBool) {
+    while !stop.load(Ordering::Acquire) {
         match server.recv_timeout(POLL) {
             Ok(Some(req)) => {
                 if let Some(n) = req.body_length()
@@ -80,10 +146,10 @@ fn serve_until_error(server: &Server, shared: &Arc<Shared>, stop: &Stop) {
                     std::mem::forget(req);
                     continue;
                 }
-                let shared = shared.clone();
+                let relay = relay.clone();
                 let spawned = std::thread::Builder::new()
                     .name("netem-control-request".into())
-                    .spawn(move || handle(req, &shared));
+                    .spawn(move || handle(req, &relay));
                 if let Err(e) = spawned {
                     tracing::warn!("control: cannot spawn a request thread: {e}");
                 }
@@ -133,17 +199,17 @@ fn json_error(msg: &str) -> String {
 }
 
 /// Answer a request: its status and JSON body.
-fn route(m: &str, target: &str, body: &[u8], shared: &Shared) -> (u16, String) {
+fn route(m: &str, target: &str, body: &[u8], relay: &RelayHandle) -> (u16, String) {
     let (path, query) = target.split_once('?').unwrap_or((target, ""));
     let segs: Vec<&str> = path.trim_matches('/').split('/').collect();
     match (m, segs.as_slice()) {
-        ("GET", ["stats"]) => get_stats(shared),
+        ("GET", ["stats"]) => get_stats(relay),
         ("GET", ["links"]) => (
             200,
-            serde_json::json!({ "links": shared.link_names() }).to_string(),
+            serde_json::json!({ "links": relay.link_names() }).to_string(),
         ),
         (_, ["links", link, dir, action @ ("profile" | "outage" | "rate")]) => {
-            link_request(m, link, dir, action, query, body, shared)
+            link_request(m, link, dir, action, query, body, relay)
         }
         _ => (
             404,
@@ -155,8 +221,8 @@ fn route(m: &str, target: &str, body: &[u8], shared: &Shared) -> (u16, String) {
 }
 
 /// `GET /stats`: the relay's stats as pretty JSON.
-fn get_stats(shared: &Shared) -> (u16, String) {
-    match serde_json::to_string_pretty(&shared.stats()) {
+fn get_stats(relay: &RelayHandle) -> (u16, String) {
+    match serde_json::to_string_pretty(&relay.stats()) {
         Ok(s) => (200, s),
         Err(e) => (500, json_error(&e.to_string())),
     }
@@ -170,7 +236,7 @@ fn link_request(
     action: &str,
     query: &str,
     body: &[u8],
-    shared: &Shared,
+    relay: &RelayHandle,
 ) -> (u16, String) {
     let Some(dirs) = DirSel::parse(dir) else {
         return (
@@ -181,9 +247,9 @@ fn link_request(
         );
     };
     match (m, action) {
-        ("PUT" | "POST", "profile") => put_profile(link, dirs, body, shared),
-        ("POST", "outage") => post_outage(link, dirs, query, shared),
-        ("PUT" | "POST", "rate") => put_rate(link, dirs, query, body, shared),
+        ("PUT" | "POST", "profile") => put_profile(link, dirs, body, relay),
+        ("POST", "outage") => post_outage(link, dirs, query, relay),
+        ("PUT" | "POST", "rate") => put_rate(link, dirs, query, body, relay),
         _ => (
             405,
             json_error("method not allowed; profile and rate: PUT or POST, outage: POST"),
@@ -192,19 +258,25 @@ fn link_request(
 }
 
 /// `PUT`/`POST /links/<link>/<dir>/profile`: replace the profile with the body's.
-fn put_profile(link: &str, dirs: DirSel, body: &[u8], shared: &Shared) -> (u16, String) {
+fn put_profile(link: &str, dirs: DirSel, body: &[u8], relay: &RelayHandle) -> (u16, String) {
     let Ok(text) = std::str::from_utf8(body) else {
         return (400, json_error("body is not UTF-8"));
     };
     let result = RawProfile::parse(text)
         .map_err(RelayError::Profile)
-        .and_then(|raw| shared.set_profile(link, dirs, &raw))
+        .and_then(|raw| relay.set_profile(link, dirs, &raw))
         .map(|d| serde_json::json!({ "ok": true, "profile": d }));
-    link_reply(result, shared)
+    link_reply(result, relay)
 }
 
 /// `PUT`/`POST /links/<link>/<dir>/rate[?kbit=N]`: change the capacity from now.
-fn put_rate(link: &str, dirs: DirSel, query: &str, body: &[u8], shared: &Shared) -> (u16, String) {
+fn put_rate(
+    link: &str,
+    dirs: DirSel,
+    query: &str,
+    body: &[u8],
+    relay: &RelayHandle,
+) -> (u16, String) {
     let Ok(text) = std::str::from_utf8(body) else {
         return (400, json_error("body is not UTF-8"));
     };
@@ -221,7 +293,7 @@ fn put_rate(link: &str, dirs: DirSel, query: &str, body: &[u8], shared: &Shared)
     };
     let result = raw
         .map_err(RelayError::Profile)
-        .and_then(|raw| shared.set_rate(link, dirs, &raw))
+        .and_then(|raw| relay.set_rate(link, dirs, &raw))
         .map(|set| {
             let per_dir: serde_json::Map<String, serde_json::Value> = set
                 .into_iter()
@@ -229,7 +301,7 @@ fn put_rate(link: &str, dirs: DirSel, query: &str, body: &[u8], shared: &Shared)
                 .collect();
             serde_json::json!({ "ok": true, "rate": per_dir })
         });
-    link_reply(result, shared)
+    link_reply(result, relay)
 }
 
 /// The rate of a `?kbit=N[&queue_bytes=Q]` query (`None` without `kbit`).
@@ -265,7 +337,7 @@ fn rate_from_query(query: &str) -> Result<Option<RawRate>, String> {
 }
 
 /// `POST /links/<link>/<dir>/outage?duration_ms=N`: silence the link from now.
-fn post_outage(link: &str, dirs: DirSel, query: &str, shared: &Shared) -> (u16, String) {
+fn post_outage(link: &str, dirs: DirSel, query: &str, relay: &RelayHandle) -> (u16, String) {
     let ms = query
         .split('&')
         .find_map(|kv| kv.strip_prefix("duration_ms="))
@@ -276,30 +348,30 @@ fn post_outage(link: &str, dirs: DirSel, query: &str, shared: &Shared) -> (u16, 
             json_error("query `duration_ms` required; allowed: integer 1..=86400000"),
         );
     };
-    let result = shared
+    let result = relay
         .outage_now(link, dirs, Duration::from_millis(ms))
         .map(|()| serde_json::json!({ "ok": true, "outage_ms": ms }));
-    link_reply(result, shared)
+    link_reply(result, relay)
 }
 
 /// The response to a link request: `404` listing the known links for an unknown one.
-fn link_reply(result: Result<serde_json::Value, RelayError>, shared: &Shared) -> (u16, String) {
+fn link_reply(result: Result<serde_json::Value, RelayError>, relay: &RelayHandle) -> (u16, String) {
     match result {
         Ok(v) => (200, v.to_string()),
         Err(e @ RelayError::UnknownLink(_)) => (
             404,
             json_error(&format!(
                 "{e}; known links: {}",
-                shared.link_names().join(", ")
+                relay.link_names().join(", ")
             )),
         ),
         Err(e) => (400, json_error(&e.to_string())),
     }
 }
 
-fn handle(mut req: Request, shared: &Shared) {
+fn handle(mut req: Request, relay: &RelayHandle) {
     let (status, body) = match read_body(&mut req) {
-        Ok(body) => route(req.method().as_str(), req.url(), &body, shared),
+        Ok(body) => route(req.method().as_str(), req.url(), &body, relay),
         Err((s, m)) => (s, json_error(&m)),
     };
     let mut response = Response::from_string(body)
@@ -316,7 +388,7 @@ fn handle(mut req: Request, shared: &Shared) {
 
 /// Minimal blocking HTTP client for the control interface (used by tests and tools).
 pub fn request(
-    addr: std::net::SocketAddr,
+    addr: SocketAddr,
     method: &str,
     path: &str,
     body: &str,

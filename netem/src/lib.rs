@@ -121,26 +121,43 @@ pub mod stats;
 // The impairment core is its own crate; its modules are netem's too.
 pub use netem_core::{delay, impair, loss, mahimahi, outage, profile, radio, rate, trace};
 
-pub use config::{Args, Command, ConfigError};
+pub use config::{Args, Command, Config, ConfigError};
+pub use control::{ControlError, ControlServer};
 pub use profile::{Profile, ProfileError, RawProfile};
 pub use relay::{
-    Dir, DirSel, LinkConfig, Priority, Proto, Relay, RelayConfig, RelayError, Scheduling,
-    StatsSnapshot,
+    Dir, DirSel, LinkConfig, Priority, Proto, Relay, RelayConfig, RelayError, RelayHandle,
+    Scheduling, StatsSnapshot,
 };
 
-/// Start the relay, print where each link listens, and serve until killed.
-pub fn run(config: RelayConfig) -> Result<(), RelayError> {
-    let relay = Relay::start(config.clone())?;
-    for l in &config.links {
-        if let Some(a) = relay.listen_addr(&l.name) {
+/// Why `netem` could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The relay did not start.
+    #[error(transparent)]
+    Relay(#[from] RelayError),
+    /// Its control interface did not start.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+}
+
+/// Start the relay and its control interface, print where each link listens, and
+/// serve until killed.
+pub fn run(config: Config) -> Result<(), RunError> {
+    let relay = Relay::start(config.relay.clone())?;
+    let control = config
+        .control
+        .map(|addr| ControlServer::start(addr, relay.handle().clone()))
+        .transpose()?;
+    for l in &config.relay.links {
+        if let Some(a) = relay.handle().listen_addr(&l.name) {
             tracing::info!(
                 link = %l.name, proto = ?l.proto, listen = %a, upstream = %l.upstream,
                 forward = %l.forward.describe(), reverse = %l.reverse.describe(), "link ready"
             );
         }
     }
-    if let Some(c) = relay.control_addr() {
-        tracing::info!("control: http://{c}/stats");
+    if let Some(c) = &control {
+        tracing::info!("control: http://{}/stats", c.addr());
     }
     relay.run_forever();
     Ok(())

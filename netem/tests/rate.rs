@@ -24,7 +24,7 @@ use common::link;
 use netem::control::request;
 use netem::mahimahi::DeliveryTrace;
 use netem::rate::{Capacity, RateLimiter, RateSpec};
-use netem::{Proto, Relay, RelayConfig};
+use netem::{ControlServer, Proto, Relay, RelayConfig};
 
 const T: Duration = Duration::from_secs(10);
 /// Allowed relative error of the bytes delivered in a window.
@@ -141,11 +141,11 @@ fn tcp_through_rate_steps_delivers_each_step_per_second() {
         ..Default::default()
     })
     .unwrap();
-    let epoch = relay.epoch();
-    let bulk = Bulk::start(relay.listen_addr("s").unwrap(), &sink);
+    let epoch = relay.handle().epoch();
+    let bulk = Bulk::start(relay.handle().listen_addr("s").unwrap(), &sink);
     let at = |s: f64| epoch + Duration::from_secs_f64(s);
     sleep_until(at(3.95));
-    let stats = relay.stats().links[0].forward.clone();
+    let stats = relay.handle().stats().links[0].forward.clone();
     sleep_until(at(4.05));
     let kb = |kbit: f64| kbit * 1e3 / 8.0;
     let windows: Vec<(f64, f64, f64)> = [8000.0, 2000.0, 8000.0, 4000.0]
@@ -202,8 +202,8 @@ fn tcp_through_the_shipped_cellular_trace_follows_it_per_second() {
         ..Default::default()
     })
     .unwrap();
-    let epoch = relay.epoch();
-    let bulk = Bulk::start(relay.listen_addr("c").unwrap(), &sink);
+    let epoch = relay.handle().epoch();
+    let bulk = Bulk::start(relay.handle().listen_addr("c").unwrap(), &sink);
     let at = |s: f64| epoch + Duration::from_secs_f64(s);
     let seconds = 4;
     sleep_until(at(seconds as f64 + 0.05));
@@ -240,12 +240,13 @@ fn rate_set_through_control_applies_from_the_request_on() {
             "rate_kbit = 8000\nqueue_bytes = 16000\ndelay = { kind = \"constant\", ms = 5 }",
             "",
         )],
-        control: Some("127.0.0.1:0".parse().unwrap()),
         ..Default::default()
     })
     .unwrap();
-    let ctl = relay.control_addr().unwrap();
-    let bulk = Bulk::start(relay.listen_addr("r").unwrap(), &sink);
+    let control =
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
+    let ctl = control.addr();
+    let bulk = Bulk::start(relay.handle().listen_addr("r").unwrap(), &sink);
     let start = Instant::now();
     let s = |secs: f64| Duration::from_secs_f64(secs);
     sleep_until(start + s(1.0));
@@ -269,7 +270,7 @@ fn rate_set_through_control_applies_from_the_request_on() {
     let t2 = Instant::now();
     assert_eq!(status, 200, "{body}");
     sleep_until(t2 + s(2.05));
-    let stats = relay.stats().links[0].forward.clone();
+    let stats = relay.handle().stats().links[0].forward.clone();
 
     // The windows start after the queue admitted under the old rate (16 kB: 16 ms at
     // 8000, 64 ms at 2000 kbit/s) and the 5 ms delay have passed.

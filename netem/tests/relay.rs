@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use common::{UdpEcho, link};
 use netem::control::request;
-use netem::{DirSel, Proto, Relay, RelayConfig};
+use netem::{ControlServer, DirSel, Proto, Relay, RelayConfig};
 
 const T: Duration = Duration::from_secs(10);
 
@@ -27,7 +27,7 @@ fn forward_stats_when(
 ) -> netem::stats::DirectionSnapshot {
     let start = Instant::now();
     loop {
-        let f = relay.stats().links[0].forward.clone();
+        let f = relay.handle().stats().links[0].forward.clone();
         if done(&f) || start.elapsed() > Duration::from_secs(2) {
             return f;
         }
@@ -50,7 +50,8 @@ fn tcp_keeps_order_under_jitter_and_applies_delay() {
         ..Default::default()
     })
     .unwrap();
-    let mut client = TcpStream::connect_timeout(&relay.listen_addr("j").unwrap(), T).unwrap();
+    let mut client =
+        TcpStream::connect_timeout(&relay.handle().listen_addr("j").unwrap(), T).unwrap();
     let (mut server, _) = sink.accept().unwrap();
     server.set_read_timeout(Some(T)).unwrap();
     let n = 400u32;
@@ -106,7 +107,7 @@ fn udp_inversions(reorder: bool) -> (usize, usize) {
     })
     .unwrap();
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let to = relay.listen_addr("u").unwrap();
+    let to = relay.handle().listen_addr("u").unwrap();
     for i in 0..300u32 {
         client.send_to(&i.to_le_bytes(), to).unwrap();
         std::thread::sleep(Duration::from_micros(300));
@@ -149,7 +150,7 @@ fn udp_replies_route_back_to_each_client() {
         ..Default::default()
     })
     .unwrap();
-    let to = relay.listen_addr("e").unwrap();
+    let to = relay.handle().listen_addr("e").unwrap();
     let clients: Vec<UdpSocket> = (0..3)
         .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
         .collect();
@@ -183,7 +184,7 @@ fn udp_rate_limit_tail_drops_and_loss_is_counted() {
     })
     .unwrap();
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let to = relay.listen_addr("r").unwrap();
+    let to = relay.handle().listen_addr("r").unwrap();
     let start = Instant::now();
     for _ in 0..500 {
         client.send_to(&[7u8; 1000], to).unwrap();
@@ -195,7 +196,7 @@ fn udp_rate_limit_tail_drops_and_loss_is_counted() {
     while sink.recv(&mut buf).is_ok() {
         got += 1;
     }
-    let s = relay.stats();
+    let s = relay.handle().stats();
     let f = &s.links[0].forward;
     // The kernel may drop a few at the relay's socket buffer under load; those never arrive.
     assert!(f.packets_in >= 400, "{f:?}");
@@ -218,13 +219,13 @@ fn udp_rate_limit_tail_drops_and_loss_is_counted() {
         ..Default::default()
     })
     .unwrap();
-    let to = relay.listen_addr("l").unwrap();
+    let to = relay.handle().listen_addr("l").unwrap();
     for _ in 0..400 {
         client.send_to(&[1u8; 10], to).unwrap();
         std::thread::sleep(Duration::from_micros(100));
     }
     std::thread::sleep(Duration::from_millis(200));
-    let f = relay.stats().links[0].forward.clone();
+    let f = relay.handle().stats().links[0].forward.clone();
     assert_eq!(f.packets_in, 400);
     assert_eq!(f.drops_loss + f.packets_out, 400);
     assert!((140..=260).contains(&f.drops_loss), "{}", f.drops_loss);
@@ -245,7 +246,8 @@ fn tcp_rate_limit_paces_the_stream_without_loss() {
         ..Default::default()
     })
     .unwrap();
-    let mut client = TcpStream::connect_timeout(&relay.listen_addr("r").unwrap(), T).unwrap();
+    let mut client =
+        TcpStream::connect_timeout(&relay.handle().listen_addr("r").unwrap(), T).unwrap();
     let (mut server, _) = sink.accept().unwrap();
     server.set_read_timeout(Some(T)).unwrap();
     let total = 2_000_000usize;
@@ -289,14 +291,15 @@ fn profile_change_through_control_takes_effect_on_next_packet() {
             "delay = { kind = \"constant\", ms = 300 }",
             "",
         )],
-        control: Some("127.0.0.1:0".parse().unwrap()),
         log: Some(log.clone()),
         ..Default::default()
     })
     .unwrap();
-    let ctl = relay.control_addr().unwrap();
+    let control =
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
+    let ctl = control.addr();
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let to = relay.listen_addr("c").unwrap();
+    let to = relay.handle().listen_addr("c").unwrap();
     let mut buf = [0u8; 16];
 
     let t = Instant::now();
@@ -360,15 +363,16 @@ fn control_reports_stats_and_rejects_bad_requests() {
             "delay = { kind = \"constant\", ms = 2 }",
             "",
         )],
-        control: Some("127.0.0.1:0".parse().unwrap()),
         ..Default::default()
     })
     .unwrap();
-    let ctl = relay.control_addr().unwrap();
+    let control =
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
+    let ctl = control.addr();
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
     for _ in 0..20 {
         client
-            .send_to(&[0u8; 100], relay.listen_addr("s").unwrap())
+            .send_to(&[0u8; 100], relay.handle().listen_addr("s").unwrap())
             .unwrap();
     }
     forward_stats_when(&relay, |f| f.packets_out == 20);
@@ -436,6 +440,7 @@ fn control_reports_stats_and_rejects_bad_requests() {
     };
     assert!(
         relay
+            .handle()
             .set_profile("s", DirSel::Both, &bad)
             .unwrap_err()
             .to_string()
@@ -458,11 +463,12 @@ fn control_limits_bodies_and_headers_and_survives_malformed_requests() {
     let sink = UdpSocket::bind("127.0.0.1:0").unwrap();
     let mut relay = Relay::start(RelayConfig {
         links: vec![link("s", Proto::Udp, sink.local_addr().unwrap(), "", "")],
-        control: Some("127.0.0.1:0".parse().unwrap()),
         ..Default::default()
     })
     .unwrap();
-    let ctl = relay.control_addr().unwrap();
+    let control =
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
+    let ctl = control.addr();
     let path = "/links/s/forward/profile";
 
     // A body over 1 MiB: declared and sent, declared only, or chunked.
@@ -580,6 +586,7 @@ fn control_limits_bodies_and_headers_and_survives_malformed_requests() {
     std::thread::sleep(Duration::from_millis(100));
     assert_eq!(request(ctl, "GET", "/links", "").unwrap().0, 200);
     let t = Instant::now();
+    drop(control);
     relay.shutdown();
     assert!(
         t.elapsed() < Duration::from_millis(500),
@@ -594,15 +601,16 @@ fn udp_outage_silences_link_for_its_duration() {
     let echo = UdpEcho::start();
     let relay = Relay::start(RelayConfig {
         links: vec![link("o", Proto::Udp, echo.addr, "", "")],
-        control: Some("127.0.0.1:0".parse().unwrap()),
         ..Default::default()
     })
     .unwrap();
+    let control =
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
     client
         .set_read_timeout(Some(Duration::from_millis(30)))
         .unwrap();
-    let to = relay.listen_addr("o").unwrap();
+    let to = relay.handle().listen_addr("o").unwrap();
     let start = Instant::now();
     let mut outage_at = None;
     let mut replies = Vec::new();
@@ -610,7 +618,7 @@ fn udp_outage_silences_link_for_its_duration() {
     for i in 0..120u64 {
         if i == 40 {
             let (st, _) = request(
-                relay.control_addr().unwrap(),
+                control.addr(),
                 "POST",
                 "/links/o/forward/outage?duration_ms=1000",
                 "",
@@ -637,5 +645,5 @@ fn udp_outage_silences_link_for_its_duration() {
             .any(|(t, _)| *t > o + Duration::from_millis(1000)),
         "link did not recover"
     );
-    assert!(relay.stats().links[0].forward.drops_outage > 10);
+    assert!(relay.handle().stats().links[0].forward.drops_outage > 10);
 }

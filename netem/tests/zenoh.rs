@@ -76,7 +76,7 @@ fn zenoh_tcp_one_way_delay_follows_rtt400_profile() {
         let (fwd, rev) = trips(&b, &rounds, p);
         follows_schedule("tcp rtt-400 forward", &fwd);
         follows_schedule("tcp rtt-400 reverse", &rev);
-        let s = b.relay.stats();
+        let s = b.relay.handle().stats();
         assert!(
             (s.links[0].forward.applied_delay.p50_ms - 200.0).abs() < 0.5,
             "{:?}",
@@ -100,7 +100,7 @@ fn zenoh_udp_one_way_delay_follows_radio_profile() {
         follows_schedule("udp radio forward", &fwd);
         follows_schedule("udp radio reverse", &rev);
         // The relay drew the radio's delays: their mean is the schedule's.
-        let st = b.relay.stats();
+        let st = b.relay.handle().stats();
         let applied = &st.links[0].forward.applied_delay;
         let scheduled = fwd.scheduled.iter().sum::<f64>() / fwd.scheduled.len() as f64;
         assert!(
@@ -141,7 +141,7 @@ fn zenoh_quic_one_way_delay_follows_rtt200_profile() {
         follows_schedule("quic rtt-200 reverse", &rev);
         // The pings crossed the relay: at least their payloads (two stamps each; QUIC
         // packs several into one datagram when the sender falls behind).
-        let f = &b.relay.stats().links[0].forward;
+        let f = &b.relay.handle().stats().links[0].forward;
         assert!(f.bytes_out >= PINGS * 16, "{f:?}");
         assert!((f.applied_delay.p50_ms - 100.0).abs() < 0.5, "{f:?}");
     });
@@ -152,7 +152,7 @@ fn zenoh_quic_one_way_delay_follows_rtt200_profile() {
 async fn outage_recovers(proto: Proto) {
     let p = "delay = { kind = \"constant\", ms = 10 }";
     let b = bench(proto, p, p, true).await;
-    let ctl = b.relay.control_addr().unwrap();
+    let ctl = b.control.as_ref().unwrap().addr();
     let outage_at: Arc<Mutex<Option<(Duration, Duration)>>> = Arc::default();
     let o2 = outage_at.clone();
     let base = b.base;
@@ -234,7 +234,7 @@ async fn outage_recovers(proto: Proto) {
             "{during} pings sent during the UDP outage were answered"
         ),
     }
-    let s = b.relay.stats();
+    let s = b.relay.handle().stats();
     if proto == Proto::Udp {
         assert!(
             s.links[0].forward.drops_outage >= 50,

@@ -257,16 +257,17 @@ impl RelayControl {
 
 #[cfg(test)]
 mod tests {
-    use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+    use netem::{ControlServer, LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 
     use super::*;
 
-    fn relay(links: &[&str]) -> Relay {
+    /// The relay and its control interface.
+    fn relay(links: &[&str]) -> (Relay, ControlServer) {
         let profile = RawProfile::parse("preset = \"rtt-0\"")
             .unwrap()
             .validate("test")
             .unwrap();
-        Relay::start(RelayConfig {
+        let relay = Relay::start(RelayConfig {
             links: links
                 .iter()
                 .map(|name| LinkConfig {
@@ -279,16 +280,18 @@ mod tests {
                     seed: 1,
                 })
                 .collect(),
-            control: Some("127.0.0.1:0".parse().unwrap()),
             ..Default::default()
         })
-        .unwrap()
+        .unwrap();
+        let server =
+            ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
+        (relay, server)
     }
 
     #[test]
     fn a_task_s_delay_is_set_on_both_directions_of_the_only_link() {
-        let relay = relay(&["radio-link"]);
-        let addr = relay.control_addr().unwrap().to_string();
+        let (_relay, server) = relay(&["radio-link"]);
+        let addr = server.addr().to_string();
         let control = RelayControl::connect(&addr, None).unwrap();
         assert_eq!(control.link(), "radio-link");
         control.set_delay(&Delay::Constant(600)).unwrap();
@@ -323,8 +326,8 @@ mod tests {
 
     #[test]
     fn a_wrong_link_or_address_is_said_by_name() {
-        let relay = relay(&["a", "b"]);
-        let addr = relay.control_addr().unwrap().to_string();
+        let (relay, server) = relay(&["a", "b"]);
+        let addr = server.addr().to_string();
         let e = RelayControl::connect(&addr, None).unwrap_err().to_string();
         assert!(e.contains("--relay-link") && e.contains("\"a\""), "{e}");
         let e = RelayControl::connect(&addr, Some("c"))
@@ -332,7 +335,7 @@ mod tests {
             .to_string();
         assert!(e.contains("no link \"c\""), "{e}");
         assert_eq!(RelayControl::connect(&addr, Some("b")).unwrap().link(), "b");
-        drop(relay);
+        drop((server, relay));
         let e = RelayControl::connect(&addr, None).unwrap_err().to_string();
         assert!(e.contains("is netem running with --control"), "{e}");
     }

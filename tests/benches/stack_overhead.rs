@@ -72,7 +72,10 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         vehicle_id: Id::new("bench-car").unwrap(),
         station_id: Id::new("station1").unwrap(),
         endpoints: Endpoints {
-            connect: vec![format!("{scheme}/{}", relay.listen_addr(LINK).unwrap())],
+            connect: vec![format!(
+                "{scheme}/{}",
+                relay.handle().listen_addr(LINK).unwrap()
+            )],
             ..secure(pki, "station1")
         },
         driver: Driver::Simulated {

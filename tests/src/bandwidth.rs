@@ -180,7 +180,7 @@ pub fn run(scenario: &Scenario) -> Outcome {
         ..station_options(
             "car1",
             Endpoints {
-                connect: vec![format!("tcp/{}", relay.listen_addr(LINK).unwrap())],
+                connect: vec![format!("tcp/{}", relay.handle().listen_addr(LINK).unwrap())],
                 ..Endpoints::default()
             },
         )

@@ -240,7 +240,7 @@ fn a_station_drives_through_a_router_and_the_radio_relay_over_mutual_tls() {
     );
     let mut options = Vehicle::options("car1", 0);
     options.endpoints = Endpoints {
-        connect: vec![format!("tls/{}", radio.listen_addr(LINK).unwrap())],
+        connect: vec![format!("tls/{}", radio.handle().listen_addr(LINK).unwrap())],
         client: true,
         ..secure("car1")
     };

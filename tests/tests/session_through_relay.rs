@@ -124,7 +124,7 @@ fn headless_sessions_through_the_radio_relay_complete_a_lap_in_ptgc_with_ctra_an
                 format!("127.0.0.1:{port}").parse().unwrap(),
                 "radio",
             );
-            let addr = relay.listen_addr(LINK).unwrap();
+            let addr = relay.handle().listen_addr(LINK).unwrap();
             let stop = Arc::new(AtomicBool::new(false));
             let options = SessionOptions {
                 record: Some(station_file),

@@ -22,19 +22,19 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
+use netem::{ControlServer, LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use ptgc_tests::{Vehicle, Xvfb, binary, free_port, small_loop, wait_for_listener};
 use station_core::runs::read_runs;
 use station_core::study::{Design, REPETITIONS, paper_tasks};
 use vehicle_agent::node::NodeOptions;
 
 /// The relay with its control on loopback, `rtt-0` until the study sets it.
-fn relay(upstream: u16) -> Relay {
+fn relay(upstream: u16) -> (Relay, ControlServer) {
     let profile = RawProfile::parse("preset = \"rtt-0\"")
         .unwrap()
         .validate("test")
         .unwrap();
-    Relay::start(RelayConfig {
+    let relay = Relay::start(RelayConfig {
         links: vec![LinkConfig {
             name: "radio".into(),
             proto: Proto::Tcp,
@@ -44,10 +44,12 @@ fn relay(upstream: u16) -> Relay {
             reverse: profile,
             seed: 7,
         }],
-        control: Some("127.0.0.1:0".parse().unwrap()),
         ..Default::default()
     })
-    .unwrap()
+    .unwrap();
+    let control =
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap();
+    (relay, control)
 }
 
 /// The station's study at the window on `x`, P1 standing in; its terminal
@@ -55,12 +57,12 @@ fn relay(upstream: u16) -> Relay {
 fn station(
     x: &Xvfb,
     runtime: &Path,
-    relay: &Relay,
+    (relay, control): (&Relay, &ControlServer),
     out: &Path,
     run_limit: Option<u64>,
     (stdout, log): (Stdio, &Path),
 ) -> Child {
-    let connect: SocketAddr = relay.listen_addr("radio").unwrap();
+    let connect: SocketAddr = relay.handle().listen_addr("radio").unwrap();
     let mut command = Command::new(binary("operator-station"));
     command
         .env("DISPLAY", &x.display)
@@ -69,10 +71,7 @@ fn station(
         .args(["study", "--participant", "P1", "--operator", "P1"])
         .arg("--out")
         .arg(out)
-        .args([
-            "--relay-control",
-            &relay.control_addr().unwrap().to_string(),
-        ])
+        .args(["--relay-control", &control.addr().to_string()])
         .args(["--predictor", "ctra", "--training-runs", "1"])
         .args(["--connect", &format!("tcp/{connect}")])
         .arg("--road")
@@ -119,7 +118,7 @@ fn whole_session(run_limit: Option<u64>, kill_after_rows: usize, limit: Duration
         ..Vehicle::options("car1", port)
     });
     wait_for_listener(port);
-    let relay = relay(port);
+    let (relay, control) = relay(port);
     let start = Instant::now();
 
     // Killed mid-session, once some scored runs are in.
@@ -127,7 +126,7 @@ fn whole_session(run_limit: Option<u64>, kill_after_rows: usize, limit: Duration
     let mut first = station(
         &x,
         runtime.path(),
-        &relay,
+        (&relay, &control),
         &out,
         run_limit,
         (Stdio::null(), &log),
@@ -150,7 +149,7 @@ fn whole_session(run_limit: Option<u64>, kill_after_rows: usize, limit: Duration
     let second = station(
         &x,
         runtime.path(),
-        &relay,
+        (&relay, &control),
         &out,
         run_limit,
         (Stdio::piped(), &log),
@@ -230,7 +229,7 @@ fn whole_session(run_limit: Option<u64>, kill_after_rows: usize, limit: Duration
     );
     assert!(text.contains("33 runs of 1 participant(s) (P1)"), "{text}");
     assert!(report.join("report.md").exists());
-    drop(relay);
+    drop((control, relay));
     vehicle.stop();
 }
 

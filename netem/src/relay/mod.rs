@@ -92,8 +92,6 @@ pub struct LinkConfig {
 pub struct RelayConfig {
     /// Links.
     pub links: Vec<LinkConfig>,
-    /// Loopback address of the HTTP control interface, if any.
-    pub control: Option<SocketAddr>,
     /// Per-packet CSV log, if any.
     pub log: Option<PathBuf>,
     /// Scheduling of the relay's threads.
@@ -108,14 +106,6 @@ pub enum RelayError {
     Bind {
         /// Link.
         link: String,
-        /// Address.
-        addr: SocketAddr,
-        /// Cause.
-        error: std::io::Error,
-    },
-    /// The control interface could not be bound.
-    #[error("control interface: cannot listen on {addr}: {error}")]
-    Control {
         /// Address.
         addr: SocketAddr,
         /// Cause.
@@ -196,7 +186,8 @@ impl Link {
         lock(&self.direction(dir).state).imp.profile().limit_bytes
     }
 
-    pub fn rate_limited(&self, dir: Dir) -> Option<u64> {
+    /// The rate limit's queue in bytes, if the direction is rate limited.
+    pub fn rate_queue_bytes(&self, dir: Dir) -> Option<u64> {
         lock(&self.direction(dir).state)
             .imp
             .profile()
@@ -382,24 +373,25 @@ impl DirSel {
     }
 }
 
-/// Stop signal and what must be woken to honour it; spawns the relay's threads.
+/// The relay's threads: spawns them, and holds the stop signal and the connections
+/// to shut down to honour it.
 #[derive(Debug)]
-pub(crate) struct Stop {
+pub(crate) struct Threads {
     scheduling: Scheduling,
     flag: AtomicBool,
     next_id: AtomicU64,
     conns: Mutex<HashMap<u64, Vec<TcpStream>>>,
-    threads: Mutex<Vec<JoinHandle<()>>>,
+    spawned: Mutex<Vec<JoinHandle<()>>>,
 }
 
-impl Stop {
+impl Threads {
     fn new(scheduling: Scheduling) -> Self {
         Self {
             scheduling,
             flag: AtomicBool::new(false),
             next_id: AtomicU64::new(0),
             conns: Mutex::default(),
-            threads: Mutex::default(),
+            spawned: Mutex::default(),
         }
     }
 
@@ -417,12 +409,12 @@ impl Stop {
         lock(&self.conns).remove(&id);
     }
 
-    /// Spawn a relay thread (scheduled as the relay is) that the stop joins.
+    /// Spawn a relay thread (scheduled as the relay is) that the shutdown joins.
     pub fn spawn(&self, name: String, f: impl FnOnce() + Send + 'static) -> std::io::Result<()> {
         let h = self.spawn_joinable(name, f)?;
-        let mut threads = lock(&self.threads);
-        threads.retain(|t| !t.is_finished());
-        threads.push(h);
+        let mut spawned = lock(&self.spawned);
+        spawned.retain(|t| !t.is_finished());
+        spawned.push(h);
         Ok(())
     }
 
@@ -454,34 +446,70 @@ impl Stop {
     }
 }
 
-pub(crate) struct Shared {
-    pub epoch: Instant,
-    pub scheduling: Scheduling,
-    pub links: Vec<Arc<Link>>,
-    pub log: Option<PacketLog>,
+/// What the relay's links and its handle share.
+pub(crate) struct RelayState {
+    epoch: Instant,
+    scheduling: Scheduling,
+    links: Vec<Arc<Link>>,
+    log: Option<PacketLog>,
 }
 
-impl Shared {
+impl std::fmt::Debug for RelayState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RelayState")
+            .field("links", &self.links)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A running relay's stats and live settings, for its control interface and its
+/// users; cloned freely, valid as long as the process (a stopped relay's links keep
+/// their last state).
+#[derive(Debug, Clone)]
+pub struct RelayHandle {
+    state: Arc<RelayState>,
+}
+
+impl RelayHandle {
     fn link(&self, name: &str) -> Result<&Arc<Link>, RelayError> {
-        self.links
+        self.state
+            .links
             .iter()
             .find(|l| &*l.name == name)
             .ok_or_else(|| RelayError::UnknownLink(name.to_string()))
     }
 
+    /// The bound listen address of a link.
+    pub fn listen_addr(&self, link: &str) -> Option<SocketAddr> {
+        self.link(link).ok().map(|l| l.listen)
+    }
+
+    /// The instant every link's time 0 refers to.
+    pub fn epoch(&self) -> Instant {
+        self.state.epoch
+    }
+
+    /// Current stats.
     pub fn stats(&self) -> StatsSnapshot {
         StatsSnapshot {
-            uptime_s: self.epoch.elapsed().as_secs_f64(),
-            log_rows_dropped: self.log.as_ref().map_or(0, PacketLog::dropped),
-            scheduling: self.scheduling,
-            links: self.links.iter().map(|l| l.snapshot()).collect(),
+            uptime_s: self.state.epoch.elapsed().as_secs_f64(),
+            log_rows_dropped: self.state.log.as_ref().map_or(0, PacketLog::dropped),
+            scheduling: self.state.scheduling,
+            links: self.state.links.iter().map(|l| l.snapshot()).collect(),
         }
     }
 
+    /// The links' names, in the configuration's order.
     pub fn link_names(&self) -> Vec<String> {
-        self.links.iter().map(|l| l.name.to_string()).collect()
+        self.state
+            .links
+            .iter()
+            .map(|l| l.name.to_string())
+            .collect()
     }
 
+    /// Replace the profile of a link's direction(s); the next packet uses it.
+    /// Returns the profile in words.
     pub fn set_profile(
         &self,
         link: &str,
@@ -497,7 +525,8 @@ impl Shared {
         Ok(described)
     }
 
-    /// Change the capacity of a link's direction(s) from now; returns, per
+    /// Change the capacity (and optionally the queue) of a link's direction(s) from
+    /// now, keeping the rest of the profile; step times count from now. Returns, per
     /// direction, the new capacity in words.
     pub fn set_rate(
         &self,
@@ -514,6 +543,7 @@ impl Shared {
             .collect())
     }
 
+    /// Silence a link's direction(s) from now for `duration`.
     pub fn outage_now(
         &self,
         link: &str,
@@ -531,125 +561,59 @@ impl Shared {
 /// A running relay. Dropping it stops all threads.
 #[derive(Debug)]
 pub struct Relay {
-    shared: Arc<Shared>,
-    stop: Arc<Stop>,
+    handle: RelayHandle,
+    threads: Arc<Threads>,
     wake: Vec<SocketAddr>,
-    control: Option<SocketAddr>,
-}
-
-impl std::fmt::Debug for Shared {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Shared")
-            .field("links", &self.links)
-            .finish_non_exhaustive()
-    }
 }
 
 impl Relay {
-    /// Bind every link (and the control interface) and start relaying.
+    /// Bind every link and start relaying.
     pub fn start(cfg: RelayConfig) -> Result<Self, RelayError> {
         let epoch = Instant::now();
         let log = open_log(cfg.log.as_deref())?;
         let scheduling = resolve_scheduling(cfg.priority)?;
-        let stop = Arc::new(Stop::new(scheduling));
+        let threads = Arc::new(Threads::new(scheduling));
         let bound = cfg
             .links
             .iter()
             .map(|l| BoundLink::bind(l, epoch, log.as_ref()))
             .collect::<Result<Vec<_>, _>>()?;
         let wake = bound.iter().filter_map(BoundLink::wake_addr).collect();
-        let shared = Arc::new(Shared {
+        let state = Arc::new(RelayState {
             epoch,
             scheduling,
             links: bound.iter().map(|b| b.link.clone()).collect(),
             log,
         });
-        let control = match cfg.control {
-            Some(addr) => Some(start_control(addr, &shared, &stop)?),
-            None => None,
-        };
         for b in bound {
-            b.spawn(&stop)?;
+            b.spawn(&threads)?;
         }
-        tracing::info!(
-            links = shared.links.len(),
-            ?control,
-            ?scheduling,
-            "relay started"
-        );
+        tracing::info!(links = state.links.len(), ?scheduling, "relay started");
         Ok(Self {
-            shared,
-            stop,
+            handle: RelayHandle { state },
+            threads,
             wake,
-            control,
         })
     }
 
-    /// The bound listen address of a link.
-    pub fn listen_addr(&self, link: &str) -> Option<SocketAddr> {
-        self.shared.link(link).ok().map(|l| l.listen)
-    }
-
-    /// The bound control address, if enabled.
-    pub fn control_addr(&self) -> Option<SocketAddr> {
-        self.control
-    }
-
-    /// The instant every link's time 0 refers to.
-    pub fn epoch(&self) -> Instant {
-        self.shared.epoch
-    }
-
-    /// Current stats.
-    pub fn stats(&self) -> StatsSnapshot {
-        self.shared.stats()
-    }
-
-    /// Replace the profile of a link's direction(s); the next packet uses it.
-    pub fn set_profile(
-        &self,
-        link: &str,
-        dirs: DirSel,
-        raw: &RawProfile,
-    ) -> Result<String, RelayError> {
-        self.shared.set_profile(link, dirs, raw)
-    }
-
-    /// Change the capacity (and optionally the queue) of a link's direction(s) from
-    /// now, keeping the rest of the profile; step times count from now. Returns, per
-    /// direction, the new capacity in words.
-    pub fn set_rate(
-        &self,
-        link: &str,
-        dirs: DirSel,
-        raw: &RawRate,
-    ) -> Result<Vec<(Dir, String)>, RelayError> {
-        self.shared.set_rate(link, dirs, raw)
-    }
-
-    /// Silence a link's direction(s) from now for `duration`.
-    pub fn outage_now(
-        &self,
-        link: &str,
-        dirs: DirSel,
-        duration: Duration,
-    ) -> Result<(), RelayError> {
-        self.shared.outage_now(link, dirs, duration)
+    /// Its stats and live settings.
+    pub fn handle(&self) -> &RelayHandle {
+        &self.handle
     }
 
     /// Block the calling thread until the process is killed.
     pub fn run_forever(&self) {
-        while !self.stop.stopped() {
+        while !self.threads.stopped() {
             std::thread::park_timeout(Duration::from_secs(3600));
         }
     }
 
     /// Stop all threads and wait for them.
     pub fn shutdown(&mut self) {
-        if self.stop.flag.swap(true, Ordering::AcqRel) {
+        if self.threads.flag.swap(true, Ordering::AcqRel) {
             return;
         }
-        for s in lock(&self.stop.conns).values() {
+        for s in lock(&self.threads.conns).values() {
             for t in s {
                 let _ = t.shutdown(std::net::Shutdown::Both);
             }
@@ -658,7 +622,7 @@ impl Relay {
             let _ = TcpStream::connect_timeout(a, Duration::from_millis(200));
         }
         loop {
-            let h = lock(&self.stop.threads).pop();
+            let h = lock(&self.threads.spawned).pop();
             match h {
                 Some(h) => {
                     let _ = h.join();
@@ -687,24 +651,6 @@ fn resolve_scheduling(priority: Priority) -> Result<Scheduling, RelayError> {
         tracing::warn!("{warning}");
     }
     Ok(resolved.scheduling)
-}
-
-/// Bind the control interface and spawn the thread serving it; returns its bound address.
-fn start_control(
-    addr: SocketAddr,
-    shared: &Arc<Shared>,
-    stop: &Arc<Stop>,
-) -> Result<SocketAddr, RelayError> {
-    let listener = TcpListener::bind(addr).map_err(|error| RelayError::Control { addr, error })?;
-    let bound = listener
-        .local_addr()
-        .map_err(|error| RelayError::Control { addr, error })?;
-    let (sh, st) = (shared.clone(), stop.clone());
-    stop.spawn("netem-control".into(), move || {
-        crate::control::serve(listener, sh, st)
-    })
-    .map_err(RelayError::Spawn)?;
-    Ok(bound)
 }
 
 /// A link's listen socket, bound but not yet served.
@@ -762,10 +708,10 @@ impl BoundLink {
     }
 
     /// Spawn the link's relay threads.
-    fn spawn(self, stop: &Arc<Stop>) -> Result<(), RelayError> {
+    fn spawn(self, threads: &Arc<Threads>) -> Result<(), RelayError> {
         match self.listener {
-            Listener::Tcp(s) => tcp::spawn(self.link, s, stop.clone()),
-            Listener::Udp(s) => udp::spawn(self.link, s, stop.clone()),
+            Listener::Tcp(s) => tcp::spawn(self.link, s, threads.clone()),
+            Listener::Udp(s) => udp::spawn(self.link, s, threads.clone()),
         }
         .map_err(RelayError::Spawn)
     }

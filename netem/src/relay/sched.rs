@@ -6,7 +6,7 @@ use std::collections::BinaryHeap;
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use super::{Stop, lock};
+use super::{Threads, lock};
 
 struct Entry<T> {
     release: Instant,
@@ -77,10 +77,10 @@ impl<T> Scheduler<T> {
     }
 
     /// Block until `bytes` more fit under `limit` (or nothing is held); false if stopped.
-    pub fn wait_space(&self, bytes: usize, limit: usize, stop: &Stop) -> bool {
+    pub fn wait_space(&self, bytes: usize, limit: usize, threads: &Threads) -> bool {
         let mut g = lock(&self.inner);
         while g.bytes > 0 && g.bytes + bytes > limit {
-            if stop.stopped() || g.closed {
+            if threads.stopped() || g.closed {
                 return false;
             }
             g = self
@@ -140,10 +140,10 @@ impl<T> Scheduler<T> {
     }
 
     /// Wait for the next item to become due. None when closed and drained, or stopped.
-    pub fn pop(&self, stop: &Stop) -> Option<Due<T>> {
+    pub fn pop(&self, threads: &Threads) -> Option<Due<T>> {
         let mut g = lock(&self.inner);
         loop {
-            if stop.stopped() {
+            if threads.stopped() {
                 return None;
             }
             let now = Instant::now();

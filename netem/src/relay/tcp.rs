@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::sched::Scheduler;
-use super::{Admit, Dir, Link, Stop};
+use super::{Admit, Dir, Link, Threads};
 
 /// Segment size used to pace a rate-limited stream (a typical TCP MSS).
 const SEGMENT: usize = 1448;
@@ -19,17 +19,17 @@ const BATCH: usize = 256 * 1024;
 pub(crate) fn spawn(
     link: Arc<Link>,
     listener: TcpListener,
-    stop: Arc<Stop>,
+    threads: Arc<Threads>,
 ) -> std::io::Result<()> {
-    let st = stop.clone();
-    stop.spawn(format!("netem-accept-{}", link.name), move || {
+    let st = threads.clone();
+    threads.spawn(format!("netem-accept-{}", link.name), move || {
         accept_loop(link, listener, st)
     })
 }
 
-fn accept_loop(link: Arc<Link>, listener: TcpListener, stop: Arc<Stop>) {
+fn accept_loop(link: Arc<Link>, listener: TcpListener, threads: Arc<Threads>) {
     for conn in listener.incoming() {
-        if stop.stopped() {
+        if threads.stopped() {
             return;
         }
         let client = match conn {
@@ -40,15 +40,15 @@ fn accept_loop(link: Arc<Link>, listener: TcpListener, stop: Arc<Stop>) {
                 continue;
             }
         };
-        let (l, s) = (link.clone(), stop.clone());
+        let (l, s) = (link.clone(), threads.clone());
         let name = format!("netem-conn-{}", link.name);
-        if let Err(e) = stop.spawn(name, move || connection(l, client, s)) {
+        if let Err(e) = threads.spawn(name, move || connection(l, client, s)) {
             tracing::error!(link = %link.name, "cannot spawn connection thread: {e}");
         }
     }
 }
 
-fn connection(link: Arc<Link>, client: TcpStream, stop: Arc<Stop>) {
+fn connection(link: Arc<Link>, client: TcpStream, threads: Arc<Threads>) {
     let upstream = match TcpStream::connect_timeout(&link.upstream, Duration::from_secs(3)) {
         Ok(u) => u,
         Err(e) => {
@@ -73,31 +73,37 @@ fn connection(link: Arc<Link>, client: TcpStream, stop: Arc<Stop>) {
             return;
         }
     };
-    let id = stop.register(vec![c_reg, u_reg]);
+    let id = threads.register(vec![c_reg, u_reg]);
     let peer = client.peer_addr().ok();
     tracing::debug!(link = %link.name, ?peer, "connection open");
-    let (l, s) = (link.clone(), stop.clone());
-    let fwd = stop.spawn(format!("netem-fwd-{}", link.name), move || {
+    let (l, s) = (link.clone(), threads.clone());
+    let fwd = threads.spawn(format!("netem-fwd-{}", link.name), move || {
         pump(l, Dir::Forward, c_read, u_write, s)
     });
     if let Err(e) = fwd {
         tracing::error!("cannot spawn pump thread: {e}");
     } else {
-        pump(link.clone(), Dir::Reverse, upstream, client, stop.clone());
+        pump(
+            link.clone(),
+            Dir::Reverse,
+            upstream,
+            client,
+            threads.clone(),
+        );
     }
-    stop.unregister(id);
+    threads.unregister(id);
     tracing::debug!(link = %link.name, ?peer, "connection closed");
 }
 
 /// Read from `from`, impair, and write to `to` (one direction of one connection).
-fn pump(link: Arc<Link>, dir: Dir, mut from: TcpStream, to: TcpStream, stop: Arc<Stop>) {
+fn pump(link: Arc<Link>, dir: Dir, mut from: TcpStream, to: TcpStream, threads: Arc<Threads>) {
     let sched: Arc<Scheduler<Vec<u8>>> = Arc::new(Scheduler::new());
     let writer = {
-        let (sched, link, stop) = (sched.clone(), link.clone(), stop.clone());
+        let (sched, link, threads) = (sched.clone(), link.clone(), threads.clone());
         let reader_side = from.try_clone().ok();
         let name = format!("netem-w-{}-{}", link.name, dir.as_str());
-        stop.clone().spawn_joinable(name, move || {
-            write_loop(&link, dir, &sched, to, reader_side, &stop)
+        threads.clone().spawn_joinable(name, move || {
+            write_loop(&link, dir, &sched, to, reader_side, &threads)
         })
     };
     let writer = match writer {
@@ -110,10 +116,10 @@ fn pump(link: Arc<Link>, dir: Dir, mut from: TcpStream, to: TcpStream, stop: Arc
     let mut buf = vec![0u8; READ_BUF];
     'read: loop {
         let cap = link
-            .rate_limited(dir)
+            .rate_queue_bytes(dir)
             .map_or(READ_BUF, |q| (q as usize).clamp(SEGMENT, READ_BUF));
         let limit = link.limit_bytes(dir) as usize;
-        if !sched.wait_space(cap, limit, &stop) {
+        if !sched.wait_space(cap, limit, &threads) {
             break;
         }
         let n = match from.read(&mut buf[..cap]) {
@@ -121,7 +127,7 @@ fn pump(link: Arc<Link>, dir: Dir, mut from: TcpStream, to: TcpStream, stop: Arc
             Ok(n) => n,
         };
         let mut arrival = Instant::now();
-        let seg = if link.rate_limited(dir).is_some() {
+        let seg = if link.rate_queue_bytes(dir).is_some() {
             SEGMENT
         } else {
             n
@@ -136,7 +142,7 @@ fn pump(link: Arc<Link>, dir: Dir, mut from: TcpStream, to: TcpStream, stop: Arc
                     Admit::Wait { until } => {
                         // Queue full: stop reading (the kernel buffers fill and the
                         // sender's TCP window closes), retry when there is room.
-                        if !stop.sleep_until(until) {
+                        if !threads.sleep_until(until) {
                             break 'read;
                         }
                         arrival = Instant::now();
@@ -156,11 +162,11 @@ fn write_loop(
     sched: &Scheduler<Vec<u8>>,
     mut to: TcpStream,
     from: Option<TcpStream>,
-    stop: &Stop,
+    threads: &Threads,
 ) {
     let mut batch = Vec::new();
     let mut out = Vec::with_capacity(BATCH);
-    while let Some(first) = sched.pop(stop) {
+    while let Some(first) = sched.pop(threads) {
         // Chunks due together (after a delay step, the order rule releases a burst at
         // one instant) leave in one write, not one system call each.
         out.clear();

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::sched::Scheduler;
-use super::{Admit, Dir, Link, Stop, lock};
+use super::{Admit, Dir, Link, Threads, lock};
 
 /// A client mapping is removed after this long without traffic either way.
 const IDLE: Duration = Duration::from_secs(120);
@@ -32,7 +32,11 @@ struct UdpLink {
     rev: Scheduler<Out>,
 }
 
-pub(crate) fn spawn(link: Arc<Link>, sock: UdpSocket, stop: Arc<Stop>) -> std::io::Result<()> {
+pub(crate) fn spawn(
+    link: Arc<Link>,
+    sock: UdpSocket,
+    threads: Arc<Threads>,
+) -> std::io::Result<()> {
     sock.set_read_timeout(Some(POLL))?;
     let u = Arc::new(UdpLink {
         link: link.clone(),
@@ -42,14 +46,14 @@ pub(crate) fn spawn(link: Arc<Link>, sock: UdpSocket, stop: Arc<Stop>) -> std::i
         rev: Scheduler::new(),
     });
     for dir in [Dir::Forward, Dir::Reverse] {
-        let (u, s) = (u.clone(), stop.clone());
-        stop.spawn(
+        let (u, s) = (u.clone(), threads.clone());
+        threads.spawn(
             format!("netem-uw-{}-{}", link.name, dir.as_str()),
             move || write_loop(&u, dir, &s),
         )?;
     }
-    let s = stop.clone();
-    stop.spawn(format!("netem-udp-{}", link.name), move || {
+    let s = threads.clone();
+    threads.spawn(format!("netem-udp-{}", link.name), move || {
         listen_loop(u, s)
     })
 }
@@ -93,7 +97,7 @@ fn unspecified_like(addr: &SocketAddr) -> SocketAddr {
 fn new_client(
     u: &Arc<UdpLink>,
     addr: SocketAddr,
-    stop: &Arc<Stop>,
+    threads: &Arc<Threads>,
 ) -> std::io::Result<Arc<Client>> {
     let sock = UdpSocket::bind(unspecified_like(&u.link.upstream))?;
     sock.connect(u.link.upstream)?;
@@ -102,17 +106,17 @@ fn new_client(
         sock: Arc::new(sock),
         last: Mutex::new(Instant::now()),
     });
-    let (u2, c2, s2) = (u.clone(), c.clone(), stop.clone());
-    stop.spawn(format!("netem-ur-{}", u.link.name), move || {
+    let (u2, c2, s2) = (u.clone(), c.clone(), threads.clone());
+    threads.spawn(format!("netem-ur-{}", u.link.name), move || {
         reply_loop(&u2, addr, &c2, &s2)
     })?;
     tracing::debug!(link = %u.link.name, client = %addr, "udp mapping created");
     Ok(c)
 }
 
-fn listen_loop(u: Arc<UdpLink>, stop: Arc<Stop>) {
+fn listen_loop(u: Arc<UdpLink>, threads: Arc<Threads>) {
     let mut buf = vec![0u8; MAX_DATAGRAM];
-    while !stop.stopped() {
+    while !threads.stopped() {
         let (n, from) = match u.listen.recv_from(&mut buf) {
             Ok(x) => x,
             Err(e)
@@ -132,7 +136,7 @@ fn listen_loop(u: Arc<UdpLink>, stop: Arc<Stop>) {
         let existing = lock(&u.clients).get(&from).cloned();
         let client = match existing {
             Some(c) => c,
-            None => match new_client(&u, from, &stop) {
+            None => match new_client(&u, from, &threads) {
                 Ok(c) => {
                     lock(&u.clients).insert(from, c.clone());
                     c
@@ -151,9 +155,9 @@ fn listen_loop(u: Arc<UdpLink>, stop: Arc<Stop>) {
     u.rev.close();
 }
 
-fn reply_loop(u: &UdpLink, addr: SocketAddr, c: &Client, stop: &Stop) {
+fn reply_loop(u: &UdpLink, addr: SocketAddr, c: &Client, threads: &Threads) {
     let mut buf = vec![0u8; MAX_DATAGRAM];
-    while !stop.stopped() {
+    while !threads.stopped() {
         match c.sock.recv(&mut buf) {
             Ok(n) => {
                 *lock(&c.last) = Instant::now();
@@ -180,9 +184,9 @@ fn reply_loop(u: &UdpLink, addr: SocketAddr, c: &Client, stop: &Stop) {
     }
 }
 
-fn write_loop(u: &UdpLink, dir: Dir, stop: &Stop) {
+fn write_loop(u: &UdpLink, dir: Dir, threads: &Threads) {
     let sched = u.sched(dir);
-    while let Some(due) = sched.pop(stop) {
+    while let Some(due) = sched.pop(threads) {
         let res = match &due.item {
             Out::Upstream(s, d) => s.send(d),
             Out::Client(a, d) => u.listen.send_to(d, a),

@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use netem::delay::DelayProcess;
-use netem::{Proto, Relay, RelayConfig};
+use netem::{ControlServer, Proto, Relay, RelayConfig};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
@@ -81,6 +81,7 @@ impl Round {
 
 pub struct Bench {
     pub relay: Relay,
+    pub control: Option<ControlServer>,
     pub station: zenoh::Session,
     pub vehicle: zenoh::Session,
     pub base: Instant,
@@ -122,12 +123,14 @@ pub async fn bench_scheme(
     let vehicle_addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
     let relay = Relay::start(RelayConfig {
         links: vec![link("z", proto, vehicle_addr, forward, reverse)],
-        control: control.then(|| "127.0.0.1:0".parse().unwrap()),
         log: std::env::var_os("NETEM_TEST_LOG").map(Into::into),
         ..Default::default()
     })
     .unwrap();
-    let relay_addr = relay.listen_addr("z").unwrap();
+    let control = control.then(|| {
+        ControlServer::start("127.0.0.1:0".parse().unwrap(), relay.handle().clone()).unwrap()
+    });
+    let relay_addr = relay.handle().listen_addr("z").unwrap();
     let mut vc = config("peer", &[format!("{scheme}/{vehicle_addr}")], &[]);
     let mut sc = config("client", &[], &[format!("{scheme}/{relay_addr}")]);
     if scheme == "quic" {
@@ -143,6 +146,7 @@ pub async fn bench_scheme(
     let station = zenoh::open(sc).await.unwrap();
     Bench {
         relay,
+        control,
         station,
         vehicle,
         base: Instant::now(),
@@ -298,7 +302,7 @@ pub struct Trips {
 /// The forward and reverse trips of `rounds` through a link whose both directions
 /// run the profile `p` (link seed 1: forward seed 2, reverse 3, see netem::relay).
 pub fn trips(b: &Bench, rounds: &[Round], p: &str) -> (Trips, Trips) {
-    let epoch = b.relay.epoch();
+    let epoch = b.relay.handle().epoch();
     let link_time = |t: Duration| (b.base + t).saturating_duration_since(epoch);
     let spec = super::profile(p).delay;
     let fwd_sent: Vec<Duration> = rounds.iter().map(|r| link_time(r.ping_sent)).collect();
