@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use netem_core::delay::DelaySpec;
-use netem_core::radio::RadioSpec;
+use netem_core::delay::radio::RadioSpec;
 use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Participant;

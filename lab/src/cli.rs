@@ -21,7 +21,7 @@ use anyhow::{Context as _, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use netem_core::delay::DelaySpec;
-use netem_core::radio::RadioSpec;
+use netem_core::delay::radio::RadioSpec;
 use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::metrics::percentile;

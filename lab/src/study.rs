@@ -24,7 +24,7 @@ use std::path::PathBuf;
 use std::str::FromStr;
 
 use netem_core::delay::DelaySpec;
-use netem_core::trace::Trace;
+use netem_core::delay::trace::Trace;
 use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::operator::Cohort;

@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use netem_core::delay::DelaySpec;
-use netem_core::radio::RadioSpec;
+use netem_core::delay::radio::RadioSpec;
 use protocol::ControlMode;
 use ptgc_lab::table::{TableConfig, TableRun, run_table};
 use ptgc_lab::{PredictorSpec, RunConfig, run};

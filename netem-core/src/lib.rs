@@ -7,7 +7,7 @@
 //!
 //! - [`delay`]: delay processes — constant, uniform, normal, pareto-normal
 //!   (correlated through a Gaussian copula that keeps the marginal exact),
-//!   [`radio`] (time-correlated, bounded, with spikes) and [`trace`] (CSV
+//!   [`delay::radio`] (time-correlated, bounded, with spikes) and [`delay::trace`] (CSV
 //!   replay, looping).
 //! - [`loss`]: Bernoulli and Gilbert–Elliott.
 //! - [`rate`]: link capacity and a bounded queue; constant, stepped or a
@@ -24,8 +24,6 @@ pub mod loss;
 pub mod mahimahi;
 pub mod outage;
 pub mod profile;
-pub mod radio;
 pub mod rate;
-pub mod trace;
 
 pub use profile::{Profile, ProfileError, RawProfile};

@@ -42,12 +42,12 @@ use std::time::Duration;
 use serde::Deserialize;
 
 use crate::delay::DelaySpec;
+use crate::delay::radio::RadioSpec;
+use crate::delay::trace::Trace;
 use crate::loss::LossSpec;
 use crate::mahimahi::DeliveryTrace;
 use crate::outage::{Outage, OutageSchedule, PeriodicOutage};
-use crate::radio::RadioSpec;
 use crate::rate::{Capacity, RateSpec, RateStep};
-use crate::trace::Trace;
 
 /// Preset names, as accepted by `preset = "…"` and `--preset`.
 pub const PRESETS: &[&str] = &[

@@ -11,7 +11,7 @@
 //!   **Preset names give the round trip** (as the paper measured loop latency):
 //!   `rtt-0`, `rtt-200`, `rtt-400`, `rtt-600`, `rtt-800`, `rtt-1000` are constant
 //!   0/100/200/300/400/500 ms *each way*; `radio` is 180–550 ms round trip, i.e. each
-//!   direction an independent [`radio`] process within 90–275 ms one-way; `lan` is
+//!   direction an independent [`delay::radio`] process within 90–275 ms one-way; `lan` is
 //!   0.25 ± 0.05 ms each way.
 //! - **TCP** (stream): every chunk read is released at `max(arrival + delay, previous
 //!   release)`, so the byte stream stays in order and nothing is released before an
@@ -119,7 +119,7 @@ pub mod relay;
 pub mod stats;
 
 // The impairment core is its own crate; its modules are netem's too.
-pub use netem_core::{delay, impair, loss, mahimahi, outage, profile, radio, rate, trace};
+pub use netem_core::{delay, impair, loss, mahimahi, outage, profile, rate};
 
 pub use config::{Args, Command, Config, ConfigError};
 pub use control::{ControlError, ControlServer};

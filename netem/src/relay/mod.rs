@@ -75,7 +75,7 @@ pub struct LinkConfig {
     pub name: String,
     /// TCP or UDP.
     pub proto: Proto,
-    /// Where clients connect (port 0 picks a free port; see [`Relay::listen_addr`]).
+    /// Where clients connect (port 0 picks a free port; see [`RelayHandle::listen_addr`]).
     pub listen: SocketAddr,
     /// Where the relay forwards to.
     pub upstream: SocketAddr,

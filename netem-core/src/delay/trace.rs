@@ -11,7 +11,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::delay::DelaySample;
+use super::DelaySample;
 
 /// A parsed trace.
 #[derive(Debug, Clone, PartialEq)]

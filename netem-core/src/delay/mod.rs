@@ -6,14 +6,17 @@
 //! processes (radio, trace) depend only on `t`, so the same seed gives the same delay
 //! at the same instant whatever other packets were asked about.
 
+pub mod radio;
+pub mod trace;
+
 use std::time::Duration;
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 
-use crate::radio::RadioProcess;
-use crate::trace::TraceProcess;
+use radio::RadioProcess;
+use trace::TraceProcess;
 
 /// Validated description of a delay process (one-way, per direction).
 #[derive(Debug, Clone, PartialEq)]
@@ -39,10 +42,10 @@ pub enum DelaySpec {
         jitter: Duration,
         correlation: f64,
     },
-    /// Time-correlated radio latency, see [`crate::radio`].
-    Radio(crate::radio::RadioSpec),
-    /// Replay of a delay/loss trace, see [`crate::trace`].
-    Trace(std::sync::Arc<crate::trace::Trace>),
+    /// Time-correlated radio latency, see [`radio`].
+    Radio(radio::RadioSpec),
+    /// Replay of a delay/loss trace, see [`trace`].
+    Trace(std::sync::Arc<trace::Trace>),
 }
 
 impl DelaySpec {
