@@ -12,9 +12,10 @@
 use predictor::features::{HISTORY_STEPS, STEP_S};
 use predictor::{Kind, Learned};
 use vehicle_control::PlanarState;
-use vehicle_control::aligner::StateSample;
 use vehicle_control::bev::Bev;
-use vehicle_control::predictor::{CommandInput, HistorySample, Horizon, Predictor, PredictorInput};
+use vehicle_control::history::StateSample;
+use vehicle_control::history::{CommandInput, HistorySample, PredictorInput};
+use vehicle_control::predictor::{Horizon, Predictor};
 
 fn main() {
     divan::main();

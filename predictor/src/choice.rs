@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use protocol::Trajectory;
 use vehicle_control::bev::Bev;
-use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor, PredictorInput};
+use vehicle_control::history::PredictorInput;
+use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor};
 
 use crate::{Kind, Learned};
 

@@ -6,7 +6,8 @@
 //! [`PredictorInput`] already is.
 
 use vehicle_control::bev::Bev;
-use vehicle_control::predictor::{Ctra, Horizon, Predictor as _, PredictorInput};
+use vehicle_control::history::PredictorInput;
+use vehicle_control::predictor::{Ctra, Horizon, Predictor as _};
 use vehicle_control::vehicle::VehicleParams;
 
 /// History samples per window: 2 s at 0.1 s, the anchor included (eq. 1).
@@ -196,8 +197,8 @@ pub fn pool(planes: &[&[u8]], size: usize, cells: usize) -> Vec<u8> {
 mod tests {
     use super::*;
     use vehicle_control::PlanarState;
-    use vehicle_control::aligner::StateSample;
-    use vehicle_control::predictor::{CommandInput, HistorySample};
+    use vehicle_control::history::StateSample;
+    use vehicle_control::history::{CommandInput, HistorySample};
 
     pub(crate) fn straight(speed: f64) -> PredictorInput {
         let samples = (0..HISTORY_STEPS)

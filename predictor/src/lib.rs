@@ -26,7 +26,8 @@ use candle_nn::VarBuilder;
 use protocol::{Trajectory, TrajectoryPoint};
 use serde::{Deserialize, Serialize};
 use vehicle_control::bev::Bev;
-use vehicle_control::predictor::{Horizon, PredictError, Predictor, PredictorInput};
+use vehicle_control::history::PredictorInput;
+use vehicle_control::predictor::{Horizon, PredictError, Predictor};
 
 use features::{FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, STEP_S};
 pub use model::{Kind, Model, ModelConfig};

@@ -14,8 +14,8 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use rand::seq::SliceRandom;
 use rand::{RngExt as _, SeedableRng};
 use vehicle_control::PlanarState;
-use vehicle_control::aligner::StateSample;
-use vehicle_control::predictor::{CommandInput, HistorySample, PredictorInput};
+use vehicle_control::history::StateSample;
+use vehicle_control::history::{CommandInput, HistorySample, PredictorInput};
 
 use crate::features::{
     self, BEV_CELLS, FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, SCALE_M, STEP_S,

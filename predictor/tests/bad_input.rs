@@ -13,11 +13,10 @@ use candle_core::{Device, Tensor};
 use predictor::features::{HISTORY_STEPS, STEP_S};
 use predictor::{Card, Fallback, Kind, Learned, LoadError};
 use vehicle_control::PlanarState;
-use vehicle_control::aligner::StateSample;
 use vehicle_control::bev::Bev;
-use vehicle_control::predictor::{
-    CommandInput, Ctra, HistorySample, Horizon, PredictError, Predictor, PredictorInput,
-};
+use vehicle_control::history::StateSample;
+use vehicle_control::history::{CommandInput, HistorySample, PredictorInput};
+use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor};
 use vehicle_control::vehicle::VehicleParams;
 
 /// Turning left at 8 m/s for the last 2 s.

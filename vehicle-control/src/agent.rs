@@ -28,11 +28,13 @@ use rand::{Rng as _, SeedableRng as _};
 
 use crate::PlanarState;
 use crate::aligner::{
-    AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts, StateSample,
+    AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts,
 };
 use crate::bev::Bev;
 use crate::gate::{GateConfig, LeaseChange, SafetyGate};
-use crate::predictor::{CommandInput, Horizon, PredictError, Predictor, PredictorInput};
+use crate::history::StateSample;
+use crate::history::{CommandInput, PredictorInput};
+use crate::predictor::{Horizon, PredictError, Predictor};
 use crate::stanley::{Stanley, StanleyConfig, StanleyError, Tracking, sample};
 use crate::vehicle::{CarState, Controls, VehicleParams};
 

@@ -23,7 +23,7 @@ use std::time::Duration;
 
 use protocol::{Command, Id, VehicleStamp};
 
-use crate::predictor::{CommandInput, HistorySample, PredictorInput};
+use crate::history::{CommandInput, HistorySample, PredictorInput, StateSample};
 use crate::{PlanarState, lerp_state};
 
 /// The furthest a station's seq may move on in one command: 50 s of
@@ -54,15 +54,6 @@ impl Default for AlignerConfig {
             predictor_step: Duration::from_millis(100),
         }
     }
-}
-
-/// One recorded state of the vehicle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StateSample {
-    /// When it was measured, on the vehicle's clock.
-    pub stamp: VehicleStamp,
-    /// The state, in the world frame.
-    pub world: PlanarState,
 }
 
 /// Why a state could not be recorded.

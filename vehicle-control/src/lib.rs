@@ -7,6 +7,8 @@
 //!   t_d = now − echo (vehicle clock only), rejection of stale, duplicated,
 //!   out-of-order and badly echoed commands, the pairing of a command with
 //!   s(t − t_d) and the predictor's input (2 s at 10 Hz).
+//! - [`history`]: the types the aligner builds and the predictors read
+//!   (recorded states, commands, the predictor's input).
 //! - [`predictor`]: the [`predictor::Predictor`] trait and the CTRA baseline.
 //! - [`stanley`]: the Stanley tracker at the preview point w_td (eq. 11–15).
 //! - [`agent`]: the core that puts them together: DC or PTGC behind the
@@ -29,6 +31,7 @@ pub mod agent;
 pub mod aligner;
 pub mod bev;
 pub mod gate;
+pub mod history;
 pub mod predictor;
 pub mod stanley;
 pub mod vehicle;

@@ -12,8 +12,8 @@ use nalgebra::Complex;
 use protocol::{Trajectory, TrajectoryPoint};
 
 use crate::PlanarState;
-use crate::aligner::StateSample;
 use crate::bev::Bev;
+use crate::history::{HistorySample, PredictorInput};
 use crate::vehicle::VehicleParams;
 use road::wrap_angle;
 
@@ -24,39 +24,6 @@ const MAX_HORIZON: Duration = Duration::from_secs(30);
 /// |ω·t| up to which CTRA is evaluated by its power series rather than the
 /// closed form (whose terms cancel as ω → 0).
 const SERIES_LIMIT: f64 = 1.0;
-
-/// The operator's command: steering −1 ..= 1 (positive left), throttle and
-/// brake 0 ..= 1.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CommandInput {
-    /// Normalised steering.
-    pub steering: f64,
-    /// Throttle.
-    pub throttle: f64,
-    /// Brake.
-    pub brake: f64,
-}
-
-/// One step of the predictor's history.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HistorySample {
-    /// Time relative to the anchor, s (≤ 0).
-    pub t: f64,
-    /// The vehicle's state then, in the anchor frame.
-    pub state: PlanarState,
-    /// The command that responded to this state; `None` before the first.
-    pub command: Option<CommandInput>,
-}
-
-/// The predictor's input (eq. 1–2), built by
-/// [`super::aligner::Aligner::predictor_input`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct PredictorInput {
-    /// The anchor s(t − t_d), in the world frame.
-    pub anchor: StateSample,
-    /// Oldest first; the last is the anchor itself (t = 0).
-    pub samples: Vec<HistorySample>,
-}
 
 /// How far ahead and how finely to predict.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -302,6 +269,7 @@ pub fn ctra(start: &PlanarState, turn_rate: f64, accel: f64, t: f64) -> PlanarSt
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::history::{CommandInput, StateSample};
     use protocol::VehicleStamp;
 
     fn state(x: f64, y: f64, yaw: f64, speed: f64) -> PlanarState {

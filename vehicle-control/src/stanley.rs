@@ -39,7 +39,7 @@ use nalgebra::{Point2, Vector2};
 use protocol::{Trajectory, TrajectoryPoint};
 
 use crate::PlanarState;
-use crate::predictor::CommandInput;
+use crate::history::CommandInput;
 use crate::vehicle::{Controls, VehicleParams};
 use road::wrap_angle;
 

@@ -16,8 +16,9 @@ use protocol::{Trajectory, TrajectoryPoint, VehicleStamp};
 
 use road::{Centerline, RoadNetwork, Segment};
 use vehicle_control::PlanarState;
-use vehicle_control::aligner::{Aligner, AlignerConfig, StateSample};
-use vehicle_control::predictor::CommandInput;
+use vehicle_control::aligner::{Aligner, AlignerConfig};
+use vehicle_control::history::CommandInput;
+use vehicle_control::history::StateSample;
 use vehicle_control::stanley::{Longitudinal, Stanley, StanleyConfig};
 use vehicle_control::vehicle::VehicleParams;
 use vehicle_sim::{Sim, SimConfig, SimEvent, VehicleSnapshot};

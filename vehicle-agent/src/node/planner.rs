@@ -153,7 +153,8 @@ mod tests {
     use protocol::{Command, ControlAction, ControlRequest, Echo, Id, StationStamp, VehicleStamp};
     use vehicle_control::PlanarState;
     use vehicle_control::agent::{AgentConfig, AgentCore, Boot};
-    use vehicle_control::predictor::{Ctra, Horizon, PredictorInput};
+    use vehicle_control::history::PredictorInput;
+    use vehicle_control::predictor::{Ctra, Horizon};
     use vehicle_control::vehicle::{CarState, VehicleParams};
 
     /// CTRA that first waits for a go from the test, and says which
