@@ -60,8 +60,8 @@ pub use error::{DecodeError, FieldError};
 pub use id::{Id, IdError};
 pub use messages::{
     CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
-    Guidance, Heartbeat, LeaseToken, MAX_REPORT_ARRIVALS, MAX_VIDEO_PARTS, PartArrival, Point2,
-    Pose2, Pose3, ReplyStatus, Role, SafetyState, Trajectory, TrajectoryPoint, VehicleState,
-    VideoCodec, VideoFrame, VideoRate, VideoReport,
+    Guidance, Heartbeat, LeaseToken, MAX_HORIZON, MAX_REPORT_ARRIVALS, MAX_TRAJECTORY_POINTS,
+    MAX_VIDEO_PARTS, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState, Trajectory,
+    TrajectoryPoint, VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
 };
 pub use time::{StationStamp, VehicleStamp};

@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 use nalgebra::Complex;
-use protocol::{Trajectory, TrajectoryPoint};
+use protocol::{MAX_HORIZON, MAX_TRAJECTORY_POINTS, Trajectory, TrajectoryPoint};
 
 use crate::PlanarState;
 use crate::bev::Bev;
@@ -17,10 +17,6 @@ use crate::history::{HistorySample, PredictorInput};
 use crate::vehicle::VehicleParams;
 use road::wrap_angle;
 
-/// Most points in one trajectory (the wire's limit).
-const MAX_POINTS: usize = 512;
-/// Longest horizon (the wire's limit).
-const MAX_HORIZON: Duration = Duration::from_secs(30);
 /// |ω·t| up to which CTRA is evaluated by its power series rather than the
 /// closed form (whose terms cancel as ω → 0).
 const SERIES_LIMIT: f64 = 1.0;
@@ -66,7 +62,7 @@ impl Horizon {
             return Err(bad);
         }
         let steps = duration.as_nanos().div_ceil(step.as_nanos());
-        if steps >= MAX_POINTS as u128 {
+        if steps >= MAX_TRAJECTORY_POINTS as u128 {
             return Err(bad);
         }
         Ok(Self { duration, step })
