@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use protocol::ControlMode;
 use ptgc_lab::{RunConfig, run};
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 
 fn main() {
     divan::main();

@@ -9,7 +9,7 @@ use netem_core::delay::DelaySpec;
 use netem_core::delay::radio::RadioSpec;
 use protocol::ControlMode;
 use road::RoadNetwork;
-use station_core::operator::Participant;
+use station_core::cohort::Participant;
 
 use crate::{LabError, PredictorSpec, RunConfig, RunResult, run};
 
@@ -155,7 +155,7 @@ pub fn available_threads() -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use station_core::operator::Cohort;
+    use station_core::cohort::Cohort;
 
     #[test]
     fn results_come_in_the_jobs_order_whatever_the_threads() {

@@ -29,8 +29,8 @@ use rand::rngs::StdRng;
 use rand::{RngExt as _, SeedableRng as _};
 use road::RoadNetwork;
 use serde::Serialize;
+use station_core::cohort::{Cohort, Participant};
 use station_core::metrics::LapMetrics;
-use station_core::operator::{Cohort, Participant};
 
 use crate::batch::{Delay, Job, run_batch};
 use crate::{LabError, PredictorSpec};

@@ -24,8 +24,8 @@ use netem_core::delay::DelaySpec;
 use netem_core::delay::radio::RadioSpec;
 use protocol::ControlMode;
 use road::RoadNetwork;
+use station_core::cohort::Cohort;
 use station_core::metrics::percentile;
-use station_core::operator::Cohort;
 
 use crate::batch::available_threads;
 use crate::calibrate::{self, Calibration, CalibrationConfig, Evaluation};

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 
 use protocol::ControlMode;
 use road::RoadNetwork;
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 
 use crate::batch::{Delay, Job, run_batch};
 use crate::stats::{self, Metric, RunRow, valid_spread};

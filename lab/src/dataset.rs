@@ -24,7 +24,7 @@ use protocol::ControlMode;
 use rand::rngs::StdRng;
 use rand::{RngExt as _, SeedableRng};
 use road::generate::{self, Kind};
-use station_core::operator::{Cohort, Participant};
+use station_core::cohort::{Cohort, Participant};
 
 use crate::batch::par_map;
 use crate::{Captured, LabError, RunConfig, run_capturing};

@@ -253,7 +253,7 @@ pub struct DiagnoseConfig {
     /// The road.
     pub network: road::RoadNetwork,
     /// Who drives.
-    pub participants: Vec<station_core::operator::Participant>,
+    pub participants: Vec<station_core::cohort::Participant>,
     /// Loop delays (round trip), ms.
     pub levels_ms: Vec<u64>,
     /// PTGC's predictors, with their names.
@@ -289,18 +289,18 @@ pub fn diagnose(
     config: &DiagnoseConfig,
     done: &(dyn Fn() + Sync),
 ) -> Result<Vec<DiagnosisRow>, LabError> {
-    let cells: Vec<(u64, &station_core::operator::Participant)> = config
+    let cells: Vec<(u64, &station_core::cohort::Participant)> = config
         .levels_ms
         .iter()
         .flat_map(|&ms| config.participants.iter().map(move |p| (ms, p)))
         .collect();
-    let lap = |ms: u64, p: &station_core::operator::Participant, mode, predictor| RunConfig {
+    let lap = |ms: u64, p: &station_core::cohort::Participant, mode, predictor| RunConfig {
         network: config.network.clone(),
         seed: config.seed,
         predictor,
         ..RunConfig::paper(mode, std::time::Duration::from_millis(ms), p.clone())
     };
-    let per_cell = |&(ms, p): &(u64, &station_core::operator::Participant)| {
+    let per_cell = |&(ms, p): &(u64, &station_core::cohort::Participant)| {
         use protocol::ControlMode::{Dc, Ptgc};
         let dc = lap(ms, p, Dc, crate::PredictorSpec::Ctra);
         let (result, log, arrivals) = run_logged(&dc)?;

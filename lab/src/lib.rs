@@ -40,8 +40,9 @@ use protocol::{
     VehicleState,
 };
 use road::{Centerline, RoadNetwork};
+use station_core::cohort::Participant;
 use station_core::metrics::{LapMetrics, LapRecorder, Sample};
-use station_core::operator::{KnownCar, Participant, SimulatedOperator};
+use station_core::operator::{KnownCar, SimulatedOperator};
 use station_core::station::{Buttons, StationCore};
 use vehicle_control::PlanarState;
 use vehicle_control::agent::{Accepted, AgentConfig, AgentCore, Boot, Stitching};

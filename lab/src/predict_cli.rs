@@ -20,7 +20,7 @@ use predictor::model::{Kind, ModelConfig};
 use predictor::train::{Predictions, TrainConfig, Trainer, Windows, ade_fde, predict_all};
 use predictor::{Card, Learned};
 use protocol::ControlMode;
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 use vehicle_control::predictor::{Ctra, Horizon, Predictor};
 use vehicle_sim::SimConfig;
 

@@ -27,7 +27,7 @@ use netem_core::delay::DelaySpec;
 use netem_core::delay::trace::Trace;
 use protocol::ControlMode;
 use road::RoadNetwork;
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 use station_core::study::shuffled;
 
 use crate::batch::{Delay, Job, run_batch};

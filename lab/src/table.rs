@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 
 use protocol::ControlMode;
 use road::RoadNetwork;
+use station_core::cohort::Cohort;
 use station_core::metrics::{Invalid, LapMetrics};
-use station_core::operator::Cohort;
 
 use crate::batch::{Delay, Job, run_batch};
 use crate::{LabError, PredictorSpec, RunResult};

@@ -13,7 +13,7 @@ use protocol::ControlMode;
 use rand::SeedableRng as _;
 use rand::rngs::StdRng;
 use road::RoadNetwork;
-use station_core::operator::{Cohort, Participant};
+use station_core::cohort::{Cohort, Participant};
 
 use crate::batch::par_map;
 use crate::dataset::sample_operator;

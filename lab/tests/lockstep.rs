@@ -11,7 +11,7 @@ use protocol::ControlMode;
 use ptgc_lab::table::{TableConfig, TableRun, run_table};
 use ptgc_lab::{PredictorSpec, RunConfig, run};
 use road::RoadNetwork;
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 
 fn constant(ms: u64) -> DelaySpec {
     DelaySpec::Constant {

@@ -15,7 +15,7 @@ use predictor::{Kind, Learned};
 use protocol::ControlMode;
 use ptgc_lab::dataset::{DatasetConfig, Drivers, Lap, lap_windows};
 use ptgc_lab::predict_cli::{ctra_predictions, errors};
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 
 #[test]
 fn shipped_mc_beats_ctra_at_one_second_on_unseen_roads_and_operators() {

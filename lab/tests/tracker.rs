@@ -18,7 +18,7 @@ use std::time::Duration;
 use protocol::ControlMode;
 use ptgc_lab::diagnose::{Effort, read_arrivals, replay};
 use ptgc_lab::{RunConfig, run};
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 
 /// The replay's road-wheel SE measured with the shipped tracker (k 0.25,
 /// k_yaw 1.2 s), degrees (DC's replay of the same commands: 4.079°).

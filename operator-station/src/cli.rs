@@ -14,8 +14,8 @@ use anyhow::{Context as _, bail};
 use clap::{Args, Parser, Subcommand};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
+use station_core::cohort::{Cohort, Participant};
 use station_core::metrics::percentile;
-use station_core::operator::{Cohort, Participant};
 use station_core::station::EchoSource;
 
 use crate::input::mapping::Mapping;

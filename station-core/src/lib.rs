@@ -5,8 +5,9 @@
 //! - [`station`]: the station core: the newest vehicle state on the screen,
 //!   commands that echo its stamp, control requests;
 //! - [`operator`]: the simulated operator (two-point visual model with
-//!   reaction time, neuromuscular lag, motor noise and a speed policy) and
-//!   its cohorts of participants;
+//!   reaction time, neuromuscular lag, motor noise and a speed policy);
+//! - [`cohort`]: its participants' parameters, each with its range, and the
+//!   cohort file that holds them;
 //! - [`lag`]: how late the car answers the operator's own actions, as the
 //!   operator learns it (a bank of internal models over candidate lags);
 //! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules;
@@ -14,6 +15,7 @@
 //! - [`study`]: the study's design, the same for a simulated cohort and for
 //!   people: the tasks and each participant's shuffled order.
 
+pub mod cohort;
 pub mod lag;
 pub mod metrics;
 pub mod operator;

@@ -21,8 +21,8 @@ use operator_station::session::{self, Driver, SessionOptions};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
 use ptgc_tests::{LINK, free_port, relay};
+use station_core::cohort::Cohort;
 use station_core::metrics::percentile;
-use station_core::operator::Cohort;
 use station_core::station::EchoSource;
 use vehicle_agent::node::{self, NodeOptions};
 

@@ -20,7 +20,7 @@ use netem::{LinkConfig, Proto, RawProfile, Relay, RelayConfig};
 use operator_station::session::{Driver, SessionOptions};
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 use station_core::station::EchoSource;
 use vehicle_agent::node::{self, NodeOptions, NodeSummary};
 

@@ -19,7 +19,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use road::RoadNetwork;
 use serde_json::Value;
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 
 /// Every number agrees to this, relative to the value: a P of 1e-17 must
 /// match to 1e-23, not merely be below 1e-6 too. (They agree to ~1e-13.)

@@ -40,8 +40,9 @@ use protocol::{
 };
 use recording::live::{LiveError, LiveServer};
 use recording::{RecordError, Recording, RecordingSummary};
+use station_core::cohort::Participant;
 use station_core::metrics::{LapMetrics, LapRecorder};
-use station_core::operator::{KnownCar, Participant, SimulatedOperator};
+use station_core::operator::{KnownCar, SimulatedOperator};
 use station_core::station::{Buttons, EchoSource, StateOutcome, StationCore};
 
 use crate::input::replay::ReplayError;

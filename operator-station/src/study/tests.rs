@@ -2,7 +2,7 @@ use std::time::Duration;
 
 use protocol::session::Endpoints;
 use protocol::{ControlMode, Id};
-use station_core::operator::Cohort;
+use station_core::cohort::Cohort;
 use station_core::station::EchoSource;
 
 use super::*;
