@@ -147,6 +147,11 @@ impl VehicleKeys {
     pub fn alive(&self) -> String {
         format!("{}/alive", self.prefix)
     }
+
+    /// Every key of the vehicle (a key expression, for access control).
+    pub fn all(&self) -> String {
+        format!("{}/**", self.prefix)
+    }
 }
 
 /// A station's liveliness token: `teleop/station/<id>/alive`.
@@ -154,9 +159,22 @@ pub fn station_alive(station: &Id) -> String {
     format!("{ROOT}/station/{station}/alive")
 }
 
+/// Every station's keys: `teleop/station/**` (a key expression, for access
+/// control).
+pub fn all_stations() -> String {
+    format!("{ROOT}/station/**")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn access_control_covers_the_vehicle_s_keys_and_every_station_s() {
+        let keys = VehicleKeys::new(&Id::new("car1").unwrap());
+        assert_eq!(keys.all(), "teleop/car1/**");
+        assert_eq!(all_stations(), "teleop/station/**");
+    }
 
     #[test]
     fn builds_the_keys_of_the_design() {

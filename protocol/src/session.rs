@@ -216,7 +216,7 @@ pub fn vehicle_access_control(
                 "put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query",
             ],
-            "key_exprs": [format!("teleop/{vehicle}/**"), "teleop/station/**".to_owned()],
+            "key_exprs": [crate::keys::VehicleKeys::new(vehicle).all(), crate::keys::all_stations()],
         }],
         "subjects": [{ "id": "stations", "cert_common_names": stations }],
         "policies": [{ "rules": ["drive"], "subjects": ["stations"] }],
@@ -239,6 +239,53 @@ pub fn publisher(
         .congestion_control(qos.congestion.into())
         .express(qos.express)
         .wait()
+}
+
+/// Zenoh refused: a session did not open, or a declaration on it failed.
+#[derive(Debug, thiserror::Error)]
+#[error("zenoh: {0}")]
+pub struct ZenohError(zenoh::Error);
+
+impl From<zenoh::Error> for ZenohError {
+    fn from(e: zenoh::Error) -> Self {
+        Self(e)
+    }
+}
+
+/// A Zenoh session opened for one vehicle's keys: what the vehicle's links
+/// and a station's stand on.
+pub struct VehicleSession {
+    /// The session.
+    pub session: zenoh::Session,
+    /// The vehicle's keys.
+    pub keys: crate::keys::VehicleKeys,
+}
+
+impl std::fmt::Debug for VehicleSession {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VehicleSession")
+            .field("keys", &self.keys)
+            .finish_non_exhaustive()
+    }
+}
+
+impl VehicleSession {
+    /// Opens a session with `config` for `vehicle`'s keys.
+    pub fn open(config: zenoh::Config, vehicle: &crate::Id) -> Result<Self, ZenohError> {
+        use zenoh::Wait as _;
+        Ok(Self {
+            session: zenoh::open(config).wait()?,
+            keys: crate::keys::VehicleKeys::new(vehicle),
+        })
+    }
+
+    /// Closes the session, with a warning where it did not close cleanly.
+    pub fn close(self) {
+        use zenoh::Wait as _;
+        if let Err(e) = self.session.close().wait() {
+            tracing::warn!("zenoh session did not close cleanly: {e}");
+        }
+    }
 }
 
 fn set(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), SessionError> {

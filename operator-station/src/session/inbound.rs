@@ -30,7 +30,7 @@ impl Session<'_> {
             }
         };
         self.recording
-            .state(&self.links.keys.state(), bytes, &state);
+            .state(&self.links.keys().state(), bytes, &state);
         let anchor = (state.stamp, state.world_from_vehicle);
         let sample = self.road.sample(&state);
         let (seq, speed) = (state.seq, state.speed);
@@ -143,7 +143,7 @@ impl Session<'_> {
                 return;
             }
         };
-        self.recording.message(&self.links.keys.control(), &bytes);
+        self.recording.message(&self.links.keys().control(), &bytes);
         self.station.on_reply(&reply);
         let Driving::Person(person) = &mut self.driver else {
             return;
@@ -172,7 +172,7 @@ impl Session<'_> {
                         .find(|(stamp, _)| *stamp == g.anchor)
                         .map(|(_, p)| *p);
                     self.recording.guidance(
-                        &self.links.keys.guidance(),
+                        &self.links.keys().guidance(),
                         &bytes,
                         &g,
                         anchor.as_ref(),

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use protocol::Id;
 use protocol::keys::{Channel, VehicleKeys};
-use protocol::session::{Endpoints, publisher};
+use protocol::session::{Endpoints, VehicleSession, ZenohError, publisher};
 use zenoh::Wait as _;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -28,23 +28,15 @@ pub(crate) enum Inbound {
 }
 
 /// The open session and what the station declared on it.
+#[derive(Debug)]
 pub(crate) struct Links {
-    session: zenoh::Session,
-    pub(crate) keys: VehicleKeys,
+    link: VehicleSession,
     states: Subscriber<()>,
     guidance: Subscriber<FifoChannelHandler<Sample>>,
     video: Subscriber<()>,
     commands: Publisher<'static>,
     /// Video reports, by camera key.
     reports: Vec<(String, Publisher<'static>)>,
-}
-
-impl std::fmt::Debug for Links {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Links")
-            .field("keys", &self.keys)
-            .finish_non_exhaustive()
-    }
 }
 
 impl Links {
@@ -56,8 +48,17 @@ impl Links {
         inbox: Sender<Inbound>,
         video: Sender<VideoSample>,
     ) -> Result<Self, StationError> {
-        let session = zenoh::open(endpoints.config()?).wait()?;
-        let keys = VehicleKeys::new(vehicle_id);
+        let link = VehicleSession::open(endpoints.config()?, vehicle_id)?;
+        Ok(Self::declare(link, inbox, video)?)
+    }
+
+    /// Declares the station's subscribers and publishers on `link`.
+    fn declare(
+        link: VehicleSession,
+        inbox: Sender<Inbound>,
+        video: Sender<VideoSample>,
+    ) -> Result<Self, ZenohError> {
+        let (session, keys) = (&link.session, &link.keys);
         let states = session
             .declare_subscriber(keys.state())
             .callback(move |sample| {
@@ -76,18 +77,22 @@ impl Links {
             .wait()?;
         Ok(Self {
             guidance: session.declare_subscriber(keys.guidance()).wait()?,
-            commands: publisher(&session, keys.command(), Channel::Command)?,
+            commands: publisher(session, keys.command(), Channel::Command)?,
             states,
             video,
             reports: Vec::new(),
-            session,
-            keys,
+            link,
         })
+    }
+
+    /// The vehicle's keys.
+    pub(crate) fn keys(&self) -> &VehicleKeys {
+        &self.link.keys
     }
 
     /// The session, for the control client's queries.
     pub(crate) fn session(&self) -> zenoh::Session {
-        self.session.clone()
+        self.link.session.clone()
     }
 
     /// A guidance sample that is waiting, if any.
@@ -105,7 +110,7 @@ impl Links {
     pub(crate) fn put_video_report(&mut self, key: &str, bytes: Vec<u8>) -> bool {
         let index = match self.reports.iter().position(|(k, _)| k == key) {
             Some(i) => i,
-            None => match publisher(&self.session, key.to_owned(), Channel::VideoReport) {
+            None => match publisher(&self.link.session, key.to_owned(), Channel::VideoReport) {
                 Ok(p) => {
                     self.reports.push((key.to_owned(), p));
                     self.reports.len() - 1
@@ -126,7 +131,7 @@ impl Links {
             tracing::warn!("video subscriber: {e}");
         }
         Closing {
-            session: self.session,
+            link: self.link,
             states: self.states,
         }
     }
@@ -134,7 +139,7 @@ impl Links {
 
 /// A session whose video has stopped.
 pub(crate) struct Closing {
-    session: zenoh::Session,
+    link: VehicleSession,
     states: Subscriber<()>,
 }
 
@@ -144,8 +149,6 @@ impl Closing {
         if let Err(e) = self.states.undeclare().wait() {
             tracing::warn!("state subscriber: {e}");
         }
-        if let Err(e) = self.session.close().wait() {
-            tracing::warn!("zenoh session did not close cleanly: {e}");
-        }
+        self.link.close();
     }
 }

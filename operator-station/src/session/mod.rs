@@ -198,7 +198,7 @@ impl<'a> Session<'a> {
             .echoing(options.echo);
         let control = ControlClient::new(
             links.session(),
-            links.keys.control(),
+            links.keys().control(),
             &station,
             options.mode,
             key_frames,

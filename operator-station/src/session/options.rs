@@ -4,7 +4,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use protocol::session::{Endpoints, SessionError};
+use protocol::session::{Endpoints, SessionError, ZenohError};
 use protocol::{ControlMode, Id};
 use recording::RecordError;
 use recording::live::LiveError;
@@ -98,8 +98,8 @@ pub enum StationError {
     #[error(transparent)]
     Session(#[from] SessionError),
     /// Zenoh could not be opened or refused a declaration.
-    #[error("zenoh: {0}")]
-    Zenoh(zenoh::Error),
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
     /// The recording could not be created.
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -123,10 +123,4 @@ pub enum StationError {
     /// The live view could not start.
     #[error(transparent)]
     Live(#[from] LiveError),
-}
-
-impl From<zenoh::Error> for StationError {
-    fn from(e: zenoh::Error) -> Self {
-        Self::Zenoh(e)
-    }
 }

@@ -38,7 +38,7 @@ impl Session<'_> {
         let command = self.station.command(&input, now, buttons);
         match command.encode() {
             Ok(bytes) => {
-                self.recording.message(&self.links.keys.command(), &bytes);
+                self.recording.message(&self.links.keys().command(), &bytes);
                 if self.links.put_command(bytes) {
                     self.summary.commands += 1;
                     if let Driving::Person(person) = &mut self.driver {
@@ -51,7 +51,7 @@ impl Session<'_> {
     }
     /// Tells the vehicle when its video's parts arrived.
     pub(super) fn report_video(&mut self, arrivals: Arrivals) {
-        let key = self.links.keys.video_report(&arrivals.camera_id);
+        let key = self.links.keys().video_report(&arrivals.camera_id);
         let report = self
             .station
             .video_report(arrivals.camera_id, arrivals.arrivals);

@@ -36,7 +36,7 @@ impl Node {
                         Ok(command) => {
                             // At its arrival, as the core takes it.
                             self.recording.message_at(
-                                &self.links.keys.command(),
+                                &self.links.keys().command(),
                                 self.clock.wall(at),
                                 &bytes,
                             );
@@ -123,7 +123,7 @@ impl Node {
             Ok(request) => {
                 // At the step that answers it, as the core takes it.
                 self.recording.message_at(
-                    &self.links.keys.control(),
+                    &self.links.keys().control(),
                     self.clock.wall_of(now),
                     &payload,
                 );
@@ -151,7 +151,7 @@ impl Node {
     }
 
     fn reply(&mut self, query: &Query, reply: &ControlReply, now: VehicleStamp) {
-        let key = self.links.keys.control();
+        let key = self.links.keys().control();
         match reply.encode() {
             Ok(bytes) => {
                 self.recording

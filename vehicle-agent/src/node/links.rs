@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use protocol::Id;
 use protocol::keys::{Channel, VehicleKeys};
-use protocol::session::{publisher, vehicle_access_control};
+use protocol::session::{VehicleSession, ZenohError, publisher, vehicle_access_control};
 use zenoh::Wait as _;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -21,6 +21,7 @@ use super::{NodeError, NodeOptions};
 /// What reaches the vehicle from stations, in the order it arrived: a
 /// command and a control request are taken in that order, so a release
 /// that arrives after a command is never handled before it.
+#[derive(Debug)]
 pub(crate) enum Inbound {
     /// A command sample and when it arrived.
     Command(Instant, Sample),
@@ -31,9 +32,9 @@ pub(crate) enum Inbound {
 }
 
 /// The open session and what the vehicle declared on it.
+#[derive(Debug)]
 pub(crate) struct Links {
-    session: zenoh::Session,
-    pub(crate) keys: VehicleKeys,
+    link: VehicleSession,
     /// The camera whose frames go out, and their key.
     pub(crate) camera_id: Id,
     pub(crate) video_key: String,
@@ -53,14 +54,6 @@ pub(crate) struct Links {
     _alive: LivelinessToken,
 }
 
-impl std::fmt::Debug for Links {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Links")
-            .field("keys", &self.keys)
-            .finish_non_exhaustive()
-    }
-}
-
 impl Links {
     /// Opens the session on the options' endpoints (in the secure mode with
     /// access for the options' stations only) and declares everything for
@@ -71,11 +64,18 @@ impl Links {
         if options.endpoints.secure.is_some() {
             vehicle_access_control(&mut config, vehicle_id, &options.stations)?;
         }
-        let session = zenoh::open(config).wait()?;
-        let keys = VehicleKeys::new(vehicle_id);
+        Ok(Self::declare(
+            VehicleSession::open(config, vehicle_id)?,
+            camera_id,
+        )?)
+    }
+
+    /// Declares everything for the vehicle on `link` (video on `camera_id`).
+    fn declare(link: VehicleSession, camera_id: &Id) -> Result<Self, ZenohError> {
+        let (session, keys) = (&link.session, &link.keys);
         let video_key = keys.video(camera_id);
         let video_report_key = keys.video_report(camera_id);
-        let video = publisher(&session, video_key.clone(), Channel::Video)?;
+        let video = publisher(session, video_key.clone(), Channel::Video)?;
         let video_watched = Arc::new(AtomicBool::new(false));
         let watched = video_watched.clone();
         video
@@ -106,13 +106,12 @@ impl Links {
                 })
                 .wait()?,
             inbound,
-            state: publisher(&session, keys.state(), Channel::State)?,
-            guidance: publisher(&session, keys.guidance(), Channel::Guidance)?,
+            state: publisher(session, keys.state(), Channel::State)?,
+            guidance: publisher(session, keys.guidance(), Channel::Guidance)?,
             video,
             video_watched,
             _alive: session.liveliness().declare_token(keys.alive()).wait()?,
-            session,
-            keys,
+            link,
             camera_id: camera_id.clone(),
             video_report_key,
             video_key,
@@ -160,10 +159,13 @@ impl Links {
         self.video.put(bytes).wait().is_ok()
     }
 
+    /// The vehicle's keys.
+    pub(crate) fn keys(&self) -> &VehicleKeys {
+        &self.link.keys
+    }
+
     /// Closes the session.
     pub(crate) fn close(self) {
-        if let Err(e) = self.session.close().wait() {
-            tracing::warn!("zenoh session did not close cleanly: {e}");
-        }
+        self.link.close();
     }
 }

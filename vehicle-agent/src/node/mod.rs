@@ -32,7 +32,7 @@ use camera::stream::{CameraStream, StreamError, StreamSettings};
 use nalgebra::Point2;
 use predictor::{Choice, Fallback, FallbackNotices, Learned};
 use protocol::refusals::Refusals;
-use protocol::session::{Endpoints, SessionError};
+use protocol::session::{Endpoints, SessionError, ZenohError};
 use protocol::{ControlMode, Id, SafetyState, VehicleStamp};
 use recording::live::{LiveError, LiveServer};
 use recording::{RecordError, Recording, RecordingSummary};
@@ -171,8 +171,8 @@ pub enum NodeError {
     #[error(transparent)]
     Session(#[from] SessionError),
     /// Zenoh could not be opened or refused a declaration.
-    #[error("zenoh: {0}")]
-    Zenoh(zenoh::Error),
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
     /// The recording could not be created.
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -194,12 +194,6 @@ pub enum NodeError {
     /// The planning thread could not be started.
     #[error("cannot start the planning thread: {0}")]
     Planner(std::io::Error),
-}
-
-impl From<zenoh::Error> for NodeError {
-    fn from(e: zenoh::Error) -> Self {
-        Self::Zenoh(e)
-    }
 }
 
 /// What the agent did.
@@ -404,7 +398,7 @@ impl Node {
             "vehicle {}: up, {:?}, keys {}, {:?} scheduling",
             options.vehicle_id,
             options.mode,
-            links.keys.state(),
+            links.keys().state(),
             resolved.scheduling
         );
         let start = Instant::now();

@@ -23,7 +23,7 @@ impl Node {
         match state.encode() {
             Ok(bytes) => {
                 self.recording
-                    .state(&self.links.keys.state(), &bytes, &state);
+                    .state(&self.links.keys().state(), &bytes, &state);
                 self.video
                     .other_sent(self.clock.since_start(Instant::now()), bytes.len());
                 if self.links.put_state(bytes) {
@@ -47,7 +47,7 @@ impl Node {
                     yaw: a.yaw,
                 });
                 self.recording.guidance(
-                    &self.links.keys.guidance(),
+                    &self.links.keys().guidance(),
                     &bytes,
                     &guidance,
                     world_from_anchor.as_ref(),
