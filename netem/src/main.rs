@@ -3,12 +3,7 @@
 use clap::Parser;
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    process::init_logging();
     let args = netem::Args::parse();
     if let Some(netem::Command::TraceGen(g)) = &args.command {
         netem::mahimahi::write_generated(&g.spec(), g.out.as_deref())?;

@@ -199,10 +199,7 @@ pub enum Outcome {
 
 /// Runs what the flags ask for.
 pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-        .context("cannot handle Ctrl-C")?;
+    let stop = process::stop_on_signal().context("cannot handle Ctrl-C")?;
     match cli.command {
         Some(Command::Study(args)) => study(args, &stop),
         None => drive(cli.drive, &stop),
@@ -323,15 +320,6 @@ fn print_window_report(report: &WindowReport) {
     line("frame interval", &report.frame_interval_ms);
     line("video arrival to screen", &report.video_to_screen_ms);
     line("input to command on the wire", &report.input_to_command_ms);
-}
-
-/// Logs to standard error, at `info` (Zenoh's own at `warn`) unless
-/// `RUST_LOG` says otherwise.
-pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    let log = tracing_subscriber::fmt().with_env_filter(filter);
-    log.with_writer(std::io::stderr).with_target(false).init();
 }
 
 /// A session without a time limit still ends some day.

@@ -17,8 +17,6 @@
 //! - [`relay`]: the netem relay's HTTP control, as the study sets it;
 //! - [`cli`]: the flags and the summary.
 
-use std::sync::{Mutex, MutexGuard, PoisonError};
-
 pub mod cli;
 pub mod input;
 pub mod relay;
@@ -27,8 +25,4 @@ pub mod study;
 pub mod video;
 pub mod window;
 
-/// Locks `mutex`, whatever a panicking holder left (what the station's
-/// threads share are plain values, whole after any write).
-pub(crate) fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
-    mutex.lock().unwrap_or_else(PoisonError::into_inner)
-}
+pub(crate) use process::lock;

@@ -8,7 +8,7 @@ use operator_station::cli::{self, Cli, Outcome};
 
 fn main() -> ExitCode {
     let flags = Cli::parse();
-    cli::init_logging();
+    process::init_logging();
     match cli::run(flags) {
         Ok(Outcome::Completed) => ExitCode::SUCCESS,
         Ok(Outcome::Incomplete) => ExitCode::FAILURE,

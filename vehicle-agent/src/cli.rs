@@ -7,8 +7,6 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
@@ -126,7 +124,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => {
             let options = node_options(*args).context("vehicle-agent run")?;
-            let stop = stop_on_signal().context("vehicle-agent run")?;
+            let stop = process::stop_on_signal().context("cannot handle Ctrl-C")?;
             let summary = node::run(&options, &stop).context("vehicle-agent run")?;
             print_node_summary(&summary);
         }
@@ -137,24 +135,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-/// Logs to standard error, at `info` (Zenoh's own at `warn`) unless
-/// `RUST_LOG` says otherwise.
-pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    let log = tracing_subscriber::fmt().with_env_filter(filter);
-    log.with_writer(std::io::stderr).with_target(false).init();
-}
-
-/// A flag set on Ctrl-C and SIGTERM.
-fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-        .context("cannot handle Ctrl-C")?;
-    Ok(stop)
 }
 
 fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {

@@ -7,7 +7,7 @@ use vehicle_agent::cli::{self, Cli};
 
 fn main() -> ExitCode {
     let flags = Cli::parse();
-    cli::init_logging();
+    process::init_logging();
     match cli::run(flags) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -16,10 +16,11 @@ use std::collections::HashMap;
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use process::lock;
 use serde::Serialize;
 
 use crate::impair::{Impairment, Transport, Verdict};
@@ -162,12 +163,6 @@ impl std::fmt::Debug for Link {
             .field("listen", &self.listen)
             .finish_non_exhaustive()
     }
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    // A panic while holding the lock cannot leave counters inconsistent in a way
-    // that matters more than stopping the relay; keep going.
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// The outcome of admitting a chunk, for the relay threads.

@@ -6,7 +6,9 @@ use std::collections::BinaryHeap;
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use super::{Threads, lock};
+use process::lock;
+
+use super::Threads;
 
 struct Entry<T> {
     release: Instant,

@@ -7,7 +7,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::sched::Scheduler;
-use super::{Admit, Dir, Link, Threads, lock};
+use process::lock;
+
+use super::{Admit, Dir, Link, Threads};
 
 /// A client mapping is removed after this long without traffic either way.
 const IDLE: Duration = Duration::from_secs(120);

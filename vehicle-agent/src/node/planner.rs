@@ -33,8 +33,7 @@ struct Waiting {
 
 impl Waiting {
     fn lock(&self) -> std::sync::MutexGuard<'_, Slot> {
-        // Nothing panics while holding the lock; a poisoned slot is whole.
-        self.slot.lock().unwrap_or_else(PoisonError::into_inner)
+        process::lock(&self.slot)
     }
 }
 
