@@ -558,14 +558,7 @@ fn print_summary(options: &SessionOptions, s: &SessionSummary) {
         s.video_reports
     );
     if let Some(rate) = &s.video_rate {
-        println!(
-            "  the vehicle's video at the end: link estimate {:.0} kbit/s, target {:.0} kbit/s, rung {} of {}, queueing {} ms",
-            f64::from(rate.link_estimate_bps) / 1e3,
-            f64::from(rate.target_bps) / 1e3,
-            rate.rung + 1,
-            rate.rungs,
-            rate.queue_delay_ms
-        );
+        println!("  the vehicle's video at the end: {rate}");
     }
     println!(
         "  link losses {}, control claimed back {} times, refused by the vehicle {}; vehicle restarts {} (laps cut {}, driving again after {:?} ms)",

@@ -46,6 +46,7 @@ use station_core::cohort::Participant;
 use station_core::metrics::LapRecorder;
 use station_core::operator::{KnownCar, SimulatedOperator};
 use station_core::station::StationCore;
+use vehicle_control::vehicle::VehicleParams;
 
 use crate::lock;
 use crate::video::VideoThread;
@@ -67,11 +68,6 @@ const ANCHORS_KEPT: usize = 50;
 /// Without a state for this long the link counts as lost, and the status
 /// says so (checked at least every command period, so within 250 ms).
 pub const LINK_LOST_AFTER: Duration = Duration::from_millis(200);
-/// The simulated car's full lock, rad: the station learns the car's real
-/// steering only as an angle.
-const MAX_STEER: f64 = 35.0 * std::f64::consts::PI / 180.0;
-/// The simulated car's wheelbase, m, as the operator learned it.
-const WHEELBASE: f64 = 2.9;
 
 /// Runs a session until its laps are done, the time limit passes or `stop`
 /// is set. The simulated operator's session, and a study's run whoever
@@ -329,6 +325,17 @@ impl<'a> Session<'a> {
     }
 }
 
+/// What the operator learned of the car in training: the simulated car's
+/// full lock and wheelbase (the station sees the car's steering only as an
+/// angle).
+fn known_car() -> KnownCar {
+    let car = VehicleParams::default();
+    KnownCar {
+        max_steer: car.max_steer,
+        wheelbase: car.wheelbase,
+    }
+}
+
 /// The simulated operator of `participant` on `road`.
 fn simulated_operator(
     road: &RoadGeometry,
@@ -339,10 +346,7 @@ fn simulated_operator(
         participant.clone(),
         road.line.clone(),
         road.lane_offset,
-        KnownCar {
-            max_steer: MAX_STEER,
-            wheelbase: WHEELBASE,
-        },
+        known_car(),
         seed,
     )
 }

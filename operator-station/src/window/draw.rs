@@ -184,14 +184,7 @@ pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, 
         let size = shown.as_ref().map_or("–".to_owned(), |s| {
             format!("{}×{}", s.picture.width, s.picture.height)
         });
-        ui.label(format!(
-            "link ≈ {:.0} kbit/s · video target {:.0} kbit/s · rung {}/{} ({size}) · queue {} ms",
-            f64::from(rate.link_estimate_bps) / 1e3,
-            f64::from(rate.target_bps) / 1e3,
-            rate.rung + 1,
-            rate.rungs,
-            rate.queue_delay_ms
-        ));
+        ui.label(format!("{rate} · {size}"));
     }
     // States shown over the last second of the plot's history.
     let newest = screen.history.back().map_or(0.0, |p| p.t);

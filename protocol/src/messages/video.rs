@@ -102,6 +102,23 @@ pub struct VideoRate {
     pub queue_delay_ms: u32,
 }
 
+impl std::fmt::Display for VideoRate {
+    /// The one line the station's summary, its window and the vehicle's log
+    /// show: `link 1200 kbit/s, target 800 kbit/s, rung 3 of 5, queue 12 ms`
+    /// (the rung counted from 1).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "link {:.0} kbit/s, target {:.0} kbit/s, rung {} of {}, queue {} ms",
+            f64::from(self.link_estimate_bps) / 1e3,
+            f64::from(self.target_bps) / 1e3,
+            self.rung + 1,
+            self.rungs,
+            self.queue_delay_ms
+        )
+    }
+}
+
 impl VideoFrame {
     pub(crate) fn from_wire(raw: wire::VideoFrame) -> Result<Self, FieldError> {
         let codec = enum_field("video_frame.codec", raw.codec, |codec| match codec {

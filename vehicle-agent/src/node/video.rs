@@ -65,14 +65,11 @@ impl VideoOut {
         if plan.rung != before {
             let quality = self.quality();
             tracing::info!(
-                "video: rung {} of {} ({}x{} at {} fps), link {:.0} kbit/s, target {:.0} kbit/s",
-                plan.rung + 1,
-                self.sender.ladder().rungs().len(),
+                "video: {}, {}x{} at {} fps",
+                self.rate(),
                 WIDTH / quality.divisor,
                 HEIGHT / quality.divisor,
                 quality.fps,
-                plan.estimate_bps / 1e3,
-                plan.target_bps / 1e3
             );
         }
         self.summary.estimate_bps = plan.estimate_bps;
