@@ -15,7 +15,7 @@ use crate::{LabError, PredictorSpec, RunConfig, RunResult, run};
 
 /// The loop delay of a lap.
 #[derive(Debug, Clone)]
-pub enum Delay {
+pub enum LapDelay {
     /// A constant round trip, split evenly between the two ways.
     Constant(Duration),
     /// The paper's radio, 180–550 ms round trip, varying (each way its own
@@ -30,7 +30,7 @@ pub enum Delay {
     },
 }
 
-impl Delay {
+impl LapDelay {
     /// A constant round trip of `ms`.
     pub fn ms(ms: u64) -> Self {
         Self::Constant(Duration::from_millis(ms))
@@ -74,7 +74,7 @@ pub struct Job {
     /// DC or PTGC.
     pub mode: ControlMode,
     /// The loop delay.
-    pub delay: Delay,
+    pub delay: LapDelay,
     /// Which repetition of its task.
     pub repetition: u32,
     /// Seeds the operator's motor noise and the delay processes.
@@ -175,7 +175,7 @@ mod tests {
             .map(|&ms| Job {
                 participant: participant.clone(),
                 mode: ControlMode::Dc,
-                delay: Delay::ms(ms),
+                delay: LapDelay::ms(ms),
                 repetition: 0,
                 seed: 3,
                 predictor: PredictorSpec::Ctra,

@@ -32,7 +32,7 @@ use serde::Serialize;
 use station_core::cohort::{Cohort, Participant};
 use station_core::metrics::LapMetrics;
 
-use crate::batch::{Delay, Job, run_batch};
+use crate::batch::{Job, LapDelay, run_batch};
 use crate::{LabError, PredictorSpec};
 
 /// The operator's parameters the calibration fits (as factors on every
@@ -203,7 +203,7 @@ pub fn evaluate(
                 jobs.push(Job {
                     participant: participant.clone(),
                     mode: ControlMode::Dc,
-                    delay: Delay::ms(ms),
+                    delay: LapDelay::ms(ms),
                     repetition,
                     // The same seeds for every candidate.
                     seed: config.seed ^ (ms << 20) ^ ((i as u64) << 8) ^ u64::from(repetition),

@@ -11,7 +11,7 @@ use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::cohort::Cohort;
 
-use crate::batch::{Delay, Job, run_batch};
+use crate::batch::{Job, LapDelay, run_batch};
 use crate::stats::{self, Metric, RunRow, valid_spread};
 use crate::study::{PREDICTOR, StudyRun};
 use crate::{LabError, PredictorSpec};
@@ -34,7 +34,7 @@ pub fn lock_step_twin(
     threads: usize,
     on_lap: &(dyn Fn() + Sync),
 ) -> Result<Vec<RunRow>, LabError> {
-    let mut tasks: Vec<(String, ControlMode, stats::Delay)> = network_rows
+    let mut tasks: Vec<(String, ControlMode, stats::TaskDelay)> = network_rows
         .iter()
         .map(|r| (r.participant.clone(), r.control, r.delay_ms.clone()))
         .collect();
@@ -47,9 +47,9 @@ pub fn lock_step_twin(
             .map_err(|e| LabError::Config(e.to_string()))?
             .clone();
         let delay = match delay {
-            stats::Delay::Constant(ms) => Delay::ms(*ms),
-            stats::Delay::Named(name) if name == "radio" => Delay::Radio,
-            stats::Delay::Named(name) => {
+            stats::TaskDelay::Constant(ms) => LapDelay::ms(*ms),
+            stats::TaskDelay::Named(name) if name == "radio" => LapDelay::Radio,
+            stats::TaskDelay::Named(name) => {
                 return Err(LabError::Config(format!(
                     "the delay {name:?} of the network runs has no lock-step twin (constant ms or radio)"
                 )));
@@ -93,7 +93,7 @@ fn agree(a: (f64, f64, usize), b: (f64, f64, usize)) -> bool {
 
 /// The comparison as Markdown: one row per delay and framework.
 pub fn format_comparison(network: &[RunRow], lock_step: &[RunRow]) -> String {
-    let mut cells: Vec<(stats::Delay, ControlMode)> = network
+    let mut cells: Vec<(stats::TaskDelay, ControlMode)> = network
         .iter()
         .map(|r| (r.delay_ms.clone(), r.control))
         .collect();
@@ -167,7 +167,7 @@ mod tests {
             participant: "P1".to_owned(),
             control: ControlMode::Dc,
             predictor: None,
-            delay_ms: stats::Delay::Constant(400),
+            delay_ms: stats::TaskDelay::Constant(400),
             repetition: 1,
             tct_s: tct,
             d2c_m2: 300.0,

@@ -343,8 +343,8 @@ fn other_arms(rows: &[RunRow]) -> String {
     let mut named: Vec<String> = rows
         .iter()
         .filter_map(|r| match &r.delay_ms {
-            crate::stats::Delay::Named(n) => Some(n.clone()),
-            crate::stats::Delay::Constant(_) => None,
+            crate::stats::TaskDelay::Named(n) => Some(n.clone()),
+            crate::stats::TaskDelay::Constant(_) => None,
         })
         .collect();
     named.sort();
@@ -361,7 +361,7 @@ fn other_arms(rows: &[RunRow]) -> String {
                 .iter()
                 .filter(|r| {
                     r.control == mode
-                        && matches!(&r.delay_ms, crate::stats::Delay::Named(n) if n == name)
+                        && matches!(&r.delay_ms, crate::stats::TaskDelay::Named(n) if n == name)
                 })
                 .collect();
             let text = |metric| {

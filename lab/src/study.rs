@@ -30,7 +30,7 @@ use road::RoadNetwork;
 use station_core::cohort::Cohort;
 use station_core::study::shuffled;
 
-use crate::batch::{Delay, Job, run_batch};
+use crate::batch::{Job, LapDelay, run_batch};
 use crate::calibrate::LEVELS_MS;
 use crate::stats::{self, RunRow};
 use crate::{LabError, PredictorSpec, RunResult};
@@ -103,7 +103,7 @@ pub struct StudyConfig {
 #[derive(Debug, Clone)]
 struct Task {
     mode: ControlMode,
-    delay: Delay,
+    delay: LapDelay,
     mc: bool,
 }
 
@@ -127,8 +127,8 @@ impl StudyRun {
             control: self.job.mode,
             predictor: (self.job.mode == ControlMode::Ptgc).then(|| self.job.predictor.name()),
             delay_ms: match self.job.delay.constant_ms() {
-                Some(ms) => stats::Delay::Constant(ms),
-                None => stats::Delay::Named(self.job.delay.label()),
+                Some(ms) => stats::TaskDelay::Constant(ms),
+                None => stats::TaskDelay::Named(self.job.delay.label()),
             },
             // The job counts repetitions from 0, runs.csv from 1.
             repetition: self.job.repetition + 1,
@@ -142,7 +142,7 @@ impl StudyRun {
 
 /// The tasks of `arms`: DC at 0 ms first, each once.
 fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
-    let both = |delay: Delay| {
+    let both = |delay: LapDelay| {
         [ControlMode::Dc, ControlMode::Ptgc].map(|mode| Task {
             mode,
             delay: delay.clone(),
@@ -151,13 +151,13 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
     };
     let mut tasks = vec![Task {
         mode: ControlMode::Dc,
-        delay: Delay::ms(0),
+        delay: LapDelay::ms(0),
         mc: false,
     }];
     for arm in arms {
         match arm {
-            Arm::Ctra => tasks.extend(LEVELS_MS.iter().flat_map(|&ms| both(Delay::ms(ms)))),
-            Arm::Radio => tasks.extend(both(Delay::Radio)),
+            Arm::Ctra => tasks.extend(LEVELS_MS.iter().flat_map(|&ms| both(LapDelay::ms(ms)))),
+            Arm::Radio => tasks.extend(both(LapDelay::Radio)),
             Arm::Trace(path) => {
                 let trace = Trace::load(path, true, None)
                     .map_err(|e| LabError::Config(format!("arm trace: {e}")))?;
@@ -171,7 +171,7 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
                             path.display()
                         ))
                     })?;
-                tasks.extend(both(Delay::Trace {
+                tasks.extend(both(LapDelay::Trace {
                     name,
                     spec: DelaySpec::Trace(trace),
                 }));
@@ -179,11 +179,11 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
             Arm::Mc => {
                 for &ms in &LEVELS_MS {
                     if !arms.contains(&Arm::Ctra) {
-                        tasks.push(both(Delay::ms(ms))[0].clone());
+                        tasks.push(both(LapDelay::ms(ms))[0].clone());
                     }
                     tasks.push(Task {
                         mode: ControlMode::Ptgc,
-                        delay: Delay::ms(ms),
+                        delay: LapDelay::ms(ms),
                         mc: true,
                     });
                 }
@@ -326,7 +326,7 @@ mod tests {
             assert_eq!(run.task.control, job.mode);
             assert_eq!(
                 run.task.delay,
-                stats::Delay::Constant(job.delay.constant_ms().unwrap())
+                stats::TaskDelay::Constant(job.delay.constant_ms().unwrap())
             );
             assert_eq!(run.repetition, job.repetition + 1);
         }

@@ -9,7 +9,7 @@ use road::RoadNetwork;
 use station_core::cohort::Cohort;
 use station_core::metrics::{Invalid, LapMetrics};
 
-use crate::batch::{Delay, Job, run_batch};
+use crate::batch::{Job, LapDelay, run_batch};
 use crate::{LabError, PredictorSpec, RunResult};
 
 /// What to run.
@@ -55,7 +55,7 @@ pub fn run_table(config: &TableConfig) -> Result<Vec<TableRun>, LabError> {
                     jobs.push(Job {
                         participant: participant.clone(),
                         mode,
-                        delay: Delay::ms(level_ms),
+                        delay: LapDelay::ms(level_ms),
                         repetition,
                         seed,
                         predictor: config.predictor.clone(),

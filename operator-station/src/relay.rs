@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use serde::Deserialize;
-use station_core::runs::Delay;
+use station_core::runs::TaskDelay;
 
 /// How long one request to the relay may take.
 const TIMEOUT: Duration = Duration::from_secs(5);
@@ -162,10 +162,10 @@ impl RelayControl {
 
     /// Sets `delay` (a loop delay: half of it each way; or `radio`) on both
     /// directions from the next packet on.
-    pub fn set_delay(&self, delay: &Delay) -> Result<(), RelayError> {
+    pub fn set_delay(&self, delay: &TaskDelay) -> Result<(), RelayError> {
         let preset = match delay {
-            Delay::Constant(ms) => format!("rtt-{ms}"),
-            Delay::Named(name) => name.clone(),
+            TaskDelay::Constant(ms) => format!("rtt-{ms}"),
+            TaskDelay::Named(name) => name.clone(),
         };
         let path = format!("/links/{}/both/profile", self.link);
         let url = self.url(&path);
@@ -294,17 +294,19 @@ mod tests {
         let addr = server.addr().to_string();
         let control = RelayControl::connect(&addr, None).unwrap();
         assert_eq!(control.link(), "radio-link");
-        control.set_delay(&Delay::Constant(600)).unwrap();
+        control.set_delay(&TaskDelay::Constant(600)).unwrap();
         let applied = control.applied().unwrap();
         assert!(
             applied.forward.contains("300") && applied.reverse.contains("300"),
             "{applied:?}"
         );
         assert_eq!(applied.mean_since(&applied), (None, None), "no packet");
-        control.set_delay(&Delay::Named("radio".into())).unwrap();
+        control
+            .set_delay(&TaskDelay::Named("radio".into()))
+            .unwrap();
         assert!(control.applied().unwrap().forward.contains("radio"));
         let e = control
-            .set_delay(&Delay::Named("carrier-pigeon".into()))
+            .set_delay(&TaskDelay::Named("carrier-pigeon".into()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("400") && e.contains("carrier-pigeon"), "{e}");

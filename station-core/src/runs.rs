@@ -1,7 +1,7 @@
 //! `runs.csv`: the results of the paper's user study, one row per run
 //! ([`RunRow`], [`read_runs`], [`write_runs`]), and the study's vocabulary
 //! that a row is made of: the task ([`Cell`], a framework with its
-//! predictor at a [`Delay`]) and the three [`Metric`]s. `ptgc-lab study`
+//! predictor at a [`TaskDelay`]) and the three [`Metric`]s. `ptgc-lab study`
 //! writes it for a simulated cohort, `operator-station study` for a person
 //! (one file per participant), and `ptgc-lab report` analyses any of them.
 
@@ -84,14 +84,14 @@ pub enum RunsError {
 /// name of a delay that is not constant (`radio`, a trace). In `runs.csv`
 /// it is the number or the label.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Delay {
+pub enum TaskDelay {
     /// A constant loop delay, ms.
     Constant(u64),
     /// A delay process or trace, by name.
     Named(String),
 }
 
-/// Why a text is not a [`Delay`].
+/// Why a text is not a [`TaskDelay`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DelayError {
     /// The field is empty.
@@ -102,7 +102,7 @@ pub enum DelayError {
     NotWhole(String),
 }
 
-impl FromStr for Delay {
+impl FromStr for TaskDelay {
     type Err = DelayError;
 
     fn from_str(text: &str) -> Result<Self, Self::Err> {
@@ -119,7 +119,7 @@ impl FromStr for Delay {
     }
 }
 
-impl fmt::Display for Delay {
+impl fmt::Display for TaskDelay {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Constant(ms) => write!(f, "{ms} ms"),
@@ -128,7 +128,7 @@ impl fmt::Display for Delay {
     }
 }
 
-impl Serialize for Delay {
+impl Serialize for TaskDelay {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         match self {
             Self::Constant(ms) => serializer.serialize_u64(*ms),
@@ -157,7 +157,7 @@ pub struct RunRow {
     /// PTGC's predictor (`ctra`, `mc`, …); none (an empty field) in DC.
     pub predictor: Option<String>,
     /// The loop delay.
-    pub delay_ms: Delay,
+    pub delay_ms: TaskDelay,
     /// Which repetition of the task, from 1.
     pub repetition: u32,
     /// Task completion time, s (NaN for a lap not finished).
@@ -186,7 +186,7 @@ pub fn read_runs(path: &Path) -> Result<Vec<RunRow>, RunsError> {
         });
     }
     let mut rows = Vec::new();
-    let mut first_line: HashMap<(String, ControlMode, Option<String>, Delay, u32), u64> =
+    let mut first_line: HashMap<(String, ControlMode, Option<String>, TaskDelay, u32), u64> =
         HashMap::new();
     let mut record = csv::StringRecord::new();
     while reader
@@ -419,12 +419,12 @@ pub struct Cell {
     /// PTGC's predictor; none in DC.
     pub predictor: Option<String>,
     /// The loop delay.
-    pub delay: Delay,
+    pub delay: TaskDelay,
 }
 
 impl Cell {
     /// DC at `delay`.
-    pub fn dc(delay: Delay) -> Self {
+    pub fn dc(delay: TaskDelay) -> Self {
         Self {
             control: ControlMode::Dc,
             predictor: None,
@@ -433,7 +433,7 @@ impl Cell {
     }
 
     /// PTGC with `predictor` at `delay`.
-    pub fn ptgc(predictor: &str, delay: Delay) -> Self {
+    pub fn ptgc(predictor: &str, delay: TaskDelay) -> Self {
         Self {
             control: ControlMode::Ptgc,
             predictor: Some(predictor.to_owned()),
@@ -474,12 +474,12 @@ mod tests {
 
     #[test]
     fn delays_parse_as_numbers_or_labels() {
-        assert_eq!("200".parse(), Ok(Delay::Constant(200)));
-        assert_eq!("radio".parse(), Ok(Delay::Named("radio".to_owned())));
-        assert_eq!("".parse::<Delay>(), Err(DelayError::Empty));
+        assert_eq!("200".parse(), Ok(TaskDelay::Constant(200)));
+        assert_eq!("radio".parse(), Ok(TaskDelay::Named("radio".to_owned())));
+        assert_eq!("".parse::<TaskDelay>(), Err(DelayError::Empty));
         for number in ["-200", "200.5", "1e3", "inf"] {
             assert_eq!(
-                number.parse::<Delay>(),
+                number.parse::<TaskDelay>(),
                 Err(DelayError::NotWhole(number.to_owned()))
             );
         }
@@ -576,17 +576,17 @@ mod tests {
     #[test]
     fn runs_round_trip_through_the_file() {
         let rows = vec![
-            row("P1", &Cell::dc(Delay::Constant(0)), 1, 101.25, true),
+            row("P1", &Cell::dc(TaskDelay::Constant(0)), 1, 101.25, true),
             row(
                 "P1",
-                &Cell::ptgc("mc", Delay::Named("radio".into())),
+                &Cell::ptgc("mc", TaskDelay::Named("radio".into())),
                 3,
                 f64::NAN,
                 false,
             ),
             row(
                 "P2",
-                &Cell::ptgc("ctra", Delay::Constant(1000)),
+                &Cell::ptgc("ctra", TaskDelay::Constant(1000)),
                 2,
                 0.1 + 0.2,
                 true,

@@ -15,7 +15,7 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 
-use crate::runs::{Cell, Delay, RunRow};
+use crate::runs::{Cell, RunRow, TaskDelay};
 
 /// The paper's constant loop delays besides 0 ms, ms.
 pub const LEVELS_MS: [u64; 5] = [200, 400, 600, 800, 1000];
@@ -45,11 +45,15 @@ pub enum StudyError {
 /// then DC and PTGC (with `predictor`) at each of [`LEVELS_MS`], then, with
 /// `radio`, DC and PTGC on the radio delay.
 pub fn paper_tasks(predictor: &str, radio: bool) -> Vec<Cell> {
-    let both = |delay: Delay| [Cell::dc(delay.clone()), Cell::ptgc(predictor, delay)];
-    let mut tasks = vec![Cell::dc(Delay::Constant(0))];
-    tasks.extend(LEVELS_MS.iter().flat_map(|&ms| both(Delay::Constant(ms))));
+    let both = |delay: TaskDelay| [Cell::dc(delay.clone()), Cell::ptgc(predictor, delay)];
+    let mut tasks = vec![Cell::dc(TaskDelay::Constant(0))];
+    tasks.extend(
+        LEVELS_MS
+            .iter()
+            .flat_map(|&ms| both(TaskDelay::Constant(ms))),
+    );
     if radio {
-        tasks.extend(both(Delay::Named(RADIO.to_owned())));
+        tasks.extend(both(TaskDelay::Named(RADIO.to_owned())));
     }
     tasks
 }
@@ -197,7 +201,10 @@ mod tests {
         );
         let radio = paper_tasks("ctra", true);
         assert_eq!(radio.len(), 13);
-        assert_eq!(radio[12], Cell::ptgc("ctra", Delay::Named("radio".into())));
+        assert_eq!(
+            radio[12],
+            Cell::ptgc("ctra", TaskDelay::Named("radio".into()))
+        );
     }
 
     #[test]

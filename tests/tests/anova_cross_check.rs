@@ -12,7 +12,7 @@
 )]
 
 use protocol::ControlMode;
-use ptgc_lab::stats::{Analysis, Delay, RunRow, read_runs, write_runs};
+use ptgc_lab::stats::{Analysis, RunRow, TaskDelay, read_runs, write_runs};
 use ptgc_lab::study::{Arm, StudyConfig, StudyRun, run_study};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -75,19 +75,19 @@ const MODELS: [Model; 3] = [
 /// The tasks: the study's eleven (DC at 0 ms; DC and PTGC with CTRA at
 /// each delay), then three the analysis must leave out (the radio link,
 /// another predictor).
-fn tasks() -> Vec<(ControlMode, Option<&'static str>, Delay)> {
-    let mut tasks = vec![(ControlMode::Dc, None, Delay::Constant(0))];
+fn tasks() -> Vec<(ControlMode, Option<&'static str>, TaskDelay)> {
+    let mut tasks = vec![(ControlMode::Dc, None, TaskDelay::Constant(0))];
     for d in DELAYS_MS {
-        tasks.push((ControlMode::Dc, None, Delay::Constant(d)));
-        tasks.push((ControlMode::Ptgc, Some("ctra"), Delay::Constant(d)));
+        tasks.push((ControlMode::Dc, None, TaskDelay::Constant(d)));
+        tasks.push((ControlMode::Ptgc, Some("ctra"), TaskDelay::Constant(d)));
     }
-    tasks.push((ControlMode::Dc, None, Delay::Named("radio".into())));
+    tasks.push((ControlMode::Dc, None, TaskDelay::Named("radio".into())));
     tasks.push((
         ControlMode::Ptgc,
         Some("ctra"),
-        Delay::Named("radio".into()),
+        TaskDelay::Named("radio".into()),
     ));
-    tasks.push((ControlMode::Ptgc, Some("mc"), Delay::Constant(600)));
+    tasks.push((ControlMode::Ptgc, Some("mc"), TaskDelay::Constant(600)));
     tasks
 }
 
@@ -111,8 +111,8 @@ fn study(seed: u64) -> Vec<RunRow> {
             .collect();
         for (control, predictor, delay) in tasks() {
             let seconds = match delay {
-                Delay::Constant(ms) => ms as f64 / 1000.0,
-                Delay::Named(_) => 0.365,
+                TaskDelay::Constant(ms) => ms as f64 / 1000.0,
+                TaskDelay::Named(_) => 0.365,
             };
             for repetition in 1..=REPETITIONS {
                 let mut metrics = [0.0; 3];

@@ -158,12 +158,12 @@ impl Analysis {
     ) -> Result<Self, StatsError> {
         let delays_ms = design_delays(rows, predictor)?;
         // Columns: DC at 0 ms, DC at each delay, PTGC at each delay.
-        let cells: Vec<Cell> = std::iter::once(Cell::dc(Delay::Constant(0)))
-            .chain(delays_ms.iter().map(|&d| Cell::dc(Delay::Constant(d))))
+        let cells: Vec<Cell> = std::iter::once(Cell::dc(TaskDelay::Constant(0)))
+            .chain(delays_ms.iter().map(|&d| Cell::dc(TaskDelay::Constant(d))))
             .chain(
                 delays_ms
                     .iter()
-                    .map(|&d| Cell::ptgc(predictor, Delay::Constant(d))),
+                    .map(|&d| Cell::ptgc(predictor, TaskDelay::Constant(d))),
             )
             .collect();
         let means = PerMetric::from_fn(|metric| participant_means(rows, metric, &cells));
@@ -235,7 +235,7 @@ fn design_delays(rows: &[RunRow], predictor: &str) -> Result<Vec<u64>, StatsErro
         .iter()
         .filter(|r| r.control == ControlMode::Ptgc && r.predictor.as_deref() == Some(predictor))
         .filter_map(|r| match r.delay_ms {
-            Delay::Constant(ms) if ms > 0 => Some(ms),
+            TaskDelay::Constant(ms) if ms > 0 => Some(ms),
             _ => None,
         })
         .collect();
@@ -245,7 +245,7 @@ fn design_delays(rows: &[RunRow], predictor: &str) -> Result<Vec<u64>, StatsErro
             delays.len()
         )));
     }
-    let baseline = Cell::dc(Delay::Constant(0));
+    let baseline = Cell::dc(TaskDelay::Constant(0));
     if !rows.iter().any(|r| baseline.contains(r)) {
         return Err(StatsError::Design(
             "no DC run at 0 ms (the baseline)".to_owned(),
@@ -351,9 +351,9 @@ pub fn overall_by_participant(
     let mut out = Vec::new();
     for &delay_ms in &analysis.delays_ms {
         let cells = [
-            Cell::dc(Delay::Constant(0)),
-            Cell::dc(Delay::Constant(delay_ms)),
-            Cell::ptgc(&analysis.predictor, Delay::Constant(delay_ms)),
+            Cell::dc(TaskDelay::Constant(0)),
+            Cell::dc(TaskDelay::Constant(delay_ms)),
+            Cell::ptgc(&analysis.predictor, TaskDelay::Constant(delay_ms)),
         ];
         let mut overall = vec![0.0; n];
         for metric in Metric::ALL {
@@ -409,15 +409,15 @@ mod tests {
     /// 400, 600 ms, three repetitions, from a formula with a
     /// participant × task wobble; P5 never finished DC at 600 ms.
     fn study() -> Vec<RunRow> {
-        let mut cells = vec![Cell::dc(Delay::Constant(0))];
+        let mut cells = vec![Cell::dc(TaskDelay::Constant(0))];
         for d in [200, 400, 600] {
-            cells.push(Cell::dc(Delay::Constant(d)));
-            cells.push(Cell::ptgc("ctra", Delay::Constant(d)));
+            cells.push(Cell::dc(TaskDelay::Constant(d)));
+            cells.push(Cell::ptgc("ctra", TaskDelay::Constant(d)));
         }
         let mut rows = Vec::new();
         for p in 0..5u32 {
             for (c, cell) in cells.iter().enumerate() {
-                let Delay::Constant(d) = cell.delay else {
+                let TaskDelay::Constant(d) = cell.delay else {
                     unreachable!()
                 };
                 let delay_cost = if cell.control == ControlMode::Dc {
@@ -428,21 +428,21 @@ mod tests {
                 for rep in 0..3 {
                     let wobble = f64::from((p * 7 + c as u32 * 3 + rep * 5) % 11) - 5.0;
                     let value = 100.0 + 4.0 * f64::from(p) + delay_cost + wobble;
-                    let valid = !(p == 4 && cell == &Cell::dc(Delay::Constant(600)));
+                    let valid = !(p == 4 && cell == &Cell::dc(TaskDelay::Constant(600)));
                     rows.push(row(&format!("P{}", p + 1), cell, rep, value, valid));
                 }
             }
         }
         rows.push(row(
             "P1",
-            &Cell::ptgc("mc", Delay::Constant(400)),
+            &Cell::ptgc("mc", TaskDelay::Constant(400)),
             0,
             1.0,
             true,
         ));
         rows.push(row(
             "P1",
-            &Cell::dc(Delay::Named("radio".into())),
+            &Cell::dc(TaskDelay::Named("radio".into())),
             0,
             1.0,
             true,
@@ -472,11 +472,11 @@ mod tests {
 
         let cells: Vec<Cell> = [0, 200, 400, 600]
             .into_iter()
-            .map(|d| Cell::dc(Delay::Constant(d)))
+            .map(|d| Cell::dc(TaskDelay::Constant(d)))
             .chain(
                 [200, 400, 600]
                     .into_iter()
-                    .map(|d| Cell::ptgc("ctra", Delay::Constant(d))),
+                    .map(|d| Cell::ptgc("ctra", TaskDelay::Constant(d))),
             )
             .collect();
         let means = participant_means(&rows, Metric::Se, &cells);
@@ -540,7 +540,7 @@ mod tests {
         ));
         let no_baseline: Vec<RunRow> = rows
             .iter()
-            .filter(|r| r.delay_ms != Delay::Constant(0))
+            .filter(|r| r.delay_ms != TaskDelay::Constant(0))
             .cloned()
             .collect();
         assert!(matches!(
@@ -585,7 +585,7 @@ mod tests {
                 participant: participant.to_owned(),
                 control,
                 predictor: (control == ControlMode::Ptgc).then(|| "ctra".to_owned()),
-                delay_ms: Delay::Constant(delay),
+                delay_ms: TaskDelay::Constant(delay),
                 repetition: 0,
                 tct_s: v,
                 d2c_m2: v,

@@ -184,14 +184,14 @@ mod tests {
     #![allow(clippy::unwrap_used, reason = "tests: a panic is the failure report")]
 
     use super::*;
-    use crate::stats::Delay;
+    use crate::stats::TaskDelay;
     use crate::stats::testing::row;
 
     #[test]
     fn a_participant_without_a_valid_run_in_a_cell_is_dropped() {
         let cells = [
-            Cell::dc(Delay::Constant(0)),
-            Cell::ptgc("ctra", Delay::Constant(400)),
+            Cell::dc(TaskDelay::Constant(0)),
+            Cell::ptgc("ctra", TaskDelay::Constant(400)),
         ];
         let mut rows = Vec::new();
         for (p, participant) in ["P1", "P2", "P3"].into_iter().enumerate() {
@@ -213,7 +213,7 @@ mod tests {
         // Another task does not count.
         rows.push(row(
             "P3",
-            &Cell::dc(Delay::Named("radio".into())),
+            &Cell::dc(TaskDelay::Named("radio".into())),
             0,
             1.0,
             true,

@@ -59,7 +59,7 @@ pub use inference::{
     rm_anova_two_way,
 };
 pub use station_core::runs::{
-    Cell, Delay, DelayError, Metric, RUNS_HEADER, RunRow, RunsError, read_runs, write_runs,
+    Cell, DelayError, Metric, RUNS_HEADER, RunRow, RunsError, TaskDelay, read_runs, write_runs,
 };
 
 /// The significance level of the paper's tests.

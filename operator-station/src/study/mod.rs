@@ -34,7 +34,7 @@ use std::time::Duration;
 
 use protocol::ControlMode;
 use station_core::metrics::LapMetrics;
-use station_core::runs::{Cell, Delay, RunRow, RunsError, read_runs, write_runs};
+use station_core::runs::{Cell, RunRow, RunsError, TaskDelay, read_runs, write_runs};
 use station_core::study::{Design, REPETITIONS, StudyError as DesignError, paper_tasks};
 
 use crate::lock;
@@ -50,9 +50,9 @@ use view::Experimenter;
 /// run is the participant's first drive with it under delay.
 pub fn training_tasks(predictor: &str) -> Vec<Cell> {
     vec![
-        Cell::dc(Delay::Constant(0)),
-        Cell::dc(Delay::Constant(600)),
-        Cell::ptgc(predictor, Delay::Constant(600)),
+        Cell::dc(TaskDelay::Constant(0)),
+        Cell::dc(TaskDelay::Constant(600)),
+        Cell::ptgc(predictor, TaskDelay::Constant(600)),
     ]
 }
 
@@ -370,8 +370,8 @@ fn metadata(options: &StudyOptions, next: &Next) -> Vec<(String, String)> {
         (
             "delay_ms".to_owned(),
             match &next.task.delay {
-                Delay::Constant(ms) => ms.to_string(),
-                Delay::Named(name) => name.clone(),
+                TaskDelay::Constant(ms) => ms.to_string(),
+                TaskDelay::Named(name) => name.clone(),
             },
         ),
         ("vehicle".to_owned(), options.session.vehicle_id.to_string()),

@@ -113,7 +113,7 @@ fn a_directory_of_another_session_is_refused_by_what_differs() {
 fn a_run_is_a_row_of_runs_csv_and_says_its_task_in_the_recording() {
     let dir = tempfile::tempdir().unwrap();
     let options = options(dir.path());
-    let task = Cell::ptgc("mc", Delay::Constant(800));
+    let task = Cell::ptgc("mc", TaskDelay::Constant(800));
     let m = LapMetrics {
         completed: true,
         tct: 60.0,
