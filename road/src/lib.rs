@@ -330,10 +330,12 @@ impl RoadNetwork {
 
     /// The shipped test road of the paper (§V-B): a 622 m closed loop, two-way
     /// four lanes, six turns of radius 17–45 m.
+    #[allow(
+        clippy::expect_used,
+        reason = "the file is part of the crate and checked by the tests, so it cannot fail for users"
+    )]
     pub fn paper_test_road() -> Self {
-        // The file is part of the crate and checked by the tests.
-        Self::parse(PAPER_TEST_ROAD)
-            .unwrap_or_else(|e| unreachable!("the shipped test road is valid: {e}"))
+        Self::parse(PAPER_TEST_ROAD).expect("the shipped test road is valid")
     }
 
     /// The road file at `path` if one is given, else the paper's test road:

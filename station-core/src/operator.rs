@@ -155,8 +155,10 @@ pub struct DriverInput {
 struct Percept {
     /// When it was seen, s.
     time: f64,
-    near: f64,
-    far: f64,
+    /// Visual angle of the near point from the car's heading, rad.
+    near_angle: f64,
+    /// Visual angle of the far point from the car's heading, rad.
+    far_angle: f64,
     /// Offset from the lane's centre, m (positive: left of it).
     lane_error: f64,
     speed: f64,
@@ -169,8 +171,8 @@ impl Percept {
         let mix = |a: f64, b: f64| a + (b - a) * f;
         Percept {
             time: mix(self.time, other.time),
-            near: self.near + wrap_angle(other.near - self.near) * f,
-            far: self.far + wrap_angle(other.far - self.far) * f,
+            near_angle: self.near_angle + wrap_angle(other.near_angle - self.near_angle) * f,
+            far_angle: self.far_angle + wrap_angle(other.far_angle - self.far_angle) * f,
             lane_error: mix(self.lane_error, other.lane_error),
             speed: mix(self.speed, other.speed),
             turn_speed: mix(self.turn_speed, other.turn_speed),
@@ -406,8 +408,8 @@ impl SimulatedOperator {
         let rear = self.line.project(&view.position);
         Percept {
             time: now,
-            near: angle_to(self.participant.near_distance),
-            far: angle_to(far_distance),
+            near_angle: angle_to(self.participant.near_distance),
+            far_angle: angle_to(far_distance),
             lane_error: rear.offset - self.lane_offset,
             speed,
             turn_speed: turn_speed.min(1e3),
@@ -430,11 +432,11 @@ impl SimulatedOperator {
         let p = &self.participant;
         if let Some(last) = &self.acted_on {
             let noise: f64 = StandardNormal.sample(&mut self.rng);
-            let gain = 1.0 / self.gain_care(self.lags.steering());
+            let gain = 1.0 / self.gain_divisor(self.lags.steering());
             self.intended += gain
-                * (p.k_far * wrap_angle(seen.far - last.far)
-                    + p.k_near * wrap_angle(seen.near - last.near)
-                    + p.k_integral * seen.near * dt)
+                * (p.k_far * wrap_angle(seen.far_angle - last.far_angle)
+                    + p.k_near * wrap_angle(seen.near_angle - last.near_angle)
+                    + p.k_integral * seen.near_angle * dt)
                 + p.motor_noise * dt.sqrt() * noise;
             self.intended = self.intended.clamp(-self.car.max_steer, self.car.max_steer);
         }
@@ -454,7 +456,7 @@ impl SimulatedOperator {
     }
 
     /// The divisor of a loop's gains for its perceived `lag`.
-    fn gain_care(&self, lag: f64) -> f64 {
+    fn gain_divisor(&self, lag: f64) -> f64 {
         1.0 + self.participant.delay_adaptation * lag
     }
 
@@ -475,7 +477,7 @@ impl SimulatedOperator {
 
     fn pedals(&self, seen: &Percept) -> (f64, f64) {
         let error = self.wanted_speed(seen, self.lags.pedals()) - seen.speed;
-        let gain = self.participant.pedal_gain / self.gain_care(self.lags.pedals());
+        let gain = self.participant.pedal_gain / self.gain_divisor(self.lags.pedals());
         let throttle = if error > -0.3 {
             (gain * error + 0.12).clamp(0.0, 1.0)
         } else {
@@ -546,8 +548,8 @@ mod tests {
         let p = operator.participant().clone();
         let seen = |turn_speed: f64| Percept {
             time: 0.0,
-            near: 0.0,
-            far: 0.0,
+            near_angle: 0.0,
+            far_angle: 0.0,
             lane_error: 0.0,
             speed: 0.0,
             turn_speed,

@@ -7,7 +7,7 @@ use nalgebra::Point2;
 use protocol::{ControlMode, Pose2, VehicleState};
 
 use super::overlay::FrameCamera;
-use super::{OnScreen, STALE_AFTER, VideoRate};
+use super::{OnScreen, STALE_AFTER, VideoReceived};
 use crate::input::InUse;
 use crate::session::geometry::RoadGeometry;
 use crate::session::person::{Screen, StudyPrompt};
@@ -149,7 +149,12 @@ fn bar(ui: &mut egui::Ui, label: &str, value: f64, color: Color32) {
 
 /// Speed, steering, pedals, delay, link, mode, safety, holder, input, lap,
 /// notices.
-pub(super) fn hud(ui: &mut egui::Ui, screen: &Screen, shown: &Option<OnScreen>, video: &VideoRate) {
+pub(super) fn hud(
+    ui: &mut egui::Ui,
+    screen: &Screen,
+    shown: &Option<OnScreen>,
+    video: &VideoReceived,
+) {
     car_and_link(ui, screen, |ui, s| {
         let delay = s.measured_delay.map_or("not measured yet".to_owned(), |d| {
             format!("{:.0} ms", d.as_secs_f64() * 1e3)

@@ -254,9 +254,11 @@ impl std::fmt::Debug for OnScreen {
     }
 }
 
-/// Frames and bytes of video per second, measured over the last second.
+/// The video as this station receives it: frames shown and payload per
+/// second, measured over the last second (the vehicle's own account of its
+/// rate is [`protocol::VideoRate`]).
 #[derive(Debug)]
-pub(crate) struct VideoRate {
+pub(crate) struct VideoReceived {
     since: Instant,
     frames: u64,
     bytes: u64,
@@ -266,7 +268,7 @@ pub(crate) struct VideoRate {
     pub(crate) kbit_s: f64,
 }
 
-impl VideoRate {
+impl VideoReceived {
     fn update(&mut self, counts: Option<&VideoCounts>) {
         let Some(counts) = counts else {
             return;
@@ -305,7 +307,7 @@ struct StationApp {
     frames: usize,
     keys: Keys,
     confirm_release: bool,
-    video_rate: VideoRate,
+    video_received: VideoReceived,
 }
 
 impl std::fmt::Debug for StationApp {
@@ -352,7 +354,7 @@ impl StationApp {
             frames: 0,
             keys: Keys::default(),
             confirm_release: false,
-            video_rate: VideoRate {
+            video_received: VideoReceived {
                 since: Instant::now(),
                 frames: 0,
                 bytes: 0,
@@ -372,7 +374,7 @@ impl StationApp {
             return;
         }
         self.screen = lock(&self.link.screen).clone();
-        self.video_rate.update(self.screen.video.as_deref());
+        self.video_received.update(self.screen.video.as_deref());
         let Some(picture) = self.link.pictures.take() else {
             return;
         };
@@ -690,7 +692,7 @@ impl eframe::App for StationApp {
             if self.study {
                 draw::participant_hud(ui, &self.screen);
             } else {
-                draw::hud(ui, &self.screen, &self.on_screen, &self.video_rate);
+                draw::hud(ui, &self.screen, &self.on_screen, &self.video_received);
             }
             self.map.show(ui, &self.screen);
         });

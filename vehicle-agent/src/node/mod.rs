@@ -364,7 +364,11 @@ impl Node {
     fn start(options: &NodeOptions) -> Result<Self, NodeError> {
         let (network, road_text) =
             RoadNetwork::load_or_test_road_with_text(options.road.as_deref())?;
-        let camera_id = Id::new(CAMERA_ID).unwrap_or_else(|e| unreachable!("{CAMERA_ID}: {e}"));
+        #[allow(
+            clippy::expect_used,
+            reason = "a constant, and a valid id: the vehicle's tests start it"
+        )]
+        let camera_id = Id::new(CAMERA_ID).expect("CAMERA_ID is a valid id");
         let camera = start_camera(options, &network, &camera_id)?;
         // Before the real-time policy is taken: its threads must not inherit it.
         let live = options
