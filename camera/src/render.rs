@@ -397,21 +397,7 @@ impl Renderer {
     /// [`CameraError::MapFailed`], [`CameraError::InvalidModel`] for a non-finite pose.
     pub fn render(&mut self, world_from_camera: &Isometry3<f64>) -> Result<&RgbImage, CameraError> {
         self.check_device()?;
-        let pose_ok = world_from_camera
-            .translation
-            .vector
-            .iter()
-            .all(|v| v.is_finite())
-            && world_from_camera
-                .rotation
-                .coords
-                .iter()
-                .all(|v| v.is_finite());
-        if !pose_ok {
-            return Err(CameraError::InvalidModel(format!(
-                "non-finite camera pose {world_from_camera:?}"
-            )));
-        }
+        check_pose(world_from_camera)?;
         let uniforms = self.frame_uniforms(world_from_camera);
 
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -422,41 +408,56 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("camera frame"),
             });
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("camera pass"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.gpu.color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        // Every pixel is overwritten by the scene or the sky.
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.gpu.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_bind_group(0, &self.gpu.bind_group, &[]);
-            if let Some(scene) = &self.scene {
-                pass.set_pipeline(&self.gpu.scene_pipeline);
-                pass.set_vertex_buffer(0, scene.vertices.slice(..));
-                pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..scene.index_count, 0, 0..1);
-            }
-            pass.set_pipeline(&self.gpu.sky_pipeline);
-            pass.draw(0..3, 0..1);
+        self.draw(&mut encoder);
+        self.copy_to_readback(&mut encoder);
+        let submission = self.queue.submit([encoder.finish()]);
+        if let Some(error) = pollster::block_on(scope.pop()) {
+            return Err(CameraError::Gpu(error.to_string()));
         }
+        self.read_back(submission)?;
+        self.check_device()?;
+        Ok(&self.image)
+    }
+
+    /// Records the frame's pass: the scene, then the sky where it drew nothing.
+    fn draw(&self, encoder: &mut wgpu::CommandEncoder) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("camera pass"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &self.gpu.color_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    // Every pixel is overwritten by the scene or the sky.
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.gpu.depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &self.gpu.bind_group, &[]);
+        if let Some(scene) = &self.scene {
+            pass.set_pipeline(&self.gpu.scene_pipeline);
+            pass.set_vertex_buffer(0, scene.vertices.slice(..));
+            pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..scene.index_count, 0, 0..1);
+        }
+        pass.set_pipeline(&self.gpu.sky_pipeline);
+        pass.draw(0..3, 0..1);
+    }
+
+    /// Records the copy of the colour target into the read-back buffer.
+    fn copy_to_readback(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &self.gpu.color,
@@ -478,11 +479,11 @@ impl Renderer {
                 depth_or_array_layers: 1,
             },
         );
-        let submission = self.queue.submit([encoder.finish()]);
-        if let Some(error) = pollster::block_on(scope.pop()) {
-            return Err(CameraError::Gpu(error.to_string()));
-        }
+    }
 
+    /// Waits for `submission`, maps the read-back buffer and copies it into
+    /// the image; the buffer is unmapped again whatever happens.
+    fn read_back(&mut self, submission: wgpu::SubmissionIndex) -> Result<(), CameraError> {
         let (sender, receiver) = mpsc::channel();
         self.gpu
             .readback
@@ -518,9 +519,7 @@ impl Renderer {
         }
         let copied = self.copy_out();
         self.gpu.readback.unmap();
-        copied?;
-        self.check_device()?;
-        Ok(&self.image)
+        copied
     }
 
     /// RGBA rows with padded stride → tightly packed RGB.
@@ -538,6 +537,23 @@ impl Renderer {
             rgba_to_rgb(&src[..width * 4], dst);
         }
         Ok(())
+    }
+}
+
+/// A camera pose must be finite to render from.
+fn check_pose(world_from_camera: &Isometry3<f64>) -> Result<(), CameraError> {
+    let finite = world_from_camera
+        .translation
+        .vector
+        .iter()
+        .chain(world_from_camera.rotation.coords.iter())
+        .all(|v| v.is_finite());
+    if finite {
+        Ok(())
+    } else {
+        Err(CameraError::InvalidModel(format!(
+            "non-finite camera pose {world_from_camera:?}"
+        )))
     }
 }
 
@@ -567,13 +583,41 @@ fn build_gpu_objects(device: &wgpu::Device, model: &CameraModel) -> GpuObjects {
         label: Some("camera shader"),
         source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
     });
+    let (uniforms, bind_group_layout, bind_group) = uniform_binding(device);
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("camera"),
+        bind_group_layouts: &[Some(&bind_group_layout)],
+        immediate_size: 0,
+    });
+    let targets = Targets::new(device, model);
+    GpuObjects {
+        scene_pipeline: scene_pipeline(device, &layout, &shader),
+        sky_pipeline: sky_pipeline(device, &layout, &shader),
+        uniforms,
+        bind_group,
+        color_view: targets
+            .color
+            .create_view(&wgpu::TextureViewDescriptor::default()),
+        color: targets.color,
+        depth_view: targets
+            .depth
+            .create_view(&wgpu::TextureViewDescriptor::default()),
+        readback: targets.readback,
+        padded_row_bytes: targets.padded_row_bytes,
+    }
+}
+
+/// The frame's uniform buffer, its layout and its bind group.
+fn uniform_binding(
+    device: &wgpu::Device,
+) -> (wgpu::Buffer, wgpu::BindGroupLayout, wgpu::BindGroup) {
     let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("camera uniforms"),
         size: size_of::<FrameUniforms>() as u64,
         usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
-    let bind_group_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some("camera uniforms"),
         entries: &[wgpu::BindGroupLayoutEntry {
             binding: 0,
@@ -588,28 +632,34 @@ fn build_gpu_objects(device: &wgpu::Device, model: &CameraModel) -> GpuObjects {
     });
     let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("camera uniforms"),
-        layout: &bind_group_layout,
+        layout: &layout,
         entries: &[wgpu::BindGroupEntry {
             binding: 0,
             resource: uniforms.as_entire_binding(),
         }],
     });
-    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("camera"),
-        bind_group_layouts: &[Some(&bind_group_layout)],
-        immediate_size: 0,
-    });
-    let color_target = [Some(wgpu::ColorTargetState {
-        format: COLOR_FORMAT,
-        blend: None,
-        write_mask: wgpu::ColorWrites::ALL,
-    })];
+    (uniforms, layout, bind_group)
+}
+
+/// The one colour target both pipelines draw into.
+const COLOR_TARGET: [Option<wgpu::ColorTargetState>; 1] = [Some(wgpu::ColorTargetState {
+    format: COLOR_FORMAT,
+    blend: None,
+    write_mask: wgpu::ColorWrites::ALL,
+})];
+
+/// The scene's triangles, depth-tested with reversed Z.
+fn scene_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    shader: &wgpu::ShaderModule,
+) -> wgpu::RenderPipeline {
     let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-    let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("camera scene"),
-        layout: Some(&layout),
+        layout: Some(layout),
         vertex: wgpu::VertexState {
-            module: &shader,
+            module: shader,
             entry_point: Some("vs_scene"),
             compilation_options: wgpu::PipelineCompilationOptions::default(),
             buffers: &[Some(wgpu::VertexBufferLayout {
@@ -633,19 +683,27 @@ fn build_gpu_objects(device: &wgpu::Device, model: &CameraModel) -> GpuObjects {
         }),
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
-            module: &shader,
+            module: shader,
             entry_point: Some("fs_scene"),
             compilation_options: wgpu::PipelineCompilationOptions::default(),
-            targets: &color_target,
+            targets: &COLOR_TARGET,
         }),
         multiview_mask: None,
         cache: None,
-    });
-    let sky_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+    })
+}
+
+/// The sky: one full-screen triangle wherever the scene drew nothing.
+fn sky_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    shader: &wgpu::ShaderModule,
+) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("camera sky"),
-        layout: Some(&layout),
+        layout: Some(layout),
         vertex: wgpu::VertexState {
-            module: &shader,
+            module: shader,
             entry_point: Some("vs_sky"),
             compilation_options: wgpu::PipelineCompilationOptions::default(),
             buffers: &[],
@@ -661,56 +719,65 @@ fn build_gpu_objects(device: &wgpu::Device, model: &CameraModel) -> GpuObjects {
         }),
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
-            module: &shader,
+            module: shader,
             entry_point: Some("fs_sky"),
             compilation_options: wgpu::PipelineCompilationOptions::default(),
-            targets: &color_target,
+            targets: &COLOR_TARGET,
         }),
         multiview_mask: None,
         cache: None,
-    });
-    let size = wgpu::Extent3d {
-        width: model.width,
-        height: model.height,
-        depth_or_array_layers: 1,
-    };
-    let color = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("camera color"),
-        size,
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: COLOR_FORMAT,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        view_formats: &[],
-    });
-    let depth = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("camera depth"),
-        size,
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: DEPTH_FORMAT,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-        view_formats: &[],
-    });
-    let padded_row_bytes = (model.width * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("camera read-back"),
-        size: u64::from(padded_row_bytes) * u64::from(model.height),
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    GpuObjects {
-        scene_pipeline,
-        sky_pipeline,
-        uniforms,
-        bind_group,
-        color_view: color.create_view(&wgpu::TextureViewDescriptor::default()),
-        color,
-        depth_view: depth.create_view(&wgpu::TextureViewDescriptor::default()),
-        readback,
-        padded_row_bytes,
+    })
+}
+
+/// What a frame is drawn into and read back through.
+struct Targets {
+    color: wgpu::Texture,
+    depth: wgpu::Texture,
+    readback: wgpu::Buffer,
+    /// A row of the read-back, padded to wgpu's copy alignment.
+    padded_row_bytes: u32,
+}
+
+impl Targets {
+    fn new(device: &wgpu::Device, model: &CameraModel) -> Self {
+        let size = wgpu::Extent3d {
+            width: model.width,
+            height: model.height,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label, format, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let padded_row_bytes =
+            (model.width * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        Self {
+            color: texture(
+                "camera color",
+                COLOR_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            ),
+            depth: texture(
+                "camera depth",
+                DEPTH_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            ),
+            readback: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("camera read-back"),
+                size: u64::from(padded_row_bytes) * u64::from(model.height),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            padded_row_bytes,
+        }
     }
 }
 
