@@ -242,6 +242,131 @@ pub enum SimError {
     },
 }
 
+/// The physics rate, and a start on the first road's length in one of its
+/// forward lanes.
+fn check_start(
+    network: &RoadNetwork,
+    centerlines: &[Centerline],
+    config: &SimConfig,
+) -> Result<(), SimError> {
+    if !(100..=2000).contains(&config.physics_hz) {
+        return Err(SimError::PhysicsRate(config.physics_hz));
+    }
+    let length = centerlines[0].length();
+    if !(config.start_s.is_finite() && (0.0..=length).contains(&config.start_s)) {
+        return Err(SimError::Start {
+            s: config.start_s,
+            length,
+        });
+    }
+    let lanes = network.roads[0].cross_section.lanes_forward;
+    if config.start_lane >= lanes {
+        return Err(SimError::Lane {
+            lane: config.start_lane,
+            max: lanes - 1,
+        });
+    }
+    Ok(())
+}
+
+/// Inserts what does not move: the ground (one slab under everything, its
+/// top at z = 0; its handle is returned), each road's curbs and objects.
+fn insert_static_world(
+    world: &mut PhysicsWorld,
+    network: &RoadNetwork,
+    centerlines: &[Centerline],
+    params: &VehicleParams,
+) -> Result<ColliderHandle, SimError> {
+    let (min, max) = road::bounds(centerlines);
+    let margin = 80.0;
+    let center = (min + max.coords) / 2.0;
+    let half = (max - min) / 2.0 + nalgebra::Vector2::new(margin, margin);
+    let ground = ColliderBuilder::cuboid(half.x as f32, half.y as f32, 1.0)
+        .translation(vec3(center.x, center.y, -1.0))
+        .friction(params.tyre_friction as f32)
+        .user_data(Surface::Ground.code());
+    let ground = world.insert_collider(ground, None);
+    for (index, road) in network.roads.iter().enumerate() {
+        for curbs in curb_meshes(road, index, centerlines)? {
+            world.insert_collider(curbs.user_data(Surface::Curb.code()), None);
+        }
+        for object in &road.objects {
+            for collider in object_colliders(object, &centerlines[index]) {
+                let code = Surface::Object(object.kind).code();
+                world.insert_collider(collider.user_data(code), None);
+            }
+        }
+    }
+    Ok(ground)
+}
+
+/// Inserts the car's body at `start`, heading `heading`: its mass at the
+/// centre of mass, its box the body above the clearance.
+fn insert_chassis(
+    world: &mut PhysicsWorld,
+    params: &VehicleParams,
+    start: Point2<f64>,
+    heading: f64,
+) -> (RigidBodyHandle, ColliderHandle) {
+    let [body_l, body_w, body_h] = params.body_size;
+    let body_half_h = (body_h - BODY_CLEARANCE) / 2.0;
+    let chassis_body = RigidBodyBuilder::dynamic()
+        .translation(vec3(start.x, start.y, 0.0))
+        .rotation(vec3(0.0, 0.0, heading))
+        .additional_mass_properties(MassProperties::new(
+            vec3(params.wheelbase / 2.0, 0.0, COM_HEIGHT),
+            params.mass as f32,
+            Vector::from(INERTIA),
+        ))
+        .can_sleep(false);
+    let chassis_shape = ColliderBuilder::cuboid(
+        (body_l / 2.0) as f32,
+        (body_w / 2.0) as f32,
+        body_half_h as f32,
+    )
+    .translation(vec3(
+        params.body_center_ahead_of_rear_axle,
+        0.0,
+        BODY_CLEARANCE + body_half_h,
+    ))
+    .density(0.0)
+    .active_events(ActiveEvents::COLLISION_EVENTS);
+    world.insert(chassis_body, chassis_shape)
+}
+
+/// The ray-cast vehicle on `chassis`: four wheels, front then rear, left
+/// then right.
+fn wheels(chassis: RigidBodyHandle, params: &VehicleParams) -> DynamicRayCastVehicleController {
+    let mut car = DynamicRayCastVehicleController::new(chassis);
+    car.index_up_axis = 2;
+    car.index_forward_axis = 0;
+    // Spring and damper rates scale with the body's mass in rapier's model:
+    // ~0.1 m static compression, ~1.6 Hz ride, ~30 % of critical damping.
+    let tuning = WheelTuning {
+        suspension_stiffness: 24.5,
+        suspension_compression: 2.0,
+        suspension_damping: 2.5,
+        max_suspension_travel: 0.25,
+        side_friction_stiffness: 1.0,
+        friction_slip: params.tyre_friction as f32,
+        max_suspension_force: 40_000.0,
+    };
+    let hard_point_z = SUSPENSION_REST - 0.1 + params.wheel_radius;
+    for x in [params.wheelbase, 0.0] {
+        for y in [params.track / 2.0, -params.track / 2.0] {
+            car.add_wheel(
+                vec3(x, y, hard_point_z),
+                -Vector::Z,
+                -Vector::Y,
+                SUSPENSION_REST as f32,
+                params.wheel_radius as f32,
+                &tuning,
+            );
+        }
+    }
+    car
+}
+
 fn vec3(x: f64, y: f64, z: f64) -> Vector {
     Vector::new(x as f32, y as f32, z as f32)
 }
@@ -250,111 +375,25 @@ impl Sim {
     /// Builds the world of `network` and places the car at the configured start.
     pub fn new(network: RoadNetwork, config: SimConfig) -> Result<Self, SimError> {
         network.validate()?;
-        if !(100..=2000).contains(&config.physics_hz) {
-            return Err(SimError::PhysicsRate(config.physics_hz));
-        }
         let centerlines: Vec<Centerline> = network.roads.iter().map(Centerline::new).collect();
-        let first = &network.roads[0];
-        let length = centerlines[0].length();
-        if !(config.start_s.is_finite() && (0.0..=length).contains(&config.start_s)) {
-            return Err(SimError::Start {
-                s: config.start_s,
-                length,
-            });
-        }
-        if config.start_lane >= first.cross_section.lanes_forward {
-            return Err(SimError::Lane {
-                lane: config.start_lane,
-                max: first.cross_section.lanes_forward - 1,
-            });
-        }
+        check_start(&network, &centerlines, &config)?;
 
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -9.81);
         world.integration_parameters.dt = 1.0 / config.physics_hz as f32;
+        let ground = insert_static_world(&mut world, &network, &centerlines, &config.vehicle)?;
 
-        // The ground: one slab under everything, its top at z = 0.
-        let (min, max) = road::bounds(&centerlines);
-        let margin = 80.0;
-        let center = (min + max.coords) / 2.0;
-        let half = (max - min) / 2.0 + nalgebra::Vector2::new(margin, margin);
-        let ground = ColliderBuilder::cuboid(half.x as f32, half.y as f32, 1.0)
-            .translation(vec3(center.x, center.y, -1.0))
-            .friction(config.vehicle.tyre_friction as f32)
-            .user_data(Surface::Ground.code());
-        let ground = world.insert_collider(ground, None);
-
-        for (index, road) in network.roads.iter().enumerate() {
-            for curbs in curb_meshes(road, index, &centerlines)? {
-                world.insert_collider(curbs.user_data(Surface::Curb.code()), None);
-            }
-            for object in &road.objects {
-                for collider in object_colliders(object, &centerlines[index]) {
-                    let code = Surface::Object(object.kind).code();
-                    world.insert_collider(collider.user_data(code), None);
-                }
-            }
-        }
-
-        let params = config.vehicle;
         let start = centerlines[0].point_at(
             config.start_s,
-            first.cross_section.forward_lane_center(config.start_lane),
+            network.roads[0]
+                .cross_section
+                .forward_lane_center(config.start_lane),
         );
         let (_, heading) = centerlines[0].pose_at(config.start_s);
-        let [body_l, body_w, body_h] = params.body_size;
-        let body_half_h = (body_h - BODY_CLEARANCE) / 2.0;
-        let chassis_body = RigidBodyBuilder::dynamic()
-            .translation(vec3(start.x, start.y, 0.0))
-            .rotation(vec3(0.0, 0.0, heading))
-            .additional_mass_properties(MassProperties::new(
-                vec3(params.wheelbase / 2.0, 0.0, COM_HEIGHT),
-                params.mass as f32,
-                Vector::from(INERTIA),
-            ))
-            .can_sleep(false);
-        let chassis_shape = ColliderBuilder::cuboid(
-            (body_l / 2.0) as f32,
-            (body_w / 2.0) as f32,
-            body_half_h as f32,
-        )
-        .translation(vec3(
-            params.body_center_ahead_of_rear_axle,
-            0.0,
-            BODY_CLEARANCE + body_half_h,
-        ))
-        .density(0.0)
-        .active_events(ActiveEvents::COLLISION_EVENTS);
-        let (chassis, chassis_collider) = world.insert(chassis_body, chassis_shape);
+        let (chassis, chassis_collider) =
+            insert_chassis(&mut world, &config.vehicle, start, heading);
         let start = *world.bodies[chassis].position();
-
-        let mut car = DynamicRayCastVehicleController::new(chassis);
-        car.index_up_axis = 2;
-        car.index_forward_axis = 0;
-        // Spring and damper rates scale with the body's mass in rapier's model:
-        // ~0.1 m static compression, ~1.6 Hz ride, ~30 % of critical damping.
-        let tuning = WheelTuning {
-            suspension_stiffness: 24.5,
-            suspension_compression: 2.0,
-            suspension_damping: 2.5,
-            max_suspension_travel: 0.25,
-            side_friction_stiffness: 1.0,
-            friction_slip: params.tyre_friction as f32,
-            max_suspension_force: 40_000.0,
-        };
-        let hard_point_z = SUSPENSION_REST - 0.1 + params.wheel_radius;
-        for x in [params.wheelbase, 0.0] {
-            for y in [params.track / 2.0, -params.track / 2.0] {
-                car.add_wheel(
-                    vec3(x, y, hard_point_z),
-                    -Vector::Z,
-                    -Vector::Y,
-                    SUSPENSION_REST as f32,
-                    params.wheel_radius as f32,
-                    &tuning,
-                );
-            }
-        }
+        let car = wheels(chassis, &config.vehicle);
 
         let ground_map = GroundMap::new(&network.roads, &centerlines);
         let static_scene = raycast::StaticScene::new(&world.colliders, ground);
