@@ -238,32 +238,7 @@ fn load_windows(path: &Path) -> anyhow::Result<Windows> {
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
     let cells = args.bev_cells;
-    let (mut train, mut validation) = (
-        Windows::with_bev_cells(cells),
-        Windows::with_bev_cells(cells),
-    );
-    let mut made = Vec::new();
-    for path in &args.data {
-        let all = load_windows(path)?
-            .pooled(cells)
-            .with_context(|| format!("{}: --bev-cells {cells}", path.display()))?;
-        train.extend(&all.on_roads(|r| split_of(r) == Split::Train))?;
-        validation.extend(&all.on_roads(|r| split_of(r) == Split::Validation))?;
-        made.push(format!(
-            "{} ({})",
-            path.display(),
-            std::fs::read_to_string(about_path(path))
-                .unwrap_or_else(|_| "made by an unknown command".to_owned())
-                .trim()
-        ));
-    }
-    let made = made.join(" + ");
-    anyhow::ensure!(
-        !train.is_empty() && !validation.is_empty(),
-        "{made}: {} training and {} validation windows; both must be some",
-        train.len(),
-        validation.len()
-    );
+    let split = TrainingData::load(&args.data, cells)?;
     let model = ModelConfig {
         kind: args.model,
         modes: args.modes,
@@ -284,24 +259,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut trainer = Trainer::new(config)?;
     let mut spent = 0.0;
     if args.resume {
-        let card_path = Card::path(&out);
-        let card: Card = toml::from_str(
-            &std::fs::read_to_string(&card_path)
-                .with_context(|| format!("--resume: reading {}", card_path.display()))?,
-        )
-        .with_context(|| format!("--resume: {} is not a weights card", card_path.display()))?;
-        anyhow::ensure!(
-            card.model == model,
-            "--resume: {} is {:?}, not {:?}",
-            out.display(),
-            card.model,
-            model
-        );
-        trainer
-            .resume(&out, card.epochs)
-            .with_context(|| format!("--resume: loading {}", out.display()))?;
-        spent = card.training_s;
-        println!("resuming {} after epoch {}", out.display(), card.epochs);
+        spent = resume(&mut trainer, &out, model)?;
     }
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
@@ -310,10 +268,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         "training {} (N = {}, BEV {cells} × {cells}) on {} windows, validating on {}",
         model.kind.name(),
         model.modes,
-        train.len(),
-        validation.len()
+        split.train.len(),
+        split.validation.len()
     );
-    let batches = train.len().div_ceil(args.batch) as u64;
+    let batches = split.train.len().div_ceil(args.batch) as u64;
     while trainer.epochs_done < args.epochs {
         let started = Instant::now();
         let bar = progress_bar_of(
@@ -321,7 +279,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             &format!("epoch {}", trainer.epochs_done + 1),
             "batches",
         )?;
-        let report = trainer.epoch(&train, &validation, |_, _| bar.inc(1))?;
+        let report = trainer.epoch(&split.train, &split.validation, |_, _| bar.inc(1))?;
         bar.finish_and_clear();
         spent += started.elapsed().as_secs_f64();
         trainer.checkpoint(&out)?;
@@ -329,9 +287,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
             model,
             operator_model: args.operator_model.clone(),
             data: format!(
-                "{made}; {} training windows, {} validation; split 3:1:1 by road",
-                train.len(),
-                validation.len()
+                "{}; {} training windows, {} validation; split 3:1:1 by road",
+                split.made,
+                split.train.len(),
+                split.validation.len()
             ),
             seed: args.seed,
             epochs: report.epoch,
@@ -359,6 +318,74 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         spent
     );
     Ok(())
+}
+
+/// The windows of the training and validation roads of every file, and
+/// what made them.
+struct TrainingData {
+    train: Windows,
+    validation: Windows,
+    /// How each file was made, joined.
+    made: String,
+}
+
+impl TrainingData {
+    fn load(paths: &[PathBuf], cells: usize) -> anyhow::Result<Self> {
+        let (mut train, mut validation) = (
+            Windows::with_bev_cells(cells),
+            Windows::with_bev_cells(cells),
+        );
+        let mut made = Vec::new();
+        for path in paths {
+            let all = load_windows(path)?
+                .pooled(cells)
+                .with_context(|| format!("{}: --bev-cells {cells}", path.display()))?;
+            train.extend(&all.on_roads(|r| split_of(r) == Split::Train))?;
+            validation.extend(&all.on_roads(|r| split_of(r) == Split::Validation))?;
+            made.push(format!(
+                "{} ({})",
+                path.display(),
+                std::fs::read_to_string(about_path(path))
+                    .unwrap_or_else(|_| "made by an unknown command".to_owned())
+                    .trim()
+            ));
+        }
+        let made = made.join(" + ");
+        anyhow::ensure!(
+            !train.is_empty() && !validation.is_empty(),
+            "{made}: {} training and {} validation windows; both must be some",
+            train.len(),
+            validation.len()
+        );
+        Ok(Self {
+            train,
+            validation,
+            made,
+        })
+    }
+}
+
+/// `--resume`: loads the weights at `out` after the epochs its card says,
+/// if it is `model`; the seconds of training it already had.
+fn resume(trainer: &mut Trainer, out: &Path, model: ModelConfig) -> anyhow::Result<f64> {
+    let card_path = Card::path(out);
+    let card: Card = toml::from_str(
+        &std::fs::read_to_string(&card_path)
+            .with_context(|| format!("--resume: reading {}", card_path.display()))?,
+    )
+    .with_context(|| format!("--resume: {} is not a weights card", card_path.display()))?;
+    anyhow::ensure!(
+        card.model == model,
+        "--resume: {} is {:?}, not {:?}",
+        out.display(),
+        card.model,
+        model
+    );
+    trainer
+        .resume(out, card.epochs)
+        .with_context(|| format!("--resume: loading {}", out.display()))?;
+    println!("resuming {} after epoch {}", out.display(), card.epochs);
+    Ok(card.training_s)
 }
 
 /// Horizons of Table I, in points of 0.1 s.
