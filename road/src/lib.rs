@@ -387,7 +387,30 @@ impl RoadNetwork {
 }
 
 impl Road {
+    /// Checks the start, the cross-section, the segments, the closure of a
+    /// closed road and the objects, naming the field under `path`.
     fn validate(&self, path: &str) -> Result<(), RoadError> {
+        self.validate_start(path)?;
+        self.validate_cross_section(path)?;
+        self.validate_segments(path)?;
+        let centerline = Centerline::new(self);
+        if self.closed {
+            let gap = centerline.closure_gap();
+            if gap.0 > CLOSURE_TOLERANCE_M || gap.1 > CLOSURE_TOLERANCE_RAD {
+                return Err(invalid(
+                    format!("{path}.segments"),
+                    format!(
+                        "the road is closed but ends {:.3} m and {:.4} rad from its start; \
+                         allowed: {CLOSURE_TOLERANCE_M} m, {CLOSURE_TOLERANCE_RAD} rad",
+                        gap.0, gap.1
+                    ),
+                ));
+            }
+        }
+        self.validate_objects(path, centerline.length())
+    }
+
+    fn validate_start(&self, path: &str) -> Result<(), RoadError> {
         let start = &self.start;
         for (name, value) in [
             ("x", start.x),
@@ -401,6 +424,10 @@ impl Road {
                 ));
             }
         }
+        Ok(())
+    }
+
+    fn validate_cross_section(&self, path: &str) -> Result<(), RoadError> {
         let cs = &self.cross_section;
         let cs_path = format!("{path}.cross_section");
         if cs.lanes_forward == 0 || cs.lanes_forward > 8 || cs.lanes_backward > 8 {
@@ -424,12 +451,17 @@ impl Road {
                 ));
             }
         }
+        Ok(())
+    }
+
+    fn validate_segments(&self, path: &str) -> Result<(), RoadError> {
         if self.segments.is_empty() {
             return Err(invalid(
                 format!("{path}.segments"),
                 "is empty; a road needs a segment",
             ));
         }
+        let cs = &self.cross_section;
         let half_width = cs.right_edge().abs().max(cs.left_edge());
         for (j, segment) in self.segments.iter().enumerate() {
             let seg_path = format!("{path}.segments[{j}]");
@@ -457,23 +489,14 @@ impl Road {
                 }
             }
         }
-        let centerline = Centerline::new(self);
-        if self.closed {
-            let gap = centerline.closure_gap();
-            if gap.0 > CLOSURE_TOLERANCE_M || gap.1 > CLOSURE_TOLERANCE_RAD {
-                return Err(invalid(
-                    format!("{path}.segments"),
-                    format!(
-                        "the road is closed but ends {:.3} m and {:.4} rad from its start; \
-                         allowed: {CLOSURE_TOLERANCE_M} m, {CLOSURE_TOLERANCE_RAD} rad",
-                        gap.0, gap.1
-                    ),
-                ));
-            }
-        }
+        Ok(())
+    }
+
+    /// Each object on the road's `length` and within reach of it, of a
+    /// positive size.
+    fn validate_objects(&self, path: &str, length: f64) -> Result<(), RoadError> {
         for (k, object) in self.objects.iter().enumerate() {
             let obj_path = format!("{path}.objects[{k}]");
-            let length = centerline.length();
             if !(object.s.is_finite() && (0.0..=length).contains(&object.s)) {
                 return Err(invalid(
                     format!("{obj_path}.s"),
