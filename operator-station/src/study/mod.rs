@@ -186,26 +186,7 @@ fn mode_name(mode: ControlMode) -> &'static str {
 /// done or `stop` is set.
 pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, StudyError> {
     let runs_csv = options.out.join("runs.csv");
-    let design = Design::new(
-        &options.participant,
-        options.seed,
-        &paper_tasks(&options.predictor, options.radio),
-        REPETITIONS,
-    )
-    .map_err(|error| StudyError::Design {
-        error,
-        path: options.out.clone(),
-    })?;
-    std::fs::create_dir_all(options.out.join("recordings")).map_err(|e| StudyError::File {
-        path: options.out.clone(),
-        message: format!("cannot create it: {e}"),
-    })?;
-    let mut state = SessionState::load_or_create(&options.out, options)?;
-    let mut rows = if runs_csv.exists() {
-        read_runs(&runs_csv)?
-    } else {
-        Vec::new()
-    };
+    let (design, mut state, mut rows) = open_study(options, &runs_csv)?;
     let training = training_tasks(&options.predictor);
     let training = &training[..options.training_runs.min(training.len())];
     let training_runs = training.len();
@@ -246,16 +227,7 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
             break;
         }
         driven_now += 1;
-        match next.scored {
-            Some((_, repetition)) => {
-                rows.push(row(options, &next.task, repetition, &metrics));
-                write_runs(&runs_csv, &rows)?;
-            }
-            None => {
-                state.training_done = next.number.0;
-                state.save(&options.out)?;
-            }
-        }
+        record_run(options, (&mut state, &mut rows, &runs_csv), next, &metrics)?;
         view.finished(next, &metrics, &summary, &rows, &relay);
         let said = after_run(next, &metrics);
         if let Some(window) = window {
@@ -275,6 +247,55 @@ pub fn run(options: &StudyOptions, stop: &AtomicBool) -> Result<StudySummary, St
     };
     view.ended(&summary);
     Ok(summary)
+}
+
+/// The participant's design, their session's state (made now for a new
+/// one) and the rows `runs_csv` already holds; the recordings' folder made.
+fn open_study(
+    options: &StudyOptions,
+    runs_csv: &Path,
+) -> Result<(Design, SessionState, Vec<RunRow>), StudyError> {
+    let design = Design::new(
+        &options.participant,
+        options.seed,
+        &paper_tasks(&options.predictor, options.radio),
+        REPETITIONS,
+    )
+    .map_err(|error| StudyError::Design {
+        error,
+        path: options.out.clone(),
+    })?;
+    std::fs::create_dir_all(options.out.join("recordings")).map_err(|e| StudyError::File {
+        path: options.out.clone(),
+        message: format!("cannot create it: {e}"),
+    })?;
+    let state = SessionState::load_or_create(&options.out, options)?;
+    let rows = if runs_csv.exists() {
+        read_runs(runs_csv)?
+    } else {
+        Vec::new()
+    };
+    Ok((design, state, rows))
+}
+
+/// Keeps a run that was driven: a scored one as a row of `runs.csv`
+/// (written at once), a training run in the session's state.
+fn record_run(
+    options: &StudyOptions,
+    (state, rows, runs_csv): (&mut SessionState, &mut Vec<RunRow>, &Path),
+    next: &Next,
+    metrics: &LapMetrics,
+) -> Result<(), StudyError> {
+    match next.scored {
+        Some((_, repetition)) => {
+            rows.push(row(options, &next.task, repetition, metrics));
+            write_runs(runs_csv, rows).map_err(StudyError::from)
+        }
+        None => {
+            state.training_done = next.number.0;
+            state.save(&options.out)
+        }
+    }
 }
 
 /// The runs still to drive: the rest of `training`, then the design's.

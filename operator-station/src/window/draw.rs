@@ -4,7 +4,7 @@
 use eframe::egui::{self, Color32, FontId, Pos2, Rect, Sense, Stroke, Vec2, pos2};
 use egui_plot::{Line, Plot, PlotPoints};
 use nalgebra::Point2;
-use protocol::{ControlMode, Pose2, VehicleState};
+use protocol::{ControlMode, Guidance, Pose2, VehicleState};
 
 use super::overlay::FrameCamera;
 use super::{OnScreen, STALE_AFTER, VideoReceived};
@@ -60,12 +60,6 @@ pub(super) fn video(ui: &mut egui::Ui, screen: &Screen, shown: Option<&OnScreen>
     let rect = Rect::from_center_size(available.center(), size);
     let uv = Rect::from_min_max(pos2(0.0, 0.0), pos2(1.0, 1.0));
     painter.image(shown.texture.id(), rect, uv, Color32::WHITE);
-    let to_screen = |px: [f64; 2]| {
-        pos2(
-            rect.min.x + (px[0] / p.width as f64) as f32 * rect.width(),
-            rect.min.y + (px[1] / p.height as f64) as f32 * rect.height(),
-        )
-    };
     if let (Some((guidance, Some(anchor))), Some(at)) = (&screen.guidance, capture_pose(screen, p))
     {
         let camera = FrameCamera {
@@ -74,39 +68,64 @@ pub(super) fn video(ui: &mut egui::Ui, screen: &Screen, shown: Option<&OnScreen>
             vehicle_from_camera: p.vehicle_from_camera,
             world_from_vehicle: at,
         };
-        let video_painter = ui.painter_at(rect);
-        for (i, mode) in guidance.trajectories.iter().enumerate() {
-            let path: Vec<Point2<f64>> =
-                mode.points.iter().map(|q| Point2::new(q.x, q.y)).collect();
-            let chosen = i == guidance.chosen;
-            let stroke = if chosen {
-                Stroke::new(5.0, CHOSEN)
-            } else {
-                Stroke::new(2.0, OTHER)
-            };
-            for line in camera.polylines(*anchor, &path) {
-                let points: Vec<Pos2> = line.into_iter().map(to_screen).collect();
-                if let Some(end) = points.last() {
-                    video_painter.text(
-                        *end,
-                        egui::Align2::LEFT_BOTTOM,
-                        format!("{:.0} %", 100.0 * mode.probability),
-                        FontId::proportional(13.0),
-                        if chosen {
-                            CHOSEN
-                        } else {
-                            Color32::from_rgb(0, 200, 200)
-                        },
-                    );
-                }
-                video_painter.add(egui::Shape::line(points, stroke));
+        trajectories(&ui.painter_at(rect), rect, p, &camera, guidance, anchor);
+    }
+    frame_age(&painter, rect, p);
+    Some(rect)
+}
+
+/// The guidance's trajectories (the chosen one bold, each with its
+/// probability) and its preview point, projected through the frame's
+/// camera from `anchor` onto the video in `rect`.
+fn trajectories(
+    painter: &egui::Painter,
+    rect: Rect,
+    p: &Picture,
+    camera: &FrameCamera,
+    guidance: &Guidance,
+    anchor: &Pose2,
+) {
+    let to_screen = |px: [f64; 2]| {
+        pos2(
+            rect.min.x + (px[0] / p.width as f64) as f32 * rect.width(),
+            rect.min.y + (px[1] / p.height as f64) as f32 * rect.height(),
+        )
+    };
+    for (i, mode) in guidance.trajectories.iter().enumerate() {
+        let path: Vec<Point2<f64>> = mode.points.iter().map(|q| Point2::new(q.x, q.y)).collect();
+        let chosen = i == guidance.chosen;
+        let stroke = if chosen {
+            Stroke::new(5.0, CHOSEN)
+        } else {
+            Stroke::new(2.0, OTHER)
+        };
+        for line in camera.polylines(*anchor, &path) {
+            let points: Vec<Pos2> = line.into_iter().map(to_screen).collect();
+            if let Some(end) = points.last() {
+                painter.text(
+                    *end,
+                    egui::Align2::LEFT_BOTTOM,
+                    format!("{:.0} %", 100.0 * mode.probability),
+                    FontId::proportional(13.0),
+                    if chosen {
+                        CHOSEN
+                    } else {
+                        Color32::from_rgb(0, 200, 200)
+                    },
+                );
             }
-        }
-        let w = guidance.preview_point;
-        if let Some(px) = camera.project(*anchor, Point2::new(w.x, w.y)) {
-            video_painter.circle_stroke(to_screen(px), 8.0, Stroke::new(3.0, PREVIEW));
+            painter.add(egui::Shape::line(points, stroke));
         }
     }
+    let w = guidance.preview_point;
+    if let Some(px) = camera.project(*anchor, Point2::new(w.x, w.y)) {
+        painter.circle_stroke(to_screen(px), 8.0, Stroke::new(3.0, PREVIEW));
+    }
+}
+
+/// The frame's number and age on the video in `rect`, and a warning across
+/// it once the frame is older than [`STALE_AFTER`].
+fn frame_age(painter: &egui::Painter, rect: Rect, p: &Picture) {
     let age = p.arrived.elapsed();
     let label = format!("frame {} · {} ms old", p.seq, age.as_millis());
     painter.text(
@@ -130,7 +149,6 @@ pub(super) fn video(ui: &mut egui::Ui, screen: &Screen, shown: Option<&OnScreen>
             Color32::WHITE,
         );
     }
-    Some(rect)
 }
 
 fn bar(ui: &mut egui::Ui, label: &str, value: f64, color: Color32) {
