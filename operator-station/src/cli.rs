@@ -511,30 +511,7 @@ fn print_summary(options: &SessionOptions, s: &SessionSummary) {
         s.seconds,
         s.laps.len(),
     );
-    for (i, m) in s.laps.iter().enumerate() {
-        let invalid: Vec<String> = m.invalid().iter().map(ToString::to_string).collect();
-        println!(
-            "  lap {}: TCT {:.1} s, D2C {:.1} m², SE {:.2}°, mean speed {:.1} km/h, off road {:.1} s{}",
-            i + 1,
-            m.tct,
-            m.d2c,
-            m.se,
-            m.mean_speed * 3.6,
-            m.time_off_road,
-            if invalid.is_empty() {
-                String::new()
-            } else {
-                format!(" (invalid: {})", invalid.join(", "))
-            }
-        );
-    }
-    if let Some(m) = &s.unfinished {
-        println!(
-            "  unfinished lap: {:.0} % in {:.1} s",
-            100.0 * m.lap_fraction,
-            m.tct
-        );
-    }
+    print_laps(s);
     let at = |q: f64| percentile(&s.delays_ms, q).map_or("–".to_owned(), |d| format!("{d:.0}"));
     println!(
         "  loop delay measured by the vehicle: p50 {} ms, p95 {} ms, max {} ms ({} states)",
@@ -560,6 +537,40 @@ fn print_summary(options: &SessionOptions, s: &SessionSummary) {
     if let Some(rate) = &s.video_rate {
         println!("  the vehicle's video at the end: {rate}");
     }
+    print_link_and_recording(s);
+}
+
+/// Each lap's metrics, and how far the unfinished one got.
+fn print_laps(s: &SessionSummary) {
+    for (i, m) in s.laps.iter().enumerate() {
+        let invalid: Vec<String> = m.invalid().iter().map(ToString::to_string).collect();
+        println!(
+            "  lap {}: TCT {:.1} s, D2C {:.1} m², SE {:.2}°, mean speed {:.1} km/h, off road {:.1} s{}",
+            i + 1,
+            m.tct,
+            m.d2c,
+            m.se,
+            m.mean_speed * 3.6,
+            m.time_off_road,
+            if invalid.is_empty() {
+                String::new()
+            } else {
+                format!(" (invalid: {})", invalid.join(", "))
+            }
+        );
+    }
+    if let Some(m) = &s.unfinished {
+        println!(
+            "  unfinished lap: {:.0} % in {:.1} s",
+            100.0 * m.lap_fraction,
+            m.tct
+        );
+    }
+}
+
+/// The link's losses, control and the vehicle's restarts, and what was
+/// recorded.
+fn print_link_and_recording(s: &SessionSummary) {
     println!(
         "  link losses {}, control claimed back {} times, refused by the vehicle {}; vehicle restarts {} (laps cut {}, driving again after {:?} ms)",
         s.link_losses,
