@@ -118,6 +118,23 @@ impl Priority {
             )),
         }
     }
+
+    /// [`Priority::resolve`], with a warning logged where `auto` fell back.
+    pub fn decide(self) -> Result<Scheduling, Refused> {
+        let resolved = self.resolve()?;
+        if let Some(warning) = &resolved.fallback {
+            tracing::warn!("{warning}");
+        }
+        Ok(resolved.scheduling)
+    }
+
+    /// [`Priority::decide`], applied to the calling thread (the threads it
+    /// spawns later inherit it).
+    pub fn take(self) -> Result<Scheduling, Refused> {
+        let scheduling = self.decide()?;
+        scheduling.apply();
+        Ok(scheduling)
+    }
 }
 
 impl Scheduling {

@@ -566,7 +566,7 @@ impl Relay {
     pub fn start(cfg: RelayConfig) -> Result<Self, RelayError> {
         let epoch = Instant::now();
         let log = open_log(cfg.log.as_deref())?;
-        let scheduling = resolve_scheduling(cfg.priority)?;
+        let scheduling = cfg.priority.decide()?;
         let threads = Arc::new(Threads::new(scheduling));
         let bound = cfg
             .links
@@ -637,15 +637,6 @@ fn open_log(path: Option<&Path>) -> Result<Option<PacketLog>, RelayError> {
         })
     })
     .transpose()
-}
-
-/// How the relay's threads are scheduled, warning when it fell back from real-time.
-fn resolve_scheduling(priority: Priority) -> Result<Scheduling, RelayError> {
-    let resolved = priority.resolve()?;
-    if let Some(warning) = &resolved.fallback {
-        tracing::warn!("{warning}");
-    }
-    Ok(resolved.scheduling)
 }
 
 /// A link's listen socket, bound but not yet served.

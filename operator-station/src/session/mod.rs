@@ -35,11 +35,11 @@ mod summary;
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{self, Receiver};
+use std::sync::mpsc::{self, Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use protocol::refusals::Refusals;
-use protocol::{Guidance, Pose2, StationStamp, VehicleStamp};
+use protocol::{Guidance, Id, Pose2, StationStamp, VehicleStamp};
 use recording::Recording;
 use recording::live::LiveServer;
 use station_core::cohort::Participant;
@@ -49,7 +49,7 @@ use station_core::station::StationCore;
 use vehicle_control::vehicle::VehicleParams;
 
 use crate::lock;
-use crate::video::VideoThread;
+use crate::video::{VideoSample, VideoThread};
 use control::ControlClient;
 pub use control::RequestError;
 use geometry::RoadGeometry;
@@ -110,6 +110,45 @@ enum Driving {
     Person(Box<Person>),
 }
 
+impl Driving {
+    /// The options' driver on `road`.
+    fn of(options: &SessionOptions, road: &RoadGeometry) -> Result<Self, StationError> {
+        Ok(match &options.driver {
+            Driver::Simulated {
+                participant, seed, ..
+            } => Self::Simulated(Box::new(simulated_operator(road, participant, *seed))),
+            Driver::Person(person) => Self::Person(Box::new(Person::new(person, options.mode)?)),
+        })
+    }
+}
+
+/// Starts the video thread: its events go to `inbox`, the samples it
+/// decodes come from the returned sender, and its key-frame requests to the
+/// returned receiver, on their own so they go out while control is still
+/// being claimed (a station joins a running stream).
+fn start_video(
+    options: &SessionOptions,
+    window: Option<&WindowLink>,
+    inbox: &Sender<Inbound>,
+) -> Result<(VideoThread, Sender<VideoSample>, Receiver<Id>), StationError> {
+    let (sample_tx, samples) = mpsc::channel();
+    let (key_tx, key_frames) = mpsc::channel();
+    let to_inbox = inbox.clone();
+    let video = VideoThread::spawn(
+        samples,
+        move |event| {
+            let _ = to_inbox.send(Inbound::Video(event));
+        },
+        move |camera| {
+            let _ = key_tx.send(camera);
+        },
+        // The parts for the recording or the live view.
+        options.record.is_some() || options.foxglove.is_some(),
+        window.map(|w| w.pictures.clone()),
+    )?;
+    Ok((video, sample_tx, key_frames))
+}
+
 /// A session in progress.
 struct Session<'a> {
     options: &'a SessionOptions,
@@ -161,33 +200,13 @@ impl<'a> Session<'a> {
         let road = RoadGeometry::load(options.road.as_deref(), options.lane)?;
         let window = options.driver.window().cloned();
         let (inbox_tx, inbox) = mpsc::channel::<Inbound>();
-        let (sample_tx, samples) = mpsc::channel();
-        // Key-frame requests on their own, so they go out while control is
-        // still being claimed (a station joins a running stream).
-        let (key_tx, key_frames) = mpsc::channel();
-        let to_inbox = inbox_tx.clone();
-        let video = VideoThread::spawn(
-            samples,
-            move |event| {
-                let _ = to_inbox.send(Inbound::Video(event));
-            },
-            move |camera| {
-                let _ = key_tx.send(camera);
-            },
-            // The parts for the recording or the live view.
-            options.record.is_some() || options.foxglove.is_some(),
-            window.as_ref().map(|w| w.pictures.clone()),
-        )?;
+        let (video, sample_tx, key_frames) = start_video(options, window.as_ref(), &inbox_tx)?;
         // Before the real-time policy is taken: its threads must not inherit it.
         let live = options
             .foxglove
             .map(|addr| LiveServer::serve(addr, &format!("station {}", options.station_id)))
             .transpose()?;
-        let resolved = options.priority.resolve()?;
-        if let Some(warning) = &resolved.fallback {
-            tracing::warn!("{warning}");
-        }
-        resolved.scheduling.apply();
+        options.priority.take()?;
         let replies = inbox_tx.clone();
         let links = Links::open(&options.endpoints, &options.vehicle_id, inbox_tx, sample_tx)?;
         let station = StationCore::new(options.station_id.clone(), options.vehicle_id.clone())
@@ -205,12 +224,7 @@ impl<'a> Session<'a> {
         } else {
             Duration::ZERO
         });
-        let driver = match &options.driver {
-            Driver::Simulated {
-                participant, seed, ..
-            } => Driving::Simulated(Box::new(simulated_operator(&road, participant, *seed))),
-            Driver::Person(person) => Driving::Person(Box::new(Person::new(person, options.mode)?)),
-        };
+        let driver = Driving::of(options, &road)?;
         if let Some(window) = &window {
             lock(&window.screen).video = Some(video.counts.clone());
         }

@@ -267,6 +267,15 @@ fn start_camera(
 
 /// This start's boot id and lease seed, from the operating system's
 /// randomness.
+/// The camera's id, [`CAMERA_ID`].
+#[allow(
+    clippy::expect_used,
+    reason = "a constant, and a valid id: the vehicle's tests start it"
+)]
+fn camera_id() -> Id {
+    Id::new(CAMERA_ID).expect("CAMERA_ID is a valid id")
+}
+
 fn fresh_boot() -> Boot {
     Boot {
         id: rand::random::<u64>().max(1),
@@ -285,6 +294,15 @@ struct Clock {
 }
 
 impl Clock {
+    /// A clock that starts now, stepping at `physics_hz`.
+    fn starting_now(physics_hz: u32) -> Self {
+        Self {
+            start: Instant::now(),
+            start_wall: recording::wall_nanos(),
+            dt: Duration::from_secs(1) / physics_hz,
+        }
+    }
+
     /// `at` on the wall clock as the recording counts it: from the start's
     /// wall time on the monotonic clock.
     fn wall(&self, at: Instant) -> u64 {
@@ -364,22 +382,14 @@ impl Node {
     fn start(options: &NodeOptions) -> Result<Self, NodeError> {
         let (network, road_text) =
             RoadNetwork::load_or_test_road_with_text(options.road.as_deref())?;
-        #[allow(
-            clippy::expect_used,
-            reason = "a constant, and a valid id: the vehicle's tests start it"
-        )]
-        let camera_id = Id::new(CAMERA_ID).expect("CAMERA_ID is a valid id");
+        let camera_id = camera_id();
         let camera = start_camera(options, &network, &camera_id)?;
         // Before the real-time policy is taken: its threads must not inherit it.
         let live = options
             .foxglove
             .map(|addr| LiveServer::serve(addr, &format!("vehicle {}", options.vehicle_id)))
             .transpose()?;
-        let resolved = options.priority.resolve()?;
-        if let Some(warning) = &resolved.fallback {
-            tracing::warn!("{warning}");
-        }
-        resolved.scheduling.apply();
+        let scheduling = options.priority.take()?;
         let sim = Sim::new(
             network,
             SimConfig {
@@ -403,10 +413,9 @@ impl Node {
             options.vehicle_id,
             options.mode,
             links.keys().state(),
-            resolved.scheduling
+            scheduling
         );
-        let start = Instant::now();
-        let start_wall = recording::wall_nanos();
+        let clock = Clock::starting_now(physics_hz);
         let weights = weights_path(options);
         let recording = metadata::Described {
             options,
@@ -416,7 +425,7 @@ impl Node {
             agent: &agent,
             boot,
             weights: weights.as_deref(),
-            clock_start_unix_ns: start_wall,
+            clock_start_unix_ns: clock.start_wall,
         }
         .recording(live.as_ref())?;
         let lidar =
@@ -440,11 +449,7 @@ impl Node {
             fallbacks,
             refusals: Refusals::default(),
             summary: NodeSummary::default(),
-            clock: Clock {
-                start,
-                start_wall,
-                dt: Duration::from_secs(1) / physics_hz,
-            },
+            clock,
             step: 0,
             step_times: Vec::new(),
             per_state: u64::from(physics_hz / STATE_HZ),
