@@ -177,56 +177,9 @@ impl Learned {
         input: &PredictorInput,
         bev: Option<&Bev>,
     ) -> Result<Vec<Mode>, PredictError> {
-        let ModelConfig {
-            kind,
-            bev_cells: cells,
-            ..
-        } = self.model.config();
-        let input_error = |e: features::FeatureError| PredictError::Input(e.to_string());
-        // The windows it learned from start 3 s into a lap, with a command
-        // at every sample and the car under way: outside that (a lease's
-        // first seconds, a standing car) its output means nothing.
-        if input.samples.iter().any(|s| s.command.is_none()) {
-            return Err(PredictError::Input(
-                "the history goes back before the lease's first command; the model learned only from full histories".into(),
-            ));
-        }
-        let speed = input.samples.last().map_or(0.0, |s| s.state.speed);
-        if speed < MIN_SPEED {
-            return Err(PredictError::Input(format!(
-                "the car is at {speed:.2} m/s; the model learned only from a car under way (at least {MIN_SPEED} m/s)"
-            )));
-        }
-        let device = Device::Cpu;
-        let history = if kind.motion() {
-            features::history(input).map_err(input_error)?
-        } else {
-            vec![0.0; HISTORY_STEPS * HISTORY_FEATURES]
-        };
-        let bev = if kind.context() {
-            let bev = bev.ok_or_else(|| {
-                PredictError::Input(format!(
-                    "the {} model needs a BEV and none was given",
-                    kind.name()
-                ))
-            })?;
-            features::bev(bev, cells).map_err(input_error)?
-        } else {
-            vec![0; 2 * cells * cells]
-        };
-        // C knows no motion and corrects no CTRA.
-        let base = if kind.motion() {
-            features::ctra_base(input).map_err(input_error)?
-        } else {
-            vec![0.0; FUTURE_STEPS * 2]
-        };
+        check_learned_from(input)?;
+        let (history, bev, base) = self.features(input, bev)?;
         let model_error = |e: candle_core::Error| PredictError::Model(e.to_string());
-        let history = Tensor::from_vec(history, (1, HISTORY_STEPS, HISTORY_FEATURES), &device)
-            .map_err(model_error)?;
-        let bev = Tensor::from_vec(bev, (1, 2, cells, cells), &device)
-            .and_then(|t| t.to_dtype(DType::F32))
-            .map_err(model_error)?;
-        let base = Tensor::from_vec(base, (1, FUTURE_STEPS, 2), &device).map_err(model_error)?;
         let out = self
             .model
             .forward(&history, &bev, &base)
@@ -262,6 +215,70 @@ impl Learned {
         }
         Ok(modes)
     }
+
+    /// The model's three inputs as tensors: the history, the BEV and the
+    /// CTRA base (zeros for what its kind does not take: C knows no motion
+    /// and corrects no CTRA).
+    fn features(
+        &self,
+        input: &PredictorInput,
+        bev: Option<&Bev>,
+    ) -> Result<(Tensor, Tensor, Tensor), PredictError> {
+        let ModelConfig {
+            kind,
+            bev_cells: cells,
+            ..
+        } = self.model.config();
+        let input_error = |e: features::FeatureError| PredictError::Input(e.to_string());
+        let device = Device::Cpu;
+        let history = if kind.motion() {
+            features::history(input).map_err(input_error)?
+        } else {
+            vec![0.0; HISTORY_STEPS * HISTORY_FEATURES]
+        };
+        let bev = if kind.context() {
+            let bev = bev.ok_or_else(|| {
+                PredictError::Input(format!(
+                    "the {} model needs a BEV and none was given",
+                    kind.name()
+                ))
+            })?;
+            features::bev(bev, cells).map_err(input_error)?
+        } else {
+            vec![0; 2 * cells * cells]
+        };
+        let base = if kind.motion() {
+            features::ctra_base(input).map_err(input_error)?
+        } else {
+            vec![0.0; FUTURE_STEPS * 2]
+        };
+        let model_error = |e: candle_core::Error| PredictError::Model(e.to_string());
+        let history = Tensor::from_vec(history, (1, HISTORY_STEPS, HISTORY_FEATURES), &device)
+            .map_err(model_error)?;
+        let bev = Tensor::from_vec(bev, (1, 2, cells, cells), &device)
+            .and_then(|t| t.to_dtype(DType::F32))
+            .map_err(model_error)?;
+        let base = Tensor::from_vec(base, (1, FUTURE_STEPS, 2), &device).map_err(model_error)?;
+        Ok((history, bev, base))
+    }
+}
+
+/// The windows the model learned from start 3 s into a lap, with a command
+/// at every sample and the car under way: outside that (a lease's first
+/// seconds, a standing car) its output means nothing.
+fn check_learned_from(input: &PredictorInput) -> Result<(), PredictError> {
+    if input.samples.iter().any(|s| s.command.is_none()) {
+        return Err(PredictError::Input(
+            "the history goes back before the lease's first command; the model learned only from full histories".into(),
+        ));
+    }
+    let speed = input.samples.last().map_or(0.0, |s| s.state.speed);
+    if speed < MIN_SPEED {
+        return Err(PredictError::Input(format!(
+            "the car is at {speed:.2} m/s; the model learned only from a car under way (at least {MIN_SPEED} m/s)"
+        )));
+    }
+    Ok(())
 }
 
 impl Predictor for Learned {
