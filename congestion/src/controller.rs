@@ -269,9 +269,38 @@ impl Controller {
     /// the link is at least that fast.
     /// Returns whether they met the bottleneck.
     fn estimate(&mut self, now: Duration, taken: &[usize]) -> bool {
+        let spacing = self.spacing(taken);
+        if spacing.pairs == 0 || spacing.sent_span <= 0.0 {
+            return false;
+        }
+        // The bottleneck spreads every pair; one stall of a host on the path
+        // spreads one and closes up the next as it catches up. A report
+        // carries one to four pairs, and on a shared VM whose CPUs were away
+        // 11 % of the time, reports on a link twice as fast as the video
+        // arrived 0.6 to 1.6 times as far apart as they were sent: so most of
+        // the report's pairs must be spread, not only their sum.
+        let limited = spacing.arrival_span
+            > spacing.sent_span * self.config.limited_ratio + 0.000_5 * f64::from(spacing.pairs)
+            && 2 * spacing.spread > spacing.pairs;
+        if limited {
+            self.slow_to(spacing.bits / spacing.arrival_span);
+        } else {
+            self.grow_towards(now, spacing.bits / spacing.sent_span);
+        }
+        self.last_growth = Some(now);
+        self.estimate_bps = self.estimate_bps.clamp(
+            self.config.min_bps / self.config.margin,
+            self.config.max_bps / self.config.margin * 1.5,
+        );
+        limited
+    }
+
+    /// The spacing of the reported parts `taken`, summed over the pairs of
+    /// one frame; across the pause between two frames, whether a queue
+    /// stands (it closes the pause up).
+    fn spacing(&mut self, taken: &[usize]) -> Spacing {
         let overhead = f64::from(self.config.part_overhead_bytes);
-        let (mut bits, mut sent_span, mut arrival_span, mut pairs, mut spread) =
-            (0.0, 0.0, 0.0, 0u32, 0u32);
+        let mut sum = Spacing::default();
         for &j in taken {
             let later = &self.sent[j];
             let Some(earlier) = j.checked_sub(1).map(|i| &self.sent[i]) else {
@@ -297,64 +326,52 @@ impl Controller {
                 .filter(|(t, _)| *t > earlier.at && *t <= later.at)
                 .map(|(_, b)| b)
                 .sum();
-            bits += 8.0 * (f64::from(later.bytes) + overhead + between as f64);
-            sent_span += sent_gap;
-            arrival_span += arrival_gap;
-            pairs += 1;
+            sum.bits += 8.0 * (f64::from(later.bytes) + overhead + between as f64);
+            sum.sent_span += sent_gap;
+            sum.arrival_span += arrival_gap;
+            sum.pairs += 1;
             if arrival_gap > sent_gap * self.config.limited_ratio + 0.000_5 {
-                spread += 1;
+                sum.spread += 1;
             }
         }
-        if pairs == 0 || sent_span <= 0.0 {
-            return false;
-        }
-        // The bottleneck spreads every pair; one stall of a host on the path
-        // spreads one and closes up the next as it catches up. A report
-        // carries one to four pairs, and on a shared VM whose CPUs were away
-        // 11 % of the time, reports on a link twice as fast as the video
-        // arrived 0.6 to 1.6 times as far apart as they were sent: so most of
-        // the report's pairs must be spread, not only their sum.
-        let limited = arrival_span
-            > sent_span * self.config.limited_ratio + 0.000_5 * f64::from(pairs)
-            && 2 * spread > pairs;
+        sum
+    }
 
+    /// The parts met the bottleneck: `sample` (bit/s) is the link's rate.
+    /// Filtered into the estimate, or taken at once when two reports in a
+    /// row were far below it.
+    fn slow_to(&mut self, sample: f64) {
         let e = self.estimate_bps;
-        if limited {
-            let sample = bits / arrival_span;
-            self.samples.push_back(sample);
-            while self.samples.len() > SAMPLES {
-                self.samples.pop_front();
-            }
-            let recent_low =
-                self.samples.len() >= 2 && self.samples.iter().rev().take(2).all(|s| *s < 0.6 * e);
-            // Two reports in a row far below: the link slowed down, no time
-            // to average. (One alone may be a spike of the path's delay.)
-            self.estimate_bps = if recent_low {
-                self.samples
-                    .iter()
-                    .rev()
-                    .take(2)
-                    .copied()
-                    .fold(0.0, f64::max)
-            } else {
-                e + FILTER_GAIN * (sample - e)
-            };
-        } else {
-            // At least as fast as the parts were sent: grow towards that, no
-            // faster than the growth rate allows.
-            let since = self.last_growth.map_or(0.05, |t| {
-                now.saturating_sub(t).as_secs_f64().clamp(0.0, 0.5)
-            });
-            let bound = e * self.config.growth_per_s.powf(since);
-            self.estimate_bps = e.max((bits / sent_span).min(bound));
-            self.samples.clear();
+        self.samples.push_back(sample);
+        while self.samples.len() > SAMPLES {
+            self.samples.pop_front();
         }
-        self.last_growth = Some(now);
-        self.estimate_bps = self.estimate_bps.clamp(
-            self.config.min_bps / self.config.margin,
-            self.config.max_bps / self.config.margin * 1.5,
-        );
-        limited
+        let recent_low =
+            self.samples.len() >= 2 && self.samples.iter().rev().take(2).all(|s| *s < 0.6 * e);
+        // Two reports in a row far below: the link slowed down, no time
+        // to average. (One alone may be a spike of the path's delay.)
+        self.estimate_bps = if recent_low {
+            self.samples
+                .iter()
+                .rev()
+                .take(2)
+                .copied()
+                .fold(0.0, f64::max)
+        } else {
+            e + FILTER_GAIN * (sample - e)
+        };
+    }
+
+    /// The link is at least as fast as the parts were sent (`sent_bps`):
+    /// grow towards that, no faster than the growth rate allows.
+    fn grow_towards(&mut self, now: Duration, sent_bps: f64) {
+        let e = self.estimate_bps;
+        let since = self.last_growth.map_or(0.05, |t| {
+            now.saturating_sub(t).as_secs_f64().clamp(0.0, 0.5)
+        });
+        let bound = e * self.config.growth_per_s.powf(since);
+        self.estimate_bps = e.max(sent_bps.min(bound));
+        self.samples.clear();
     }
 
     /// The plan at `now`.
@@ -481,4 +498,19 @@ impl Controller {
             self.last_report = Some(now);
         }
     }
+}
+/// The spacing of a report's pairs of parts of one frame, summed.
+#[derive(Debug, Default)]
+struct Spacing {
+    /// Bits that crossed between the two parts of each pair (the later
+    /// part's, its overhead's and whatever else was sent between them).
+    bits: f64,
+    /// How far apart they were sent, s.
+    sent_span: f64,
+    /// How far apart they arrived, s.
+    arrival_span: f64,
+    /// How many pairs.
+    pairs: u32,
+    /// How many of them arrived further apart than they were sent.
+    spread: u32,
 }
