@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
 use crate::Scene;
 use road::markings::{self, Paint};
-use road::{Centerline, ObjectKind, RoadNetwork};
+use road::{Centerline, ObjectKind, Road, RoadNetwork, RoadsideObject};
 
 /// Step along a reference line when meshing, m.
 const STEP_M: f64 = 1.0;
@@ -45,74 +45,84 @@ pub fn build(network: &RoadNetwork) -> Scene {
         color::GRASS,
     );
     for (road, line) in network.roads.iter().zip(&lines) {
-        let cs = &road.cross_section;
-        let stations = stations(line, STEP_M);
-        strip(
-            &mut scene,
-            line,
-            &stations,
-            cs.right_edge(),
-            cs.left_edge(),
-            ROAD_Z,
-            color::ASPHALT,
-        );
-        let h = cs.curb_height;
-        for (edge, outward) in [(cs.right_edge(), -1.0), (cs.left_edge(), 1.0)] {
-            let outer = edge + outward * cs.sidewalk_width;
-            wall(&mut scene, line, &stations, edge, 0.0, h, color::CURB);
-            if cs.sidewalk_width > 0.0 {
-                strip(
-                    &mut scene,
-                    line,
-                    &stations,
-                    edge.min(outer),
-                    edge.max(outer),
-                    h,
-                    color::SIDEWALK,
-                );
-                wall(&mut scene, line, &stations, outer, 0.0, h, color::CURB);
-            }
-        }
-        for paint in markings::lines(cs) {
-            let rgb = match paint.paint {
-                Paint::White => color::WHITE,
-                Paint::Yellow => color::YELLOW,
-            };
-            let (lo, hi) = paint.band();
-            for (s0, s1) in paint.spans(line.length()) {
-                let span = stations_between(line, s0, s1);
-                strip(&mut scene, line, &span, lo, hi, PAINT_Z, rgb);
-            }
-        }
+        carriageway(&mut scene, road, line);
         for object in &road.objects {
-            let (length, width, height) = object.size();
-            let p = line.point_at(object.s, object.offset);
-            let (_, yaw) = line.pose_at(object.s);
-            let at = |z: f64| Point3::new(p.x, p.y, z);
-            match object.kind {
-                ObjectKind::Tree => {
-                    let trunk = height * 0.4;
-                    scene.push_box(at(0.0), Vector3::new(0.4, 0.4, trunk), yaw, color::TRUNK);
-                    scene.push_box(
-                        at(trunk),
-                        Vector3::new(length, width, height - trunk),
-                        yaw,
-                        color::CROWN,
-                    );
-                }
-                kind => {
-                    let rgb = match kind {
-                        ObjectKind::Building => color::BUILDING,
-                        ObjectKind::Pole => color::POLE,
-                        ObjectKind::ParkedCar => color::CAR,
-                        _ => color::BARRIER,
-                    };
-                    scene.push_box(at(0.0), Vector3::new(length, width, height), yaw, rgb);
-                }
-            }
+            push_object(&mut scene, object, line);
         }
     }
     scene
+}
+
+/// A road's asphalt, curbs, sidewalks and markings.
+fn carriageway(scene: &mut Scene, road: &Road, line: &Centerline) {
+    let cs = &road.cross_section;
+    let stations = stations(line, STEP_M);
+    strip(
+        scene,
+        line,
+        &stations,
+        cs.right_edge(),
+        cs.left_edge(),
+        ROAD_Z,
+        color::ASPHALT,
+    );
+    let h = cs.curb_height;
+    for (edge, outward) in [(cs.right_edge(), -1.0), (cs.left_edge(), 1.0)] {
+        let outer = edge + outward * cs.sidewalk_width;
+        wall(scene, line, &stations, edge, 0.0, h, color::CURB);
+        if cs.sidewalk_width > 0.0 {
+            strip(
+                scene,
+                line,
+                &stations,
+                edge.min(outer),
+                edge.max(outer),
+                h,
+                color::SIDEWALK,
+            );
+            wall(scene, line, &stations, outer, 0.0, h, color::CURB);
+        }
+    }
+    for paint in markings::lines(cs) {
+        let rgb = match paint.paint {
+            Paint::White => color::WHITE,
+            Paint::Yellow => color::YELLOW,
+        };
+        let (lo, hi) = paint.band();
+        for (s0, s1) in paint.spans(line.length()) {
+            let span = stations_between(line, s0, s1);
+            strip(scene, line, &span, lo, hi, PAINT_Z, rgb);
+        }
+    }
+}
+
+/// An object beside the road: a box, or a tree's trunk and crown.
+fn push_object(scene: &mut Scene, object: &RoadsideObject, line: &Centerline) {
+    let (length, width, height) = object.size();
+    let p = line.point_at(object.s, object.offset);
+    let (_, yaw) = line.pose_at(object.s);
+    let at = |z: f64| Point3::new(p.x, p.y, z);
+    match object.kind {
+        ObjectKind::Tree => {
+            let trunk = height * 0.4;
+            scene.push_box(at(0.0), Vector3::new(0.4, 0.4, trunk), yaw, color::TRUNK);
+            scene.push_box(
+                at(trunk),
+                Vector3::new(length, width, height - trunk),
+                yaw,
+                color::CROWN,
+            );
+        }
+        kind => {
+            let rgb = match kind {
+                ObjectKind::Building => color::BUILDING,
+                ObjectKind::Pole => color::POLE,
+                ObjectKind::ParkedCar => color::CAR,
+                _ => color::BARRIER,
+            };
+            scene.push_box(at(0.0), Vector3::new(length, width, height), yaw, rgb);
+        }
+    }
 }
 
 /// The car standing in the lane at `lane_offset`, arc length `s`, facing

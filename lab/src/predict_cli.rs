@@ -17,7 +17,9 @@ use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum as _};
 use predictor::features::{BEV_CELLS, FUTURE_STEPS};
 use predictor::model::{Kind, ModelConfig};
-use predictor::train::{Predictions, TrainConfig, Trainer, Windows, ade_fde, predict_all};
+use predictor::train::{
+    EpochReport, Predictions, TrainConfig, Trainer, Windows, ade_fde, predict_all,
+};
 use predictor::{Card, Learned};
 use protocol::ControlMode;
 use station_core::cohort::Cohort;
@@ -283,22 +285,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
         spent += started.elapsed().as_secs_f64();
         trainer.checkpoint(&out)?;
-        let card = Card {
-            model,
-            operator_model: args.operator_model.clone(),
-            data: format!(
-                "{}; {} training windows, {} validation; split 3:1:1 by road",
-                split.made,
-                split.train.len(),
-                split.validation.len()
-            ),
-            seed: args.seed,
-            epochs: report.epoch,
-            alpha: args.alpha,
-            validation_loss: report.validation_loss,
-            validation_min_ade_m: report.validation_min_ade_m,
-            training_s: spent,
-        };
+        let card = split.card(&args, model, &report, spent);
         std::fs::write(Card::path(&out), toml::to_string(&card)?)?;
         say(
             &bar,
@@ -330,6 +317,27 @@ struct TrainingData {
 }
 
 impl TrainingData {
+    /// The card of weights trained on these data by `args` up to `report`'s
+    /// epoch, in `spent` seconds.
+    fn card(&self, args: &TrainArgs, model: ModelConfig, report: &EpochReport, spent: f64) -> Card {
+        Card {
+            model,
+            operator_model: args.operator_model.clone(),
+            data: format!(
+                "{}; {} training windows, {} validation; split 3:1:1 by road",
+                self.made,
+                self.train.len(),
+                self.validation.len()
+            ),
+            seed: args.seed,
+            epochs: report.epoch,
+            alpha: args.alpha,
+            validation_loss: report.validation_loss,
+            validation_min_ade_m: report.validation_min_ade_m,
+            training_s: spent,
+        }
+    }
+
     fn load(paths: &[PathBuf], cells: usize) -> anyhow::Result<Self> {
         let (mut train, mut validation) = (
             Windows::with_bev_cells(cells),
