@@ -4,6 +4,10 @@
 //!
 //! Test names start with `camera_` so `cargo test -p camera camera` selects them.
 
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 use std::collections::HashSet;
 
 #[path = "support/track.rs"]

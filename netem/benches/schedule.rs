@@ -11,7 +11,10 @@
 //! real-time (`auto`, where permitted), on an idle host and with one spinning
 //! time-shared thread per core (a host busy with the station, vehicle or a build).
 //! The sender and the receiver are scheduled like the relay in each row.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

@@ -3,7 +3,10 @@
 //! delivered bytes per window checked against the schedule (127.0.0.1 only, every
 //! blocking call under a timeout). Also replays Debian's recorded Mahimahi cellular
 //! traces through the rate core when they are installed.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

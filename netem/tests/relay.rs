@@ -1,6 +1,9 @@
 //! Socket-level tests of the TCP and UDP relays and the control interface
 //! (127.0.0.1 only, ports chosen by the OS, every blocking call under a timeout).
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

@@ -5,7 +5,10 @@
 //! 20 Mbit/s, 256 KiB queue) is fed as fast as it accepts (back-pressure) and a UDP
 //! link (radio delay, 20 Mbit/s) is offered ~40 Mbit/s (tail drop). The relay's RSS
 //! is sampled every 10 s; it must not grow after the first minute.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

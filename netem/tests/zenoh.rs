@@ -4,7 +4,10 @@
 //! relay's precision, which the host's scheduling shares) is the bench's,
 //! `cargo bench -p netem --bench zenoh_delay`. Tests are serialised and each is
 //! bounded by a timeout.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

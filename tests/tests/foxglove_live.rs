@@ -5,7 +5,10 @@
 //! and decodes at least one message of each with the schema the server
 //! advertised; the layout for Foxglove (`docs/foxglove-layout.json`) shows
 //! only topics and fields the vehicle serves.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

@@ -5,7 +5,10 @@
 //! video reports (which would steer the video's rate) come too. Each is
 //! refused and counted by its reason, the vehicle keeps running, and valid
 //! commands before and after are accepted.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

@@ -1,7 +1,10 @@
 //! The wire format, key expressions and QoS table carried by a real Zenoh
 //! link: two peer sessions on loopback with explicit endpoints and multicast
 //! scouting off, as the binaries will run them.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

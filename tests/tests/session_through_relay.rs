@@ -2,7 +2,10 @@
 //! networked vehicle (`vehicle_agent::node`), the relay and a headless
 //! station with the simulated operator (`operator_station::headless`), on
 //! a short loop.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

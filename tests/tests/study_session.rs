@@ -10,7 +10,10 @@
 //! delay, the framework and the car put back at the start — goes by in
 //! minutes and every run is recorded unfinished (invalid); the test with
 //! whole laps (about 25 minutes) is `--ignored`.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

@@ -10,7 +10,10 @@
 //! - The input mapping: the station's recorded commands carry the mapped
 //!   trigger and stick values while the pad drives, and a full brake with
 //!   no throttle once it disconnects.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

@@ -2,7 +2,10 @@
 //! the "prediction": from the anchor's nearest point on a lane, the lane at
 //! a set speed, in the anchor frame. The aligner holds the state history, so
 //! the anchor can be s(t − t_d) as in PTGC.
-
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,

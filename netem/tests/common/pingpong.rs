@@ -5,6 +5,10 @@
 //! is off, so all traffic crosses the relay. Both sessions live in this process and
 //! share one monotonic clock, so one-way delays are measured directly.
 
+#![allow(
+    clippy::too_many_lines,
+    reason = "a test reads as one scenario, top to bottom"
+)]
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
