@@ -1,7 +1,9 @@
 //! The layering rule, checked from Cargo's own view of the workspace: no
 //! core crate lists an I/O crate (zenoh, tokio, wgpu, openh264, rapier,
 //! parry) in its manifest, none reaches one through its dependencies, and
-//! the lab pulls in no network, rendering or video crate. See
+//! the lab pulls in no network, rendering or video crate. And the house
+//! rule on size: no source file outside tests is over 1000 lines (functions
+//! over 80 lines of code are clippy's `too_many_lines`). See
 //! `ARCHITECTURE.md`.
 
 #![allow(
@@ -144,4 +146,50 @@ fn the_lab_compiles_no_network_gpu_or_video_crate() {
         .filter(|name| is_one_of(name, NOT_IN_THE_LAB))
         .collect();
     assert!(io.is_empty(), "ptgc-lab pulls in {io:?}");
+}
+
+/// The `.rs` files under `dir`, recursively, but not test modules (`tests.rs`,
+/// or anything under a `tests` folder).
+fn sources(dir: &std::path::Path, found: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if path.is_dir() {
+            if name != "tests" {
+                sources(&path, found);
+            }
+        } else if name.ends_with(".rs") && name != "tests.rs" {
+            found.push(path);
+        }
+    }
+}
+
+#[test]
+fn no_source_file_outside_tests_is_over_1000_lines() {
+    let metadata: serde_json::Value = serde_json::from_str(&cargo(&[
+        "metadata",
+        "--no-deps",
+        "--format-version",
+        "1",
+        "--frozen",
+    ]))
+    .unwrap();
+    let mut files = Vec::new();
+    for package in metadata["packages"].as_array().unwrap() {
+        let manifest = PathBuf::from(package["manifest_path"].as_str().unwrap());
+        let src = manifest.parent().unwrap().join("src");
+        if src.is_dir() {
+            sources(&src, &mut files);
+        }
+    }
+    assert!(files.len() > 50, "found only {} source files", files.len());
+    let long: Vec<(usize, &PathBuf)> = files
+        .iter()
+        .map(|f| (std::fs::read_to_string(f).unwrap().lines().count(), f))
+        .filter(|(lines, _)| *lines > 1000)
+        .collect();
+    assert!(
+        long.is_empty(),
+        "files over 1000 lines, to split by what they do: {long:?}"
+    );
 }
