@@ -536,6 +536,11 @@ pub fn parse_file(
             seed: l.seed.unwrap_or(seed.wrapping_add(1000 * i as u64)),
         });
     }
+    let control = raw
+        .control
+        .as_deref()
+        .map(|c| parse_control(origin, c))
+        .transpose()?;
     let relay = RelayConfig {
         links,
         log: raw
@@ -545,14 +550,7 @@ pub fn parse_file(
     };
     check_names(origin, &relay)?;
     let _ = PRESETS;
-    Ok(Config {
-        relay,
-        control: raw
-            .control
-            .as_deref()
-            .map(|c| parse_control(origin, c))
-            .transpose()?,
-    })
+    Ok(Config { relay, control })
 }
 
 #[cfg(test)]
