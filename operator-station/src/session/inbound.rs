@@ -97,6 +97,7 @@ impl Session<'_> {
         }
         self.station.echo_source() == EchoSource::State
     }
+
     /// The vehicle restarted: a new session. The lap in progress is dropped
     /// (its metrics would stitch two sessions), the old anchors forgotten,
     /// and control claimed again at once.
@@ -114,6 +115,7 @@ impl Session<'_> {
         self.link.restarted_at = Some(Instant::now());
         self.link.refusals_seen = 0;
     }
+
     /// Takes an event of the video thread; whether a new frame is on the
     /// screen and the commands echo it.
     pub(super) fn on_video(&mut self, event: VideoEvent, now: StationStamp) -> bool {
@@ -132,6 +134,7 @@ impl Session<'_> {
             }
         }
     }
+
     /// A control reply the window's requests got.
     pub(super) fn on_reply(&mut self, bytes: Vec<u8>) {
         let reply = match ControlReply::decode(&bytes) {
@@ -158,6 +161,7 @@ impl Session<'_> {
                 .send_for(person, &mut self.station, &mut self.recording, action);
         }
     }
+
     /// Records the guidance that arrived, drawn from its anchor's pose
     /// where that state is still known.
     pub(super) fn take_guidance(&mut self) {

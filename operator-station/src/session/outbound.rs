@@ -49,6 +49,7 @@ impl Session<'_> {
             Err(e) => tracing::error!("command does not encode: {e}"),
         }
     }
+
     /// Tells the vehicle when its video's parts arrived.
     pub(super) fn report_video(&mut self, arrivals: Arrivals) {
         let key = self.links.keys().video_report(&arrivals.camera_id);
@@ -65,6 +66,7 @@ impl Session<'_> {
             Err(e) => tracing::error!("video report does not encode: {e}"),
         }
     }
+
     /// Sends the window's control requests (and a claim when one is due),
     /// without waiting for the replies, and says which went unanswered.
     pub(super) fn person_requests(&mut self) {
@@ -81,6 +83,7 @@ impl Session<'_> {
             lock(&person.window.screen).notice(notice);
         }
     }
+
     /// Puts what the window draws into its screen.
     pub(super) fn fill_screen(&mut self) {
         let held = self.held();

@@ -35,6 +35,7 @@ impl Session<'_> {
         self.link.lost = false;
         self.link.last_state = Some(Instant::now());
     }
+
     /// Counts the link as lost once no state came for [`LINK_LOST_AFTER`].
     pub(super) fn watch_link(&mut self) {
         let Some(last) = self.link.last_state else {
@@ -46,6 +47,7 @@ impl Session<'_> {
             tracing::warn!("link lost: no state for {} ms", last.elapsed().as_millis());
         }
     }
+
     /// The vehicle reports `count` refusals of this station's commands and
     /// requests in its lease, the last for `reason`: say so (rate-limited)
     /// rather than drive on as if they counted.
