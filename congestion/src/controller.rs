@@ -499,6 +499,7 @@ impl Controller {
         }
     }
 }
+
 /// The spacing of a report's pairs of parts of one frame, summed.
 #[derive(Debug, Default)]
 struct Spacing {
