@@ -62,6 +62,19 @@ fn cargo(args: &[&str]) -> String {
     String::from_utf8(output.stdout).expect("cargo prints UTF-8")
 }
 
+/// The workspace's packages, as `cargo metadata` describes them.
+fn workspace_packages() -> Vec<serde_json::Value> {
+    let metadata: serde_json::Value = serde_json::from_str(&cargo(&[
+        "metadata",
+        "--no-deps",
+        "--format-version",
+        "1",
+        "--frozen",
+    ]))
+    .unwrap();
+    metadata["packages"].as_array().unwrap().clone()
+}
+
 /// Whether `name` is one of `crates` or one of their parts (`zenoh-ext`, `wgpu-core`, …).
 fn is_one_of(name: &str, crates: &[&str]) -> bool {
     crates.iter().any(|c| {
@@ -92,15 +105,7 @@ fn dependency_closure(package: &str) -> BTreeSet<String> {
 
 #[test]
 fn no_core_manifest_lists_an_io_crate() {
-    let metadata: serde_json::Value = serde_json::from_str(&cargo(&[
-        "metadata",
-        "--no-deps",
-        "--format-version",
-        "1",
-        "--frozen",
-    ]))
-    .unwrap();
-    let packages = metadata["packages"].as_array().unwrap();
+    let packages = workspace_packages();
     for core in CORES {
         let package = packages
             .iter()
@@ -166,16 +171,8 @@ fn sources(dir: &std::path::Path, found: &mut Vec<PathBuf>) {
 
 #[test]
 fn no_source_file_outside_tests_is_over_1000_lines() {
-    let metadata: serde_json::Value = serde_json::from_str(&cargo(&[
-        "metadata",
-        "--no-deps",
-        "--format-version",
-        "1",
-        "--frozen",
-    ]))
-    .unwrap();
     let mut files = Vec::new();
-    for package in metadata["packages"].as_array().unwrap() {
+    for package in &workspace_packages() {
         let manifest = PathBuf::from(package["manifest_path"].as_str().unwrap());
         let src = manifest.parent().unwrap().join("src");
         if src.is_dir() {
