@@ -4,14 +4,14 @@ use prost::Message as _;
 
 use crate::wire::envelope::Body;
 use crate::{
-    Command, ControlReply, ControlRequest, DecodeError, FieldError, Guidance, Heartbeat,
+    Announce, Command, ControlReply, ControlRequest, DecodeError, FieldError, Guidance, Heartbeat,
     VehicleState, VideoFrame, VideoReport, wire,
 };
 
 /// The protocol's major version: decoders reject any other.
 pub const VERSION_MAJOR: u32 = 1;
 /// The protocol's minor version: minor versions only add fields.
-pub const VERSION_MINOR: u32 = 3;
+pub const VERSION_MINOR: u32 = 4;
 /// The largest video payload, in bytes.
 pub const MAX_VIDEO_PAYLOAD_BYTES: usize = 4 << 20;
 /// The largest encoded message, in bytes: a full video payload plus headroom.
@@ -40,6 +40,7 @@ fn body_name(body: &Body) -> &'static str {
         Body::ControlReply(_) => ControlReply::NAME,
         Body::Heartbeat(_) => Heartbeat::NAME,
         Body::VideoReport(_) => VideoReport::NAME,
+        Body::Announce(_) => Announce::NAME,
     }
 }
 
@@ -108,10 +109,11 @@ message!(Command, "Command", Command, validate: Command::validate);
 message!(VehicleState, "VehicleState", VehicleState, validate: VehicleState::validate);
 message!(VideoFrame, "VideoFrame", VideoFrame, validate: VideoFrame::validate);
 message!(Guidance, "Guidance", Guidance, validate: Guidance::validate);
-message!(ControlRequest, "ControlRequest", ControlRequest, validate: structural);
+message!(ControlRequest, "ControlRequest", ControlRequest, validate: ControlRequest::validate);
 message!(ControlReply, "ControlReply", ControlReply, validate: ControlReply::validate);
 message!(Heartbeat, "Heartbeat", Heartbeat, validate: structural);
 message!(VideoReport, "VideoReport", VideoReport, validate: VideoReport::validate);
+message!(Announce, "Announce", Announce, validate: Announce::validate);
 
 #[cfg(test)]
 mod tests {
@@ -151,7 +153,7 @@ mod tests {
         let message = Command::decode(&bytes).unwrap_err().to_string();
         assert_eq!(
             message,
-            "protocol version 2.3 is not supported (this build speaks 1.3)"
+            "protocol version 2.3 is not supported (this build speaks 1.4)"
         );
     }
 

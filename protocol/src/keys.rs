@@ -8,6 +8,7 @@
 //! | `teleop/<vehicle>/guidance` | vehicle → station | InteractiveLow | Drop | no |
 //! | `teleop/<vehicle>/video-report/<camera>` | station → vehicle | InteractiveLow | Drop | yes |
 //! | `teleop/<vehicle>/control` | queryable | InteractiveHigh | Block | yes |
+//! | `teleop/<vehicle>/announce` | vehicle → every station | InteractiveLow | Block | yes |
 //! | `teleop/<vehicle>/alive`, `teleop/station/<id>/alive` | liveliness | Data | Block | no |
 //!
 //! Periodic streams drop under congestion (a newer sample is coming);
@@ -72,6 +73,8 @@ pub enum Channel {
     Control,
     /// Liveliness tokens.
     Alive,
+    /// Vehicle → every station: what the fleet's list shows of it.
+    Announce,
 }
 
 impl Channel {
@@ -85,6 +88,8 @@ impl Channel {
             Self::VideoReport => (Priority::InteractiveLow, CongestionControl::Drop, true),
             Self::Control => (Priority::InteractiveHigh, CongestionControl::Block, true),
             Self::Alive => (Priority::Data, CongestionControl::Block, false),
+            // Rare, and a request for help must not wait for a batch.
+            Self::Announce => (Priority::InteractiveLow, CongestionControl::Block, true),
         };
         Qos {
             priority,
@@ -148,6 +153,11 @@ impl VehicleKeys {
         format!("{}/alive", self.prefix)
     }
 
+    /// What the vehicle announces to every station.
+    pub fn announce(&self) -> String {
+        format!("{}/announce", self.prefix)
+    }
+
     /// Every key of the vehicle (a key expression, for access control).
     pub fn all(&self) -> String {
         format!("{}/**", self.prefix)
@@ -157,6 +167,27 @@ impl VehicleKeys {
 /// A station's liveliness token: `teleop/station/<id>/alive`.
 pub fn station_alive(station: &Id) -> String {
     format!("{ROOT}/station/{station}/alive")
+}
+
+/// Every vehicle's announcements: `teleop/*/announce` (a key expression
+/// to subscribe with).
+pub fn all_announcements() -> String {
+    format!("{ROOT}/*/announce")
+}
+
+/// Every vehicle's liveliness token: `teleop/*/alive`.
+pub fn all_vehicles_alive() -> String {
+    format!("{ROOT}/*/alive")
+}
+
+/// The vehicle a key of [`all_announcements`] or [`all_vehicles_alive`]
+/// names, if it is one.
+pub fn vehicle_of(key: &str) -> Option<Id> {
+    let mut chunks = key.split('/');
+    let (root, vehicle) = (chunks.next()?, chunks.next()?);
+    (root == ROOT && vehicle != "station")
+        .then(|| Id::new(vehicle).ok())
+        .flatten()
 }
 
 /// Every station's keys: `teleop/station/**` (a key expression, for access
@@ -187,6 +218,15 @@ mod tests {
         assert_eq!(keys.guidance(), "teleop/car1/guidance");
         assert_eq!(keys.control(), "teleop/car1/control");
         assert_eq!(keys.alive(), "teleop/car1/alive");
+        assert_eq!(keys.announce(), "teleop/car1/announce");
+        assert_eq!(all_announcements(), "teleop/*/announce");
+        assert_eq!(all_vehicles_alive(), "teleop/*/alive");
+        assert_eq!(
+            vehicle_of("teleop/car1/announce"),
+            Some(Id::new("car1").unwrap())
+        );
+        assert_eq!(vehicle_of("teleop/station/op-7/alive"), None);
+        assert_eq!(vehicle_of("other/car1/alive"), None);
         assert_eq!(
             station_alive(&Id::new("op-7").unwrap()),
             "teleop/station/op-7/alive"

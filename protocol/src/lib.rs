@@ -59,9 +59,10 @@ pub use codec::{
 pub use error::{DecodeError, FieldError};
 pub use id::{Id, IdError};
 pub use messages::{
-    CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
-    Guidance, Heartbeat, LeaseToken, MAX_HORIZON, MAX_REPORT_ARRIVALS, MAX_TRAJECTORY_POINTS,
-    MAX_VIDEO_PARTS, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState, Trajectory,
-    TrajectoryPoint, VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
+    Announce, Assistance, CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply,
+    ControlRequest, Echo, Guidance, Heartbeat, LeaseToken, MAX_HORIZON, MAX_MODEL_BYTES,
+    MAX_OFFER_TIMEOUT, MAX_REPORT_ARRIVALS, MAX_TRAJECTORY_POINTS, MAX_VIDEO_PARTS,
+    MIN_OFFER_TIMEOUT, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState,
+    Trajectory, TrajectoryPoint, VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
 };
 pub use time::{StationStamp, VehicleStamp};

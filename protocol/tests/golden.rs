@@ -81,6 +81,13 @@ fn control_request() {
 #[test]
 fn control_reply() {
     check("control_reply", &common::control_reply());
+    check("refused_claim", &common::refused_claim());
+}
+
+#[test]
+fn fleet() {
+    check("vehicle_state_fleet", &common::vehicle_state_fleet());
+    check("announce", &common::announce());
 }
 
 #[test]

@@ -16,10 +16,10 @@ use proptest::collection::vec;
 use proptest::prelude::*;
 use prost::Message as _;
 use protocol::{
-    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo, Guidance, Heartbeat,
-    Id, LeaseToken, Message, PartArrival, Point2, Pose2, ReplyStatus, Role, SafetyState,
-    StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame, VideoRate,
-    VideoReport, wire,
+    Announce, Assistance, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
+    Guidance, Heartbeat, Id, LeaseToken, Message, PartArrival, Point2, Pose2, ReplyStatus, Role,
+    SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame,
+    VideoRate, VideoReport, wire,
 };
 
 fn ids() -> impl Strategy<Value = Id> {
@@ -90,6 +90,8 @@ prop_compose! {
         boot_id in any::<u64>(),
         holder_refusals in any::<u64>(),
         holder_refusal in "[ -~]{0,64}",
+        offered_to in proptest::option::of(ids()),
+        assistance in proptest::option::of(assistances()),
     ) -> VehicleState {
         VehicleState {
             vehicle_id,
@@ -107,6 +109,44 @@ prop_compose! {
             boot_id,
             holder_refusals,
             holder_refusal,
+            offered_to,
+            assistance,
+        }
+    }
+}
+
+prop_compose! {
+    fn assistances()(reason in "[ -~]{1,256}", waited in any::<u64>()) -> Assistance {
+        Assistance { reason, waited: Duration::from_nanos(waited) }
+    }
+}
+
+prop_compose! {
+    fn announcements()(
+        vehicle_id in ids(),
+        model in "[ -~]{0,64}",
+        boot_id in any::<u64>(),
+        seq in any::<u64>(),
+        stamp in any::<u64>(),
+        controller_id in proptest::option::of(ids()),
+        offered_to in proptest::option::of(ids()),
+        mode in modes(),
+        safety in safety_states(),
+        speed in -100.0..=100.0f64,
+        assistance in proptest::option::of(assistances()),
+    ) -> Announce {
+        Announce {
+            vehicle_id,
+            model,
+            boot_id,
+            seq,
+            stamp: VehicleStamp::from_nanos(stamp),
+            controller_id,
+            offered_to,
+            mode,
+            safety,
+            speed,
+            assistance,
         }
     }
 }
@@ -188,6 +228,13 @@ fn control_requests() -> impl Strategy<Value = ControlRequest> {
         Just(ControlAction::EngageEStop),
         Just(ControlAction::ReleaseEStop),
         ids().prop_map(|camera_id| ControlAction::RequestKeyFrame { camera_id }),
+        Just(ControlAction::ResetToStart),
+        (ids(), 100..=60_000u64).prop_map(|(to, ms)| ControlAction::OfferControl {
+            to,
+            timeout: Duration::from_millis(ms),
+        }),
+        Just(ControlAction::AcceptControl),
+        "[ -~]{1,256}".prop_map(|reason| ControlAction::RequestAssistance { reason }),
     ];
     (ids(), any::<u64>(), actions, any::<u64>()).prop_map(
         |(station_id, request_id, action, lease)| ControlRequest {
@@ -208,6 +255,7 @@ prop_compose! {
         mode in modes(),
         safety in safety_states(),
         lease in any::<u64>(),
+        lapses_in in proptest::option::of(any::<u64>()),
     ) -> ControlReply {
         ControlReply {
             request_id,
@@ -217,6 +265,7 @@ prop_compose! {
             mode,
             safety,
             lease: LeaseToken::new(lease),
+            lease_lapses_in: lapses_in.map(Duration::from_nanos),
         }
     }
 }
@@ -279,6 +328,7 @@ fn decode_all(bytes: &[u8]) {
     let _ = ControlReply::decode(bytes);
     let _ = Heartbeat::decode(bytes);
     let _ = VideoReport::decode(bytes);
+    let _ = Announce::decode(bytes);
 }
 
 proptest! {
@@ -305,6 +355,9 @@ proptest! {
 
     #[test]
     fn heartbeats_round_trip(m in heartbeats()) { round_trip(&m)?; }
+
+    #[test]
+    fn announcements_round_trip(m in announcements()) { round_trip(&m)?; }
 
     #[test]
     fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512)) {
@@ -416,4 +469,56 @@ fn bad_parts_and_reports_are_refused_by_field() {
             .to_string()
             .contains("video_report.arrivals[0].bytes")
     );
+}
+
+#[test]
+fn offers_and_requests_for_help_out_of_bounds_are_refused_by_field() {
+    let with = |edit: &dyn Fn(&mut wire::control_request::Action)| {
+        let bytes = common::control_requests()[7].encode().unwrap();
+        let mut raw = wire::Envelope::decode(bytes.as_slice()).unwrap();
+        let Some(wire::envelope::Body::ControlRequest(request)) = raw.body.as_mut() else {
+            unreachable!()
+        };
+        edit(request.action.as_mut().unwrap());
+        ControlRequest::decode(&raw.encode_to_vec())
+    };
+    let timeout = |ms: u32| {
+        move |a: &mut wire::control_request::Action| {
+            *a = wire::control_request::Action::OfferControl(wire::OfferControl {
+                to_station_id: "station-2".into(),
+                timeout_ms: ms,
+            });
+        }
+    };
+    for ms in [0, 99, 60_001, u32::MAX] {
+        let error = with(&timeout(ms)).unwrap_err().to_string();
+        assert!(
+            error.contains("control_request.offer_control.timeout_ms"),
+            "{ms}: {error}"
+        );
+    }
+    assert!(with(&timeout(100)).is_ok() && with(&timeout(60_000)).is_ok());
+    let nobody = |a: &mut wire::control_request::Action| {
+        *a = wire::control_request::Action::OfferControl(wire::OfferControl {
+            to_station_id: "no one/".into(),
+            timeout_ms: 1000,
+        });
+    };
+    let error = with(&nobody).unwrap_err().to_string();
+    assert!(
+        error.contains("control_request.offer_control.to_station_id"),
+        "{error}"
+    );
+    for reason in [String::new(), "x".repeat(257)] {
+        let help = move |a: &mut wire::control_request::Action| {
+            *a = wire::control_request::Action::RequestAssistance(wire::RequestAssistance {
+                reason: reason.clone(),
+            });
+        };
+        let error = with(&help).unwrap_err().to_string();
+        assert!(
+            error.contains("control_request.request_assistance.reason"),
+            "{error}"
+        );
+    }
 }

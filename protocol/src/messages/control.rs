@@ -1,9 +1,17 @@
 //! Control: a station's request for the lease, and the vehicle's reply.
 
-use crate::validate::{at_most, enum_field, id, optional_id, required};
+use std::time::Duration;
+
+use crate::validate::{at_most, enum_field, id, int_in_range, length, optional_id, required};
 use crate::{FieldError, Id, wire};
 
-use super::{ControlMode, LeaseToken, MAX_REASON_BYTES, SafetyState, token_to_wire};
+use super::fleet::id_to_wire;
+use super::{ControlMode, LeaseToken, MAX_REASON_BYTES, SafetyState, nanos, token_to_wire};
+
+/// The shortest time an offer of control may give its receiver.
+pub const MIN_OFFER_TIMEOUT: Duration = Duration::from_millis(100);
+/// The longest time an offer of control may give its receiver.
+pub const MAX_OFFER_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// What a station asks of the vehicle through the control queryable.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -27,6 +35,24 @@ pub enum ControlAction {
     /// experimenter's request between the runs of a study; the holder
     /// only, with the car stopped). Since 1.3.
     ResetToStart,
+    /// The holder offers control to another station, which has `timeout`
+    /// (100 ms ..= 60 s) to accept and send its first command; until then
+    /// the holder keeps control. Since 1.4.
+    OfferControl {
+        /// The station offered control.
+        to: Id,
+        /// How long the offer stands.
+        timeout: Duration,
+    },
+    /// The station offered control accepts; the lease passes to it with its
+    /// first command. Since 1.4.
+    AcceptControl,
+    /// Raise a request for an operator's help: the holder, or anyone while
+    /// nobody holds control. Since 1.4.
+    RequestAssistance {
+        /// Why (1 ..= 256 bytes).
+        reason: String,
+    },
 }
 
 /// A station's request to the vehicle's control queryable.
@@ -58,6 +84,15 @@ impl ControlRequest {
                 camera_id: id("control_request.request_key_frame.camera_id", r.camera_id)?,
             },
             W::ResetToStart(_) => ControlAction::ResetToStart,
+            W::OfferControl(offer) => ControlAction::OfferControl {
+                to: id(
+                    "control_request.offer_control.to_station_id",
+                    offer.to_station_id,
+                )?,
+                timeout: Duration::from_millis(u64::from(offer.timeout_ms)),
+            },
+            W::AcceptControl(_) => ControlAction::AcceptControl,
+            W::RequestAssistance(r) => ControlAction::RequestAssistance { reason: r.reason },
         };
         Ok(Self {
             station_id: id("control_request.station_id", raw.station_id)?,
@@ -65,6 +100,25 @@ impl ControlRequest {
             action,
             lease: LeaseToken::new(raw.lease_token),
         })
+    }
+
+    /// Checks the message against the protocol's rules, as encode and
+    /// decode do.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        match &self.action {
+            ControlAction::OfferControl { timeout, .. } => int_in_range(
+                "control_request.offer_control.timeout_ms",
+                u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+                millis(MIN_OFFER_TIMEOUT),
+                millis(MAX_OFFER_TIMEOUT),
+            ),
+            ControlAction::RequestAssistance { reason } => length(
+                "control_request.request_assistance.reason",
+                reason.len(),
+                MAX_REASON_BYTES,
+            ),
+            _ => Ok(()),
+        }
     }
 
     pub(crate) fn to_wire(&self) -> wire::ControlRequest {
@@ -83,6 +137,16 @@ impl ControlRequest {
                 })
             }
             ControlAction::ResetToStart => W::ResetToStart(wire::ResetToStart {}),
+            ControlAction::OfferControl { to, timeout } => W::OfferControl(wire::OfferControl {
+                to_station_id: to.to_string(),
+                timeout_ms: u32::try_from(timeout.as_millis()).unwrap_or(u32::MAX),
+            }),
+            ControlAction::AcceptControl => W::AcceptControl(wire::AcceptControl {}),
+            ControlAction::RequestAssistance { reason } => {
+                W::RequestAssistance(wire::RequestAssistance {
+                    reason: reason.clone(),
+                })
+            }
         };
         wire::ControlRequest {
             station_id: self.station_id.to_string(),
@@ -117,8 +181,12 @@ pub struct ControlReply {
     pub mode: ControlMode,
     /// The safety gate's state after the request.
     pub safety: SafetyState,
-    /// To the station whose claim was accepted: its lease's token.
+    /// To the station whose claim (or acceptance of an offer) was
+    /// granted: its lease's token.
     pub lease: Option<LeaseToken>,
+    /// While a lease is live: how long until it lapses unless its holder
+    /// is heard from. Since 1.4.
+    pub lease_lapses_in: Option<Duration>,
 }
 
 impl ControlReply {
@@ -136,6 +204,7 @@ impl ControlReply {
             mode: ControlMode::from_wire("control_reply.mode", raw.mode)?,
             safety: SafetyState::from_wire("control_reply.safety", raw.safety)?,
             lease: LeaseToken::new(raw.lease_token),
+            lease_lapses_in: raw.lease_lapses_in_ns.map(Duration::from_nanos),
         })
     }
 
@@ -154,14 +223,15 @@ impl ControlReply {
             }
             .into(),
             reason: self.reason.clone(),
-            controller_id: self
-                .controller_id
-                .as_ref()
-                .map(Id::to_string)
-                .unwrap_or_default(),
+            controller_id: id_to_wire(self.controller_id.as_ref()),
             mode: self.mode.to_wire(),
             safety: self.safety.to_wire(),
             lease_token: token_to_wire(self.lease),
+            lease_lapses_in_ns: self.lease_lapses_in.map(nanos),
         }
     }
+}
+
+fn millis(duration: Duration) -> u64 {
+    u64::try_from(duration.as_millis()).unwrap_or(u64::MAX)
 }

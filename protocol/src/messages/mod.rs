@@ -9,6 +9,7 @@
 
 mod command;
 mod control;
+mod fleet;
 mod guidance;
 mod heartbeat;
 mod state;
@@ -17,7 +18,10 @@ mod video;
 use std::time::Duration;
 
 pub use command::{Command, Echo, LeaseToken};
-pub use control::{ControlAction, ControlReply, ControlRequest, ReplyStatus};
+pub use control::{
+    ControlAction, ControlReply, ControlRequest, MAX_OFFER_TIMEOUT, MIN_OFFER_TIMEOUT, ReplyStatus,
+};
+pub use fleet::{Announce, Assistance, MAX_MODEL_BYTES};
 pub use guidance::{
     Guidance, MAX_HORIZON, MAX_TRAJECTORY_POINTS, Point2, Trajectory, TrajectoryPoint,
 };

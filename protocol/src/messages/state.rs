@@ -5,6 +5,7 @@ use std::time::Duration;
 use crate::validate::{at_most, enum_field, field, finite, id, in_range, optional_id, required};
 use crate::{FieldError, Id, VehicleStamp, wire};
 
+use super::fleet::{Assistance, id_to_wire};
 use super::{MAX_COORDINATE_M, MAX_REASON_BYTES, MAX_SPEED_MPS, nanos};
 
 /// Largest yaw rate, in rad/s.
@@ -146,6 +147,11 @@ pub struct VehicleState {
     pub holder_refusals: u64,
     /// Why the last of them was refused (at most 256 bytes; empty: none).
     pub holder_refusal: String,
+    /// The station the holder offered control to, while the offer stands.
+    /// Since 1.4.
+    pub offered_to: Option<Id>,
+    /// The vehicle's open request for an operator's help. Since 1.4.
+    pub assistance: Option<Assistance>,
 }
 
 impl VehicleState {
@@ -171,6 +177,8 @@ impl VehicleState {
             boot_id: raw.boot_id,
             holder_refusals: raw.holder_refusals,
             holder_refusal: raw.holder_refusal,
+            offered_to: optional_id("vehicle_state.offered_to", raw.offered_to)?,
+            assistance: raw.assistance.map(Assistance::from_wire),
         })
     }
 
@@ -207,7 +215,10 @@ impl VehicleState {
             "vehicle_state.holder_refusal",
             self.holder_refusal.len(),
             MAX_REASON_BYTES,
-        )
+        )?;
+        self.assistance
+            .as_ref()
+            .map_or(Ok(()), |a| a.validate("vehicle_state.assistance"))
     }
 
     pub(crate) fn to_wire(&self) -> wire::VehicleState {
@@ -227,14 +238,12 @@ impl VehicleState {
             mode: self.mode.to_wire(),
             safety: self.safety.to_wire(),
             measured_delay_ns: self.measured_delay.map(nanos),
-            controller_id: self
-                .controller_id
-                .as_ref()
-                .map(Id::to_string)
-                .unwrap_or_default(),
+            controller_id: id_to_wire(self.controller_id.as_ref()),
             boot_id: self.boot_id,
             holder_refusals: self.holder_refusals,
             holder_refusal: self.holder_refusal.clone(),
+            offered_to: id_to_wire(self.offered_to.as_ref()),
+            assistance: self.assistance.as_ref().map(Assistance::to_wire),
         }
     }
 }

@@ -10,10 +10,10 @@
 use std::time::Duration;
 
 use protocol::{
-    CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
-    Guidance, Heartbeat, Id, LeaseToken, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role,
-    SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoCodec,
-    VideoFrame, VideoRate, VideoReport,
+    Announce, Assistance, CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply,
+    ControlRequest, Echo, Guidance, Heartbeat, Id, LeaseToken, PartArrival, Point2, Pose2, Pose3,
+    ReplyStatus, Role, SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp,
+    VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
 };
 
 pub fn id(name: &str) -> Id {
@@ -74,6 +74,40 @@ pub fn vehicle_state() -> VehicleState {
         boot_id: 0xfeed_f00d_dead_beef,
         holder_refusals: 3,
         holder_refusal: "stale: loop delay 1.6s is above 1.5s".to_owned(),
+        offered_to: None,
+        assistance: None,
+    }
+}
+
+/// A state of 1.4's fleet: an offer of control standing, help asked for.
+pub fn vehicle_state_fleet() -> VehicleState {
+    VehicleState {
+        offered_to: Some(id("station-2")),
+        assistance: Some(assistance()),
+        ..vehicle_state()
+    }
+}
+
+pub fn assistance() -> Assistance {
+    Assistance {
+        reason: "minimal-risk stop: no commands from station-1".to_owned(),
+        waited: Duration::from_millis(2_250),
+    }
+}
+
+pub fn announce() -> Announce {
+    Announce {
+        vehicle_id: id("car1"),
+        model: "sim-sedan".to_owned(),
+        boot_id: 0xfeed_f00d_dead_beef,
+        seq: 12,
+        stamp: VehicleStamp::from_nanos(6_000_000_000),
+        controller_id: Some(id("station-1")),
+        offered_to: Some(id("station-2")),
+        mode: ControlMode::Ptgc,
+        safety: SafetyState::Nominal,
+        speed: 8.25,
+        assistance: Some(assistance()),
     }
 }
 
@@ -191,6 +225,14 @@ pub fn control_requests() -> Vec<ControlRequest> {
             camera_id: id("front"),
         },
         ControlAction::ResetToStart,
+        ControlAction::OfferControl {
+            to: id("station-2"),
+            timeout: Duration::from_secs(5),
+        },
+        ControlAction::AcceptControl,
+        ControlAction::RequestAssistance {
+            reason: "asked by the operator".to_owned(),
+        },
     ]
     .into_iter()
     .enumerate()
@@ -214,6 +256,17 @@ pub fn granted_claim() -> ControlReply {
         mode: ControlMode::Ptgc,
         safety: SafetyState::Idle,
         lease: LeaseToken::new(0x0123_4567_89ab_cdef),
+        lease_lapses_in: None,
+    }
+}
+
+/// A claim refused for a live lease: when that lease lapses.
+pub fn refused_claim() -> ControlReply {
+    ControlReply {
+        reason: "station-1 holds control; claiming it again needs that lease's token".to_owned(),
+        controller_id: Some(id("station-1")),
+        lease_lapses_in: Some(Duration::from_millis(3_200)),
+        ..control_reply()
     }
 }
 
@@ -226,6 +279,7 @@ pub fn control_reply() -> ControlReply {
         mode: ControlMode::Dc,
         safety: SafetyState::Idle,
         lease: None,
+        lease_lapses_in: None,
     }
 }
 
