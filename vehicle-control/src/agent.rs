@@ -10,18 +10,20 @@
 //!   request: at once in the lock-step lab, from a planning thread in the
 //!   networked agent (so inference never delays a control step);
 //! - [`AgentCore::on_request`] for control requests (claim, release, mode,
-//!   e-stop);
+//!   e-stop, an offer of control and its acceptance — the lease passes with
+//!   the receiver's first command —, a request for help);
 //! - [`AgentCore::control`] at every control step: DC applies the newest
 //!   command, PTGC tracks the newest plan from its preview point at
 //!   t_d = now − anchor (eq. 11–15); the gate limits either;
-//! - [`AgentCore::vehicle_state`] and [`AgentCore::guidance`] give what the
-//!   vehicle publishes.
+//! - [`AgentCore::vehicle_state`], [`AgentCore::guidance`] and
+//!   [`AgentCore::announcement`] give what the vehicle publishes.
 
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlAction, ControlMode, ControlReply, ControlRequest, FieldError, Guidance, Id,
-    LeaseToken, Pose2, ReplyStatus, SafetyState, Trajectory, VehicleStamp, VehicleState,
+    Announce, Command, ControlAction, ControlMode, ControlReply, ControlRequest, FieldError,
+    Guidance, Id, LeaseToken, Pose2, ReplyStatus, SafetyState, Trajectory, VehicleStamp,
+    VehicleState,
 };
 use rand::rngs::StdRng;
 use rand::{Rng as _, SeedableRng as _};
@@ -344,6 +346,11 @@ impl AgentCore {
         command: &Command,
         now: VehicleStamp,
     ) -> Result<Accepted, CommandError> {
+        if self.gate.take_over(command, now) {
+            // Handed over: the new holder's commands count afresh; the car
+            // follows the plan it has until the new holder's first one.
+            self.aligner.start_lease(&command.station_id);
+        }
         if !self.gate.admits(command, now) {
             // Anyone may stop the car; nothing else counts.
             self.gate.on_command(command, now);
@@ -595,6 +602,27 @@ impl AgentCore {
             boot_id: self.boot_id,
             holder_refusals,
             holder_refusal: holder_refusal.to_owned(),
+            offered_to: self.gate.offered_to(now).cloned(),
+            assistance: self.gate.assistance(now),
+        }
+    }
+
+    /// What the fleet's list is to show of the vehicle at `now`, the car
+    /// at `speed` (m/s), a vehicle of `model`; the caller numbers the
+    /// announcements it sends.
+    pub fn announcement(&self, now: VehicleStamp, speed: f64, model: &str) -> Announce {
+        Announce {
+            vehicle_id: self.config.vehicle_id.clone(),
+            model: model.to_owned(),
+            boot_id: self.boot_id,
+            seq: 0,
+            stamp: now,
+            controller_id: self.gate.controller(now).cloned(),
+            offered_to: self.gate.offered_to(now).cloned(),
+            mode: self.gate.mode(),
+            safety: self.gate.state(now),
+            speed: speed.clamp(-100.0, 100.0),
+            assistance: self.gate.assistance(now),
         }
     }
 

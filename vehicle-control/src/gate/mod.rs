@@ -22,7 +22,17 @@
 //!   authenticated station principals (Zenoh's access control);
 //! - anyone may ask for a key frame;
 //! - only the holder may have the car put back at the start, and only at
-//!   rest.
+//!   rest;
+//! - the holder may offer control to another station
+//!   ([`ControlAction::OfferControl`]); only that station may accept, and
+//!   only while the offer stands; its acceptance is answered with the new
+//!   lease's token, and the lease passes to it with its first command
+//!   carrying that token — from that step on the old holder's commands are
+//!   refused, and at no step is there no holder or two; an offer that nobody
+//!   took up in its time lapses, the holder keeping control throughout;
+//! - the holder, or anyone while nobody holds control, may raise a request
+//!   for an operator's help; the gate raises one itself when a minimal-risk
+//!   stop has brought the car to rest; the next lease granted answers it.
 //!
 //! In the minimal-risk stop the gate brakes; what it does with steering is
 //! the caller's: in PTGC the tracker keeps following the rest of the last
@@ -32,11 +42,15 @@
 use std::time::Duration;
 
 use protocol::{
-    Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, LeaseToken, ReplyStatus,
-    SafetyState, VehicleStamp,
+    Assistance, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Id, LeaseToken,
+    ReplyStatus, SafetyState, VehicleStamp,
 };
 
 use crate::vehicle::{Controls, VehicleParams};
+
+mod handover;
+
+use handover::{Help, Offer};
 
 /// Below this speed the car counts as at rest, m/s.
 const AT_REST: f64 = 0.1;
@@ -141,6 +155,8 @@ pub struct SafetyGate {
     last_command: Option<VehicleStamp>,
     e_stop: bool,
     applied: Controls,
+    offer: Option<Offer>,
+    help: Option<Help>,
 }
 
 impl SafetyGate {
@@ -156,7 +172,51 @@ impl SafetyGate {
                 brake: 1.0,
                 ..Controls::default()
             },
+            offer: None,
+            help: None,
         }
+    }
+
+    /// The station the holder offered control to, while the offer stands
+    /// at `now`.
+    pub fn offered_to(&self, now: VehicleStamp) -> Option<&Id> {
+        self.live_offer(now).map(|offer| &offer.to)
+    }
+
+    fn live_offer(&self, now: VehicleStamp) -> Option<&Offer> {
+        self.live_lease(now)?;
+        self.offer.as_ref().filter(|offer| offer.stands(now))
+    }
+
+    /// The open request for help, and how long it has waited at `now`.
+    pub fn assistance(&self, now: VehicleStamp) -> Option<Assistance> {
+        self.help.as_ref().map(|help| help.at(now))
+    }
+
+    /// Passes the lease to the station `command` comes from, if it accepted
+    /// the standing offer and the command carries the token it was given:
+    /// true where it did (a new lease: its commands count afresh).
+    pub fn take_over(&mut self, command: &Command, now: VehicleStamp) -> bool {
+        let Some(token) = self
+            .live_offer(now)
+            .filter(|offer| offer.to == command.station_id)
+            .and_then(|offer| offer.token)
+            .filter(|&token| command.lease == Some(token))
+        else {
+            return false;
+        };
+        // The watchdog runs on from the old holder's last command: the car
+        // never waits for the new one's.
+        self.lease = Some(Lease {
+            holder: command.station_id.clone(),
+            token,
+            last_heard: now,
+            refusals: 0,
+            last_refusal: String::new(),
+        });
+        self.offer = None;
+        self.help = None;
+        true
     }
 
     /// The control framework in use.
@@ -261,6 +321,7 @@ impl SafetyGate {
             ControlAction::Release if is_holder => {
                 self.lease = None;
                 self.last_command = None;
+                self.offer = None;
                 Ok(())
             }
             ControlAction::SetMode(mode) if is_holder => {
@@ -277,6 +338,18 @@ impl SafetyGate {
                 Ok(())
             }
             ControlAction::RequestKeyFrame { .. } => Ok(()),
+            ControlAction::OfferControl { to, .. } if is_holder && to == station => {
+                Err("control is offered to another station, not to its holder".to_owned())
+            }
+            ControlAction::OfferControl { to, timeout } if is_holder => {
+                self.offer = Some(Offer::new(to.clone(), now, *timeout));
+                Ok(())
+            }
+            ControlAction::AcceptControl => self.accept(station, now, fresh),
+            ControlAction::RequestAssistance { reason } if is_holder || holder.is_none() => {
+                self.raise_help(reason, now);
+                Ok(())
+            }
             ControlAction::ResetToStart if is_holder && speed.abs() < AT_REST => Ok(()),
             ControlAction::ResetToStart if is_holder => Err(format!(
                 "the car is moving ({:.1} m/s): it is put back at the start only at rest",
@@ -285,7 +358,11 @@ impl SafetyGate {
             ControlAction::Release
             | ControlAction::SetMode(_)
             | ControlAction::ReleaseEStop
-            | ControlAction::ResetToStart => Err(not_the_holder(holder.as_ref(), station)),
+            | ControlAction::ResetToStart
+            | ControlAction::OfferControl { .. }
+            | ControlAction::RequestAssistance { .. } => {
+                Err(not_the_holder(holder.as_ref(), station))
+            }
         };
         if is_holder && let Some(lease) = self.lease.as_mut() {
             lease.last_heard = now;
@@ -297,8 +374,15 @@ impl SafetyGate {
         if status == ReplyStatus::Rejected && is_holder {
             self.note_holder_refusal(now, &reason);
         }
-        let granted_claim =
-            status == ReplyStatus::Accepted && request.action == ControlAction::Claim;
+        let granted_claim = status == ReplyStatus::Accepted
+            && matches!(
+                request.action,
+                ControlAction::Claim | ControlAction::AcceptControl
+            );
+        let token = match request.action {
+            ControlAction::AcceptControl => self.offer.as_ref().and_then(|offer| offer.token),
+            _ => self.lease.as_ref().map(|lease| lease.token),
+        };
         let reply = ControlReply {
             request_id: request.request_id,
             status,
@@ -306,13 +390,42 @@ impl SafetyGate {
             controller_id: self.controller(now).cloned(),
             mode: self.mode,
             safety: self.state(now),
-            lease: self
-                .lease
-                .as_ref()
-                .filter(|_| granted_claim)
-                .map(|lease| lease.token),
+            lease: token.filter(|_| granted_claim),
+            lease_lapses_in: self.lapses_in(now),
         };
         (reply, change)
+    }
+
+    /// How long until the live lease lapses unless its holder is heard
+    /// from.
+    fn lapses_in(&self, now: VehicleStamp) -> Option<Duration> {
+        let lease = self.live_lease(now)?;
+        let quiet = now.checked_since(lease.last_heard).unwrap_or_default();
+        Some(self.config.lease_timeout.saturating_sub(quiet))
+    }
+
+    /// `station` accepts the standing offer: the new lease's token (the
+    /// same one if it accepts again, its first answer lost).
+    fn accept(&mut self, station: &Id, now: VehicleStamp, fresh: LeaseToken) -> Result<(), String> {
+        let live = self.live_offer(now).is_some();
+        match self.offer.as_mut() {
+            Some(offer) if live && offer.to == *station => {
+                offer.token.get_or_insert(fresh);
+                Ok(())
+            }
+            Some(offer) if live => Err(format!("control is offered to {}", offer.to)),
+            _ => Err(format!("no offer of control to {station} stands")),
+        }
+    }
+
+    /// Raises a request for help, or gives an open one its new reason (it
+    /// keeps waiting from when it was raised).
+    fn raise_help(&mut self, reason: &str, now: VehicleStamp) {
+        let reason = truncated(reason, 256);
+        match self.help.as_mut() {
+            Some(help) => help.reason = reason,
+            None => self.help = Some(Help::new(reason, now)),
+        }
     }
 
     /// A claim by `station` with `token`: a new lease (true) where none is
@@ -341,6 +454,9 @@ impl SafetyGate {
                 // A new lease starts without a command: the car holds still
                 // until the first one arrives.
                 self.last_command = None;
+                self.offer = None;
+                // A station took the car: whoever asked for help has it.
+                self.help = None;
                 Ok(true)
             }
         }
@@ -376,6 +492,15 @@ impl SafetyGate {
         dt: f64,
     ) -> GateOutput {
         let state = self.state(now);
+        if state == SafetyState::MinimalRiskStop && speed.abs() < AT_REST && self.help.is_none() {
+            let holder = self
+                .controller(now)
+                .map_or("nobody".to_owned(), Id::to_string);
+            self.raise_help(
+                &format!("minimal-risk stop: no commands from {holder}"),
+                now,
+            );
+        }
         let wanted = wanted.sanitized();
         let c = self.config;
         let hold = Controls {
@@ -443,265 +568,4 @@ fn truncated(text: &str, max: usize) -> String {
 }
 
 #[cfg(test)]
-mod tests {
-    use std::collections::HashMap;
-
-    use super::*;
-    use protocol::StationStamp;
-
-    fn id(name: &str) -> Id {
-        Id::new(name).unwrap()
-    }
-
-    fn at(ms: u64) -> VehicleStamp {
-        VehicleStamp::from_nanos(ms * 1_000_000)
-    }
-
-    /// The gate and the lease tokens stations were given.
-    struct Bench {
-        gate: SafetyGate,
-        tokens: HashMap<String, LeaseToken>,
-        next_token: u64,
-        /// The car's speed the requests see, m/s.
-        speed: f64,
-    }
-
-    impl Bench {
-        fn new() -> Self {
-            Self {
-                gate: SafetyGate::new(
-                    GateConfig::for_vehicle(&VehicleParams::default()),
-                    ControlMode::Ptgc,
-                ),
-                tokens: HashMap::new(),
-                next_token: 0xC0FFEE,
-                speed: 0.0,
-            }
-        }
-
-        /// `station` asks for `action` with the token it was given, if any.
-        fn ask(&mut self, station: &str, action: ControlAction, now: u64) -> ControlReply {
-            let lease = self.tokens.get(station).copied();
-            self.send(station, action, lease, now)
-        }
-
-        /// Someone asks for `action` in `station`'s name, with `lease`.
-        fn send(
-            &mut self,
-            station: &str,
-            action: ControlAction,
-            lease: Option<LeaseToken>,
-            now: u64,
-        ) -> ControlReply {
-            self.next_token += 1;
-            let request = ControlRequest {
-                station_id: id(station),
-                request_id: 1,
-                action,
-                lease,
-            };
-            let fresh = LeaseToken::new(self.next_token).unwrap();
-            let (reply, _) = self.gate.on_request(&request, at(now), fresh, self.speed);
-            if let Some(token) = reply.lease {
-                self.tokens.insert(station.to_owned(), token);
-            }
-            reply
-        }
-
-        /// `station`'s command, with the token it was given, if any.
-        fn command(&self, station: &str, e_stop: bool) -> Command {
-            Command {
-                station_id: id(station),
-                seq: 1,
-                station_stamp: StationStamp::from_nanos(0),
-                steering: 0.5,
-                throttle: 0.6,
-                brake: 0.0,
-                echo: None,
-                e_stop,
-                deadman: true,
-                lease: self.tokens.get(station).copied(),
-            }
-        }
-    }
-
-    #[test]
-    fn one_station_holds_the_lease_until_it_releases_or_lapses() {
-        let mut b = Bench::new();
-        // Before anyone holds control, any station's reports steer the video.
-        assert!(b.gate.may_steer_feedback(&id("b"), None, at(0)));
-        let reply = b.ask("a", ControlAction::Claim, 0);
-        assert_eq!(reply.status, ReplyStatus::Accepted);
-        assert!(reply.lease.is_some(), "the claimer gets its token");
-        let reply = b.ask("b", ControlAction::Claim, 100);
-        assert_eq!(
-            (reply.status, reply.reason.as_str(), reply.lease),
-            (ReplyStatus::Rejected, "a holds control", None)
-        );
-        assert!(b.gate.admits(&b.command("a", false), at(100)));
-        assert!(!b.gate.admits(&b.command("b", false), at(100)));
-        let reply = b.ask("b", ControlAction::SetMode(ControlMode::Dc), 200);
-        assert_eq!(reply.status, ReplyStatus::Rejected);
-        assert_eq!(b.gate.mode(), ControlMode::Ptgc);
-        // Silent for longer than the lease: another station may take over.
-        let reply = b.ask("b", ControlAction::Claim, 5_300);
-        assert_eq!(reply.status, ReplyStatus::Accepted);
-        assert_eq!(reply.controller_id, Some(id("b")));
-        let reply = b.ask("b", ControlAction::Release, 5_400);
-        assert_eq!(
-            (reply.status, reply.controller_id),
-            (ReplyStatus::Accepted, None)
-        );
-        assert_eq!(b.gate.state(at(5_400)), SafetyState::Idle);
-    }
-
-    #[test]
-    fn the_holder_identity_without_its_token_is_no_credential() {
-        let mut b = Bench::new();
-        b.ask("a", ControlAction::Claim, 0);
-        b.gate.on_command(&b.command("a", false), at(10));
-        let real = b.tokens["a"];
-        // A forger says "a" but has no token, or a guessed one.
-        for lease in [None, LeaseToken::new(real.get() ^ 1)] {
-            for action in [
-                ControlAction::SetMode(ControlMode::Dc),
-                ControlAction::Release,
-                ControlAction::Claim,
-            ] {
-                let reply = b.send("a", action.clone(), lease, 20);
-                assert_eq!(reply.status, ReplyStatus::Rejected, "{action:?}");
-                assert_eq!(reply.lease, None);
-            }
-            let mut forged = b.command("a", false);
-            forged.lease = lease;
-            assert!(!b.gate.admits(&forged, at(20)));
-        }
-        assert_eq!(b.gate.mode(), ControlMode::Ptgc);
-        assert_eq!(b.gate.controller(at(20)), Some(&id("a")));
-        assert_eq!(b.tokens["a"], real);
-        // Nor does it steer the video's rate; the holder does.
-        assert!(!b.gate.may_steer_feedback(&id("a"), None, at(20)));
-        assert!(!b.gate.may_steer_feedback(&id("b"), Some(real), at(20)));
-        assert!(b.gate.may_steer_feedback(&id("a"), Some(real), at(20)));
-        // The holder renews its claim with its token and keeps it.
-        let reply = b.ask("a", ControlAction::Claim, 30);
-        assert_eq!(
-            (reply.status, reply.lease),
-            (ReplyStatus::Accepted, Some(real))
-        );
-        // What the holder sends and is refused is reported to it.
-        b.gate.note_holder_refusal(at(40), "stale");
-        assert_eq!(b.gate.holder_refusals(at(40)), (1, "stale"));
-    }
-
-    #[test]
-    fn the_watchdog_degrades_then_stops() {
-        let mut b = Bench::new();
-        b.ask("a", ControlAction::Claim, 0);
-        assert_eq!(b.gate.state(at(10)), SafetyState::Idle, "no command yet");
-        b.gate.on_command(&b.command("a", false), at(50));
-        assert_eq!(b.gate.state(at(100)), SafetyState::Nominal);
-        assert_eq!(b.gate.state(at(400)), SafetyState::Degraded);
-        assert_eq!(b.gate.state(at(1_100)), SafetyState::MinimalRiskStop);
-        b.gate.on_command(&b.command("a", false), at(1_150));
-        assert_eq!(
-            b.gate.state(at(1_160)),
-            SafetyState::Nominal,
-            "commands are back"
-        );
-        // Commands from another station do not feed the watchdog.
-        b.gate.on_command(&b.command("b", false), at(1_500));
-        assert_eq!(b.gate.state(at(1_500)), SafetyState::Degraded);
-        // Nor do commands without the dead-man switch held.
-        let mut loose = b.command("a", false);
-        loose.deadman = false;
-        b.gate.on_command(&loose, at(2_100));
-        assert_eq!(b.gate.state(at(2_200)), SafetyState::MinimalRiskStop);
-    }
-
-    #[test]
-    fn only_the_holder_has_the_car_put_back_and_only_at_rest() {
-        let mut b = Bench::new();
-        let reply = b.ask("a", ControlAction::ResetToStart, 0);
-        assert_eq!(reply.status, ReplyStatus::Rejected);
-        assert_eq!(reply.reason, "claim control first");
-        b.ask("a", ControlAction::Claim, 10);
-        let reply = b.ask("b", ControlAction::ResetToStart, 20);
-        assert_eq!(reply.reason, "a holds control");
-        b.speed = 3.0;
-        let reply = b.ask("a", ControlAction::ResetToStart, 30);
-        assert_eq!(reply.status, ReplyStatus::Rejected);
-        assert!(
-            reply.reason.contains("moving (3.0 m/s)"),
-            "{}",
-            reply.reason
-        );
-        b.speed = 0.02;
-        let reply = b.ask("a", ControlAction::ResetToStart, 40);
-        assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
-    }
-
-    #[test]
-    fn the_e_stop_latches_until_a_deliberate_release_by_the_holder() {
-        let mut b = Bench::new();
-        b.ask("a", ControlAction::Claim, 0);
-        b.gate.on_command(&b.command("a", false), at(10));
-        b.gate.on_command(&b.command("b", true), at(20));
-        assert_eq!(
-            b.gate.state(at(20)),
-            SafetyState::EStop,
-            "anyone may stop the car"
-        );
-        b.gate.on_command(&b.command("a", false), at(30));
-        assert_eq!(
-            b.gate.state(at(30)),
-            SafetyState::EStop,
-            "commands do not clear it"
-        );
-        let out = b.gate.apply(at(30), command_controls(), 3.0, 0.0, 0.01);
-        assert_eq!((out.controls.throttle, out.controls.brake), (0.0, 1.0));
-        let reply = b.ask("b", ControlAction::ReleaseEStop, 40);
-        assert_eq!(reply.status, ReplyStatus::Rejected);
-        // Nor may anyone who only says it is the holder.
-        let reply = b.send("a", ControlAction::ReleaseEStop, None, 45);
-        assert_eq!(reply.status, ReplyStatus::Rejected);
-        assert_eq!(b.gate.state(at(45)), SafetyState::EStop);
-        let reply = b.ask("a", ControlAction::ReleaseEStop, 50);
-        assert_eq!(
-            (reply.status, reply.safety),
-            (ReplyStatus::Accepted, SafetyState::Nominal)
-        );
-    }
-
-    fn command_controls() -> Controls {
-        Controls {
-            steering: 1.0,
-            throttle: 1.0,
-            brake: 0.0,
-        }
-    }
-
-    #[test]
-    fn steering_rate_acceleration_and_degraded_speed_are_limited() {
-        let mut b = Bench::new();
-        b.ask("a", ControlAction::Claim, 0);
-        b.gate.on_command(&b.command("a", false), at(0));
-        let gate = &mut b.gate;
-        let out = gate.apply(at(10), command_controls(), 2.0, 0.0, 0.01);
-        assert!(
-            (out.controls.steering - 0.02).abs() < 1e-12,
-            "2/s over 10 ms"
-        );
-        let out = gate.apply(at(20), command_controls(), 2.0, 6.0, 0.01);
-        assert!(
-            (out.controls.throttle - 0.5).abs() < 1e-12,
-            "6 m/s² halved to 3"
-        );
-        let out = gate.apply(at(400), command_controls(), 9.0, 0.0, 0.01);
-        assert_eq!(out.state, SafetyState::Degraded);
-        assert_eq!(out.controls.throttle, 0.0);
-        assert!(out.controls.brake > 0.0, "brakes down to the cap");
-        let out = gate.apply(at(1_200), command_controls(), 9.0, 0.0, 0.01);
-        assert!(out.follow_path && out.controls.brake > 0.4);
-    }
-}
+mod tests;
