@@ -8,6 +8,8 @@
 //!   reaction time, neuromuscular lag, motor noise and a speed policy);
 //! - [`cohort`]: its participants' parameters, each with its range, and the
 //!   cohort file that holds them;
+//! - [`fleet`]: the operations centre's list of vehicles, from their
+//!   announcements and liveliness;
 //! - [`lag`]: how late the car answers the operator's own actions, as the
 //!   operator learns it (a bank of internal models over candidate lags);
 //! - [`metrics`]: TCT, D2C and SE of a lap and the paper's validity rules;
@@ -16,6 +18,7 @@
 //!   people: the tasks and each participant's shuffled order.
 
 pub mod cohort;
+pub mod fleet;
 pub mod lag;
 pub mod metrics;
 pub mod operator;

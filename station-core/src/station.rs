@@ -299,6 +299,8 @@ mod tests {
             measured_delay: Some(Duration::from_millis(400)),
             controller_id: None,
             boot_id: 0,
+            offered_to: None,
+            assistance: None,
             holder_refusals: 0,
             holder_refusal: String::new(),
         }
@@ -387,6 +389,7 @@ mod tests {
             mode: ControlMode::Ptgc,
             safety: SafetyState::Idle,
             lease: LeaseToken::new(42),
+            lease_lapses_in: None,
         });
         let mut old = state("car", 40_000);
         old.boot_id = 1;

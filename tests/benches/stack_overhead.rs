@@ -58,6 +58,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         predictor: predictor::Choice::Ctra,
         weights: None,
         foxglove: None,
+        model: "sim-sedan".to_owned(),
     };
     let flag = stop.clone();
     let vehicle = std::thread::spawn(move || node::run(&vehicle_options, &flag).unwrap());

@@ -67,6 +67,7 @@ impl Vehicle {
             predictor: predictor::Choice::Ctra,
             weights: None,
             foxglove: None,
+            model: "sim-sedan".to_owned(),
         }
     }
 

@@ -124,6 +124,8 @@ async fn commands_and_states_cross_a_zenoh_link_with_their_qos() {
         boot_id: 0,
         holder_refusals: 0,
         holder_refusal: String::new(),
+        offered_to: None,
+        assistance: None,
     };
     let qos = Channel::State.qos();
     vehicle

@@ -80,6 +80,9 @@ struct RunArgs {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = recording::live::VEHICLE_DEFAULT)]
     foxglove: Option<SocketAddr>,
+    /// What kind of vehicle the fleet's list shows (at most 64 bytes).
+    #[arg(long, default_value = "sim-sedan")]
+    model: String,
 }
 
 #[derive(Debug, Subcommand)]
@@ -144,6 +147,13 @@ fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {
         Some(s) => bail!("--seconds is {s}; allowed: more than 0"),
         None => None,
     };
+    if args.model.len() > protocol::MAX_MODEL_BYTES {
+        bail!(
+            "--model is {} bytes long; allowed: at most {}",
+            args.model.len(),
+            protocol::MAX_MODEL_BYTES
+        );
+    }
     Ok(NodeOptions {
         road: args.road,
         start_lane: args.lane,
@@ -161,6 +171,7 @@ fn node_options(args: RunArgs) -> anyhow::Result<NodeOptions> {
         predictor: args.predictor,
         weights: args.weights,
         foxglove: args.foxglove,
+        model: args.model,
     })
 }
 

@@ -348,6 +348,9 @@ fn describe(action: &ControlAction) -> String {
         ControlAction::ReleaseEStop => "emergency stop release".into(),
         ControlAction::RequestKeyFrame { camera_id } => format!("key frame of {camera_id}"),
         ControlAction::ResetToStart => "back to the start".into(),
+        ControlAction::OfferControl { to, .. } => format!("offer of control to {to}"),
+        ControlAction::AcceptControl => "acceptance of control".into(),
+        ControlAction::RequestAssistance { .. } => "request for help".into(),
     }
 }
 
@@ -384,6 +387,7 @@ mod tests {
             mode: ControlMode::Ptgc,
             safety: SafetyState::Idle,
             lease: None,
+            lease_lapses_in: None,
         }
     }
 

@@ -145,6 +145,7 @@ impl Node {
                     mode: self.core.mode(),
                     safety: self.core.safety(now),
                     lease: None,
+                    lease_lapses_in: None,
                 })
             }
         }

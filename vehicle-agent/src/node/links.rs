@@ -1,6 +1,7 @@
 //! The vehicle's side of Zenoh: the command and video-report subscribers,
-//! the control queryable, the state, guidance and video publishers (each with its QoS
-//! from the protocol's one table) and the liveliness token.
+//! the control queryable, the state, guidance, announcement and video
+//! publishers (each with its QoS from the protocol's one table) and the
+//! liveliness token.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -47,6 +48,7 @@ pub(crate) struct Links {
     _control: Queryable<()>,
     state: Publisher<'static>,
     guidance: Publisher<'static>,
+    announce: Publisher<'static>,
     video: Publisher<'static>,
     /// Whether any station subscribes to the video (Zenoh's matching
     /// status): without one, no frame is made.
@@ -108,6 +110,7 @@ impl Links {
             inbound,
             state: publisher(session, keys.state(), Channel::State)?,
             guidance: publisher(session, keys.guidance(), Channel::Guidance)?,
+            announce: publisher(session, keys.announce(), Channel::Announce)?,
             video,
             video_watched,
             _alive: session.liveliness().declare_token(keys.alive()).wait()?,
@@ -147,6 +150,11 @@ impl Links {
     /// Publishes encoded guidance; whether Zenoh took it.
     pub(crate) fn put_guidance(&self, bytes: Vec<u8>) -> bool {
         self.guidance.put(bytes).wait().is_ok()
+    }
+
+    /// Publishes an encoded announcement; whether Zenoh took it.
+    pub(crate) fn put_announce(&self, bytes: Vec<u8>) -> bool {
+        self.announce.put(bytes).wait().is_ok()
     }
 
     /// Whether a station subscribes to the video now.

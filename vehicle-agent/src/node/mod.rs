@@ -13,6 +13,7 @@
 //! history, answer control requests, run the core and the car, and at
 //! 20 Hz publish and record (`outbound`).
 
+mod announce;
 mod inbound;
 mod links;
 mod metadata;
@@ -49,6 +50,7 @@ use vehicle_sim::lidar::{Lidar, LidarConfig};
 use vehicle_sim::rig::vehicle_from_camera;
 use vehicle_sim::{Sim, SimConfig, SimError, SimEvent};
 
+use announce::Announcer;
 use links::Links;
 use planner::Planner;
 use video::VideoOut;
@@ -92,6 +94,8 @@ pub struct NodeOptions {
     pub weights: Option<PathBuf>,
     /// Serve the session live to Foxglove here.
     pub foxglove: Option<SocketAddr>,
+    /// What kind of vehicle the fleet's list shows (at most 64 bytes).
+    pub model: String,
 }
 
 /// The BEV the learned predictor reads, rasterised from the car's LiDAR;
@@ -372,6 +376,8 @@ struct Node {
     last_position: Point2<f64>,
     last_safety: SafetyState,
     stops: StopWatch,
+    /// What the fleet's list is told of the vehicle.
+    announcer: Announcer,
 }
 
 impl Node {
@@ -454,6 +460,7 @@ impl Node {
             step_times: Vec::new(),
             per_state: u64::from(physics_hz / STATE_HZ),
             last_safety: SafetyState::Idle,
+            announcer: Announcer::new(options.model.clone()),
         })
     }
 
@@ -500,6 +507,7 @@ impl Node {
         self.drive(&out);
         if self.step.is_multiple_of(self.per_state) {
             self.publish_state(now, &car);
+            self.announce(now, car.world.speed);
             self.publish_guidance();
             self.capture(now, elapsed, &snapshot);
         }
