@@ -22,7 +22,7 @@ use crate::input::mapping::Mapping;
 use crate::input::replay::Replay;
 use crate::session::geometry::RoadGeometry;
 use crate::session::person::{PersonOptions, WindowLink};
-use crate::session::{self, Driver, SessionOptions, SessionSummary};
+use crate::session::{self, Driver, Handover, SessionOptions, SessionSummary};
 use crate::study::{self, StudyOptions};
 use crate::window::{self, WindowOptions, WindowReport};
 
@@ -49,7 +49,27 @@ enum Command {
     /// each with the relay's delay and the vehicle's framework set, the car
     /// put back at the start, validity decided, runs.csv appended; the same
     /// command again resumes an interrupted session.
-    Study(StudyArgs),
+    Study(Box<StudyArgs>),
+    /// The operations centre's list of vehicles: one line per vehicle,
+    /// beginning with its id (model, who holds control, framework, safety
+    /// state, speed, an offer of control, a request for help and how long
+    /// it has waited), printed again each time it changes. A vehicle
+    /// leaves the list at once when its Zenoh session goes, or 3 s after
+    /// its last announcement.
+    Fleet(FleetArgs),
+}
+
+/// `operator-station fleet`'s flags.
+#[derive(Debug, Args)]
+struct FleetArgs {
+    /// Exit after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// This station's identifier (its certificate in the secure mode).
+    #[arg(long, default_value = "station1")]
+    station_id: String,
+    #[command(flatten)]
+    endpoints: Endpoints,
 }
 
 /// The flags of both driving and a study.
@@ -184,6 +204,27 @@ struct DriveArgs {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = recording::live::STATION_DEFAULT)]
     foxglove: Option<SocketAddr>,
+    /// Headless: offer control to this station after --offer-after
+    /// seconds of driving; the session ends when it has taken control, and
+    /// drives on if it does not within --offer-timeout.
+    #[arg(long, value_name = "STATION", requires = "headless")]
+    offer_to: Option<String>,
+    /// Seconds of driving before the offer.
+    #[arg(long, default_value_t = 10.0, requires = "offer_to")]
+    offer_after: f64,
+    /// Seconds the offer stands (0.1 ..= 60).
+    #[arg(long, default_value_t = 5.0, requires = "offer_to")]
+    offer_timeout: f64,
+    /// Headless: drive --vehicle-id only when offered control (watch it
+    /// until then, sending nothing).
+    #[arg(long, requires = "headless", conflicts_with = "offer_to")]
+    await_offer: bool,
+    /// Headless: wait for a vehicle of the fleet to ask for help, and
+    /// drive the one that has waited longest (instead of --vehicle-id),
+    /// claiming it once its lease lapses; if another station took it
+    /// first, wait for the next.
+    #[arg(long, requires = "headless", conflicts_with_all = ["offer_to", "await_offer"])]
+    answer_help: bool,
     #[command(flatten)]
     common: Common,
 }
@@ -201,7 +242,17 @@ pub enum Outcome {
 pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
     let stop = process::stop_on_signal().context("cannot handle Ctrl-C")?;
     match cli.command {
-        Some(Command::Study(args)) => study(args, &stop),
+        Some(Command::Study(args)) => study(*args, &stop),
+        Some(Command::Fleet(args)) => {
+            let seconds = args.seconds.map(|t| seconds("--seconds", t)).transpose()?;
+            let endpoints = args
+                .endpoints
+                .or_connect_to_loopback()
+                .or_principal(&args.station_id);
+            crate::fleet::run(&endpoints, seconds, &stop)?;
+            Ok(Outcome::Completed)
+        }
+        None if cli.drive.answer_help => answer_help(cli.drive, &stop),
         None => drive(cli.drive, &stop),
     }
 }
@@ -225,10 +276,12 @@ fn drive(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
         }
     };
     print_summary(&options, &summary);
+    // A station that handed control over did what it was asked.
     Ok(
-        if options
-            .laps
-            .is_none_or(|laps| summary.laps.len() == laps as usize)
+        if summary.handover.handed_over_after_s.is_some()
+            || options
+                .laps
+                .is_none_or(|laps| summary.laps.len() == laps as usize)
         {
             Outcome::Completed
         } else {
@@ -410,6 +463,7 @@ fn session_options(common: Common, driver: Driver) -> anyhow::Result<SessionOpti
         priority: common.priority,
         echo,
         run_start: None,
+        handover: None,
     })
 }
 
@@ -444,7 +498,17 @@ fn options(args: DriveArgs) -> anyhow::Result<SessionOptions> {
         (None, true) => Duration::from_secs(600),
         (None, false) => NO_TIME_LIMIT,
     };
+    let handover = match (&args.offer_to, args.await_offer) {
+        (Some(to), _) => Some(Handover::Offer {
+            to: Id::new(to).context("--offer-to")?,
+            after: seconds("--offer-after", args.offer_after)?,
+            timeout: offer_timeout(args.offer_timeout)?,
+        }),
+        (None, true) => Some(Handover::Await),
+        (None, false) => None,
+    };
     Ok(SessionOptions {
+        handover,
         mode: args.mode,
         laps,
         time_limit,
@@ -453,6 +517,52 @@ fn options(args: DriveArgs) -> anyhow::Result<SessionOptions> {
         foxglove: args.foxglove,
         ..session_options(args.common, driver)?
     })
+}
+
+/// `--offer-timeout`, within what the protocol allows.
+fn offer_timeout(t: f64) -> anyhow::Result<Duration> {
+    let (min, max) = (protocol::MIN_OFFER_TIMEOUT, protocol::MAX_OFFER_TIMEOUT);
+    if !(t.is_finite() && (min.as_secs_f64()..=max.as_secs_f64()).contains(&t)) {
+        bail!(
+            "--offer-timeout is {t}; allowed: {} ..= {} s",
+            min.as_secs_f64(),
+            max.as_secs_f64()
+        )
+    }
+    Ok(Duration::from_secs_f64(t))
+}
+
+/// `--answer-help`: waits for a vehicle to ask for help and drives it;
+/// where another station took it first, waits for the next, until the
+/// time limit.
+fn answer_help(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
+    let base = options(args)?;
+    let start = std::time::Instant::now();
+    loop {
+        let left = base.time_limit.saturating_sub(start.elapsed());
+        let Some(vehicle_id) = crate::fleet::wait_for_help(&base.endpoints, left, stop)? else {
+            bail!(
+                "no vehicle asked for help within {:.0} s",
+                base.time_limit.as_secs_f64()
+            );
+        };
+        let options = SessionOptions {
+            vehicle_id: vehicle_id.clone(),
+            ..base.clone()
+        };
+        match session::run(&options, stop) {
+            Ok(summary) => {
+                print_summary(&options, &summary);
+                return Ok(Outcome::Completed);
+            }
+            Err(session::StationError::Control { reason, .. })
+                if reason.starts_with("claim refused") && start.elapsed() < base.time_limit =>
+            {
+                tracing::info!("{vehicle_id}: {reason}; another station answered it");
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
 }
 
 /// A time limit from seconds given by `flag`.
@@ -497,6 +607,22 @@ fn study_options(args: StudyArgs, window: Option<WindowLink>) -> anyhow::Result<
     })
 }
 
+fn print_handover(s: &SessionSummary) {
+    let h = &s.handover;
+    if let Some((after, speed)) = h.offered {
+        println!("  control offered after {after:.1} s of driving, at {speed:.1} m/s");
+    }
+    if let Some(after) = h.handed_over_after_s {
+        println!("  control handed over {after:.2} s after the offer");
+    }
+    if h.lapsed {
+        println!("  the offer lapsed untaken; this station kept control");
+    }
+    if let Some(after) = h.accepted_after_s {
+        println!("  offered control accepted after awaiting it {after:.1} s");
+    }
+}
+
 fn print_summary(options: &SessionOptions, s: &SessionSummary) {
     let driver = match &options.driver {
         Driver::Simulated { participant, .. } => participant.name.clone(),
@@ -512,6 +638,7 @@ fn print_summary(options: &SessionOptions, s: &SessionSummary) {
         s.laps.len(),
     );
     print_laps(s);
+    print_handover(s);
     let at = |q: f64| percentile(&s.delays_ms, q).map_or("–".to_owned(), |d| format!("{d:.0}"));
     println!(
         "  loop delay measured by the vehicle: p50 {} ms, p95 {} ms, max {} ms ({} states)",

@@ -14,10 +14,13 @@
 //!   person (or a simulated participant standing in): the training, the
 //!   shuffled runs, the relay's delay and the vehicle's mode set for each,
 //!   validity, `runs.csv`, resuming, the experimenter's view;
+//! - [`fleet`]: the operations centre's list of vehicles over Zenoh
+//!   (`operator-station fleet`, the window's panel, `--answer-help`);
 //! - [`relay`]: the netem relay's HTTP control, as the study sets it;
 //! - [`cli`]: the flags and the summary.
 
 pub mod cli;
+pub mod fleet;
 pub mod input;
 pub mod relay;
 pub mod session;

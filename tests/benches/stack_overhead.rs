@@ -93,6 +93,7 @@ fn session(camera: bool, echo: EchoSource, pki: Option<&std::path::Path>) {
         priority: realtime::Priority::Auto,
         echo,
         run_start: None,
+        handover: None,
     };
     let summary = session::run(&station, &Arc::new(AtomicBool::new(false))).unwrap();
     stop.store(true, Ordering::Relaxed);

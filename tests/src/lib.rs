@@ -177,6 +177,7 @@ pub fn station_options(vehicle: &str, endpoints: Endpoints) -> SessionOptions {
         priority: realtime::Priority::Auto,
         echo: EchoSource::State,
         run_start: None,
+        handover: None,
     }
 }
 

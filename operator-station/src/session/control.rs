@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use protocol::{
     ControlAction, ControlMode, ControlReply, DecodeError, FieldError, Id, Message, ReplyStatus,
+    SafetyState,
 };
 use recording::Recording;
 use station_core::station::StationCore;
@@ -25,6 +26,9 @@ use crate::lock;
 const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
 /// How long the station tries to reach the vehicle before giving up.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// The longest a claim waits for a lease to lapse (a lease lapses after 5
+/// s without its holder; this leaves room for a slow link).
+const MAX_LAPSE_WAIT: Duration = Duration::from_secs(30);
 /// A lapsed lease is claimed back at most this often.
 const RECLAIM_EVERY: Duration = Duration::from_secs(1);
 
@@ -100,7 +104,12 @@ impl ControlClient {
     }
 
     /// Claims control, trying until the vehicle answers (it may not be up
-    /// yet) or `stop` is set, then sets the framework.
+    /// yet) or `stop` is set, then sets the framework. A claim refused for
+    /// a live lease waits for it to lapse, saying how long, where that
+    /// lease is this station's own (an earlier session that crashed), where
+    /// the car stands in its minimal-risk stop (its holder went silent), or
+    /// for up to `lapse_wait`; never for a lease another station took in
+    /// the meantime.
     pub(crate) fn claim(
         &mut self,
         station: &mut StationCore,
@@ -109,7 +118,7 @@ impl ControlClient {
         endpoints: &[String],
     ) -> Result<(), StationError> {
         let start = Instant::now();
-        let mut refused_before = None;
+        let mut waited_for: Option<Id> = None;
         loop {
             if stop.load(Ordering::Relaxed) {
                 return Err(self.error("stopped before the vehicle answered".into()));
@@ -118,15 +127,20 @@ impl ControlClient {
             self.ask_for_key_frames(station, recording);
             match self.request(station, recording, ControlAction::Claim) {
                 Ok(reply) if reply.status == ReplyStatus::Accepted => break,
-                Ok(reply) if reply.controller_id.is_some() && start.elapsed() < self.lapse_wait => {
-                    if refused_before.replace(()).is_none() {
+                Ok(reply) if self.waits_for(&reply, waited_for.as_ref(), start) => {
+                    let holder = reply.controller_id.clone();
+                    let lapses_in = reply.lease_lapses_in.unwrap_or(Duration::from_millis(500));
+                    if waited_for.is_none() {
                         tracing::warn!(
-                            "claim refused: {}; trying again for up to {:.0} s, until that lease lapses",
+                            "claim refused: {}; waiting {:.1} s for that lease to lapse",
                             reply.reason,
-                            self.lapse_wait.as_secs_f64()
+                            lapses_in.as_secs_f64()
                         );
                     }
-                    std::thread::sleep(Duration::from_millis(500));
+                    waited_for = holder;
+                    std::thread::sleep(
+                        (lapses_in + Duration::from_millis(100)).min(Duration::from_secs(1)),
+                    );
                 }
                 Ok(reply) => return Err(self.error(format!("claim refused: {}", reply.reason))),
                 Err(e) if start.elapsed() > CONNECT_TIMEOUT => {
@@ -145,13 +159,29 @@ impl ControlClient {
             return Err(self.error(format!("mode refused: {}", reply.reason)));
         }
         self.last_claim = Some(Instant::now());
-        if refused_before.is_some() {
+        if waited_for.is_some() {
             tracing::info!(
                 "control claimed after {:.1} s",
                 start.elapsed().as_secs_f64()
             );
         }
         Ok(())
+    }
+
+    /// Whether a claim refused with `reply` waits for the live lease to
+    /// lapse: the lease of the holder waited for so far (if any), and it
+    /// is this station's own, or the car stands in its minimal-risk stop,
+    /// or `lapse_wait` has not passed since `start`.
+    fn waits_for(&self, reply: &ControlReply, waited_for: Option<&Id>, start: Instant) -> bool {
+        let Some(holder) = &reply.controller_id else {
+            return false;
+        };
+        if waited_for.is_some_and(|h| h != holder) || start.elapsed() > MAX_LAPSE_WAIT {
+            return false;
+        }
+        *holder == self.station_id
+            || reply.safety == SafetyState::MinimalRiskStop
+            || start.elapsed() < self.lapse_wait
     }
 
     /// The vehicle restarted: claim it at the next chance, not a second
@@ -264,6 +294,16 @@ impl ControlClient {
         recording: &mut Recording,
     ) -> Result<ControlReply, RequestError> {
         self.request(station, recording, ControlAction::ResetToStart)
+    }
+
+    /// Sends `action` and waits for the reply, recorded.
+    pub(crate) fn request_now(
+        &self,
+        station: &mut StationCore,
+        recording: &mut Recording,
+        action: ControlAction,
+    ) -> Result<ControlReply, RequestError> {
+        self.request(station, recording, action)
     }
 
     /// Sends `action` to the vehicle's control queryable and waits for the

@@ -23,6 +23,7 @@
 
 mod control;
 pub(crate) mod geometry;
+mod handover;
 mod inbound;
 mod links;
 mod options;
@@ -53,6 +54,8 @@ use crate::video::{VideoSample, VideoThread};
 use control::ControlClient;
 pub use control::RequestError;
 use geometry::RoadGeometry;
+use handover::Progress;
+pub use handover::{Handover, HandoverSummary};
 use links::{Inbound, Links};
 pub use options::{Driver, SessionOptions, StationError};
 use person::{HistoryPoint, Person, WindowLink};
@@ -76,7 +79,9 @@ pub const LINK_LOST_AFTER: Duration = Duration::from_millis(200);
 /// run is prepared ([`RunStart`]) before its lap counts.
 pub fn run(options: &SessionOptions, stop: &AtomicBool) -> Result<SessionSummary, StationError> {
     let mut session = Session::start(options)?;
-    if matches!(session.driver, Driving::Simulated(_)) || options.run_start.is_some() {
+    if options.handover == Some(Handover::Await) {
+        session.handover = Progress::Awaiting;
+    } else if matches!(session.driver, Driving::Simulated(_)) || options.run_start.is_some() {
         session.control.claim(
             &mut session.station,
             &mut session.recording,
@@ -93,6 +98,7 @@ pub fn run(options: &SessionOptions, stop: &AtomicBool) -> Result<SessionSummary
         return Err(e);
     }
     while !stop.load(Ordering::Relaxed)
+        && session.handover != Progress::HandedOver
         && options
             .laps
             .is_none_or(|laps| session.summary.laps.len() < laps as usize)
@@ -191,6 +197,8 @@ struct Session<'a> {
     next_command: Instant,
     status: StatusLine,
     link: LinkWatch,
+    /// Where a handover the options ask for stands.
+    handover: Progress,
 }
 
 impl<'a> Session<'a> {
@@ -255,6 +263,7 @@ impl<'a> Session<'a> {
             next_command: Instant::now(),
             status: StatusLine::new(),
             link: LinkWatch::default(),
+            handover: Progress::Idle,
         })
     }
 
@@ -306,10 +315,12 @@ impl<'a> Session<'a> {
         }
         self.next_command = Instant::now() + Duration::from_secs(1) / COMMAND_HZ;
         self.take_guidance();
+        self.hand_over();
         match self.driver {
-            Driving::Simulated(_) => self
+            Driving::Simulated(_) if self.sends_commands() => self
                 .control
                 .reclaim_if_lost(&mut self.station, &mut self.recording),
+            Driving::Simulated(_) => {}
             Driving::Person(_) => self.person_requests(),
         }
         self.send_command(now);

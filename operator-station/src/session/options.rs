@@ -14,6 +14,7 @@ use station_core::station::EchoSource;
 use crate::input::replay::ReplayError;
 use crate::video::VideoError;
 
+use super::handover::Handover;
 use super::person::{PersonOptions, WindowLink};
 use super::run_start::RunStart;
 
@@ -86,6 +87,9 @@ pub struct SessionOptions {
     /// at the start and the run started before the lap counts; the time
     /// limit then counts from the start of the lap.
     pub run_start: Option<RunStart>,
+    /// Offer control to another station after a while, or drive only when
+    /// offered control.
+    pub handover: Option<Handover>,
 }
 
 /// Why a session failed.

@@ -32,7 +32,9 @@ impl Session<'_> {
                 (input, buttons)
             }
         };
-        if view.is_none() {
+        // Awaiting an offer, the operator watches and learns, and sends
+        // nothing.
+        if view.is_none() || !self.sends_commands() {
             return;
         }
         let command = self.station.command(&input, now, buttons);

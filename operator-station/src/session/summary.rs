@@ -9,7 +9,7 @@ use crate::video::{VideoCounts, VideoEvent};
 
 use super::inbound::record_video;
 use super::links::Inbound;
-use super::{Driving, Session};
+use super::{Driving, HandoverSummary, Session};
 
 /// What a session gave.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -68,6 +68,8 @@ pub struct SessionSummary {
     /// A person drove: from each input change to the first command on the
     /// wire after it, ms (the most recent).
     pub input_to_command_ms: Vec<f64>,
+    /// What became of a handover the options asked for.
+    pub handover: HandoverSummary,
     /// Seconds the session ran.
     pub seconds: f64,
     /// The recording, when one was made and finished.
@@ -78,7 +80,7 @@ impl Session<'_> {
     /// Hands control back (where held), stops the video thread, records what it still
     /// sent, closes the session and sums up.
     pub(super) fn finish(mut self) -> SessionSummary {
-        if matches!(self.driver, Driving::Simulated(_)) || self.held() {
+        if matches!(self.driver, Driving::Simulated(_)) && self.sends_commands() || self.held() {
             self.control.release(&mut self.station, &mut self.recording);
         }
         // The video thread ends once the subscriber (its samples' sender) is gone.

@@ -39,6 +39,7 @@ fn options(out: &Path) -> StudyOptions {
             priority: realtime::Priority::Normal,
             echo: EchoSource::State,
             run_start: None,
+            handover: None,
         },
     }
 }

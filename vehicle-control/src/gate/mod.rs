@@ -307,10 +307,54 @@ impl SafetyGate {
         speed: f64,
     ) -> (ControlReply, LeaseChange) {
         let station = &request.station_id;
+        let is_holder = self.holds(station, request.lease, now);
+        let (outcome, change) = self.decide(request, now, fresh, speed);
+        if is_holder && let Some(lease) = self.lease.as_mut() {
+            lease.last_heard = now;
+        }
+        let (status, reason) = match outcome {
+            Ok(()) => (ReplyStatus::Accepted, String::new()),
+            Err(reason) => (ReplyStatus::Rejected, reason),
+        };
+        if status == ReplyStatus::Rejected && is_holder {
+            self.note_holder_refusal(now, &reason);
+        }
+        let granted_claim = status == ReplyStatus::Accepted
+            && matches!(
+                request.action,
+                ControlAction::Claim | ControlAction::AcceptControl
+            );
+        let token = match request.action {
+            ControlAction::AcceptControl => self.offer.as_ref().and_then(|offer| offer.token),
+            _ => self.lease.as_ref().map(|lease| lease.token),
+        };
+        let reply = ControlReply {
+            request_id: request.request_id,
+            status,
+            reason,
+            controller_id: self.controller(now).cloned(),
+            mode: self.mode,
+            safety: self.state(now),
+            lease: token.filter(|_| granted_claim),
+            lease_lapses_in: self.lapses_in(now),
+        };
+        (reply, change)
+    }
+
+    /// What `request` does (the gate changed accordingly), or why it is
+    /// refused; and what became of the lease.
+    fn decide(
+        &mut self,
+        request: &ControlRequest,
+        now: VehicleStamp,
+        fresh: LeaseToken,
+        speed: f64,
+    ) -> (Result<(), String>, LeaseChange) {
+        let station = &request.station_id;
         let holder = self.controller(now).cloned();
         let is_holder = self.holds(station, request.lease, now);
         let mut change = LeaseChange::None;
-        let outcome: Result<(), String> = match &request.action {
+        let outcome = match &request.action {
             ControlAction::Claim => self
                 .claim(station, request.lease, now, fresh)
                 .map(|granted| {
@@ -364,36 +408,7 @@ impl SafetyGate {
                 Err(not_the_holder(holder.as_ref(), station))
             }
         };
-        if is_holder && let Some(lease) = self.lease.as_mut() {
-            lease.last_heard = now;
-        }
-        let (status, reason) = match outcome {
-            Ok(()) => (ReplyStatus::Accepted, String::new()),
-            Err(reason) => (ReplyStatus::Rejected, reason),
-        };
-        if status == ReplyStatus::Rejected && is_holder {
-            self.note_holder_refusal(now, &reason);
-        }
-        let granted_claim = status == ReplyStatus::Accepted
-            && matches!(
-                request.action,
-                ControlAction::Claim | ControlAction::AcceptControl
-            );
-        let token = match request.action {
-            ControlAction::AcceptControl => self.offer.as_ref().and_then(|offer| offer.token),
-            _ => self.lease.as_ref().map(|lease| lease.token),
-        };
-        let reply = ControlReply {
-            request_id: request.request_id,
-            status,
-            reason,
-            controller_id: self.controller(now).cloned(),
-            mode: self.mode,
-            safety: self.state(now),
-            lease: token.filter(|_| granted_claim),
-            lease_lapses_in: self.lapses_in(now),
-        };
-        (reply, change)
+        (outcome, change)
     }
 
     /// How long until the live lease lapses unless its holder is heard
