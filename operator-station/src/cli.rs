@@ -541,6 +541,9 @@ fn answer_help(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcom
     loop {
         let left = base.time_limit.saturating_sub(start.elapsed());
         let Some(vehicle_id) = crate::fleet::wait_for_help(&base.endpoints, left, stop)? else {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(Outcome::Incomplete);
+            }
             bail!(
                 "no vehicle asked for help within {:.0} s",
                 base.time_limit.as_secs_f64()

@@ -162,7 +162,8 @@ fn line(row: &Row) -> String {
         holder,
         format!("{:?}", a.mode).to_uppercase(),
         safety(a.safety),
-        a.speed
+        // No "-0.0" for a car at rest.
+        if a.speed.abs() < 0.05 { 0.0 } else { a.speed }
     );
     if let Some(to) = &a.offered_to {
         let _ = write!(text, "  offered to {to}");

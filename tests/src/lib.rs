@@ -25,6 +25,7 @@ use station_core::station::EchoSource;
 use vehicle_agent::node::{self, NodeOptions, NodeSummary};
 
 pub mod bandwidth;
+pub mod fleet;
 
 /// The short loop the end-to-end sessions drive (`tests/roads/small-loop.toml`).
 pub fn small_loop() -> PathBuf {

@@ -43,7 +43,8 @@ pub(super) enum Progress {
     HandedOver,
     /// Awaiting an offer: no command goes out.
     Awaiting,
-    /// Accepted an offer: driving.
+    /// Accepted an offer: driving, the vehicle's state not yet showing
+    /// this station in control.
     Accepted,
 }
 
@@ -72,9 +73,19 @@ impl Session<'_> {
         !matches!(self.handover, Progress::Awaiting | Progress::HandedOver)
     }
 
+    /// Whether a lease this station lost may be claimed back: not while
+    /// awaiting or taking over an offer, nor after handing control over.
+    pub(super) fn may_reclaim(&self) -> bool {
+        matches!(self.handover, Progress::Idle | Progress::Lapsed)
+    }
+
     /// One turn's step of the handover the options ask for.
     pub(super) fn hand_over(&mut self) {
         match (&self.options.handover, self.handover.clone()) {
+            (Some(Handover::Await), Progress::Accepted) if self.held() => {
+                // Taken over: from here on a session like any other.
+                self.handover = Progress::Idle;
+            }
             (Some(Handover::Await), Progress::Awaiting) => {
                 let me = self.station.station_id();
                 if self.station.shown().and_then(|s| s.offered_to.as_ref()) == Some(me) {

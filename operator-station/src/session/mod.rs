@@ -317,7 +317,7 @@ impl<'a> Session<'a> {
         self.take_guidance();
         self.hand_over();
         match self.driver {
-            Driving::Simulated(_) if self.sends_commands() => self
+            Driving::Simulated(_) if self.may_reclaim() => self
                 .control
                 .reclaim_if_lost(&mut self.station, &mut self.recording),
             Driving::Simulated(_) => {}
