@@ -193,8 +193,9 @@ impl Endpoints {
 /// Zenoh's access control for vehicle `vehicle` in the secure mode: only the
 /// authenticated principals in `stations` (certificate common names) may
 /// put commands on its keys, query its `control` and read its state,
-/// guidance and video; everything from anyone else is denied before it
-/// reaches the agent.
+/// guidance and video, and subscribe to the fleet's announcements (the
+/// vehicle announces only itself); everything from anyone else is denied
+/// before it reaches the agent.
 pub fn vehicle_access_control(
     config: &mut zenoh::Config,
     vehicle: &crate::Id,
@@ -217,9 +218,17 @@ pub fn vehicle_access_control(
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query",
             ],
             "key_exprs": [crate::keys::VehicleKeys::new(vehicle).all(), crate::keys::all_stations()],
+        }, {
+            // A station's interest in the whole fleet (`operator-station
+            // fleet`) reaches the vehicle, which announces only itself.
+            "id": "fleet",
+            "permission": "allow",
+            "flows": ["ingress", "egress"],
+            "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+            "key_exprs": [crate::keys::all_announcements(), crate::keys::all_vehicles_alive()],
         }],
         "subjects": [{ "id": "stations", "cert_common_names": stations }],
-        "policies": [{ "rules": ["drive"], "subjects": ["stations"] }],
+        "policies": [{ "rules": ["drive", "fleet"], "subjects": ["stations"] }],
     });
     set(config, "access_control", &acl.to_string())
 }

@@ -227,15 +227,28 @@ pub fn attacker(args: &[&str]) -> serde_json::Value {
 /// certificates (`pki/…` there) taken from `pki`, and `listen` replacing its
 /// listening endpoints where given.
 pub fn secure_example(name: &str, pki: &Path, listen: &[String]) -> zenoh::Config {
-    let path = format!("{}/../config/secure/{name}", env!("CARGO_MANIFEST_DIR"));
+    config_example(&format!("secure/{name}"), pki, listen, &[])
+}
+
+/// `config/<path>` loaded as `--zenoh-config` loads it, its certificates
+/// (`pki/…` there) taken from `pki`, and `listen` and `connect` replacing
+/// its endpoints where given.
+pub fn config_example(
+    path: &str,
+    pki: &Path,
+    listen: &[String],
+    connect: &[String],
+) -> zenoh::Config {
+    let path = format!("{}/../config/{path}", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&path).unwrap();
     let moved = text.replace("\"pki/", &format!("\"{}/", pki.display()));
     assert_ne!(moved, text, "{path} names its certificates in pki/");
-    let file = pki.join(name);
+    let file = pki.join(Path::new(&path).file_name().unwrap());
     std::fs::write(&file, moved).unwrap();
     Endpoints {
         config_file: Some(file),
         listen: listen.to_vec(),
+        connect: connect.to_vec(),
         ..Endpoints::default()
     }
     .config()

@@ -1,0 +1,215 @@
+//! Two sites joined by Zenoh routers, in the secure mode, as the README's
+//! "Deploying" section sets them up (`config/mesh/`): the operations
+//! centre's router, with the stations as its clients, and the vehicle
+//! depot's router, with the vehicle as its client, dialling the centre over
+//! an inter-site link that netem gives the radio profile. Every link is
+//! mutual TLS, and the access control names which stations may drive which
+//! vehicles. The fleet's list at the centre shows the depot's vehicle;
+//! station1 drives it and hands control to station2, with no gap.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::too_many_lines,
+    reason = "test code: a panic is the failure report; the test reads as one scenario"
+)]
+
+use std::path::Path;
+use std::time::Duration;
+
+use protocol::SafetyState;
+use protocol::session::Endpoints;
+use ptgc_tests::fleet::{Proc, Recorded};
+use ptgc_tests::{LINK, Vehicle, config_example, free_port, relay, wait_for_listener};
+use zenoh::Wait as _;
+
+fn make_pki(dir: &Path) {
+    let status = std::process::Command::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scripts/make-test-pki.sh"
+    ))
+    .arg(dir)
+    .args(["car1", "station1", "station2", "centre", "depot", "rogue"])
+    .status()
+    .unwrap();
+    assert!(status.success());
+}
+
+#[test]
+fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_routers() {
+    let pki = tempfile::tempdir().unwrap();
+    make_pki(pki.path());
+    let (stations_port, inter_site_port, vehicles_port) = (free_port(), free_port(), free_port());
+    let centre = zenoh::open(config_example(
+        "mesh/centre.json5",
+        pki.path(),
+        &[
+            format!("tls/127.0.0.1:{stations_port}"),
+            format!("tls/127.0.0.1:{inter_site_port}"),
+        ],
+        &[],
+    ))
+    .wait()
+    .unwrap();
+    // The inter-site link: the radio profile each way.
+    let link = relay(
+        "127.0.0.1:0".parse().unwrap(),
+        format!("127.0.0.1:{inter_site_port}").parse().unwrap(),
+        "radio",
+    );
+    let depot = zenoh::open(config_example(
+        "mesh/depot.json5",
+        pki.path(),
+        &[format!("tls/127.0.0.1:{vehicles_port}")],
+        &[format!("tls/{}", link.handle().listen_addr(LINK).unwrap())],
+    ))
+    .wait()
+    .unwrap();
+    wait_for_listener(vehicles_port);
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("car1.mcap");
+    let mut options = Vehicle::options("car1", 0);
+    options.endpoints = Endpoints {
+        connect: vec![format!("tls/127.0.0.1:{vehicles_port}")],
+        client: true,
+        secure: Some(pki.path().to_owned()),
+        principal: Some("car1".into()),
+        ..Endpoints::default()
+    };
+    // Its one neighbour is the depot's router.
+    options.stations = vec!["depot".into()];
+    options.record = Some(record.clone());
+    let car1 = Vehicle::with(options);
+
+    let at_centre = |args: &[&str], principal: &str| {
+        let connect = format!("tls/127.0.0.1:{stations_port}");
+        let dir = pki.path().to_str().unwrap().to_owned();
+        let mut all: Vec<String> = args.iter().map(ToString::to_string).collect();
+        all.extend(
+            [
+                "--secure",
+                &dir,
+                "--principal",
+                principal,
+                "--client",
+                "--connect",
+                &connect,
+            ]
+            .map(String::from),
+        );
+        all
+    };
+    let fleet_args = at_centre(&["fleet", "--seconds", "40"], "station2");
+    let fleet = Proc::spawn(
+        "operator-station",
+        &fleet_args.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    let road = ptgc_tests::small_loop();
+    let road = road.to_str().unwrap();
+    let station2_args = at_centre(
+        &[
+            "--headless",
+            "--road",
+            road,
+            "--vehicle-id",
+            "car1",
+            "--station-id",
+            "station2",
+            "--operator",
+            "P2",
+            "--await-offer",
+            "--time-limit",
+            "60",
+            "--quiet",
+        ],
+        "station2",
+    );
+    let station2 = Proc::spawn(
+        "operator-station",
+        &station2_args.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    let station1_args = at_centre(
+        &[
+            "--headless",
+            "--road",
+            road,
+            "--vehicle-id",
+            "car1",
+            "--station-id",
+            "station1",
+            "--offer-to",
+            "station2",
+            "--offer-after",
+            "10",
+            "--offer-timeout",
+            "5",
+            "--time-limit",
+            "60",
+        ],
+        "station1",
+    );
+    let station1 = Proc::spawn(
+        "operator-station",
+        &station1_args.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
+    let (code1, text1) = station1.finish();
+    station2.wait_for("accepted control of car1", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_secs(3));
+    let (_, text2) = station2.terminate();
+    let (_, fleet_text) = fleet.terminate();
+    let vehicle = car1.stop();
+    depot.close().wait().unwrap();
+    drop(link);
+    centre.close().wait().unwrap();
+    eprintln!("--- station1:\n{text1}\n--- station2:\n{text2}\n--- fleet:\n{fleet_text}");
+    eprintln!("vehicle refused {:?}", vehicle.refused);
+    assert_eq!(code1, Some(0), "{text1}");
+    assert!(text1.contains("control handed over"), "{text1}");
+    // The centre's list showed the depot's vehicle, held by one station
+    // and then the other.
+    let lines: Vec<&str> = fleet_text
+        .lines()
+        .filter(|l| l.starts_with("car1 "))
+        .collect();
+    assert!(
+        lines.iter().any(|l| l.contains("held by station1")),
+        "{fleet_text}"
+    );
+    assert!(
+        lines.iter().any(|l| l.contains("held by station2")),
+        "{fleet_text}"
+    );
+    let recorded = Recorded::read(&record, "car1");
+    assert_eq!(
+        recorded.holders(),
+        [None, Some("station1".into()), Some("station2".into()), None]
+    );
+    // Loop delays through two routers and the radio between them.
+    let delays: Vec<f64> = recorded
+        .states
+        .iter()
+        .filter_map(|(_, s)| s.measured_delay)
+        .map(|d| d.as_secs_f64() * 1e3)
+        .collect();
+    let p50 = station_core::metrics::percentile(&delays, 0.5).unwrap();
+    eprintln!(
+        "loop delay through the mesh: p50 {p50:.0} ms over {} states",
+        delays.len()
+    );
+    assert!((180.0..600.0).contains(&p50), "{p50}");
+    let switch = recorded
+        .states
+        .iter()
+        .position(|(_, s)| {
+            s.controller_id
+                .as_ref()
+                .is_some_and(|h| h.as_str() == "station2")
+        })
+        .unwrap();
+    assert!(
+        recorded.states[switch.saturating_sub(20)..switch + 20]
+            .iter()
+            .all(|(_, s)| s.safety == SafetyState::Nominal),
+        "no gap in control at the hand-over"
+    );
+}
