@@ -1,0 +1,597 @@
+//! The fleet at scale: N vehicles (N = 1, 10, 50) and one operations
+//! centre's station over Zenoh, through one router and through two meshed
+//! routers (the centre's and the depot's), with netem's constant round trip
+//! of 200 ms injected between the station and the vehicles (in front of the
+//! one router; between the two routers). With the camera off, and with a
+//! stand-in for the smallest rung's video (a 1.5 kB frame at 10 fps: 200 ×
+//! 150 at 10 fps is what the ladder sends below 120 kbit/s).
+//!
+//! The vehicles are light stand-ins: each runs the vehicle's own control
+//! core (`AgentCore`: the gate with its lease, the aligner that measures
+//! t_d, DC) on a kinematic car at 100 Hz, without physics, camera or
+//! predictor, with its own Zenoh session, liveliness token, state at 20 Hz,
+//! announcements and control queryable; the station claims every vehicle
+//! and answers each state at once with `StationCore`'s command. So the
+//! figures measure the network side on these two cores, not the physics.
+//!
+//! Reported: each vehicle's loop overhead (the t_d its aligner measured
+//! less the injected 200 ms): p50 over all commands, p95 over all, and the
+//! worst vehicle's p95; the routers' CPU (a process each, from /proc) and
+//! memory beyond their idle size, in all and per vehicle; and how long one
+//! more vehicle takes to appear in the station's fleet list after it opens
+//! its session.
+//! `cargo bench -p ptgc-tests --bench fleet [-- --n 1,10,50 --seconds 10]`.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a bench binary: a panic is the failure report"
+)]
+
+use std::collections::HashMap;
+use std::io::Read as _;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use operator_station::fleet::FleetWatch;
+use protocol::keys::{Channel, VehicleKeys};
+use protocol::session::publisher;
+use protocol::{
+    CameraIntrinsics, ControlAction, ControlMode, ControlReply, Id, Message, Pose3, StationStamp,
+    VehicleStamp, VehicleState, VideoCodec, VideoFrame,
+};
+use ptgc_tests::fleet::client_of;
+use ptgc_tests::{LINK, free_port, relay};
+use station_core::metrics::percentile;
+use station_core::operator::DriverInput;
+use station_core::station::{Buttons, StationCore};
+use vehicle_control::PlanarState;
+use vehicle_control::agent::{AgentConfig, AgentCore, Boot};
+use vehicle_control::vehicle::{CarState, VehicleParams};
+use zenoh::Wait as _;
+
+const INJECTED_MS: f64 = 200.0;
+/// The stand-in's frame of the smallest rung: 120 kbit/s at 10 fps.
+const FRAME_BYTES: usize = 1_500;
+
+/// What reaches a stand-in vehicle, in arrival order.
+enum Inbound {
+    Command(Instant, Vec<u8>),
+    Request(zenoh::query::Query),
+}
+
+/// A light vehicle: the control core without physics, on its own session.
+struct StandIn {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Vec<f64>>,
+}
+
+impl StandIn {
+    fn start(id: &str, port: u16, video: bool) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let id = Id::new(id).unwrap();
+        let thread = std::thread::spawn(move || run_vehicle(&id, port, video, &flag));
+        Self { stop, thread }
+    }
+
+    /// Stops it: the loop delays its aligner measured, ms.
+    fn stop(self) -> Vec<f64> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap()
+    }
+}
+
+fn run_vehicle(id: &Id, port: u16, video: bool, stop: &AtomicBool) -> Vec<f64> {
+    let session = zenoh::open(client_of(port).config().unwrap())
+        .wait()
+        .unwrap();
+    let keys = VehicleKeys::new(id);
+    let (tx, inbox) = mpsc::channel();
+    let requests = tx.clone();
+    let _commands = session
+        .declare_subscriber(keys.command())
+        .callback(move |s| {
+            let _ = tx.send(Inbound::Command(
+                Instant::now(),
+                s.payload().to_bytes().to_vec(),
+            ));
+        })
+        .wait()
+        .unwrap();
+    let _control = session
+        .declare_queryable(keys.control())
+        .callback(move |q| {
+            let _ = requests.send(Inbound::Request(q));
+        })
+        .wait()
+        .unwrap();
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive())
+        .wait()
+        .unwrap();
+    let state = publisher(&session, keys.state(), Channel::State).unwrap();
+    let announce = publisher(&session, keys.announce(), Channel::Announce).unwrap();
+    let camera = Id::new("front").unwrap();
+    let frames = publisher(&session, keys.video(&camera), Channel::Video).unwrap();
+    let params = VehicleParams::default();
+    let config = AgentConfig {
+        mode: ControlMode::Dc,
+        ..AgentConfig::for_vehicle(id.clone(), &params)
+    };
+    let boot = Boot {
+        id: rand::random::<u64>() | 1,
+        lease_seed: rand::random(),
+    };
+    let mut core = AgentCore::new(config, boot).unwrap();
+    let delays = drive(&mut core, &inbox, stop, |step, now, car, core| {
+        if step % 5 == 0 {
+            let s = core.vehicle_state(now, car);
+            let _ = state.put(s.encode().unwrap()).wait();
+        }
+        if step % 100 == 0 {
+            let a = core.announcement(now, car.world.speed, "stand-in");
+            let _ = announce.put(a.encode().unwrap()).wait();
+        }
+        if video && step % 10 == 0 {
+            let _ = frames
+                .put(frame(&camera, step, now).encode().unwrap())
+                .wait();
+        }
+    });
+    session.close().wait().unwrap();
+    delays
+}
+
+/// Steps `core` at 100 Hz on a kinematic car at 10 m/s until `stop`,
+/// taking what arrived and letting `publish` send; the loop delays of the
+/// accepted commands, ms.
+fn drive(
+    core: &mut AgentCore,
+    inbox: &Receiver<Inbound>,
+    stop: &AtomicBool,
+    publish: impl Fn(u64, VehicleStamp, &CarState, &mut AgentCore),
+) -> Vec<f64> {
+    let epoch = Instant::now() - Duration::from_secs(1);
+    let stamp = |at: Instant| VehicleStamp::from_duration(at.duration_since(epoch));
+    let mut delays = Vec::new();
+    let mut step = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        let due = epoch + Duration::from_secs(1) + Duration::from_millis(10 * step);
+        std::thread::sleep(due.saturating_duration_since(Instant::now()));
+        let now = stamp(Instant::now());
+        let t = now.as_nanos() as f64 * 1e-9;
+        let car = CarState {
+            world: PlanarState {
+                x: 10.0 * t,
+                y: 0.0,
+                yaw: 0.0,
+                speed: 10.0,
+            },
+            yaw_rate: 0.0,
+            accel: 0.0,
+            steer: 0.0,
+        };
+        for item in inbox.try_iter() {
+            match item {
+                Inbound::Command(at, bytes) => {
+                    let Ok(command) = protocol::Command::decode(&bytes) else {
+                        continue;
+                    };
+                    if let Ok(accepted) = core.on_command(&command, stamp(at)) {
+                        delays.push(accepted.command.delay.as_secs_f64() * 1e3);
+                    }
+                }
+                Inbound::Request(query) => {
+                    let Some(payload) = query.payload() else {
+                        continue;
+                    };
+                    let Ok(request) = protocol::ControlRequest::decode(&payload.to_bytes()) else {
+                        continue;
+                    };
+                    let reply = core.on_request(&request, now);
+                    let _ = query
+                        .reply(query.key_expr().clone(), reply.encode().unwrap())
+                        .wait();
+                }
+            }
+        }
+        core.record_state(now, &car).unwrap();
+        core.control(now, &car, 0.01);
+        publish(step, now, &car, core);
+        step += 1;
+    }
+    delays
+}
+
+/// The stand-in's frame of the smallest rung.
+fn frame(camera: &Id, step: u64, now: VehicleStamp) -> VideoFrame {
+    VideoFrame {
+        camera_id: camera.clone(),
+        seq: step / 10,
+        capture_stamp: now,
+        codec: VideoCodec::H264,
+        key_frame: false,
+        width: 200,
+        height: 150,
+        intrinsics: CameraIntrinsics {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 100.0,
+            cy: 75.0,
+        },
+        vehicle_from_camera: Pose3 {
+            x: 0.5,
+            y: 0.0,
+            z: 1.25,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: 0.0,
+        },
+        payload: vec![0x5a; FRAME_BYTES],
+        part: 0,
+        parts: 1,
+        rate: None,
+    }
+}
+
+/// The operations centre's station: claims every vehicle whose state it
+/// sees and answers each state at once; and the fleet's list.
+struct Centre {
+    session: zenoh::Session,
+    fleet: FleetWatch,
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<()>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    video_bytes: Arc<Mutex<u64>>,
+}
+
+impl Centre {
+    fn start(port: u16) -> Self {
+        let session = zenoh::open(client_of(port).config().unwrap())
+            .wait()
+            .unwrap();
+        let (tx, inbox) = mpsc::channel();
+        let states = session
+            .declare_subscriber("teleop/*/state")
+            .callback(move |s| {
+                let _ = tx.send(s.payload().to_bytes().to_vec());
+            })
+            .wait()
+            .unwrap();
+        let video_bytes = Arc::new(Mutex::new(0));
+        let counted = video_bytes.clone();
+        let video = session
+            .declare_subscriber("teleop/*/video/*")
+            .callback(move |s| *process::lock(&counted) += s.payload().len() as u64)
+            .wait()
+            .unwrap();
+        let fleet = FleetWatch::open(&session).unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (flag, link) = (stop.clone(), session.clone());
+        let thread = std::thread::spawn(move || answer(&link, &inbox, &flag));
+        Self {
+            session,
+            fleet,
+            stop,
+            thread,
+            _subscribers: vec![states, video],
+            video_bytes,
+        }
+    }
+
+    fn stop(self) -> u64 {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap();
+        let bytes = *process::lock(&self.video_bytes);
+        drop(self.fleet);
+        self.session.close().wait().unwrap();
+        bytes
+    }
+}
+
+/// The station's loop: a claim for each vehicle first seen, a command for
+/// each state.
+fn answer(session: &zenoh::Session, inbox: &Receiver<Vec<u8>>, stop: &AtomicBool) {
+    let epoch = Instant::now();
+    let me = Id::new("centre").unwrap();
+    let mut vehicles: HashMap<Id, (StationCore, zenoh::pubsub::Publisher<'static>)> =
+        HashMap::new();
+    let (reply_tx, replies) = mpsc::channel::<(Id, Vec<u8>)>();
+    while !stop.load(Ordering::Relaxed) {
+        let Ok(bytes) = inbox.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        let now = StationStamp::from_duration(epoch.elapsed());
+        for (vehicle, bytes) in replies.try_iter() {
+            if let (Ok(reply), Some((core, _))) =
+                (ControlReply::decode(&bytes), vehicles.get_mut(&vehicle))
+            {
+                core.on_reply(&reply);
+            }
+        }
+        let Ok(state) = VehicleState::decode(&bytes) else {
+            continue;
+        };
+        let id = state.vehicle_id.clone();
+        let (core, commands) = vehicles.entry(id.clone()).or_insert_with(|| {
+            let keys = VehicleKeys::new(&id);
+            let mut core = StationCore::new(me.clone(), id.clone());
+            let claim = core.request(ControlAction::Claim).encode().unwrap();
+            let tx = reply_tx.clone();
+            let vehicle = id.clone();
+            session
+                .get(keys.control())
+                .payload(claim)
+                .callback(move |r| {
+                    if let Ok(s) = r.result() {
+                        let _ = tx.send((vehicle.clone(), s.payload().to_bytes().to_vec()));
+                    }
+                })
+                .wait()
+                .unwrap();
+            (
+                core,
+                publisher(session, keys.command(), Channel::Command).unwrap(),
+            )
+        });
+        core.on_state(state, now);
+        if core.has_lease() {
+            let command = core.command(&DriverInput::default(), now, Buttons::DRIVING);
+            let _ = commands.put(command.encode().unwrap()).wait();
+        }
+    }
+}
+
+/// A router in a process of its own (this binary, `router LISTEN CONNECT`),
+/// so its CPU and memory can be read; it ends when its stdin closes.
+struct Router {
+    child: Child,
+}
+
+impl Router {
+    fn start(listen: u16, connect: Option<u16>) -> Self {
+        let connect = connect.map_or(String::new(), |p| format!("tcp/127.0.0.1:{p}"));
+        let child = Command::new(std::env::current_exe().unwrap())
+            .args(["router", &format!("tcp/127.0.0.1:{listen}"), &connect])
+            .stdin(Stdio::piped())
+            .spawn()
+            .unwrap();
+        ptgc_tests::wait_for_listener(listen);
+        Self { child }
+    }
+
+    /// CPU seconds used so far, and resident memory, kB.
+    fn usage(&self) -> (f64, f64) {
+        let pid = self.child.id();
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+        let fields: Vec<&str> = stat
+            .rsplit_once(')')
+            .unwrap()
+            .1
+            .split_whitespace()
+            .collect();
+        // utime and stime, in clock ticks of 10 ms.
+        let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+        let rss = status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap();
+        (ticks / 100.0, rss)
+    }
+}
+
+impl Drop for Router {
+    fn drop(&mut self) {
+        drop(self.child.stdin.take());
+        let _ = self.child.wait();
+    }
+}
+
+/// The child: a router until its stdin closes.
+fn router_main(listen: &str, connect: &str) {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"router\"").unwrap();
+    config
+        .insert_json5("listen/endpoints", &format!("[\"{listen}\"]"))
+        .unwrap();
+    let connect = if connect.is_empty() {
+        String::new()
+    } else {
+        format!("\"{connect}\"")
+    };
+    config
+        .insert_json5("connect/endpoints", &format!("[{connect}]"))
+        .unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    let session = zenoh::open(config).wait().unwrap();
+    let mut rest = Vec::new();
+    let _ = std::io::stdin().read_to_end(&mut rest);
+    session.close().wait().unwrap();
+}
+
+/// One router, or the centre's and the depot's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Topology {
+    OneRouter,
+    TwoRouters,
+}
+
+/// The routers and the relay of a topology: the station's port and the
+/// vehicles'.
+fn build(topology: Topology) -> (Vec<Router>, netem::Relay, u16, u16) {
+    let relay_port = free_port();
+    match topology {
+        Topology::OneRouter => {
+            let port = free_port();
+            let router = Router::start(port, None);
+            let relay = relay(
+                format!("127.0.0.1:{relay_port}").parse().unwrap(),
+                format!("127.0.0.1:{port}").parse().unwrap(),
+                "rtt-200",
+            );
+            (vec![router], relay, relay_port, port)
+        }
+        Topology::TwoRouters => {
+            let (centre_port, depot_port) = (free_port(), free_port());
+            let centre = Router::start(centre_port, None);
+            let relay = relay(
+                format!("127.0.0.1:{relay_port}").parse().unwrap(),
+                format!("127.0.0.1:{centre_port}").parse().unwrap(),
+                "rtt-200",
+            );
+            assert!(relay.handle().listen_addr(LINK).is_some());
+            let depot = Router::start(depot_port, Some(relay_port));
+            (vec![centre, depot], relay, centre_port, depot_port)
+        }
+    }
+}
+
+/// One row of the table.
+struct Row {
+    topology: Topology,
+    video: bool,
+    n: usize,
+    overhead: [f64; 3],
+    cpu_percent: f64,
+    rss_kb: f64,
+    appears_ms: f64,
+    video_kbps: f64,
+}
+
+fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
+    let (routers, relay, station_port, vehicle_port) = build(topology);
+    let centre = Centre::start(station_port);
+    std::thread::sleep(Duration::from_secs(1));
+    let idle_rss: f64 = routers.iter().map(|r| r.usage().1).sum();
+    let vehicles: Vec<StandIn> = (0..n)
+        .map(|i| StandIn::start(&format!("car{i}"), vehicle_port, video))
+        .collect();
+    // Claims made, the loops settled.
+    std::thread::sleep(Duration::from_secs(3));
+    let measured = Instant::now();
+    let cpu0: f64 = routers.iter().map(|r| r.usage().0).sum();
+    let bytes0 = *process::lock(&centre.video_bytes);
+    std::thread::sleep(Duration::from_secs(seconds));
+    let elapsed = measured.elapsed().as_secs_f64();
+    let (cpu1, rss): (f64, f64) = routers
+        .iter()
+        .map(Router::usage)
+        .fold((0.0, 0.0), |(c, r), (c1, r1)| (c + c1, r + r1));
+    let bytes1 = *process::lock(&centre.video_bytes);
+    // One more vehicle: how long until the list shows it.
+    let opened = Instant::now();
+    let newcomer = StandIn::start("newcomer", vehicle_port, false);
+    while !centre
+        .fleet
+        .rows()
+        .iter()
+        .any(|r| r.vehicle_id.as_str() == "newcomer")
+    {
+        assert!(
+            opened.elapsed() < Duration::from_secs(20),
+            "the newcomer never showed"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let appears_ms = opened.elapsed().as_secs_f64() * 1e3;
+    newcomer.stop();
+    let per_vehicle: Vec<Vec<f64>> = vehicles.into_iter().map(StandIn::stop).collect();
+    centre.stop();
+    drop(relay);
+    drop(routers);
+    // The samples of the measured window: the last `seconds` × 20 of each.
+    let window = |d: &Vec<f64>| d[d.len().saturating_sub(20 * seconds as usize)..].to_vec();
+    let all: Vec<f64> = per_vehicle
+        .iter()
+        .flat_map(window)
+        .map(|d| d - INJECTED_MS)
+        .collect();
+    let worst = per_vehicle
+        .iter()
+        .filter_map(|d| percentile(&window(d), 0.95))
+        .fold(f64::NEG_INFINITY, f64::max)
+        - INJECTED_MS;
+    Row {
+        topology,
+        video,
+        n,
+        overhead: [
+            percentile(&all, 0.5).unwrap_or(f64::NAN),
+            percentile(&all, 0.95).unwrap_or(f64::NAN),
+            worst,
+        ],
+        cpu_percent: 100.0 * (cpu1 - cpu0) / elapsed,
+        rss_kb: rss - idle_rss,
+        appears_ms,
+        video_kbps: (bytes1 - bytes0) as f64 * 8.0 / elapsed / 1e3,
+    }
+}
+
+fn print(row: &Row) {
+    let n = row.n as f64;
+    println!(
+        "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} ({:.2}) | {:.0} ({:.0}) | {:.0} | {:.0} |",
+        match row.topology {
+            Topology::OneRouter => "1 router",
+            Topology::TwoRouters => "2 routers",
+        },
+        if row.video { "smallest rung" } else { "off" },
+        row.n,
+        row.overhead[0],
+        row.overhead[1],
+        row.overhead[2],
+        row.cpu_percent,
+        row.cpu_percent / n,
+        row.rss_kb,
+        row.rss_kb / n,
+        row.appears_ms,
+        row.video_kbps,
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    if args.first().map(String::as_str) == Some("router") {
+        router_main(&args[1], args.get(2).map_or("", String::as_str));
+        return;
+    }
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let ns: Vec<usize> = flag("--n")
+        .unwrap_or_else(|| "1,10,50".into())
+        .split(',')
+        .map(|n| n.parse().unwrap())
+        .collect();
+    let seconds: u64 = flag("--seconds").map_or(10, |s| s.parse().unwrap());
+    println!(
+        "fleet at scale: stand-in vehicles, one station, netem rtt-200 injected; {seconds} s measured per row"
+    );
+    println!();
+    println!(
+        "| routers | video | N | overhead p50 ms | p95 ms | worst vehicle's p95 ms | routers' CPU % (per vehicle) | routers' memory kB beyond idle (per vehicle) | new vehicle listed after ms | video received kbit/s |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for topology in [Topology::OneRouter, Topology::TwoRouters] {
+        for video in [false, true] {
+            for &n in &ns {
+                print(&run(topology, video, n, seconds));
+            }
+        }
+    }
+}
