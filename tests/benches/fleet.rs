@@ -17,10 +17,12 @@
 //! Reported: each vehicle's loop overhead (the t_d its aligner measured
 //! less the injected 200 ms): p50 over all commands, p95 over all, and the
 //! worst vehicle's p95; the routers' CPU (a process each, from /proc) and
-//! memory beyond their idle size, in all and per vehicle; and how long one
+//! memory beyond their idle size, in all and per vehicle; how long one
 //! more vehicle takes to appear in the station's fleet list after it opens
-//! its session.
-//! `cargo bench -p ptgc-tests --bench fleet [-- --n 1,10,50 --seconds 10]`.
+//! its session; and the CPU of this process (the stand-ins, the station,
+//! the relay), for the load on the host's cores.
+//! `cargo bench -p ptgc-tests --profile dev --bench fleet [-- --n 1,10,50
+//! --seconds 10 --repeat 3]`.
 
 #![allow(
     clippy::unwrap_used,
@@ -367,24 +369,28 @@ impl Router {
 
     /// CPU seconds used so far, and resident memory, kB.
     fn usage(&self) -> (f64, f64) {
-        let pid = self.child.id();
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
-        let fields: Vec<&str> = stat
-            .rsplit_once(')')
-            .unwrap()
-            .1
-            .split_whitespace()
-            .collect();
-        // utime and stime, in clock ticks of 10 ms.
-        let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
-        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-        let rss = status
-            .lines()
-            .find_map(|l| l.strip_prefix("VmRSS:"))
-            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-            .unwrap();
-        (ticks / 100.0, rss)
+        usage(&self.child.id().to_string())
     }
+}
+
+/// Process `pid`'s CPU seconds used so far, and resident memory, kB.
+fn usage(pid: &str) -> (f64, f64) {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .unwrap()
+        .1
+        .split_whitespace()
+        .collect();
+    // utime and stime, in clock ticks of 10 ms.
+    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let rss = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap();
+    (ticks / 100.0, rss)
 }
 
 impl Drop for Router {
@@ -462,6 +468,8 @@ struct Row {
     n: usize,
     overhead: [f64; 3],
     cpu_percent: f64,
+    /// This process's: the vehicles, the station and the relay.
+    rest_cpu_percent: f64,
     rss_kb: f64,
     appears_ms: f64,
     video_kbps: f64,
@@ -479,6 +487,7 @@ fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
     std::thread::sleep(Duration::from_secs(3));
     let measured = Instant::now();
     let cpu0: f64 = routers.iter().map(|r| r.usage().0).sum();
+    let rest0 = usage("self").0;
     let bytes0 = *process::lock(&centre.video_bytes);
     std::thread::sleep(Duration::from_secs(seconds));
     let elapsed = measured.elapsed().as_secs_f64();
@@ -487,6 +496,7 @@ fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
         .map(Router::usage)
         .fold((0.0, 0.0), |(c, r), (c1, r1)| (c + c1, r + r1));
     let bytes1 = *process::lock(&centre.video_bytes);
+    let rest1 = usage("self").0;
     // One more vehicle: how long until the list shows it.
     let opened = Instant::now();
     let newcomer = StandIn::start("newcomer", vehicle_port, false);
@@ -530,31 +540,52 @@ fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
             worst,
         ],
         cpu_percent: 100.0 * (cpu1 - cpu0) / elapsed,
+        rest_cpu_percent: 100.0 * (rest1 - rest0) / elapsed,
         rss_kb: rss - idle_rss,
         appears_ms,
         video_kbps: (bytes1 - bytes0) as f64 * 8.0 / elapsed / 1e3,
     }
 }
 
-fn print(row: &Row) {
+/// The median of `values`.
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+/// The rows of `repeats` runs of one configuration, as one line: each
+/// figure the median of the runs, the p95s with their range.
+fn print(rows: &[Row]) {
+    let m = |f: &dyn Fn(&Row) -> f64| median(rows.iter().map(f).collect());
+    let range = |f: &dyn Fn(&Row) -> f64| {
+        let v: Vec<f64> = rows.iter().map(f).collect();
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(*x), hi.max(*x))
+            });
+        format!("{:.1} ({lo:.1}–{hi:.1})", m(f))
+    };
+    let row = &rows[0];
     let n = row.n as f64;
     println!(
-        "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} ({:.2}) | {:.0} ({:.0}) | {:.0} | {:.0} |",
+        "| {} | {} | {} | {:.1} | {} | {} | {:.1} ({:.2}) | {:.0} ({:.0}) | {:.0} | {:.0} | {:.0} |",
         match row.topology {
             Topology::OneRouter => "1 router",
             Topology::TwoRouters => "2 routers",
         },
         if row.video { "smallest rung" } else { "off" },
         row.n,
-        row.overhead[0],
-        row.overhead[1],
-        row.overhead[2],
-        row.cpu_percent,
-        row.cpu_percent / n,
-        row.rss_kb,
-        row.rss_kb / n,
-        row.appears_ms,
-        row.video_kbps,
+        m(&|r| r.overhead[0]),
+        range(&|r| r.overhead[1]),
+        range(&|r| r.overhead[2]),
+        m(&|r| r.cpu_percent),
+        m(&|r| r.cpu_percent) / n,
+        m(&|r| r.rss_kb),
+        m(&|r| r.rss_kb) / n,
+        m(&|r| r.appears_ms),
+        m(&|r| r.video_kbps),
+        m(&|r| r.rest_cpu_percent),
     );
 }
 
@@ -579,18 +610,22 @@ fn main() {
         .map(|n| n.parse().unwrap())
         .collect();
     let seconds: u64 = flag("--seconds").map_or(10, |s| s.parse().unwrap());
+    let repeats: usize = flag("--repeat").map_or(3, |s| s.parse().unwrap());
     println!(
-        "fleet at scale: stand-in vehicles, one station, netem rtt-200 injected; {seconds} s measured per row"
+        "fleet at scale: stand-in vehicles, one station, netem rtt-200 injected; {seconds} s measured per run, the median of {repeats} runs (p95s: their range)"
     );
     println!();
     println!(
-        "| routers | video | N | overhead p50 ms | p95 ms | worst vehicle's p95 ms | routers' CPU % (per vehicle) | routers' memory kB beyond idle (per vehicle) | new vehicle listed after ms | video received kbit/s |"
+        "| routers | video | N | overhead p50 ms | p95 ms | worst vehicle's p95 ms | routers' CPU % (per vehicle) | routers' memory kB beyond idle (per vehicle) | new vehicle listed after ms | video received kbit/s | vehicles + station + relay CPU % |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for topology in [Topology::OneRouter, Topology::TwoRouters] {
         for video in [false, true] {
             for &n in &ns {
-                print(&run(topology, video, n, seconds));
+                let rows: Vec<Row> = (0..repeats)
+                    .map(|_| run(topology, video, n, seconds))
+                    .collect();
+                print(&rows);
             }
         }
     }

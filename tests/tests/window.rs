@@ -175,6 +175,14 @@ fn the_window_shows_the_video_with_the_trajectory_and_drives_from_a_recorded_gam
     let pngs: Vec<_> = shots.iter().map(|p| read_png(p)).collect();
     let drawn: Vec<Value> = shots.iter().map(|p| sidecar(p)).collect();
     assert_eq!((pngs[0].0, pngs[0].1), (1280, 800), "the window's size");
+    // The fleet's panel lists the vehicle driven.
+    let fleet = drawn[2]["fleet"].as_array().unwrap();
+    assert!(
+        fleet
+            .iter()
+            .any(|l| l.as_str().unwrap().starts_with("car1 ")),
+        "{fleet:?}"
+    );
 
     // The video is not blank, and it changes from one frame to the next.
     let rect = numbers(&drawn[0]["video_rect"]);

@@ -49,6 +49,7 @@ use station_core::operator::{KnownCar, SimulatedOperator};
 use station_core::station::StationCore;
 use vehicle_control::vehicle::VehicleParams;
 
+use crate::fleet::FleetWatch;
 use crate::lock;
 use crate::video::{VideoSample, VideoThread};
 use control::ControlClient;
@@ -199,6 +200,8 @@ struct Session<'a> {
     link: LinkWatch,
     /// Where a handover the options ask for stands.
     handover: Progress,
+    /// The fleet's list, for the window's panel.
+    fleet: Option<FleetWatch>,
 }
 
 impl<'a> Session<'a> {
@@ -233,6 +236,10 @@ impl<'a> Session<'a> {
             Duration::ZERO
         });
         let driver = Driving::of(options, &road)?;
+        let fleet = window
+            .as_ref()
+            .map(|_| FleetWatch::open(&links.session()))
+            .transpose()?;
         if let Some(window) = &window {
             lock(&window.screen).video = Some(video.counts.clone());
         }
@@ -264,6 +271,7 @@ impl<'a> Session<'a> {
             status: StatusLine::new(),
             link: LinkWatch::default(),
             handover: Progress::Idle,
+            fleet,
         })
     }
 

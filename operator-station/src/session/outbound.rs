@@ -110,5 +110,8 @@ impl Session<'_> {
         screen.states_lost = self.states_lost;
         screen.lap = (self.summary.laps.len() + 1, self.lap.metrics().lap_fraction);
         screen.laps.clone_from(&self.summary.laps);
+        if let Some(fleet) = &self.fleet {
+            screen.fleet = fleet.table().lines().map(str::to_owned).collect();
+        }
     }
 }

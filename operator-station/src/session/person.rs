@@ -122,6 +122,9 @@ pub struct Screen {
     /// A study's word to the participant (what comes next, how the last
     /// run went), shown over the video; None outside a study.
     pub study: Option<StudyPrompt>,
+    /// The fleet's list, a line per vehicle (`operator-station fleet`'s
+    /// table), in the window's panel.
+    pub fleet: Vec<String>,
     /// From an input change (a key change the window saw, a device's event
     /// by its time stamp, a replayed event by its time in the replay) to the
     /// first command after it on the wire, ms, the most recent

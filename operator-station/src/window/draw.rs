@@ -239,6 +239,20 @@ pub(super) fn hud(
     for notice in screen.notices.iter().rev().take(3) {
         ui.small(notice);
     }
+    fleet(ui, screen);
+}
+
+/// The fleet's list: a line per vehicle, as `operator-station fleet`
+/// prints it.
+fn fleet(ui: &mut egui::Ui, screen: &Screen) {
+    ui.separator();
+    egui::CollapsingHeader::new(format!("fleet: {} vehicle(s)", screen.fleet.len()))
+        .default_open(true)
+        .show(ui, |ui| {
+            for line in &screen.fleet {
+                ui.label(egui::RichText::new(line).monospace().small());
+            }
+        });
 }
 
 /// The study's words to the participant, over the video.

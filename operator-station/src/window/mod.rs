@@ -9,7 +9,9 @@
 //! Layout: the controls along the top (claim, release, DC/PTGC, the
 //! emergency stop and its deliberate release), the video with the predicted
 //! trajectories drawn in by the camera's projection ([`overlay`]), the HUD
-//! and the mini-map on the right, delay and speed over the last 30 s below.
+//! and the mini-map on the right with the fleet's list under them (a line
+//! per vehicle, as `operator-station fleet` prints it), delay and speed over
+//! the last 30 s below.
 //! A study's participant ([`WindowOptions::study`]) sees the same without
 //! the framework, the delay and the metrics: only Start and the emergency
 //! stop along the top, the study's words over the video.
@@ -179,6 +181,8 @@ struct Drawn {
     picture: Option<DrawnPicture>,
     /// The guidance drawn.
     guidance: Option<DrawnGuidance>,
+    /// The fleet's list in the panel.
+    fleet: Vec<String>,
     /// The window's figures so far.
     report: WindowReport,
 }
@@ -638,6 +642,7 @@ impl StationApp {
                 .map(|r| [r.min.x * ppp, r.min.y * ppp, r.max.x * ppp, r.max.y * ppp]),
             picture,
             guidance,
+            fleet: self.screen.fleet.clone(),
             report: self.figures(),
         }
     }
