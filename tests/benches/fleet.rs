@@ -16,11 +16,14 @@
 //!
 //! Reported: each vehicle's loop overhead (the t_d its aligner measured
 //! less the injected 200 ms): p50 over all commands, p95 over all, and the
-//! worst vehicle's p95; the routers' CPU (a process each, from /proc) and
+//! worst vehicle's p95, and of it the way up (state → station, less the
+//! injected 100 ms; every clock here is one process's); the routers' CPU (a process each, from /proc) and
 //! memory beyond their idle size, in all and per vehicle; how long one
 //! more vehicle takes to appear in the station's fleet list after it opens
-//! its session; and the CPU of this process (the stand-ins, the station,
-//! the relay), for the load on the host's cores.
+//! its session; the CPU of this process (the stand-ins, the station, the
+//! relay), for the load on the host's cores; and how late a thread that
+//! sleeps 1 ms wakes meanwhile, the host's own stalls, which every figure
+//! carries.
 //! `cargo bench -p ptgc-tests --profile dev --bench fleet [-- --n 1,10,50
 //! --seconds 10 --repeat 3]`.
 
@@ -31,7 +34,6 @@
 )]
 
 use std::collections::HashMap;
-use std::io::Read as _;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver};
@@ -46,7 +48,7 @@ use protocol::{
     VehicleStamp, VehicleState, VideoCodec, VideoFrame,
 };
 use ptgc_tests::fleet::client_of;
-use ptgc_tests::{LINK, free_port, relay};
+use ptgc_tests::{LINK, binary, free_port, relay};
 use station_core::metrics::percentile;
 use station_core::operator::DriverInput;
 use station_core::station::{Buttons, StationCore};
@@ -56,6 +58,16 @@ use vehicle_control::vehicle::{CarState, VehicleParams};
 use zenoh::Wait as _;
 
 const INJECTED_MS: f64 = 200.0;
+
+/// Every vehicle's clock, and the station's, in this one process: so the
+/// station can tell the way up (vehicle → station) from the loop.
+static CLOCK: std::sync::LazyLock<Instant> =
+    std::sync::LazyLock::new(|| Instant::now() - Duration::from_secs(1));
+
+/// `at` on the vehicles' clock.
+fn stamp(at: Instant) -> VehicleStamp {
+    VehicleStamp::from_duration(at.duration_since(*CLOCK))
+}
 /// The stand-in's frame of the smallest rung: 120 kbit/s at 10 fps.
 const FRAME_BYTES: usize = 1_500;
 
@@ -68,7 +80,7 @@ enum Inbound {
 /// A light vehicle: the control core without physics, on its own session.
 struct StandIn {
     stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<Vec<f64>>,
+    thread: std::thread::JoinHandle<Vec<(Instant, f64)>>,
 }
 
 impl StandIn {
@@ -80,14 +92,15 @@ impl StandIn {
         Self { stop, thread }
     }
 
-    /// Stops it: the loop delays its aligner measured, ms.
-    fn stop(self) -> Vec<f64> {
+    /// Stops it: the loop delays its aligner measured, ms, each with when
+    /// its command arrived.
+    fn stop(self) -> Vec<(Instant, f64)> {
         self.stop.store(true, Ordering::Relaxed);
         self.thread.join().unwrap()
     }
 }
 
-fn run_vehicle(id: &Id, port: u16, video: bool, stop: &AtomicBool) -> Vec<f64> {
+fn run_vehicle(id: &Id, port: u16, video: bool, stop: &AtomicBool) -> Vec<(Instant, f64)> {
     let session = zenoh::open(client_of(port).config().unwrap())
         .wait()
         .unwrap();
@@ -151,19 +164,18 @@ fn run_vehicle(id: &Id, port: u16, video: bool, stop: &AtomicBool) -> Vec<f64> {
 
 /// Steps `core` at 100 Hz on a kinematic car at 10 m/s until `stop`,
 /// taking what arrived and letting `publish` send; the loop delays of the
-/// accepted commands, ms.
+/// accepted commands, ms, with when each arrived.
 fn drive(
     core: &mut AgentCore,
     inbox: &Receiver<Inbound>,
     stop: &AtomicBool,
     publish: impl Fn(u64, VehicleStamp, &CarState, &mut AgentCore),
-) -> Vec<f64> {
-    let epoch = Instant::now() - Duration::from_secs(1);
-    let stamp = |at: Instant| VehicleStamp::from_duration(at.duration_since(epoch));
+) -> Vec<(Instant, f64)> {
+    let start = Instant::now();
     let mut delays = Vec::new();
     let mut step = 0u64;
     while !stop.load(Ordering::Relaxed) {
-        let due = epoch + Duration::from_secs(1) + Duration::from_millis(10 * step);
+        let due = start + Duration::from_millis(10 * step);
         std::thread::sleep(due.saturating_duration_since(Instant::now()));
         let now = stamp(Instant::now());
         let t = now.as_nanos() as f64 * 1e-9;
@@ -185,7 +197,7 @@ fn drive(
                         continue;
                     };
                     if let Ok(accepted) = core.on_command(&command, stamp(at)) {
-                        delays.push(accepted.command.delay.as_secs_f64() * 1e3);
+                        delays.push((at, accepted.command.delay.as_secs_f64() * 1e3));
                     }
                 }
                 Inbound::Request(query) => {
@@ -250,6 +262,9 @@ struct Centre {
     thread: std::thread::JoinHandle<()>,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     video_bytes: Arc<Mutex<u64>>,
+    /// When each state arrived, and how long it had taken from the
+    /// vehicle, ms.
+    up_ms: Arc<Mutex<Vec<(Instant, f64)>>>,
 }
 
 impl Centre {
@@ -261,7 +276,7 @@ impl Centre {
         let states = session
             .declare_subscriber("teleop/*/state")
             .callback(move |s| {
-                let _ = tx.send(s.payload().to_bytes().to_vec());
+                let _ = tx.send((Instant::now(), s.payload().to_bytes().to_vec()));
             })
             .wait()
             .unwrap();
@@ -275,7 +290,9 @@ impl Centre {
         let fleet = FleetWatch::open(&session).unwrap();
         let stop = Arc::new(AtomicBool::new(false));
         let (flag, link) = (stop.clone(), session.clone());
-        let thread = std::thread::spawn(move || answer(&link, &inbox, &flag));
+        let up_ms = Arc::new(Mutex::new(Vec::new()));
+        let ups = up_ms.clone();
+        let thread = std::thread::spawn(move || answer(&link, &inbox, &flag, &ups));
         Self {
             session,
             fleet,
@@ -283,6 +300,7 @@ impl Centre {
             thread,
             _subscribers: vec![states, video],
             video_bytes,
+            up_ms,
         }
     }
 
@@ -298,14 +316,19 @@ impl Centre {
 
 /// The station's loop: a claim for each vehicle first seen, a command for
 /// each state.
-fn answer(session: &zenoh::Session, inbox: &Receiver<Vec<u8>>, stop: &AtomicBool) {
+fn answer(
+    session: &zenoh::Session,
+    inbox: &Receiver<(Instant, Vec<u8>)>,
+    stop: &AtomicBool,
+    up_ms: &Mutex<Vec<(Instant, f64)>>,
+) {
     let epoch = Instant::now();
     let me = Id::new("centre").unwrap();
     let mut vehicles: HashMap<Id, (StationCore, zenoh::pubsub::Publisher<'static>)> =
         HashMap::new();
     let (reply_tx, replies) = mpsc::channel::<(Id, Vec<u8>)>();
     while !stop.load(Ordering::Relaxed) {
-        let Ok(bytes) = inbox.recv_timeout(Duration::from_millis(50)) else {
+        let Ok((arrived, bytes)) = inbox.recv_timeout(Duration::from_millis(50)) else {
             continue;
         };
         let now = StationStamp::from_duration(epoch.elapsed());
@@ -319,6 +342,10 @@ fn answer(session: &zenoh::Session, inbox: &Receiver<Vec<u8>>, stop: &AtomicBool
         let Ok(state) = VehicleState::decode(&bytes) else {
             continue;
         };
+        let up = stamp(arrived)
+            .checked_since(state.stamp)
+            .unwrap_or_default();
+        process::lock(up_ms).push((arrived, up.as_secs_f64() * 1e3));
         let id = state.vehicle_id.clone();
         let (core, commands) = vehicles.entry(id.clone()).or_insert_with(|| {
             let keys = VehicleKeys::new(&id);
@@ -349,20 +376,20 @@ fn answer(session: &zenoh::Session, inbox: &Receiver<Vec<u8>>, stop: &AtomicBool
     }
 }
 
-/// A router in a process of its own (this binary, `router LISTEN CONNECT`),
-/// so its CPU and memory can be read; it ends when its stdin closes.
+/// A router in a process of its own (`ptgc-router`, built by `cargo build
+/// --workspace`), so its CPU and memory can be read.
 struct Router {
     child: Child,
 }
 
 impl Router {
     fn start(listen: u16, connect: Option<u16>) -> Self {
-        let connect = connect.map_or(String::new(), |p| format!("tcp/127.0.0.1:{p}"));
-        let child = Command::new(std::env::current_exe().unwrap())
-            .args(["router", &format!("tcp/127.0.0.1:{listen}"), &connect])
-            .stdin(Stdio::piped())
-            .spawn()
-            .unwrap();
+        let mut command = Command::new(binary("ptgc-router"));
+        command.args(["--listen", &format!("tcp/127.0.0.1:{listen}")]);
+        if let Some(port) = connect {
+            command.args(["--connect", &format!("tcp/127.0.0.1:{port}")]);
+        }
+        let child = command.stderr(Stdio::null()).spawn().unwrap();
         ptgc_tests::wait_for_listener(listen);
         Self { child }
     }
@@ -395,33 +422,24 @@ fn usage(pid: &str) -> (f64, f64) {
 
 impl Drop for Router {
     fn drop(&mut self) {
-        drop(self.child.stdin.take());
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
         let _ = self.child.wait();
     }
 }
 
-/// The child: a router until its stdin closes.
-fn router_main(listen: &str, connect: &str) {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", "\"router\"").unwrap();
-    config
-        .insert_json5("listen/endpoints", &format!("[\"{listen}\"]"))
-        .unwrap();
-    let connect = if connect.is_empty() {
-        String::new()
-    } else {
-        format!("\"{connect}\"")
-    };
-    config
-        .insert_json5("connect/endpoints", &format!("[{connect}]"))
-        .unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    let session = zenoh::open(config).wait().unwrap();
-    let mut rest = Vec::new();
-    let _ = std::io::stdin().read_to_end(&mut rest);
-    session.close().wait().unwrap();
+/// How late a thread that sleeps 1 ms at a time wakes, ms, while `stop`
+/// is not set: the host's own stalls (its CPUs taken away, or busy), which
+/// every figure above carries.
+fn probe(stop: &AtomicBool) -> Vec<f64> {
+    let mut late = Vec::new();
+    while !stop.load(Ordering::Relaxed) {
+        let asleep = Instant::now();
+        std::thread::sleep(Duration::from_millis(1));
+        late.push((asleep.elapsed().as_secs_f64() - 1e-3) * 1e3);
+    }
+    late
 }
 
 /// One router, or the centre's and the depot's.
@@ -467,6 +485,11 @@ struct Row {
     video: bool,
     n: usize,
     overhead: [f64; 3],
+    /// Of it, the way up (vehicle → station) beyond the injected 100 ms:
+    /// p50, p95.
+    up: [f64; 2],
+    /// How late a 1 ms sleep woke: p99 and the longest, ms.
+    stalls: [f64; 2],
     cpu_percent: f64,
     /// This process's: the vehicles, the station and the relay.
     rest_cpu_percent: f64,
@@ -475,31 +498,64 @@ struct Row {
     video_kbps: f64,
 }
 
-fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
-    let (routers, relay, station_port, vehicle_port) = build(topology);
-    let centre = Centre::start(station_port);
-    std::thread::sleep(Duration::from_secs(1));
-    let idle_rss: f64 = routers.iter().map(|r| r.usage().1).sum();
-    let vehicles: Vec<StandIn> = (0..n)
-        .map(|i| StandIn::start(&format!("car{i}"), vehicle_port, video))
-        .collect();
-    // Claims made, the loops settled.
-    std::thread::sleep(Duration::from_secs(3));
-    let measured = Instant::now();
-    let cpu0: f64 = routers.iter().map(|r| r.usage().0).sum();
-    let rest0 = usage("self").0;
-    let bytes0 = *process::lock(&centre.video_bytes);
-    std::thread::sleep(Duration::from_secs(seconds));
-    let elapsed = measured.elapsed().as_secs_f64();
-    let (cpu1, rss): (f64, f64) = routers
-        .iter()
-        .map(Router::usage)
-        .fold((0.0, 0.0), |(c, r), (c1, r1)| (c + c1, r + r1));
-    let bytes1 = *process::lock(&centre.video_bytes);
-    let rest1 = usage("self").0;
-    // One more vehicle: how long until the list shows it.
+/// What one measured window gave.
+struct Window {
+    from: Instant,
+    to: Instant,
+    /// The routers' CPU seconds over it, and their memory at its end, kB.
+    cpu_s: f64,
+    rss_kb: f64,
+    /// This process's CPU seconds over it.
+    rest_cpu_s: f64,
+    video_bytes: u64,
+    /// How late 1 ms sleeps woke meanwhile, ms.
+    late: Vec<f64>,
+}
+
+impl Window {
+    /// Measures `seconds` of the running fleet.
+    fn measure(routers: &[Router], centre: &Centre, seconds: u64) -> Self {
+        let from = Instant::now();
+        let cpu0: f64 = routers.iter().map(|r| r.usage().0).sum();
+        let rest0 = usage("self").0;
+        let bytes0 = *process::lock(&centre.video_bytes);
+        let probing = Arc::new(AtomicBool::new(false));
+        let prober = {
+            let flag = probing.clone();
+            std::thread::spawn(move || probe(&flag))
+        };
+        std::thread::sleep(Duration::from_secs(seconds));
+        let (cpu1, rss_kb): (f64, f64) = routers
+            .iter()
+            .map(Router::usage)
+            .fold((0.0, 0.0), |(c, r), (c1, r1)| (c + c1, r + r1));
+        let rest1 = usage("self").0;
+        probing.store(true, Ordering::Relaxed);
+        Self {
+            from,
+            to: Instant::now(),
+            cpu_s: cpu1 - cpu0,
+            rss_kb,
+            rest_cpu_s: rest1 - rest0,
+            video_bytes: *process::lock(&centre.video_bytes) - bytes0,
+            late: prober.join().unwrap(),
+        }
+    }
+
+    fn covers(&self, at: Instant) -> bool {
+        (self.from..self.to).contains(&at)
+    }
+
+    fn seconds(&self) -> f64 {
+        self.to.duration_since(self.from).as_secs_f64()
+    }
+}
+
+/// How long one more vehicle, a client of `port`, takes to show in the
+/// centre's list after it starts opening its session, ms.
+fn newcomer_listed(centre: &Centre, port: u16) -> f64 {
     let opened = Instant::now();
-    let newcomer = StandIn::start("newcomer", vehicle_port, false);
+    let newcomer = StandIn::start("newcomer", port, false);
     while !centre
         .fleet
         .rows()
@@ -512,38 +568,63 @@ fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
         );
         std::thread::sleep(Duration::from_millis(2));
     }
-    let appears_ms = opened.elapsed().as_secs_f64() * 1e3;
+    let listed = opened.elapsed().as_secs_f64() * 1e3;
     newcomer.stop();
-    let per_vehicle: Vec<Vec<f64>> = vehicles.into_iter().map(StandIn::stop).collect();
+    listed
+}
+
+fn run(topology: Topology, video: bool, n: usize, seconds: u64) -> Row {
+    let (routers, relay, station_port, vehicle_port) = build(topology);
+    let centre = Centre::start(station_port);
+    std::thread::sleep(Duration::from_secs(1));
+    let idle_rss: f64 = routers.iter().map(|r| r.usage().1).sum();
+    let vehicles: Vec<StandIn> = (0..n)
+        .map(|i| StandIn::start(&format!("car{i}"), vehicle_port, video))
+        .collect();
+    // Claims made, the loops settled.
+    std::thread::sleep(Duration::from_secs(3));
+    let window = Window::measure(&routers, &centre, seconds);
+    let appears_ms = newcomer_listed(&centre, vehicle_port);
+    let per_vehicle: Vec<Vec<f64>> = vehicles
+        .into_iter()
+        .map(|v| {
+            let delays = v.stop();
+            delays
+                .into_iter()
+                .filter(|(at, _)| window.covers(*at))
+                .map(|(_, ms)| ms - INJECTED_MS)
+                .collect()
+        })
+        .collect();
+    let up: Vec<f64> = process::lock(&centre.up_ms)
+        .iter()
+        .filter(|(at, _)| window.covers(*at))
+        .map(|(_, ms)| ms - INJECTED_MS / 2.0)
+        .collect();
     centre.stop();
     drop(relay);
     drop(routers);
-    // The samples of the measured window: the last `seconds` × 20 of each.
-    let window = |d: &Vec<f64>| d[d.len().saturating_sub(20 * seconds as usize)..].to_vec();
-    let all: Vec<f64> = per_vehicle
-        .iter()
-        .flat_map(window)
-        .map(|d| d - INJECTED_MS)
-        .collect();
+    let all: Vec<f64> = per_vehicle.iter().flatten().copied().collect();
     let worst = per_vehicle
         .iter()
-        .filter_map(|d| percentile(&window(d), 0.95))
-        .fold(f64::NEG_INFINITY, f64::max)
-        - INJECTED_MS;
+        .filter_map(|d| percentile(d, 0.95))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let p = |values: &[f64], q| percentile(values, q).unwrap_or(f64::NAN);
     Row {
         topology,
         video,
         n,
-        overhead: [
-            percentile(&all, 0.5).unwrap_or(f64::NAN),
-            percentile(&all, 0.95).unwrap_or(f64::NAN),
-            worst,
+        overhead: [p(&all, 0.5), p(&all, 0.95), worst],
+        up: [p(&up, 0.5), p(&up, 0.95)],
+        stalls: [
+            p(&window.late, 0.99),
+            window.late.iter().copied().fold(0.0, f64::max),
         ],
-        cpu_percent: 100.0 * (cpu1 - cpu0) / elapsed,
-        rest_cpu_percent: 100.0 * (rest1 - rest0) / elapsed,
-        rss_kb: rss - idle_rss,
+        cpu_percent: 100.0 * window.cpu_s / window.seconds(),
+        rest_cpu_percent: 100.0 * window.rest_cpu_s / window.seconds(),
+        rss_kb: window.rss_kb - idle_rss,
         appears_ms,
-        video_kbps: (bytes1 - bytes0) as f64 * 8.0 / elapsed / 1e3,
+        video_kbps: window.video_bytes as f64 * 8.0 / window.seconds() / 1e3,
     }
 }
 
@@ -569,7 +650,7 @@ fn print(rows: &[Row]) {
     let row = &rows[0];
     let n = row.n as f64;
     println!(
-        "| {} | {} | {} | {:.1} | {} | {} | {:.1} ({:.2}) | {:.0} ({:.0}) | {:.0} | {:.0} | {:.0} |",
+        "| {} | {} | {} | {:.1} | {} | {} | {:.1} / {} | {:.1} ({:.2}) | {:.0} ({:.0}) | {:.0} | {:.0} | {:.0} | {} / {:.0} |",
         match row.topology {
             Topology::OneRouter => "1 router",
             Topology::TwoRouters => "2 routers",
@@ -579,6 +660,8 @@ fn print(rows: &[Row]) {
         m(&|r| r.overhead[0]),
         range(&|r| r.overhead[1]),
         range(&|r| r.overhead[2]),
+        m(&|r| r.up[0]),
+        range(&|r| r.up[1]),
         m(&|r| r.cpu_percent),
         m(&|r| r.cpu_percent) / n,
         m(&|r| r.rss_kb),
@@ -586,6 +669,8 @@ fn print(rows: &[Row]) {
         m(&|r| r.appears_ms),
         m(&|r| r.video_kbps),
         m(&|r| r.rest_cpu_percent),
+        range(&|r| r.stalls[0]),
+        m(&|r| r.stalls[1]),
     );
 }
 
@@ -594,10 +679,6 @@ fn main() {
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
-    if args.first().map(String::as_str) == Some("router") {
-        router_main(&args[1], args.get(2).map_or("", String::as_str));
-        return;
-    }
     let flag = |name: &str| {
         args.iter()
             .position(|a| a == name)
@@ -616,9 +697,9 @@ fn main() {
     );
     println!();
     println!(
-        "| routers | video | N | overhead p50 ms | p95 ms | worst vehicle's p95 ms | routers' CPU % (per vehicle) | routers' memory kB beyond idle (per vehicle) | new vehicle listed after ms | video received kbit/s | vehicles + station + relay CPU % |"
+        "| routers | video | N | overhead p50 ms | p95 ms | worst vehicle's p95 ms | of it, vehicle → station p50 / p95 ms | routers' CPU % (per vehicle) | routers' memory kB beyond idle (per vehicle) | new vehicle listed after ms | video received kbit/s | vehicles + station + relay CPU % | host stalls: a 1 ms sleep late p99 / max ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for topology in [Topology::OneRouter, Topology::TwoRouters] {
         for video in [false, true] {
             for &n in &ns {

@@ -239,20 +239,26 @@ pub fn config_example(
     listen: &[String],
     connect: &[String],
 ) -> zenoh::Config {
-    let path = format!("{}/../config/{path}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap();
-    let moved = text.replace("\"pki/", &format!("\"{}/", pki.display()));
-    assert_ne!(moved, text, "{path} names its certificates in pki/");
-    let file = pki.join(Path::new(&path).file_name().unwrap());
-    std::fs::write(&file, moved).unwrap();
     Endpoints {
-        config_file: Some(file),
+        config_file: Some(config_example_file(path, pki)),
         listen: listen.to_vec(),
         connect: connect.to_vec(),
         ..Endpoints::default()
     }
     .config()
     .unwrap()
+}
+
+/// `config/<path>` with its certificates (`pki/…` there) taken from `pki`,
+/// written into `pki`: the file to give `--zenoh-config`.
+pub fn config_example_file(path: &str, pki: &Path) -> PathBuf {
+    let path = format!("{}/../config/{path}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let moved = text.replace("\"pki/", &format!("\"{}/", pki.display()));
+    assert_ne!(moved, text, "{path} names its certificates in pki/");
+    let file = pki.join(Path::new(&path).file_name().unwrap());
+    std::fs::write(&file, moved).unwrap();
+    file
 }
 
 /// An X server on a display of its own (1280 × 800), stopped when dropped.

@@ -1,8 +1,8 @@
-//! Two sites joined by Zenoh routers, in the secure mode, as the README's
-//! "Deploying" section sets them up (`config/mesh/`): the operations
-//! centre's router, with the stations as its clients, and the vehicle
-//! depot's router, with the vehicle as its client, dialling the centre over
-//! an inter-site link that netem gives the radio profile. Every link is
+//! Two sites joined by Zenoh routers (`ptgc-router`), in the secure mode,
+//! as the README's "Deploying" section sets them up (`config/mesh/`): the
+//! operations centre's router, with the stations as its clients, and the
+//! vehicle depot's router, with the vehicle as its client, dialling the
+//! centre over an inter-site link that netem gives the radio profile. Every link is
 //! mutual TLS, and the access control names which stations may drive which
 //! vehicles. The fleet's list at the centre shows the depot's vehicle;
 //! station1 drives it and hands control to station2, with no gap.
@@ -20,8 +20,7 @@ use std::time::Duration;
 use protocol::SafetyState;
 use protocol::session::Endpoints;
 use ptgc_tests::fleet::{Proc, Recorded};
-use ptgc_tests::{LINK, Vehicle, config_example, free_port, relay, wait_for_listener};
-use zenoh::Wait as _;
+use ptgc_tests::{LINK, Vehicle, config_example_file, free_port, relay, wait_for_listener};
 
 fn make_pki(dir: &Path) {
     let status = std::process::Command::new(concat!(
@@ -40,31 +39,42 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
     let pki = tempfile::tempdir().unwrap();
     make_pki(pki.path());
     let (stations_port, inter_site_port, vehicles_port) = (free_port(), free_port(), free_port());
-    let centre = zenoh::open(config_example(
+    // Each site's router as a user runs it: `ptgc-router --zenoh-config`.
+    let router = |file: &str, endpoints: &[(&str, String)]| {
+        let config = config_example_file(file, pki.path());
+        let mut args = vec!["--zenoh-config".to_owned(), config.display().to_string()];
+        for (flag, endpoint) in endpoints {
+            args.extend([(*flag).to_owned(), endpoint.clone()]);
+        }
+        Proc::spawn(
+            "ptgc-router",
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        )
+    };
+    let centre = router(
         "mesh/centre.json5",
-        pki.path(),
         &[
-            format!("tls/127.0.0.1:{stations_port}"),
-            format!("tls/127.0.0.1:{inter_site_port}"),
+            ("--listen", format!("tls/127.0.0.1:{stations_port}")),
+            ("--listen", format!("tls/127.0.0.1:{inter_site_port}")),
         ],
-        &[],
-    ))
-    .wait()
-    .unwrap();
+    );
+    wait_for_listener(inter_site_port);
     // The inter-site link: the radio profile each way.
     let link = relay(
         "127.0.0.1:0".parse().unwrap(),
         format!("127.0.0.1:{inter_site_port}").parse().unwrap(),
         "radio",
     );
-    let depot = zenoh::open(config_example(
+    let depot = router(
         "mesh/depot.json5",
-        pki.path(),
-        &[format!("tls/127.0.0.1:{vehicles_port}")],
-        &[format!("tls/{}", link.handle().listen_addr(LINK).unwrap())],
-    ))
-    .wait()
-    .unwrap();
+        &[
+            ("--listen", format!("tls/127.0.0.1:{vehicles_port}")),
+            (
+                "--connect",
+                format!("tls/{}", link.handle().listen_addr(LINK).unwrap()),
+            ),
+        ],
+    );
     wait_for_listener(vehicles_port);
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("car1.mcap");
@@ -158,9 +168,14 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
     let (_, text2) = station2.terminate();
     let (_, fleet_text) = fleet.terminate();
     let vehicle = car1.stop();
-    depot.close().wait().unwrap();
+    let (depot_code, depot_text) = depot.terminate();
     drop(link);
-    centre.close().wait().unwrap();
+    let (centre_code, centre_text) = centre.terminate();
+    assert_eq!(
+        (depot_code, centre_code),
+        (Some(0), Some(0)),
+        "the routers stop cleanly on SIGTERM:\n{depot_text}\n{centre_text}"
+    );
     eprintln!("--- station1:\n{text1}\n--- station2:\n{text2}\n--- fleet:\n{fleet_text}");
     eprintln!("vehicle refused {:?}", vehicle.refused);
     assert_eq!(code1, Some(0), "{text1}");

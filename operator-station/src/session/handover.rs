@@ -74,9 +74,18 @@ impl Session<'_> {
     }
 
     /// Whether a lease this station lost may be claimed back: not while
-    /// awaiting or taking over an offer, nor after handing control over.
+    /// awaiting an offer, nor after handing control over; while an offer
+    /// is under way only where nobody holds control any more (a lease
+    /// lapsed before the hand-over).
     pub(super) fn may_reclaim(&self) -> bool {
-        matches!(self.handover, Progress::Idle | Progress::Lapsed)
+        match self.handover {
+            Progress::Idle | Progress::Lapsed => true,
+            Progress::Offered(_) | Progress::Accepted => self
+                .station
+                .shown()
+                .is_some_and(|s| s.controller_id.is_none()),
+            Progress::HandedOver | Progress::Awaiting => false,
+        }
     }
 
     /// One turn's step of the handover the options ask for.
