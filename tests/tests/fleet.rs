@@ -7,6 +7,9 @@
 //! the radio profile with no gap, the receiving station already driving
 //! another vehicle; an offer nobody takes up leaves the holder driving; a
 //! station killed and started again waits for its old lease to lapse.
+//!
+//! The scenarios run one at a time: each runs several processes, and the
+//! timing they check should not be shared with another's.
 
 #![allow(
     clippy::unwrap_used,
@@ -16,6 +19,7 @@
 )]
 
 use std::net::SocketAddr;
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use operator_station::fleet::FleetWatch;
@@ -23,6 +27,8 @@ use protocol::{ControlAction, ControlRequest, Id, Message, ReplyStatus, SafetySt
 use ptgc_tests::fleet::{Proc, Recorded, client_of, router, unix_ns, vehicle};
 use ptgc_tests::{LINK, free_port, relay, small_loop, wait_for_listener};
 use zenoh::Wait as _;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// The radio profile's largest one-way delay, ms (180–550 ms round trip).
 const RADIO_MAX_ONE_WAY_MS: f64 = 275.0;
@@ -44,6 +50,7 @@ fn centre(preset: &str) -> (zenoh::Session, u16, netem::Relay, u16) {
 
 #[test]
 fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
+    let _one = process::lock(&ONE_AT_A_TIME);
     let port = free_port();
     let router = router(port);
     wait_for_listener(port);
@@ -123,6 +130,7 @@ fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
 
 #[test]
 fn a_car_whose_station_crashed_asks_for_help_and_the_first_claim_takes_it() {
+    let _one = process::lock(&ONE_AT_A_TIME);
     let (router, port, relay, relay_port) = centre("radio");
     wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
@@ -259,6 +267,7 @@ fn a_car_whose_station_crashed_asks_for_help_and_the_first_claim_takes_it() {
 
 #[test]
 fn control_passes_between_stations_under_the_radio_with_no_gap() {
+    let _one = process::lock(&ONE_AT_A_TIME);
     let (router, port, relay, relay_port) = centre("radio");
     wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
@@ -376,6 +385,7 @@ fn control_passes_between_stations_under_the_radio_with_no_gap() {
 
 #[test]
 fn an_offer_nobody_takes_up_leaves_the_holder_driving() {
+    let _one = process::lock(&ONE_AT_A_TIME);
     let (router, port, relay, relay_port) = centre("rtt-200");
     wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
@@ -467,6 +477,7 @@ fn an_offer_nobody_takes_up_leaves_the_holder_driving() {
 
 #[test]
 fn a_station_killed_and_started_again_waits_for_its_old_lease_to_lapse() {
+    let _one = process::lock(&ONE_AT_A_TIME);
     let port = free_port();
     let router = router(port);
     wait_for_listener(port);
