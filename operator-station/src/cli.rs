@@ -18,6 +18,7 @@ use station_core::cohort::{Cohort, Participant};
 use station_core::metrics::percentile;
 use station_core::station::EchoSource;
 
+use crate::fleet::Pick;
 use crate::input::mapping::Mapping;
 use crate::input::replay::Replay;
 use crate::session::geometry::RoadGeometry;
@@ -225,6 +226,11 @@ struct DriveArgs {
     /// first, wait for the next.
     #[arg(long, requires = "headless", conflicts_with_all = ["offer_to", "await_offer"])]
     answer_help: bool,
+    /// Headless: drive the first vehicle of the fleet (by id) that nobody
+    /// holds and that asks for nothing (instead of --vehicle-id); if
+    /// another station took it first, the next.
+    #[arg(long, requires = "headless", conflicts_with_all = ["offer_to", "await_offer", "answer_help"])]
+    first_free: bool,
     #[command(flatten)]
     common: Common,
 }
@@ -252,7 +258,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             crate::fleet::run(&endpoints, seconds, &stop)?;
             Ok(Outcome::Completed)
         }
-        None if cli.drive.answer_help => answer_help(cli.drive, &stop),
+        None if cli.drive.answer_help => from_fleet(cli.drive, Pick::Help, &stop),
+        None if cli.drive.first_free => from_fleet(cli.drive, Pick::Free, &stop),
         None => drive(cli.drive, &stop),
     }
 }
@@ -532,20 +539,25 @@ fn offer_timeout(t: f64) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(t))
 }
 
-/// `--answer-help`: waits for a vehicle to ask for help and drives it;
-/// where another station took it first, waits for the next, until the
-/// time limit.
-fn answer_help(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
+/// `--answer-help`, `--first-free`: waits for a vehicle of the fleet to
+/// `pick` and drives it; where another station took it first, waits for
+/// the next, until the time limit.
+fn from_fleet(args: DriveArgs, pick: Pick, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcome> {
     let base = options(args)?;
     let start = std::time::Instant::now();
     loop {
         let left = base.time_limit.saturating_sub(start.elapsed());
-        let Some(vehicle_id) = crate::fleet::wait_for_help(&base.endpoints, left, stop)? else {
+        let found = crate::fleet::wait_for_vehicle(&base.endpoints, pick, left, stop)?;
+        let Some(vehicle_id) = found else {
             if stop.load(Ordering::Relaxed) {
                 return Ok(Outcome::Incomplete);
             }
             bail!(
-                "no vehicle asked for help within {:.0} s",
+                "no vehicle {} within {:.0} s",
+                match pick {
+                    Pick::Help => "asked for help",
+                    Pick::Free => "was free",
+                },
                 base.time_limit.as_secs_f64()
             );
         };
@@ -561,7 +573,7 @@ fn answer_help(args: DriveArgs, stop: &Arc<AtomicBool>) -> anyhow::Result<Outcom
             Err(session::StationError::Control { reason, .. })
                 if reason.starts_with("claim refused") && start.elapsed() < base.time_limit =>
             {
-                tracing::info!("{vehicle_id}: {reason}; another station answered it");
+                tracing::info!("{vehicle_id}: {reason}; another station took it");
             }
             Err(e) => return Err(e.into()),
         }

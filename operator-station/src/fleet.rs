@@ -3,7 +3,8 @@
 //! and announcements (`teleop/*/announce`) feed one
 //! [`station_core::fleet::Fleet`]. `operator-station fleet` prints it as a
 //! table each time it changes; a session shows it in the window's panel;
-//! `--answer-help` picks from it the vehicle that has waited longest.
+//! `--answer-help` picks from it the vehicle that has waited longest for
+//! help, `--first-free` the first that nobody holds.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -171,10 +172,20 @@ pub fn run(
     Ok(())
 }
 
-/// Waits on `endpoints` until a vehicle asks for help, for up to `limit`:
-/// the one that has waited longest (None: stopped or nobody asked).
-pub fn wait_for_help(
+/// Which vehicle of the fleet a station takes to drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pick {
+    /// The one that has waited longest for help.
+    Help,
+    /// The first (by id) that nobody holds and that asks for nothing.
+    Free,
+}
+
+/// Waits on `endpoints` for up to `limit` until the fleet has a vehicle to
+/// `pick`: that vehicle (None: stopped, or none came).
+pub fn wait_for_vehicle(
     endpoints: &Endpoints,
+    pick: Pick,
     limit: Duration,
     stop: &AtomicBool,
 ) -> Result<Option<Id>, StationError> {
@@ -185,13 +196,20 @@ pub fn wait_for_help(
     let start = Instant::now();
     let mut found = None;
     while found.is_none() && !stop.load(Ordering::Relaxed) && start.elapsed() < limit {
-        found = watch.longest_waiting();
+        found = match pick {
+            Pick::Help => watch.longest_waiting(),
+            Pick::Free => watch.rows().into_iter().find(|row| {
+                row.announce
+                    .as_ref()
+                    .is_some_and(|a| a.controller_id.is_none() && a.assistance.is_none())
+            }),
+        };
         if found.is_none() {
             std::thread::sleep(LOOK_EVERY);
         }
     }
-    if let Some(row) = &found {
-        tracing::info!(
+    match (&found, pick) {
+        (Some(row), Pick::Help) => tracing::info!(
             "{} asks for help ({:.1} s): {}",
             row.vehicle_id,
             row.help_waited.unwrap_or_default().as_secs_f64(),
@@ -199,7 +217,9 @@ pub fn wait_for_help(
                 .as_ref()
                 .and_then(|a| a.assistance.as_ref())
                 .map_or("", |h| h.reason.as_str())
-        );
+        ),
+        (Some(row), Pick::Free) => tracing::info!("{} is free", row.vehicle_id),
+        (None, _) => {}
     }
     if let Err(e) = session.close().wait() {
         tracing::warn!("zenoh session did not close cleanly: {e}");

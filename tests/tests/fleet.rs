@@ -1,9 +1,10 @@
 //! An operations centre over a router: vehicles and stations are Zenoh
 //! clients of one router, the stations behind the radio relay. Tried as a
 //! user would, with the binaries: `operator-station fleet` lists three
-//! vehicles and drops the one killed; a car whose station crashed stops,
-//! asks for help, every station hears it within the link's delay + 100 ms
-//! and the first claim takes it; control passes between two stations under
+//! vehicles, drops the one killed, and shows a call for help made on
+//! demand, and a station takes the first free vehicle from it; a car whose station crashed stops, asks for help, every station
+//! hears it within the link's delay + 100 ms and the first claim takes it;
+//! control passes between two stations under
 //! the radio profile with no gap, the receiving station already driving
 //! another vehicle; an offer nobody takes up leaves the holder driving; a
 //! station killed and started again waits for its old lease to lapse.
@@ -23,7 +24,9 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use operator_station::fleet::FleetWatch;
-use protocol::{ControlAction, ControlRequest, Id, Message, ReplyStatus, SafetyState};
+use protocol::{
+    ControlAction, ControlReply, ControlRequest, Id, Message, ReplyStatus, SafetyState,
+};
 use ptgc_tests::fleet::{Proc, Recorded, client_of, router, unix_ns, vehicle};
 use ptgc_tests::{LINK, free_port, relay, small_loop, wait_for_listener};
 use zenoh::Wait as _;
@@ -32,6 +35,39 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// The radio profile's largest one-way delay, ms (180–550 ms round trip).
 const RADIO_MAX_ONE_WAY_MS: f64 = 275.0;
+
+/// The tables `operator-station fleet` printed in `text`: each a line per
+/// vehicle.
+fn tables(text: &str) -> Vec<Vec<String>> {
+    text.split("# fleet at ")
+        .skip(1)
+        .map(|t| {
+            t.lines()
+                .skip(1)
+                .filter(|l| !l.contains(" WARN ") && !l.contains(" INFO "))
+                .map(str::to_owned)
+                .collect()
+        })
+        .collect()
+}
+
+/// `action` asked of `vehicle`'s control queryable on `session`, in the
+/// name of station3 without a lease: the vehicle's reply.
+fn ask(session: &zenoh::Session, vehicle: &str, action: ControlAction) -> ControlReply {
+    let request = ControlRequest {
+        station_id: Id::new("station3").unwrap(),
+        request_id: 1,
+        action,
+        lease: None,
+    };
+    let replies = session
+        .get(format!("teleop/{vehicle}/control"))
+        .payload(request.encode().unwrap())
+        .wait()
+        .unwrap();
+    let reply = replies.recv().unwrap();
+    ControlReply::decode(&reply.result().unwrap().payload().to_bytes()).unwrap()
+}
 
 /// A router, and the radio relay in front of it for the stations: the
 /// router's port and the relay's.
@@ -86,14 +122,58 @@ fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
             "--connect",
             &connect,
             "--seconds",
-            "16",
+            "25",
         ],
     );
-    fleet.wait_for("depot-van", Duration::from_secs(20));
+    // All three announced before one is killed.
+    let start = Instant::now();
+    while !tables(&fleet.text())
+        .iter()
+        .any(|t| t.len() == 3 && t.iter().all(|l| !l.contains("no announcement yet")))
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "{}",
+            fleet.text()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let killed = Instant::now();
     car3.kill();
     let gone = fleet.wait_for_since("2 vehicle(s)", Some(killed), Duration::from_secs(10));
     let vanished = gone.saturating_duration_since(killed);
+    // Help asked for on demand: a control request to car2, which nobody
+    // holds, shows in the list with its reason.
+    let asker = zenoh::open(client_of(port).config().unwrap())
+        .wait()
+        .unwrap();
+    let reply = ask(
+        &asker,
+        "car2",
+        ControlAction::RequestAssistance {
+            reason: "blocked lane at the depot gate".into(),
+        },
+    );
+    assert_eq!(reply.status, ReplyStatus::Accepted, "{}", reply.reason);
+    fleet.wait_for("blocked lane at the depot gate", Duration::from_secs(5));
+    asker.close().wait().unwrap();
+    // A station picks from the list the first vehicle nobody holds and
+    // that asks for nothing: car1.
+    let picker = Proc::station(
+        port,
+        &[
+            "--first-free",
+            "--station-id",
+            "station4",
+            "--time-limit",
+            "30",
+            "--quiet",
+        ],
+    );
+    picker.wait_for("car1 is free", Duration::from_secs(10));
+    fleet.wait_for("held by station4", Duration::from_secs(10));
+    let (_, picked) = picker.terminate();
+    assert!(!picked.contains("car2"), "{picked}");
     let (code, text) = fleet.finish();
     car1.stop();
     car2.stop();
@@ -102,19 +182,10 @@ fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
     eprintln!("car3 SIGKILLed: gone from the list after {vanished:?}");
     assert_eq!(code, Some(0));
     // Every table: a line per vehicle beginning with its id.
-    let tables: Vec<Vec<&str>> = text
-        .split("# fleet at ")
-        .skip(1)
-        .map(|t| {
-            t.lines()
-                .skip(1)
-                .filter(|l| !l.contains(" WARN "))
-                .collect()
-        })
-        .collect();
+    let tables = tables(&text);
     let with_three = tables
         .iter()
-        .find(|t| t.len() == 3 && t[2].contains("depot-van"))
+        .find(|t| t.len() == 3 && t.iter().all(|l| !l.contains("no announcement yet")))
         .unwrap();
     for (line, id) in with_three.iter().zip(["car1", "car2", "car3"]) {
         assert!(line.starts_with(&format!("{id} ")), "{line}");
@@ -123,6 +194,10 @@ fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
     let last = tables.last().unwrap();
     assert_eq!(last.len(), 2, "{last:?}");
     assert!(last[0].starts_with("car1 ") && last[1].starts_with("car2 "));
+    assert!(
+        last[1].contains("ASKS FOR HELP") && last[1].contains("blocked lane at the depot gate"),
+        "{last:?}"
+    );
     // Its session gone, its token goes with it: well inside the 3 s a
     // silent vehicle is given.
     assert!(vanished < Duration::from_secs(3), "{vanished:?}");
@@ -220,7 +295,7 @@ fn a_car_whose_station_crashed_asks_for_help_and_the_first_claim_takes_it() {
     assert!(
         loser_text.contains("car1 asks for help")
             && loser_text.contains(&format!("{winner} holds control"))
-            && loser_text.contains("another station answered it"),
+            && loser_text.contains("another station took it"),
         "{loser_text}"
     );
     let recorded = Recorded::read(&record, "car1");
@@ -415,27 +490,7 @@ fn an_offer_nobody_takes_up_leaves_the_holder_driving() {
     let session = zenoh::open(client_of(port).config().unwrap())
         .wait()
         .unwrap();
-    let request = ControlRequest {
-        station_id: Id::new("station3").unwrap(),
-        request_id: 1,
-        action: ControlAction::AcceptControl,
-        lease: None,
-    };
-    let replies = session
-        .get("teleop/car1/control")
-        .payload(request.encode().unwrap())
-        .wait()
-        .unwrap();
-    let reply = protocol::ControlReply::decode(
-        &replies
-            .recv()
-            .unwrap()
-            .result()
-            .unwrap()
-            .payload()
-            .to_bytes(),
-    )
-    .unwrap();
+    let reply = ask(&session, "car1", ControlAction::AcceptControl);
     assert_eq!(
         (reply.status, reply.reason.as_str(), reply.lease),
         (

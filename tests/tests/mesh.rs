@@ -4,8 +4,10 @@
 //! vehicle depot's router, with the vehicle as its client, dialling the
 //! centre over an inter-site link that netem gives the radio profile. Every link is
 //! mutual TLS, and the access control names which stations may drive which
-//! vehicles. The fleet's list at the centre shows the depot's vehicle;
-//! station1 drives it and hands control to station2, with no gap.
+//! vehicles and lets a station see the fleet but not forge it. The fleet's
+//! list at the centre shows the depot's vehicle, and none of what an
+//! authenticated station forged in it; station1 drives the car and hands
+//! control to station2, with no gap.
 
 #![allow(
     clippy::unwrap_used,
@@ -17,10 +19,11 @@
 use std::path::Path;
 use std::time::Duration;
 
-use protocol::SafetyState;
 use protocol::session::Endpoints;
+use protocol::{Message as _, SafetyState};
 use ptgc_tests::fleet::{Proc, Recorded};
 use ptgc_tests::{LINK, Vehicle, config_example_file, free_port, relay, wait_for_listener};
+use zenoh::Wait as _;
 
 fn make_pki(dir: &Path) {
     let status = std::process::Command::new(concat!(
@@ -162,11 +165,56 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
         "operator-station",
         &station1_args.iter().map(String::as_str).collect::<Vec<_>>(),
     );
+    // An authenticated station that forges: a call for help in car1's
+    // name, a vehicle that is not there. The centre's access control lets
+    // a station subscribe to the fleet, never publish in it.
+    let forger = zenoh::open(
+        Endpoints {
+            connect: vec![format!("tls/127.0.0.1:{stations_port}")],
+            client: true,
+            secure: Some(pki.path().to_owned()),
+            principal: Some("station1".into()),
+            ..Endpoints::default()
+        }
+        .config()
+        .unwrap(),
+    )
+    .wait()
+    .unwrap();
+    // Refused at the router, or by the session itself: either way nobody
+    // may see it.
+    let _ghost = forger
+        .liveliness()
+        .declare_token("teleop/car9/alive")
+        .wait();
+    let forged = protocol::Announce {
+        vehicle_id: protocol::Id::new("car1").unwrap(),
+        model: "forged".into(),
+        boot_id: 1,
+        seq: u64::MAX,
+        stamp: protocol::VehicleStamp::from_nanos(1),
+        controller_id: None,
+        offered_to: None,
+        mode: protocol::ControlMode::Dc,
+        safety: SafetyState::Idle,
+        speed: 0.0,
+        assistance: Some(protocol::Assistance {
+            reason: "forged".into(),
+            waited: Duration::from_secs(99),
+        }),
+    };
+    for _ in 0..40 {
+        let _ = forger
+            .put("teleop/car1/announce", forged.encode().unwrap())
+            .wait();
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let (code1, text1) = station1.finish();
     station2.wait_for("accepted control of car1", Duration::from_secs(5));
     std::thread::sleep(Duration::from_secs(3));
     let (_, text2) = station2.terminate();
     let (_, fleet_text) = fleet.terminate();
+    forger.close().wait().unwrap();
     let vehicle = car1.stop();
     let (depot_code, depot_text) = depot.terminate();
     drop(link);

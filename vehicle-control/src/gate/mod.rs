@@ -298,7 +298,9 @@ impl SafetyGate {
 
     /// Answers a control request; `fresh` is the token a new lease gets
     /// (random, from the caller), `speed` the car's now (m/s). The reply to
-    /// a granted claim carries the lease's token; no other reply does.
+    /// a granted claim carries the lease's token, and so does the reply to
+    /// a granted acceptance of an offer (the new lease's); no other reply
+    /// does.
     pub fn on_request(
         &mut self,
         request: &ControlRequest,
