@@ -9,14 +9,17 @@
 //! states the vehicle published; with a person, control is claimed and
 //! released from the window, whose requests never hold up a command. A run
 //! of a study (`run_start`) claims control itself, puts the car back at
-//! the start and waits for the participant before its lap counts.
+//! the start and waits for the participant before its lap counts. A
+//! headless session may offer control to another station after a while,
+//! or drive only when offered it (`handover`).
 //!
 //! A session is a list of named steps (`Session::turn`): wait for the
 //! inbox, take the states, the video's events and control replies, then —
 //! for something new on the screen, or every 50 ms — take the guidance,
-//! claim control back if it lapsed (the control client, or the person's
-//! requests), send the driver's command and print the status or fill the
-//! window's screen. What arrives is taken in `inbound`, what goes out is
+//! take the handover's step, claim control back if it lapsed (the control
+//! client, or the person's requests), send the driver's command and print
+//! the status or fill the window's screen (with the fleet's list). What
+//! arrives is taken in `inbound`, what goes out is
 //! sent in `outbound`, the link is watched and the status line printed in
 //! `status`; the options and errors are in `options`, the summary in
 //! `summary`.
