@@ -807,6 +807,52 @@ mod tests {
     }
 
     #[test]
+    fn a_handover_keeps_the_car_driven_and_the_new_holder_s_commands_count_afresh() {
+        let (mut core, a) = core_with("a");
+        // In DC, so that the controls are the newest command's.
+        core.on_request(
+            &request(a, ControlAction::SetMode(ControlMode::Dc)),
+            at(1000),
+        );
+        core.on_command(&command(a, 40, 600, 0.1, false), at(1000))
+            .unwrap();
+        let offer = ControlAction::OfferControl {
+            to: Id::new("b").unwrap(),
+            timeout: Duration::from_secs(5),
+        };
+        assert_eq!(
+            core.on_request(&request(a, offer), at(1000)).status,
+            ReplyStatus::Accepted
+        );
+        let accepted = core.on_request(
+            &request(("b", None), ControlAction::AcceptControl),
+            at(1000),
+        );
+        let b = ("b", accepted.lease);
+        assert!(b.1.is_some() && b.1 != a.1);
+        // The announcement shows the offer until it is taken up.
+        let shown = core.announcement(at(1000), 5.0, "sim-sedan");
+        assert_eq!(shown.offered_to, Some(Id::new("b").unwrap()));
+        // b's first command, seq 1 of its own lease, drives at once.
+        let taken = core.on_command(&command(b, 1, 650, -0.2, false), at(1000));
+        assert!(taken.is_ok(), "{taken:?}");
+        assert_eq!(core.safety(at(1000)), SafetyState::Nominal);
+        let state = core.vehicle_state(at(1000), &car(5.0));
+        assert_eq!(
+            (state.controller_id, state.offered_to),
+            (Some(Id::new("b").unwrap()), None)
+        );
+        let refused = core.on_command(&command(a, 41, 650, 0.1, false), at(1000));
+        assert!(matches!(refused, Err(CommandError::NotInControl { .. })));
+        // b's command drives the car.
+        let step = core.control(at(1000), &car(5.0), 0.05);
+        assert!(
+            step.controls.throttle > 0.0 && step.controls.brake == 0.0,
+            "{step:?}"
+        );
+    }
+
+    #[test]
     fn a_plan_is_stitched_to_the_one_before_only_within_the_limits() {
         let tight = Stitching {
             lateral_m: 1e-6,
