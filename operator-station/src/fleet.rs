@@ -82,32 +82,27 @@ impl FleetWatch {
         })
     }
 
-    fn now(&self) -> StationStamp {
-        StationStamp::from_duration(self.epoch.elapsed())
+    /// `look` at the list now, silent vehicles dropped first.
+    fn look<T>(&self, look: impl FnOnce(&Fleet, StationStamp) -> T) -> T {
+        let now = StationStamp::from_duration(self.epoch.elapsed());
+        let mut fleet = lock(&self.fleet);
+        fleet.expire(now);
+        look(&fleet, now)
     }
 
     /// The list now, silent vehicles dropped.
     pub fn rows(&self) -> Vec<Row> {
-        let now = self.now();
-        let mut fleet = lock(&self.fleet);
-        fleet.expire(now);
-        fleet.rows(now)
+        self.look(Fleet::rows)
     }
 
     /// The list as text, a line per vehicle.
     pub fn table(&self) -> String {
-        let now = self.now();
-        let mut fleet = lock(&self.fleet);
-        fleet.expire(now);
-        fleet.table(now)
+        self.look(Fleet::table)
     }
 
     /// The vehicle that has waited longest for help, if one asks.
     pub fn longest_waiting(&self) -> Option<Row> {
-        let now = self.now();
-        let mut fleet = lock(&self.fleet);
-        fleet.expire(now);
-        fleet.longest_waiting(now)
+        self.look(Fleet::longest_waiting)
     }
 
     /// Announcements refused (malformed, or naming another vehicle than
@@ -143,10 +138,7 @@ pub fn run(
     seconds: Option<Duration>,
     stop: &AtomicBool,
 ) -> Result<(), StationError> {
-    let session = zenoh::open(endpoints.config()?)
-        .wait()
-        .map_err(ZenohError::from)?;
-    let watch = FleetWatch::open(&session)?;
+    let (session, watch) = watch(endpoints)?;
     let start = Instant::now();
     let mut shown = None;
     while !stop.load(Ordering::Relaxed) && seconds.is_none_or(|s| start.elapsed() < s) {
@@ -158,7 +150,7 @@ pub fn run(
                 start.elapsed().as_secs_f64(),
                 rows.len()
             );
-            print!("{}", watch.table());
+            print!("{}", station_core::fleet::table(&rows));
             shown = Some(now);
         }
         std::thread::sleep(LOOK_EVERY);
@@ -166,10 +158,24 @@ pub fn run(
     if watch.malformed() > 0 {
         tracing::warn!("{} announcements refused", watch.malformed());
     }
+    close(session);
+    Ok(())
+}
+
+/// A session on `endpoints` and the fleet it hears.
+fn watch(endpoints: &Endpoints) -> Result<(zenoh::Session, FleetWatch), StationError> {
+    let session = zenoh::open(endpoints.config()?)
+        .wait()
+        .map_err(ZenohError::from)?;
+    let watch = FleetWatch::open(&session)?;
+    Ok((session, watch))
+}
+
+/// Closes `session`, with a warning where it did not close cleanly.
+fn close(session: zenoh::Session) {
     if let Err(e) = session.close().wait() {
         tracing::warn!("zenoh session did not close cleanly: {e}");
     }
-    Ok(())
 }
 
 /// Which vehicle of the fleet a station takes to drive.
@@ -189,10 +195,7 @@ pub fn wait_for_vehicle(
     limit: Duration,
     stop: &AtomicBool,
 ) -> Result<Option<Id>, StationError> {
-    let session = zenoh::open(endpoints.config()?)
-        .wait()
-        .map_err(ZenohError::from)?;
-    let watch = FleetWatch::open(&session)?;
+    let (session, watch) = watch(endpoints)?;
     let start = Instant::now();
     let mut found = None;
     while found.is_none() && !stop.load(Ordering::Relaxed) && start.elapsed() < limit {
@@ -221,8 +224,6 @@ pub fn wait_for_vehicle(
         (Some(row), Pick::Free) => tracing::info!("{} is free", row.vehicle_id),
         (None, _) => {}
     }
-    if let Err(e) = session.close().wait() {
-        tracing::warn!("zenoh session did not close cleanly: {e}");
-    }
+    close(session);
     Ok(found.map(|row| row.vehicle_id))
 }

@@ -138,12 +138,17 @@ impl Fleet {
 
     /// The list as text, a line per vehicle beginning with its id.
     pub fn table(&self, now: StationStamp) -> String {
-        let mut text = String::new();
-        for row in self.rows(now) {
-            let _ = writeln!(text, "{}", line(&row));
-        }
-        text
+        table(&self.rows(now))
     }
+}
+
+/// `rows` as text, a line per vehicle beginning with its id.
+pub fn table(rows: &[Row]) -> String {
+    let mut text = String::new();
+    for row in rows {
+        let _ = writeln!(text, "{}", line(row));
+    }
+    text
 }
 
 /// A row as the table's line.

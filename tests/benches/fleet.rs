@@ -48,7 +48,7 @@ use protocol::{
     VehicleStamp, VehicleState, VideoCodec, VideoFrame,
 };
 use ptgc_tests::fleet::client_of;
-use ptgc_tests::{LINK, binary, free_port, relay};
+use ptgc_tests::{LINK, binary, free_port, relay, rss_kib, sigterm};
 use station_core::metrics::percentile;
 use station_core::operator::DriverInput;
 use station_core::station::{Buttons, StationCore};
@@ -411,20 +411,14 @@ fn usage(pid: &str) -> (f64, f64) {
         .collect();
     // utime and stime, in clock ticks of 10 ms.
     let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    let rss = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap();
-    (ticks / 100.0, rss)
+    let rss = rss_kib(pid);
+    assert!(rss > 0, "no resident memory read for process {pid}");
+    (ticks / 100.0, rss as f64)
 }
 
 impl Drop for Router {
     fn drop(&mut self) {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
+        sigterm(&self.child);
         let _ = self.child.wait();
     }
 }

@@ -40,18 +40,6 @@ enum Viewer {
     Stalled(u32),
 }
 
-/// This process's resident memory, KiB.
-fn rss_kib() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
-        })
-        .unwrap_or(0)
-}
-
 fn viewer(addr: SocketAddr, viewer: Viewer) -> Option<Child> {
     let mode: Vec<String> = match viewer {
         Viewer::None => return None,
@@ -115,7 +103,7 @@ fn run(kind: Viewer) {
         std::thread::spawn(move || {
             let mut samples = Vec::new();
             while sampling.load(Ordering::Relaxed) {
-                let rss = rss_kib();
+                let rss = ptgc_tests::rss_kib("self");
                 peak.fetch_max(rss, Ordering::Relaxed);
                 samples.push(rss);
                 std::thread::sleep(Duration::from_millis(100));

@@ -14,9 +14,10 @@ use protocol::{Announce, Message, VehicleState};
 use recording::read::Readout;
 use zenoh::Wait as _;
 
-use crate::{Vehicle, binary, small_loop};
+use crate::{Vehicle, binary, sigterm, small_loop, wait_for_listener};
 
-/// A Zenoh router on `tcp/127.0.0.1:<port>`, scouting off.
+/// A Zenoh router on `tcp/127.0.0.1:<port>`, scouting off, listening
+/// when it returns.
 pub fn router(port: u16) -> zenoh::Session {
     let mut config = zenoh::Config::default();
     for (key, value) in [
@@ -26,7 +27,9 @@ pub fn router(port: u16) -> zenoh::Session {
     ] {
         config.insert_json5(key, &value).unwrap();
     }
-    zenoh::open(config).wait().unwrap()
+    let router = zenoh::open(config).wait().unwrap();
+    wait_for_listener(port);
+    router
 }
 
 /// A Zenoh client of the router (or relay) on `tcp/127.0.0.1:<port>`.
@@ -148,9 +151,7 @@ impl Proc {
 
     /// Asks it to stop (SIGTERM), and waits for it: its exit status's code.
     pub fn terminate(self) -> (Option<i32>, String) {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
+        sigterm(&self.child);
         self.finish()
     }
 
@@ -203,6 +204,15 @@ impl Recorded {
             states,
             announcements,
         }
+    }
+
+    /// The first state that `station` holds control in.
+    pub fn first_held_by(&self, station: &str) -> Option<usize> {
+        self.states.iter().position(|(_, s)| {
+            s.controller_id
+                .as_ref()
+                .is_some_and(|h| h.as_str() == station)
+        })
     }
 
     /// The holders of the states in order, each once per stretch held.

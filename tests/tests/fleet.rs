@@ -28,7 +28,7 @@ use protocol::{
     ControlAction, ControlReply, ControlRequest, Id, Message, ReplyStatus, SafetyState,
 };
 use ptgc_tests::fleet::{Proc, Recorded, client_of, router, unix_ns, vehicle};
-use ptgc_tests::{LINK, free_port, relay, small_loop, wait_for_listener};
+use ptgc_tests::{LINK, free_port, relay, small_loop};
 use zenoh::Wait as _;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -89,7 +89,6 @@ fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
     let _one = process::lock(&ONE_AT_A_TIME);
     let port = free_port();
     let router = router(port);
-    wait_for_listener(port);
     let car1 = vehicle("car1", port, None);
     let car2 = vehicle("car2", port, None);
     let connect = format!("tcp/127.0.0.1:{port}");
@@ -207,7 +206,6 @@ fn the_fleet_lists_three_vehicles_and_drops_the_one_killed() {
 fn a_car_whose_station_crashed_asks_for_help_and_the_first_claim_takes_it() {
     let _one = process::lock(&ONE_AT_A_TIME);
     let (router, port, relay, relay_port) = centre("radio");
-    wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("car1.mcap");
     let car1 = vehicle("car1", port, Some(record.clone()));
@@ -344,7 +342,6 @@ fn a_car_whose_station_crashed_asks_for_help_and_the_first_claim_takes_it() {
 fn control_passes_between_stations_under_the_radio_with_no_gap() {
     let _one = process::lock(&ONE_AT_A_TIME);
     let (router, port, relay, relay_port) = centre("radio");
-    wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("car1.mcap");
     let car1 = vehicle("car1", port, Some(record.clone()));
@@ -419,15 +416,7 @@ fn control_passes_between_stations_under_the_radio_with_no_gap() {
         .iter()
         .position(|(_, s)| s.offered_to.is_some())
         .unwrap();
-    let switch = recorded
-        .states
-        .iter()
-        .position(|(_, s)| {
-            s.controller_id
-                .as_ref()
-                .is_some_and(|h| h.as_str() == "station2")
-        })
-        .unwrap();
+    let switch = recorded.first_held_by("station2").unwrap();
     let speed_at_offer = recorded.states[offer].1.speed;
     // Through the hand-over and a second after it.
     let window = &recorded.states[offer..(switch + 20).min(recorded.states.len())];
@@ -462,7 +451,6 @@ fn control_passes_between_stations_under_the_radio_with_no_gap() {
 fn an_offer_nobody_takes_up_leaves_the_holder_driving() {
     let _one = process::lock(&ONE_AT_A_TIME);
     let (router, port, relay, relay_port) = centre("rtt-200");
-    wait_for_listener(port);
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("car1.mcap");
     let car1 = vehicle("car1", port, Some(record.clone()));
@@ -535,7 +523,6 @@ fn a_station_killed_and_started_again_waits_for_its_old_lease_to_lapse() {
     let _one = process::lock(&ONE_AT_A_TIME);
     let port = free_port();
     let router = router(port);
-    wait_for_listener(port);
     let car1 = vehicle("car1", port, None);
     let args = [
         "--vehicle-id",

@@ -260,15 +260,7 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
         delays.len()
     );
     assert!((180.0..600.0).contains(&p50), "{p50}");
-    let switch = recorded
-        .states
-        .iter()
-        .position(|(_, s)| {
-            s.controller_id
-                .as_ref()
-                .is_some_and(|h| h.as_str() == "station2")
-        })
-        .unwrap();
+    let switch = recorded.first_held_by("station2").unwrap();
     assert!(
         recorded.states[switch.saturating_sub(20)..switch + 20]
             .iter()

@@ -83,13 +83,7 @@ fn a_recorded_session_replays_to_its_lap_and_a_what_if_beside_it() {
     let mut agent = vehicle(port, &record);
     let output = station(port, 120).wait_with_output().unwrap();
     assert!(output.status.success(), "the station's lap");
-    assert!(
-        Command::new("kill")
-            .args(["-TERM", &agent.id().to_string()])
-            .status()
-            .unwrap()
-            .success()
-    );
+    assert!(ptgc_tests::sigterm(&agent));
     assert!(agent.wait().unwrap().success());
 
     let out = dir.path().join("report");

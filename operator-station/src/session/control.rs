@@ -296,19 +296,9 @@ impl ControlClient {
         self.request(station, recording, ControlAction::ResetToStart)
     }
 
-    /// Sends `action` and waits for the reply, recorded.
-    pub(crate) fn request_now(
-        &self,
-        station: &mut StationCore,
-        recording: &mut Recording,
-        action: ControlAction,
-    ) -> Result<ControlReply, RequestError> {
-        self.request(station, recording, action)
-    }
-
     /// Sends `action` to the vehicle's control queryable and waits for the
     /// reply to it.
-    fn request(
+    pub(crate) fn request(
         &self,
         station: &mut StationCore,
         recording: &mut Recording,

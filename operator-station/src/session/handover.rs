@@ -158,7 +158,7 @@ impl Session<'_> {
     /// Accepts the offer the state shows: the reply carries the lease's
     /// token, and the next command takes control.
     fn accept(&mut self) {
-        match self.control.request_now(
+        match self.control.request(
             &mut self.station,
             &mut self.recording,
             ControlAction::AcceptControl,
