@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use protocol::keys::{all_announcements, all_vehicles_alive, vehicle_of};
-use protocol::session::{Endpoints, ZenohError};
+use protocol::session::{Endpoints, ZenohError, close};
 use protocol::{Announce, Id, Message, StationStamp};
 use station_core::fleet::{Fleet, Row};
 use zenoh::Wait as _;
@@ -169,13 +169,6 @@ fn watch(endpoints: &Endpoints) -> Result<(zenoh::Session, FleetWatch), StationE
         .map_err(ZenohError::from)?;
     let watch = FleetWatch::open(&session)?;
     Ok((session, watch))
-}
-
-/// Closes `session`, with a warning where it did not close cleanly.
-fn close(session: zenoh::Session) {
-    if let Err(e) = session.close().wait() {
-        tracing::warn!("zenoh session did not close cleanly: {e}");
-    }
 }
 
 /// Which vehicle of the fleet a station takes to drive.

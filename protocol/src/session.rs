@@ -290,10 +290,15 @@ impl VehicleSession {
 
     /// Closes the session, with a warning where it did not close cleanly.
     pub fn close(self) {
-        use zenoh::Wait as _;
-        if let Err(e) = self.session.close().wait() {
-            tracing::warn!("zenoh session did not close cleanly: {e}");
-        }
+        close(self.session);
+    }
+}
+
+/// Closes `session`, with a warning where it did not close cleanly.
+pub fn close(session: zenoh::Session) {
+    use zenoh::Wait as _;
+    if let Err(e) = session.close().wait() {
+        tracing::warn!("zenoh session did not close cleanly: {e}");
     }
 }
 
