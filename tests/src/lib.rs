@@ -163,7 +163,8 @@ pub fn relay_with(listen: SocketAddr, upstream: SocketAddr, profile: &str) -> Re
 }
 
 /// The workspace binary `name`, next to the running test's `deps/`
-/// directory (`cargo test --workspace` builds it).
+/// directory (`cargo test --workspace` builds it: every package with a
+/// binary has an integration test, which `layers.rs` checks).
 pub fn binary(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     let dir = exe.parent().unwrap().parent().unwrap();

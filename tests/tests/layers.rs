@@ -3,7 +3,8 @@
 //! parry) in its manifest, none reaches one through its dependencies, and
 //! the lab pulls in no network, rendering or video crate. And the house
 //! rule on size: no source file outside tests is over 1000 lines (functions
-//! over 80 lines of code are clippy's `too_many_lines`). See
+//! over 80 lines of code are clippy's `too_many_lines`). And every binary
+//! is built by `cargo test --workspace`, for the tests that spawn it. See
 //! `ARCHITECTURE.md`.
 
 #![allow(
@@ -188,5 +189,30 @@ fn no_source_file_outside_tests_is_over_1000_lines() {
     assert!(
         long.is_empty(),
         "files over 1000 lines, to split by what they do: {long:?}"
+    );
+}
+
+/// The end-to-end tests spawn the workspace's binaries, and `cargo test
+/// --workspace` builds a package's binaries only for that package's own
+/// integration tests: a package with a binary and no `tests/` leaves the
+/// binary unbuilt on a clean clone.
+#[test]
+fn every_package_with_a_binary_has_an_integration_test() {
+    let kinds = |package: &serde_json::Value, kind: &str| {
+        package["targets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|t| t["kind"].as_array().unwrap().iter().any(|k| k == kind))
+            .count()
+    };
+    let untested: Vec<_> = workspace_packages()
+        .iter()
+        .filter(|p| kinds(p, "bin") > 0 && kinds(p, "test") == 0)
+        .map(|p| p["name"].as_str().unwrap().to_owned())
+        .collect();
+    assert!(
+        untested.is_empty(),
+        "binaries that `cargo test --workspace` would not build: {untested:?}"
     );
 }

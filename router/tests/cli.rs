@@ -1,0 +1,118 @@
+//! The `ptgc-router` binary: it carries samples between two clients and
+//! stops cleanly on SIGTERM; bad flags and files give a clear error and a
+//! non-zero exit, never a panic.
+
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test code: failed setup should panic"
+)]
+
+use std::net::TcpListener;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use protocol::session::Endpoints;
+use zenoh::Wait as _;
+
+fn router(args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_ptgc-router"));
+    command.args(args).env("RUST_LOG", "warn");
+    command
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A Zenoh client of the router at `endpoint`, opened once the router
+/// listens (a client that finds nobody gives up at once).
+fn client(endpoint: &str) -> zenoh::Session {
+    let endpoints = Endpoints {
+        connect: vec![endpoint.into()],
+        client: true,
+        ..Default::default()
+    };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        match zenoh::open(endpoints.config().unwrap()).wait() {
+            Ok(session) => return session,
+            Err(e) if Instant::now() > deadline => panic!("no router at {endpoint}: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(100)),
+        }
+    }
+}
+
+fn wait_exit(child: &mut Child, within: Duration) -> Option<i32> {
+    let deadline = Instant::now() + within;
+    while Instant::now() < deadline {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status.code();
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    None
+}
+
+#[test]
+fn routes_a_sample_between_two_clients_and_stops_on_sigterm() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut child = router(&["--listen", &endpoint])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let receiver = client(&endpoint);
+    let sender = client(&endpoint);
+    let subscriber = receiver.declare_subscriber("router-test/x").wait().unwrap();
+    // The subscription reaches the sender through the router: put until
+    // a sample arrives.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let sample = loop {
+        sender.put("router-test/x", "hello").wait().unwrap();
+        if let Ok(Some(sample)) = subscriber.recv_timeout(Duration::from_millis(200)) {
+            break sample;
+        }
+        assert!(Instant::now() < deadline, "no sample through the router");
+    };
+    assert_eq!(sample.payload().to_bytes().as_ref(), b"hello");
+    sender.close().wait().unwrap();
+    receiver.close().wait().unwrap();
+
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let code = wait_exit(&mut child, Duration::from_secs(15));
+    if code.is_none() {
+        child.kill().unwrap();
+    }
+    assert_eq!(code, Some(0), "the router did not stop cleanly on SIGTERM");
+}
+
+/// `ptgc-router args`' error output, once it has exited with 1 without
+/// panicking.
+fn refused(args: &[&str]) -> String {
+    let out = router(args).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    err
+}
+
+#[test]
+fn bad_flags_and_files_are_named() {
+    let err = refused(&["--client", "--connect", "tcp/127.0.0.1:1"]);
+    assert!(
+        err.contains("--client") && err.contains("--connect"),
+        "{err}"
+    );
+    let err = refused(&["--zenoh-config", "/nonexistent/centre.json5"]);
+    assert!(err.contains("/nonexistent/centre.json5"), "{err}");
+    let err = refused(&["--listen", "carrier-pigeon/here"]);
+    assert!(err.contains("carrier-pigeon"), "{err}");
+}
