@@ -47,24 +47,41 @@ fn client(endpoint: &str) -> zenoh::Session {
     }
 }
 
-fn wait_exit(child: &mut Child, within: Duration) -> Option<i32> {
-    let deadline = Instant::now() + within;
-    while Instant::now() < deadline {
-        if let Some(status) = child.try_wait().unwrap() {
-            return status.code();
+/// The router process, killed if a test fails before it has stopped.
+struct Running(Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if self.0.try_wait().is_ok_and(|status| status.is_none()) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
         }
-        std::thread::sleep(Duration::from_millis(50));
     }
-    None
+}
+
+impl Running {
+    /// Its exit code, once it has exited within `within`.
+    fn exit_within(&mut self, within: Duration) -> Option<i32> {
+        let deadline = Instant::now() + within;
+        while Instant::now() < deadline {
+            if let Some(status) = self.0.try_wait().unwrap() {
+                return status.code();
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
 }
 
 #[test]
 fn routes_a_sample_between_two_clients_and_stops_on_sigterm() {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut child = router(&["--listen", &endpoint])
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = Running(
+        router(&["--listen", &endpoint])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     let receiver = client(&endpoint);
     let sender = client(&endpoint);
     let subscriber = receiver.declare_subscriber("router-test/x").wait().unwrap();
@@ -83,15 +100,15 @@ fn routes_a_sample_between_two_clients_and_stops_on_sigterm() {
     receiver.close().wait().unwrap();
 
     let killed = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
+        .args(["-TERM", &child.0.id().to_string()])
         .status()
         .unwrap();
     assert!(killed.success());
-    let code = wait_exit(&mut child, Duration::from_secs(15));
-    if code.is_none() {
-        child.kill().unwrap();
-    }
-    assert_eq!(code, Some(0), "the router did not stop cleanly on SIGTERM");
+    assert_eq!(
+        child.exit_within(Duration::from_secs(15)),
+        Some(0),
+        "the router did not stop cleanly on SIGTERM"
+    );
 }
 
 /// `ptgc-router args`' error output, once it has exited with 1 without
