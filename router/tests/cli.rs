@@ -8,43 +8,17 @@
     reason = "test code: failed setup should panic"
 )]
 
-use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use protocol::session::Endpoints;
+use ptgc_tests::fleet::client_of;
+use ptgc_tests::{free_port, sigterm, wait_for_listener};
 use zenoh::Wait as _;
 
 fn router(args: &[&str]) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_ptgc-router"));
     command.args(args).env("RUST_LOG", "warn");
     command
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A Zenoh client of the router at `endpoint`, opened once the router
-/// listens (a client that finds nobody gives up at once).
-fn client(endpoint: &str) -> zenoh::Session {
-    let endpoints = Endpoints {
-        connect: vec![endpoint.into()],
-        client: true,
-        ..Default::default()
-    };
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        match zenoh::open(endpoints.config().unwrap()).wait() {
-            Ok(session) => return session,
-            Err(e) if Instant::now() > deadline => panic!("no router at {endpoint}: {e}"),
-            Err(_) => std::thread::sleep(Duration::from_millis(100)),
-        }
-    }
 }
 
 /// The router process, killed if a test fails before it has stopped.
@@ -75,15 +49,20 @@ impl Running {
 
 #[test]
 fn routes_a_sample_between_two_clients_and_stops_on_sigterm() {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let port = free_port();
     let mut child = Running(
-        router(&["--listen", &endpoint])
+        router(&["--listen", &format!("tcp/127.0.0.1:{port}")])
             .stderr(Stdio::null())
             .spawn()
             .unwrap(),
     );
-    let receiver = client(&endpoint);
-    let sender = client(&endpoint);
+    wait_for_listener(port);
+    let client = || {
+        zenoh::open(client_of(port).config().unwrap())
+            .wait()
+            .unwrap()
+    };
+    let (receiver, sender) = (client(), client());
     let subscriber = receiver.declare_subscriber("router-test/x").wait().unwrap();
     // The subscription reaches the sender through the router: put until
     // a sample arrives.
@@ -99,11 +78,7 @@ fn routes_a_sample_between_two_clients_and_stops_on_sigterm() {
     sender.close().wait().unwrap();
     receiver.close().wait().unwrap();
 
-    let killed = Command::new("kill")
-        .args(["-TERM", &child.0.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
+    assert!(sigterm(&child.0));
     assert_eq!(
         child.exit_within(Duration::from_secs(15)),
         Some(0),
