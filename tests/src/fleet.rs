@@ -3,6 +3,7 @@
 //! with what they print kept line by line, and what a vehicle's recording
 //! says of its holders and announcements.
 
+use std::ffi::OsStr;
 use std::io::{BufRead as _, BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -63,7 +64,7 @@ pub struct Proc {
 
 impl Proc {
     /// Runs `name` with `args`.
-    pub fn spawn(name: &str, args: &[&str]) -> Self {
+    pub fn spawn(name: &str, args: &[impl AsRef<OsStr>]) -> Self {
         let mut child = Command::new(binary(name))
             .args(args)
             .env("RUST_LOG", "info,zenoh=warn")

@@ -49,10 +49,7 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
         for (flag, endpoint) in endpoints {
             args.extend([(*flag).to_owned(), endpoint.clone()]);
         }
-        Proc::spawn(
-            "ptgc-router",
-            &args.iter().map(String::as_str).collect::<Vec<_>>(),
-        )
+        Proc::spawn("ptgc-router", &args)
     };
     let centre = router(
         "mesh/centre.json5",
@@ -94,32 +91,26 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
     options.record = Some(record.clone());
     let car1 = Vehicle::with(options);
 
+    // A station's command as a user at the centre runs it.
     let at_centre = |args: &[&str], principal: &str| {
         let connect = format!("tls/127.0.0.1:{stations_port}");
-        let dir = pki.path().to_str().unwrap().to_owned();
-        let mut all: Vec<String> = args.iter().map(ToString::to_string).collect();
-        all.extend(
-            [
-                "--secure",
-                &dir,
-                "--principal",
-                principal,
-                "--client",
-                "--connect",
-                &connect,
-            ]
-            .map(String::from),
-        );
-        all
+        let dir = pki.path().to_str().unwrap();
+        let mut all = args.to_vec();
+        all.extend([
+            "--secure",
+            dir,
+            "--principal",
+            principal,
+            "--client",
+            "--connect",
+            &connect,
+        ]);
+        Proc::spawn("operator-station", &all)
     };
-    let fleet_args = at_centre(&["fleet", "--seconds", "40"], "station2");
-    let fleet = Proc::spawn(
-        "operator-station",
-        &fleet_args.iter().map(String::as_str).collect::<Vec<_>>(),
-    );
+    let fleet = at_centre(&["fleet", "--seconds", "40"], "station2");
     let road = ptgc_tests::small_loop();
     let road = road.to_str().unwrap();
-    let station2_args = at_centre(
+    let station2 = at_centre(
         &[
             "--headless",
             "--road",
@@ -137,11 +128,7 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
         ],
         "station2",
     );
-    let station2 = Proc::spawn(
-        "operator-station",
-        &station2_args.iter().map(String::as_str).collect::<Vec<_>>(),
-    );
-    let station1_args = at_centre(
+    let station1 = at_centre(
         &[
             "--headless",
             "--road",
@@ -160,10 +147,6 @@ fn stations_at_the_centre_drive_and_hand_over_a_depot_vehicle_across_two_secure_
             "60",
         ],
         "station1",
-    );
-    let station1 = Proc::spawn(
-        "operator-station",
-        &station1_args.iter().map(String::as_str).collect::<Vec<_>>(),
     );
     // An authenticated station that forges: a call for help in car1's
     // name, a vehicle that is not there. The centre's access control lets
