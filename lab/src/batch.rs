@@ -55,7 +55,7 @@ impl LapDelay {
     }
 
     /// The delay of each way.
-    fn one_way(&self) -> DelaySpec {
+    pub(crate) fn one_way(&self) -> DelaySpec {
         match self {
             Self::Constant(round_trip) => DelaySpec::Constant {
                 delay: *round_trip / 2,

@@ -98,6 +98,10 @@ enum Cmd {
     /// with operators drawn from the cohort's ranges on generated loops
     /// (never the cohort, never the test road).
     TuneTracker(TuneArgs),
+    /// Drive at a parked car and a barrier in the lane
+    /// (`road/roads/obstacles-in-lane.toml`) at each speed, framework and
+    /// delay: where the vehicle's collision check stopped the car.
+    Obstacle(crate::obstacle::ObstacleArgs),
 }
 
 /// `ptgc-lab tune-tracker`'s flags: the grid is every combination.
@@ -115,6 +119,9 @@ struct TuneArgs {
     /// Stitching off and/or on (Apollo's 0.5 m / 2.5 m).
     #[arg(long, value_delimiter = ',', default_value = "false,true")]
     stitching: Vec<bool>,
+    /// The plan validator off, or refusing for at most this many seconds.
+    #[arg(long, value_delimiter = ',', default_value = "0.5")]
+    plan_hold: Vec<tune::PlanHold>,
     /// Generated loops, one drawn operator each.
     #[arg(long, default_value_t = 6)]
     roads: u32,
@@ -320,18 +327,7 @@ struct PredictorArgs {
 
 impl PredictorArgs {
     fn spec(&self) -> anyhow::Result<PredictorSpec> {
-        Ok(match self.predictor {
-            predictor::Choice::Ctra => PredictorSpec::Ctra,
-            predictor::Choice::Learned(kind) => {
-                let path = self
-                    .weights
-                    .clone()
-                    .unwrap_or_else(|| predictor::shipped(kind));
-                PredictorSpec::Learned(Box::new(
-                    predictor::Learned::load(&path).context("--predictor")?,
-                ))
-            }
-        })
+        PredictorSpec::load(self.predictor, self.weights.as_deref()).context("--predictor")
     }
 }
 
@@ -357,6 +353,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Diagnose(args) => diagnose(&args, network, &cohort),
         Cmd::RecordCommands(args) => record_commands(&args, network, &cohort),
         Cmd::TuneTracker(args) => tune_tracker(&args, cohort),
+        Cmd::Obstacle(args) => crate::obstacle::obstacle(&args, &cohort),
         Cmd::Replay(args) => crate::replay_cli::replay(&args),
         Cmd::Recover(args) => crate::replay_cli::recover(&args),
     }
@@ -414,7 +411,11 @@ fn tune_tracker(args: &TuneArgs, cohort: Cohort) -> anyhow::Result<()> {
     for &gain in &args.gains {
         for &yaw_damping in &args.yaw_damping {
             for &steer_filter in &args.filters {
-                for &stitch in &args.stitching {
+                let stitch_and_hold = args
+                    .stitching
+                    .iter()
+                    .flat_map(|&s| args.plan_hold.iter().map(move |&h| (s, h)));
+                for (stitch, hold) in stitch_and_hold {
                     let stanley = vehicle_control::stanley::StanleyConfig {
                         gain,
                         yaw_damping,
@@ -425,11 +426,19 @@ fn tune_tracker(args: &TuneArgs, cohort: Cohort) -> anyhow::Result<()> {
                         format!("k {gain}, k_yaw {yaw_damping}, filter {steer_filter}")
                     })?;
                     let name = format!(
-                        "k {gain}, k_yaw {yaw_damping} s, filter {steer_filter} s, {}",
+                        "k {gain}, k_yaw {yaw_damping} s, filter {steer_filter} s, {}, {hold}",
                         if stitch { "stitched" } else { "re-anchored" }
                     );
                     let stitching = stitch.then(vehicle_control::agent::Stitching::default);
-                    candidates.push((name, crate::Tracker { stanley, stitching }));
+                    let plan_limits = hold.limits();
+                    candidates.push((
+                        name,
+                        crate::Tracker {
+                            stanley,
+                            stitching,
+                            plan_limits,
+                        },
+                    ));
                 }
             }
         }

@@ -18,6 +18,7 @@ pub mod compare;
 pub mod dataset;
 pub mod diagnose;
 pub mod fig4;
+pub mod obstacle;
 pub mod predict_cli;
 pub mod replay;
 pub mod replay_cli;
@@ -49,6 +50,7 @@ use vehicle_control::agent::{Accepted, AgentConfig, AgentCore, Boot, Stitching};
 use vehicle_control::aligner::HistoryError;
 use vehicle_control::bev::{Bev, BevConfig};
 use vehicle_control::history::PredictorInput;
+use vehicle_control::plan_check::PlanLimits;
 use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor};
 use vehicle_control::stanley::{StanleyConfig, StanleyError};
 use vehicle_control::vehicle::CarState;
@@ -97,14 +99,16 @@ pub struct RunConfig {
 /// perceives to settle (`research/ptgc-steering-effort.md`: 10–30 s).
 pub const TRAINING_S: f64 = 30.0;
 
-/// PTGC's tracker: the Stanley law's parameters and whether plans are
-/// stitched.
+/// PTGC's tracker: the Stanley law's parameters, whether plans are
+/// stitched, and the plan validator before it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tracker {
     /// The law.
     pub stanley: StanleyConfig,
     /// Plans stitched to the previous one, or anchored at the car's state.
     pub stitching: Option<Stitching>,
+    /// The plan validator's limits (`None`: every valid plan followed).
+    pub plan_limits: Option<PlanLimits>,
 }
 
 impl Tracker {
@@ -113,6 +117,7 @@ impl Tracker {
         Self {
             stanley: StanleyConfig::for_vehicle(&SimConfig::default().vehicle),
             stitching: AgentConfig::STITCHING,
+            plan_limits: Some(PlanLimits::default()),
         }
     }
 }
@@ -136,7 +141,22 @@ impl PredictorSpec {
         }
     }
 
-    /// Whether the vehicle must scan its LiDAR for it.
+    /// The predictor `choice` names, a learned one with `weights` (default:
+    /// the shipped ones).
+    pub fn load(
+        choice: predictor::Choice,
+        weights: Option<&std::path::Path>,
+    ) -> Result<Self, predictor::LoadError> {
+        Ok(match choice {
+            predictor::Choice::Ctra => Self::Ctra,
+            predictor::Choice::Learned(kind) => {
+                let path = weights.map_or_else(|| predictor::shipped(kind), ToOwned::to_owned);
+                Self::Learned(Box::new(Learned::load(&path)?))
+            }
+        })
+    }
+
+    /// Whether the vehicle must rasterise its LiDAR into a BEV for it.
     fn needs_bev(&self) -> bool {
         matches!(self, Self::Learned(l) if l.model().config().kind.context())
     }
@@ -218,6 +238,10 @@ pub struct RunResult {
     /// The lags the operator perceived over the lap (its steering's, its
     /// pedals'), s: the means of its estimates at every command.
     pub perceived_lag: (f64, f64),
+    /// Times the emergency brake was pressed.
+    pub emergency_brakes: u64,
+    /// Plans the plan validator refused.
+    pub plans_refused: u64,
 }
 
 /// The period of [`RunResult::path`], s.
@@ -373,13 +397,13 @@ pub fn run_capturing(
     Ok((result, Captured { inputs, states }))
 }
 
-/// The car's LiDAR and the BEV made from it, at most once a physics step.
+/// The car's LiDAR, scanned at every state published (20 Hz) as the
+/// vehicle's is: the collision check reads every scan, and a learned
+/// predictor the BEV made from the newest.
 struct Sensors {
     lidar: Lidar,
-    rasterizer: BevRasterizer,
-    bev: Bev,
-    /// The step the BEV is of.
-    scanned: Option<u64>,
+    /// The BEV's raster and the newest BEV, where the predictor reads one.
+    bev: Option<(BevRasterizer, Bev)>,
 }
 
 /// One lap in progress: the car and the vehicle's core, the station's core
@@ -405,8 +429,8 @@ struct LockStep {
     station_offset_ns: u64,
     /// Physics steps per state published.
     period: u64,
-    /// The LiDAR, where the predictor reads a BEV.
-    sensors: Option<Sensors>,
+    /// The LiDAR.
+    sensors: Sensors,
     /// Every published state, where a capture wants them.
     states: Option<Vec<(u64, PlanarState)>>,
     /// The steering and the tracker's decisions, where a diagnosis wants
@@ -487,6 +511,7 @@ impl LockStep {
                     ..config.tracker.stanley
                 },
                 stitching: config.tracker.stitching,
+                plan_limits: config.tracker.plan_limits,
                 ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
             },
             // Lock-step runs are reproducible: a fixed boot.
@@ -519,12 +544,10 @@ impl LockStep {
             step: 0,
             station_offset_ns: config.station_clock_offset.as_nanos() as u64,
             period: u64::from(physics_hz / config.control_hz),
-            sensors: bev.then(|| Sensors {
+            sensors: Sensors {
                 lidar: Lidar::new(LidarConfig::hdl32e(), config.seed),
-                rasterizer: BevRasterizer::new(BevConfig::default()),
-                bev: Bev::empty(),
-                scanned: None,
-            }),
+                bev: bev.then(|| (BevRasterizer::new(BevConfig::default()), Bev::empty())),
+            },
             states: None,
             log: None,
             arrivals: None,
@@ -551,6 +574,8 @@ impl LockStep {
             sim_time: self.sim.time(),
             path: self.path,
             fallbacks: fallbacks.map_or(0, FallbackNotices::count),
+            emergency_brakes: self.core.emergency_brake().events(),
+            plans_refused: self.core.plans_refused().total(),
             perceived_lag: {
                 let (steering, pedals, n) = self.lag_sums;
                 let n = f64::from(n.max(1));
@@ -559,15 +584,15 @@ impl LockStep {
         }
     }
 
-    /// The BEV of this step, scanning the LiDAR if it has not yet.
-    fn bev(&mut self) -> Option<&Bev> {
-        let sensors = self.sensors.as_mut()?;
-        if sensors.scanned != Some(self.step) {
-            let points = sensors.lidar.scan(&self.sim);
-            sensors.rasterizer.rasterize(&points, &mut sensors.bev);
-            sensors.scanned = Some(self.step);
+    /// A LiDAR scan of the car in `car` at `now`: the collision check on
+    /// it, and the BEV from it where the predictor reads one.
+    fn scan(&mut self, now: VehicleStamp, car: &CarState) {
+        let points = self.sensors.lidar.scan(&self.sim);
+        if let Some((rasterizer, bev)) = &mut self.sensors.bev {
+            rasterizer.rasterize(&points, bev);
         }
-        Some(&sensors.bev)
+        self.core
+            .on_scan(now, car, points.iter().map(|p| p.point_in_vehicle));
     }
 
     /// Simulated time since the start, ns.
@@ -605,6 +630,9 @@ impl LockStep {
             StationStamp::from_nanos(now.as_nanos().saturating_add(self.station_offset_ns));
         let car = self.sim.snapshot().car_state();
         self.core.record_state(now, &car)?;
+        if self.step.is_multiple_of(self.period) {
+            self.scan(now, &car);
+        }
         self.vehicle_takes_commands(t, now);
         if self.step.is_multiple_of(self.period) {
             self.vehicle_publishes(t, now, &car);
@@ -660,18 +688,17 @@ impl LockStep {
     fn vehicle_takes_commands(&mut self, t: u64, now: VehicleStamp) {
         while let Some((command, uplink)) = self.next_command(t) {
             let held = command.echo.map_or(Duration::ZERO, |e| e.held);
-            self.bev();
             match self.core.on_command(&command, now) {
                 Ok(Accepted {
                     command: aligned,
                     plan,
                 }) => {
-                    let bev = self.sensors.as_ref().map(|s| &s.bev);
+                    let bev = self.sensors.bev.as_ref().map(|(_, bev)| bev);
                     let predicted = plan.predict(&mut *self.predictor, bev);
                     let before = self.core.preview(now);
-                    // A failed plan is counted by the core; the command
-                    // drives the car all the same.
-                    let _ = self.core.take_plan(plan, predicted);
+                    // A failed or refused plan is counted by the core; the
+                    // command drives the car all the same.
+                    let _ = self.core.take_plan(plan, predicted, now);
                     if let (Some(log), Some(before), Some(after)) =
                         (&mut self.log, before, self.core.preview(now))
                     {

@@ -512,9 +512,8 @@ fn predictor(
     Ok((Box::new(Fallback::new(learned, ctra)), context))
 }
 
-/// The vehicle's LiDAR and the BEV it makes, where the predictor reads one.
+/// The BEV the vehicle's LiDAR makes, where the predictor reads one.
 struct Sensing {
-    lidar: Lidar,
     rasterizer: BevRasterizer,
     bev: Bev,
 }
@@ -526,6 +525,9 @@ struct Replayer<'a> {
     sim: Sim,
     core: AgentCore,
     predictor: Box<dyn Predictor + Send>,
+    /// The vehicle's LiDAR, with its seed: the collision check reads every
+    /// scan.
+    lidar: Lidar,
     sensing: Option<Sensing>,
     inputs: VecDeque<&'a (u64, Input)>,
     /// When the vehicle took each plan (taken, anchor), where the replay
@@ -564,9 +566,8 @@ pub fn replay(recorded: &Recorded, settings: &Settings) -> Result<Drive, ReplayE
             recorded.boot.clone(),
         )?,
         predictor,
-        // The vehicle's LiDAR, with its seed.
+        lidar: Lidar::new(LidarConfig::hdl32e(), 1),
         sensing: reads_bev.then(|| Sensing {
-            lidar: Lidar::new(LidarConfig::hdl32e(), 1),
             rasterizer: BevRasterizer::new(BevConfig::default()),
             bev: Bev::empty(),
         }),
@@ -617,10 +618,13 @@ impl Replayer<'_> {
     fn step(&mut self, step: u64, now: VehicleStamp) {
         let per_state = u64::from(self.recorded.physics_hz / STATE_HZ);
         let car = self.sim.snapshot().car_state();
-        if step.is_multiple_of(per_state)
-            && let Some(s) = self.sensing.as_mut()
-        {
-            s.rasterizer.rasterize(&s.lidar.scan(&self.sim), &mut s.bev);
+        if step.is_multiple_of(per_state) {
+            let points = self.lidar.scan(&self.sim);
+            if let Some(s) = self.sensing.as_mut() {
+                s.rasterizer.rasterize(&points, &mut s.bev);
+            }
+            self.core
+                .on_scan(now, &car, points.iter().map(|p| p.point_in_vehicle));
         }
         self.take_inputs(now);
         if self.core.take_reset() {
@@ -669,7 +673,7 @@ impl Replayer<'_> {
                 .push_back((accepted.plan.anchor().as_nanos(), accepted.plan, predicted));
         } else {
             // A failed plan is counted by the core, as on the vehicle.
-            let _ = self.core.take_plan(accepted.plan, predicted);
+            let _ = self.core.take_plan(accepted.plan, predicted, at);
         }
     }
 
@@ -688,7 +692,7 @@ impl Replayer<'_> {
             if let Some(i) = self.pending.iter().position(|(a, _, _)| *a == anchor) {
                 self.pending.drain(..i);
                 if let Some((_, request, predicted)) = self.pending.pop_front() {
-                    let _ = self.core.take_plan(request, predicted);
+                    let _ = self.core.take_plan(request, predicted, now);
                 }
             }
         }

@@ -15,9 +15,51 @@ use rand::rngs::StdRng;
 use road::RoadNetwork;
 use station_core::cohort::{Cohort, Participant};
 
+use vehicle_control::plan_check::PlanLimits;
+
 use crate::batch::par_map;
 use crate::dataset::sample_operator;
 use crate::{LabError, RunConfig, RunResult, Tracker};
+
+/// A candidate's plan validator: off, or refusing a jumping plan for at
+/// most this many seconds in a row (`--plan-hold off,0.5`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanHold(pub Option<f64>);
+
+impl std::str::FromStr for PlanHold {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        if text == "off" {
+            return Ok(Self(None));
+        }
+        match text.parse::<f64>() {
+            Ok(s) if s.is_finite() && s >= 0.0 => Ok(Self(Some(s))),
+            _ => Err(format!(
+                "{text:?} is neither off nor a hold in seconds (0 or more)"
+            )),
+        }
+    }
+}
+
+impl PlanHold {
+    /// The validator's limits: the defaults with this hold.
+    pub fn limits(self) -> Option<PlanLimits> {
+        self.0.map(|hold_s| PlanLimits {
+            hold_s,
+            ..PlanLimits::default()
+        })
+    }
+}
+
+impl std::fmt::Display for PlanHold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            None => write!(f, "no validator"),
+            Some(s) => write!(f, "validator held {s} s"),
+        }
+    }
+}
 
 /// What a sweep drives.
 #[derive(Debug, Clone)]

@@ -679,6 +679,19 @@ fn print_summary(options: &SessionOptions, s: &SessionSummary) {
     if let Some(rate) = &s.video_rate {
         println!("  the vehicle's video at the end: {rate}");
     }
+    let g = &s.safeguards;
+    println!(
+        "  safety envelope: clamps by steer rate {}, lateral jerk {}, lateral acceleration {}, longitudinal acceleration {}, longitudinal jerk {}; plans refused for a preview jump {}, a heading jump {}, a sharp curve {}; emergency brakes {}",
+        g.steer_rate,
+        g.lateral_jerk,
+        g.lateral_accel,
+        g.longitudinal_accel,
+        g.longitudinal_jerk,
+        g.preview_jumps,
+        g.heading_jumps,
+        g.sharp_plans,
+        g.emergency_brakes
+    );
     print_link_and_recording(s);
 }
 

@@ -62,7 +62,8 @@ pub use messages::{
     Announce, Assistance, CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply,
     ControlRequest, Echo, Guidance, Heartbeat, LeaseToken, MAX_HORIZON, MAX_MODEL_BYTES,
     MAX_OFFER_TIMEOUT, MAX_REPORT_ARRIVALS, MAX_TRAJECTORY_POINTS, MAX_VIDEO_PARTS,
-    MIN_OFFER_TIMEOUT, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role, SafetyState,
-    Trajectory, TrajectoryPoint, VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
+    MIN_OFFER_TIMEOUT, PartArrival, Point2, Pose2, Pose3, ReplyStatus, Role, Safeguards,
+    SafetyState, Trajectory, TrajectoryPoint, VehicleState, VideoCodec, VideoFrame, VideoRate,
+    VideoReport,
 };
 pub use time::{StationStamp, VehicleStamp};

@@ -91,6 +91,14 @@ fn fleet() {
 }
 
 #[test]
+fn safeguards() {
+    check(
+        "vehicle_state_safeguards",
+        &common::vehicle_state_safeguards(),
+    );
+}
+
+#[test]
 fn heartbeat() {
     check("heartbeat", &common::heartbeat());
 }

@@ -18,8 +18,8 @@ use prost::Message as _;
 use protocol::{
     Announce, Assistance, Command, ControlAction, ControlMode, ControlReply, ControlRequest, Echo,
     Guidance, Heartbeat, Id, LeaseToken, Message, PartArrival, Point2, Pose2, ReplyStatus, Role,
-    SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState, VideoFrame,
-    VideoRate, VideoReport, wire,
+    Safeguards, SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp, VehicleState,
+    VideoFrame, VideoRate, VideoReport, wire,
 };
 
 fn ids() -> impl Strategy<Value = Id> {
@@ -92,6 +92,7 @@ prop_compose! {
         holder_refusal in "[ -~]{0,64}",
         offered_to in proptest::option::of(ids()),
         assistance in proptest::option::of(assistances()),
+        safeguards in safeguards(),
     ) -> VehicleState {
         VehicleState {
             vehicle_id,
@@ -111,6 +112,21 @@ prop_compose! {
             holder_refusal,
             offered_to,
             assistance,
+            safeguards,
+        }
+    }
+}
+
+prop_compose! {
+    fn safeguards()(
+        counts in proptest::array::uniform9(any::<u64>()),
+        braking in "[ -~]{0,256}",
+    ) -> Safeguards {
+        let [steer_rate, lateral_jerk, lateral_accel, longitudinal_accel, longitudinal_jerk,
+            preview_jumps, heading_jumps, sharp_plans, emergency_brakes] = counts;
+        Safeguards {
+            steer_rate, lateral_jerk, lateral_accel, longitudinal_accel, longitudinal_jerk,
+            preview_jumps, heading_jumps, sharp_plans, emergency_brakes, braking,
         }
     }
 }

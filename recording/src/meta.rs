@@ -51,6 +51,10 @@ pub mod vehicle {
     /// PTGC's tracker (the Stanley law and the stitching), as Rust's
     /// `Debug` prints them.
     pub const TRACKER: &str = "tracker";
+    /// The safety envelope's limits (TOML): the command envelope's
+    /// (`[envelope]`), the plan validator's (`[plan_limits]`, absent where
+    /// off) and the collision check's (`[collision]`).
+    pub const SAFETY_ENVELOPE: &str = "safety_envelope";
     /// The boot id (decimal).
     pub const BOOT_ID: &str = "boot_id";
     /// The seed of the lease tokens, hex: with it a replay grants the

@@ -217,13 +217,14 @@ pub fn calibration(nanos: u64, frame: &VideoFrame) -> CameraCalibration {
 pub const STATUS_SCHEMA: crate::SchemaRef<'static> = (
     "ptgc.Status",
     "jsonschema",
-    br#"{"title":"ptgc.Status","type":"object","properties":{"stamp_s":{"type":"number"},"speed_kmh":{"type":"number"},"steering_deg":{"type":"number"},"loop_delay_ms":{"type":["number","null"]},"mode":{"type":"string"},"safety":{"type":"string"},"safety_level":{"type":"integer"},"controller":{"type":["string","null"]},"holder_refusals":{"type":"integer"}}}"#,
+    br#"{"title":"ptgc.Status","type":"object","properties":{"stamp_s":{"type":"number"},"speed_kmh":{"type":"number"},"steering_deg":{"type":"number"},"loop_delay_ms":{"type":["number","null"]},"mode":{"type":"string"},"safety":{"type":"string"},"safety_level":{"type":"integer"},"controller":{"type":["string","null"]},"holder_refusals":{"type":"integer"},"envelope_clamps":{"type":"integer"},"plans_refused":{"type":"integer"},"emergency_brakes":{"type":"integer"},"braking":{"type":"string"}}}"#,
 );
 
 /// The state's plottable values as JSON ([`STATUS_SCHEMA`]): speed,
 /// road-wheel steering, the loop delay the vehicle measured, the framework
 /// and the safety state (also as a number, 0 idle … 4 emergency stop, to
-/// plot).
+/// plot), and what the safety envelope did (its clamps, the plans refused,
+/// the emergency brakes, and why the brake holds).
 pub fn status(state: &VehicleState) -> String {
     let delay = state.measured_delay.map_or("null".to_owned(), |d| {
         format!("{:.3}", d.as_secs_f64() * 1e3)
@@ -239,14 +240,19 @@ pub fn status(state: &VehicleState) -> String {
         protocol::SafetyState::MinimalRiskStop => 3,
         protocol::SafetyState::EStop => 4,
     };
+    let g = &state.safeguards;
     format!(
-        r#"{{"stamp_s":{:.6},"speed_kmh":{:.3},"steering_deg":{:.3},"loop_delay_ms":{delay},"mode":"{:?}","safety":"{:?}","safety_level":{safety_level},"controller":{controller},"holder_refusals":{}}}"#,
+        r#"{{"stamp_s":{:.6},"speed_kmh":{:.3},"steering_deg":{:.3},"loop_delay_ms":{delay},"mode":"{:?}","safety":"{:?}","safety_level":{safety_level},"controller":{controller},"holder_refusals":{},"envelope_clamps":{},"plans_refused":{},"emergency_brakes":{},"braking":{}}}"#,
         state.stamp.as_nanos() as f64 * 1e-9,
         state.speed * 3.6,
         state.steering_angle.to_degrees(),
         state.mode,
         state.safety,
         state.holder_refusals,
+        g.clamps(),
+        g.plans_refused(),
+        g.emergency_brakes,
+        serde_json::Value::String(g.braking.clone()),
     )
 }
 

@@ -286,6 +286,10 @@ fn positive(field: String, value: f64, max: f64) -> Result<(), RoadError> {
 /// The text of the paper's test road file (`road/roads/ptgc-test-road.toml`).
 pub const PAPER_TEST_ROAD: &str = include_str!("../roads/ptgc-test-road.toml");
 
+/// The text of the road with a parked car and a barrier in its driving
+/// lanes (`road/roads/obstacles-in-lane.toml`).
+pub const OBSTACLES_IN_LANE: &str = include_str!("../roads/obstacles-in-lane.toml");
+
 impl RoadNetwork {
     /// Reads and checks a road file.
     pub fn load(path: &Path) -> Result<Self, RoadError> {
@@ -336,6 +340,16 @@ impl RoadNetwork {
     )]
     pub fn paper_test_road() -> Self {
         Self::parse(PAPER_TEST_ROAD).expect("the shipped test road is valid")
+    }
+
+    /// The shipped loop with a car parked in its inner forward lane and a
+    /// barrier across its outer one, 180 m from the start.
+    #[allow(
+        clippy::expect_used,
+        reason = "the file is part of the crate and checked by the tests, so it cannot fail for users"
+    )]
+    pub fn obstacles_in_lane() -> Self {
+        Self::parse(OBSTACLES_IN_LANE).expect("the shipped obstacle road is valid")
     }
 
     /// The road file at `path` if one is given, else the paper's test road:

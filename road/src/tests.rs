@@ -204,3 +204,27 @@ fn errors_name_the_field_and_the_allowed_values() {
             .starts_with("cannot read road file /nonexistent/road.toml")
     );
 }
+
+#[test]
+fn the_obstacle_road_has_a_car_and_a_barrier_in_its_forward_lanes() {
+    let network = RoadNetwork::obstacles_in_lane();
+    let road = &network.roads[0];
+    let centerline = Centerline::new(road);
+    assert!(centerline.is_closed());
+    let lanes = [0, 1].map(|lane| road.cross_section.forward_lane_center(lane));
+    let kinds: Vec<_> = road
+        .objects
+        .iter()
+        .map(|o| (o.kind, o.s, o.offset))
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            (ObjectKind::ParkedCar, 180.0, lanes[0]),
+            (ObjectKind::Barrier, 180.0, lanes[1])
+        ]
+    );
+    // The barrier closes its lane.
+    let (_, width, _) = road.objects[1].size();
+    assert!(width >= road.cross_section.lane_width * 0.8);
+}

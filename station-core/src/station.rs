@@ -301,6 +301,7 @@ mod tests {
             boot_id: 0,
             offered_to: None,
             assistance: None,
+            safeguards: protocol::Safeguards::default(),
             holder_refusals: 0,
             holder_refusal: String::new(),
         }

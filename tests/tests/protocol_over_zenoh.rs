@@ -126,6 +126,7 @@ async fn commands_and_states_cross_a_zenoh_link_with_their_qos() {
         holder_refusal: String::new(),
         offered_to: None,
         assistance: None,
+        safeguards: protocol::Safeguards::default(),
     };
     let qos = Channel::State.qos();
     vehicle

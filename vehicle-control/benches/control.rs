@@ -1,6 +1,8 @@
 //! Costs of the control cores per command: the aligner (accept a command,
 //! build the 21-sample predictor input from a 10 s history at 100 Hz), the
-//! CTRA prediction (21 points) and one Stanley step.
+//! CTRA prediction (21 points), one Stanley step, one command through the
+//! envelope and one plan through the validator. (The collision check on a
+//! LiDAR scan is benched in `vehicle-sim`, where the scans are.)
 //!
 //! `cargo bench -p vehicle-control --bench control`
 
@@ -15,10 +17,12 @@ use divan::{Bencher, black_box};
 use protocol::{Command, Echo, Id, StationStamp, VehicleStamp};
 use vehicle_control::PlanarState;
 use vehicle_control::aligner::{Aligner, AlignerConfig};
+use vehicle_control::envelope::{Envelope, EnvelopeConfig};
 use vehicle_control::history::StateSample;
+use vehicle_control::plan_check::{self, PlanLimits};
 use vehicle_control::predictor::{Ctra, Horizon, Predictor};
 use vehicle_control::stanley::{Stanley, StanleyConfig};
-use vehicle_control::vehicle::VehicleParams;
+use vehicle_control::vehicle::{Controls, VehicleParams};
 
 fn main() {
     divan::main();
@@ -121,5 +125,47 @@ fn stanley_step(bencher: Bencher) {
                 0.005,
             )
             .unwrap()
+    });
+}
+
+#[divan::bench]
+fn envelope_one_command(bencher: Bencher) {
+    let params = VehicleParams::default();
+    let mut envelope = Envelope::new(EnvelopeConfig::for_vehicle(&params), Controls::default());
+    let mut k = 0u32;
+    bencher.bench_local(|| {
+        // A weaving command at 13 m/s: every limit has work.
+        k += 1;
+        let wanted = Controls {
+            steering: (f64::from(k) * 0.1).sin(),
+            throttle: 0.5,
+            brake: 0.0,
+        };
+        envelope.apply(black_box(wanted), 13.0, 0.005)
+    });
+}
+
+#[divan::bench]
+fn plan_validator_one_plan(bencher: Bencher) {
+    let mut aligner = history();
+    let aligned = aligner
+        .on_command(&command(1), VehicleStamp::from_nanos(10_000 * MS))
+        .unwrap();
+    let input = aligner.predictor_input(&aligned);
+    let trajectory = Ctra::default()
+        .predict(&input, None, &Horizon::default())
+        .unwrap()
+        .remove(0);
+    let limits = PlanLimits::default();
+    let preview = aligned.anchor.world;
+    bencher.bench_local(|| {
+        plan_check::check(
+            &limits,
+            black_box(&preview),
+            Some(&preview),
+            black_box(&trajectory.points),
+            8.0,
+            5.0,
+        )
     });
 }

@@ -14,7 +14,13 @@
 //! - [`agent`]: the core that puts them together: DC or PTGC behind the
 //!   gate, and what the vehicle publishes.
 //! - [`gate`]: the safety gate: control lease, command watchdog (degraded,
-//!   minimal-risk stop), latched e-stop, steering-rate and acceleration limits.
+//!   minimal-risk stop), latched e-stop, and the command envelope
+//!   ([`envelope`]: lateral acceleration and jerk at the measured speed,
+//!   steering rate, longitudinal acceleration and jerk) on every command.
+//! - [`plan_check`]: the plan validator (a plan that jumps is not followed
+//!   as it is).
+//! - [`collision`]: the footprint swept along the path about to be driven
+//!   against the LiDAR's points, and the emergency brake.
 //! - [`vehicle`] and [`bev`]: the vehicle as the core sees it (parameters,
 //!   controls, state) and the BEV grid the predictor takes. Whatever drives
 //!   the core — the simulator, a real vehicle — converts its own types into
@@ -30,8 +36,11 @@
 pub mod agent;
 pub mod aligner;
 pub mod bev;
+pub mod collision;
+pub mod envelope;
 pub mod gate;
 pub mod history;
+pub mod plan_check;
 pub mod predictor;
 pub mod stanley;
 pub mod vehicle;

@@ -1,6 +1,8 @@
 //! Costs of the simulated world on the paper's test road:
-//! one LiDAR frame (6400 rays), one BEV rasterisation, and physics + LiDAR
-//! against real time.
+//! one LiDAR frame (6400 rays), one BEV rasterisation, the vehicle's
+//! collision check on a frame (the footprint swept 25 m along a curve, the
+//! stopping distance at 15 m/s, on the road with a car parked in the lane),
+//! and physics + LiDAR against real time.
 //!
 //! `cargo bench -p vehicle-sim --bench sim`
 
@@ -12,6 +14,7 @@
 use divan::{Bencher, black_box};
 use road::RoadNetwork;
 use vehicle_control::bev::{Bev, BevConfig};
+use vehicle_control::collision::{CollisionConfig, EmergencyBrake, arc};
 use vehicle_control::vehicle::Controls;
 use vehicle_sim::bev::BevRasterizer;
 use vehicle_sim::lidar::{Lidar, LidarConfig};
@@ -47,6 +50,30 @@ fn bev_256x256(bencher: Bencher) {
     let mut rasterizer = BevRasterizer::new(BevConfig::default());
     let mut bev = Bev::empty();
     bencher.bench_local(|| rasterizer.rasterize(black_box(&points), &mut bev));
+}
+
+#[divan::bench]
+fn collision_check_one_frame(bencher: Bencher) {
+    let config = SimConfig::default();
+    let mut sim = Sim::new(RoadNetwork::obstacles_in_lane(), config.clone()).unwrap();
+    // 150 m along the lane: the parked car 26 m ahead, the barrier beside it.
+    sim.run_for(
+        20.0,
+        Controls {
+            throttle: 0.3,
+            ..Controls::default()
+        },
+    );
+    let points: Vec<_> = Lidar::new(LidarConfig::hdl32e(), 1)
+        .scan(&sim)
+        .iter()
+        .map(|p| p.point_in_vehicle)
+        .collect();
+    let collision = CollisionConfig::for_vehicle(&config.vehicle);
+    let path = arc(0.01, collision.stopping_distance(15.0), collision.step_m);
+    let mut aeb = EmergencyBrake::new(collision);
+    let now = protocol::VehicleStamp::from_nanos(1);
+    bencher.bench_local(|| aeb.check(now, 15.0, black_box(&path), points.iter().copied()));
 }
 
 /// Ten simulated seconds at 200 Hz physics with a 20 Hz LiDAR: real time is

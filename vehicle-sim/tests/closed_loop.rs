@@ -602,7 +602,11 @@ fn stop_when_commands_end(
         } else if cut.is_none() {
             cut = Some((car.speed, car.position));
         }
-        let out = gate.apply(now, wanted, car.speed, car.accel, dt);
+        let motion = vehicle_control::gate::Motion {
+            speed: car.speed,
+            accel: car.accel,
+        };
+        let out = gate.apply(now, wanted, motion, dt, false);
         if cut.is_some() && states.last() != Some(&out.state) {
             states.push(out.state);
         }

@@ -38,6 +38,7 @@ impl Session<'_> {
         let safety = state.safety;
         let ours = state.controller_id.as_ref() == Some(self.station.station_id());
         let (refusals, refusal) = (state.holder_refusals, state.holder_refusal.clone());
+        let safeguards = state.safeguards.clone();
         match self.station.on_state(state, now) {
             StateOutcome::Dropped => return false,
             StateOutcome::NewBoot => {
@@ -86,6 +87,10 @@ impl Session<'_> {
         if self.summary.safety.last() != Some(&safety) {
             self.summary.safety.push(safety);
         }
+        if safeguards.emergency_brakes > self.summary.safeguards.emergency_brakes {
+            tracing::warn!("the vehicle braked: {}", safeguards.braking);
+        }
+        self.summary.safeguards = safeguards;
         if self.holding {
             self.note_held(&sample, speed);
             return self.station.echo_source() == EchoSource::State;

@@ -110,7 +110,7 @@ impl StatusLine {
         let t = epoch.elapsed().as_secs_f64();
         match station.shown() {
             Some(s) => tracing::info!(
-                "t {t:5.0} s | delay {} | {rate:4.1} states/s | video {fps:4.1} fps | {:5.1} km/h | {:?} | {:?} | lap {lap} {:3.0} %",
+                "t {t:5.0} s | delay {} | {rate:4.1} states/s | video {fps:4.1} fps | {:5.1} km/h | {:?} | {:?}{} | lap {lap} {:3.0} %",
                 s.measured_delay.map_or("–".to_owned(), |d| format!(
                     "{:.0} ms",
                     d.as_secs_f64() * 1e3
@@ -118,6 +118,11 @@ impl StatusLine {
                 s.speed * 3.6,
                 s.mode,
                 s.safety,
+                if s.safeguards.braking.is_empty() {
+                    String::new()
+                } else {
+                    format!(" | {}", s.safeguards.braking)
+                },
                 100.0 * lap_fraction,
             ),
             None => tracing::info!("t {t:5.0} s | no state yet"),

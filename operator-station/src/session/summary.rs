@@ -65,6 +65,8 @@ pub struct SessionSummary {
     pub refused_by_vehicle: u64,
     /// Every safety state the vehicle reported, in order of appearance.
     pub safety: Vec<SafetyState>,
+    /// What the vehicle's safety envelope had done by its last state.
+    pub safeguards: protocol::Safeguards,
     /// A person drove: from each input change to the first command on the
     /// wire after it, ms (the most recent).
     pub input_to_command_ms: Vec<f64>,

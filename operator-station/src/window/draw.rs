@@ -183,6 +183,7 @@ pub(super) fn hud(
             ControlMode::Ptgc => "PTGC",
         };
         ui.label(format!("mode {mode} · safety {:?}", s.safety));
+        safeguards(ui, &s.safeguards);
         let holder = match &s.controller_id {
             Some(id) if screen.held => format!("{id} (this station)"),
             Some(id) => id.to_string(),
@@ -273,10 +274,25 @@ pub(super) fn study_prompt(ctx: &egui::Context, prompt: &StudyPrompt) {
 pub(super) fn participant_hud(ui: &mut egui::Ui, screen: &Screen) {
     car_and_link(ui, screen, |ui, s| {
         ui.label(format!("safety {:?}", s.safety));
+        safeguards(ui, &s.safeguards);
     });
     ui.separator();
     input_panel(ui, screen);
     ui.label(format!("lap: {:3.0} %", 100.0 * screen.lap.1));
+}
+
+/// What the vehicle's safety envelope did, and the emergency brake large
+/// and red while it holds.
+fn safeguards(ui: &mut egui::Ui, g: &protocol::Safeguards) {
+    ui.label(format!(
+        "envelope: {} clamps · {} plans refused · {} emergency brakes",
+        g.clamps(),
+        g.plans_refused(),
+        g.emergency_brakes
+    ));
+    if !g.braking.is_empty() {
+        ui.label(big(g.braking.clone()).color(Color32::RED));
+    }
 }
 
 /// Text the HUD shows large.

@@ -26,7 +26,7 @@ pub use guidance::{
     Guidance, MAX_HORIZON, MAX_TRAJECTORY_POINTS, Point2, Trajectory, TrajectoryPoint,
 };
 pub use heartbeat::{Heartbeat, Role};
-pub use state::{ControlMode, Pose2, SafetyState, VehicleState};
+pub use state::{ControlMode, Pose2, Safeguards, SafetyState, VehicleState};
 pub use video::{
     CameraIntrinsics, MAX_REPORT_ARRIVALS, MAX_VIDEO_PARTS, PartArrival, Pose3, VideoCodec,
     VideoFrame, VideoRate, VideoReport,

@@ -152,6 +152,80 @@ pub struct VehicleState {
     pub offered_to: Option<Id>,
     /// The vehicle's open request for an operator's help. Since 1.4.
     pub assistance: Option<Assistance>,
+    /// What the vehicle's safety envelope did since it started (all 0 from
+    /// an older vehicle). Since 1.5.
+    pub safeguards: Safeguards,
+}
+
+/// What the vehicle's safety envelope did since the vehicle started.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Safeguards {
+    /// Commands the steering-rate limit acted on.
+    pub steer_rate: u64,
+    /// Commands the lateral-jerk limit acted on.
+    pub lateral_jerk: u64,
+    /// Commands the lateral-acceleration limit acted on.
+    pub lateral_accel: u64,
+    /// Commands the longitudinal-acceleration limit acted on.
+    pub longitudinal_accel: u64,
+    /// Commands the longitudinal-jerk limit acted on.
+    pub longitudinal_jerk: u64,
+    /// Plans refused for a preview point that jumped.
+    pub preview_jumps: u64,
+    /// Plans refused for a heading that jumped.
+    pub heading_jumps: u64,
+    /// Plans refused for a curvature the car cannot drive at its speed.
+    pub sharp_plans: u64,
+    /// Times the emergency brake was pressed.
+    pub emergency_brakes: u64,
+    /// Why the emergency brake holds (at most 256 bytes; empty: released).
+    pub braking: String,
+}
+
+impl Safeguards {
+    fn from_wire(raw: wire::Safeguards) -> Self {
+        Self {
+            steer_rate: raw.steer_rate,
+            lateral_jerk: raw.lateral_jerk,
+            lateral_accel: raw.lateral_accel,
+            longitudinal_accel: raw.longitudinal_accel,
+            longitudinal_jerk: raw.longitudinal_jerk,
+            preview_jumps: raw.preview_jumps,
+            heading_jumps: raw.heading_jumps,
+            sharp_plans: raw.sharp_plans,
+            emergency_brakes: raw.emergency_brakes,
+            braking: raw.braking,
+        }
+    }
+
+    fn to_wire(&self) -> Option<wire::Safeguards> {
+        (*self != Self::default()).then(|| wire::Safeguards {
+            steer_rate: self.steer_rate,
+            lateral_jerk: self.lateral_jerk,
+            lateral_accel: self.lateral_accel,
+            longitudinal_accel: self.longitudinal_accel,
+            longitudinal_jerk: self.longitudinal_jerk,
+            preview_jumps: self.preview_jumps,
+            heading_jumps: self.heading_jumps,
+            sharp_plans: self.sharp_plans,
+            emergency_brakes: self.emergency_brakes,
+            braking: self.braking.clone(),
+        })
+    }
+
+    /// The envelope's clamps, all limits together.
+    pub fn clamps(&self) -> u64 {
+        self.steer_rate
+            + self.lateral_jerk
+            + self.lateral_accel
+            + self.longitudinal_accel
+            + self.longitudinal_jerk
+    }
+
+    /// The plans refused, all reasons together.
+    pub fn plans_refused(&self) -> u64 {
+        self.preview_jumps + self.heading_jumps + self.sharp_plans
+    }
 }
 
 impl VehicleState {
@@ -179,6 +253,10 @@ impl VehicleState {
             holder_refusal: raw.holder_refusal,
             offered_to: optional_id("vehicle_state.offered_to", raw.offered_to)?,
             assistance: raw.assistance.map(Assistance::from_wire),
+            safeguards: raw
+                .safeguards
+                .map(Safeguards::from_wire)
+                .unwrap_or_default(),
         })
     }
 
@@ -216,6 +294,11 @@ impl VehicleState {
             self.holder_refusal.len(),
             MAX_REASON_BYTES,
         )?;
+        at_most(
+            "vehicle_state.safeguards.braking",
+            self.safeguards.braking.len(),
+            MAX_REASON_BYTES,
+        )?;
         self.assistance
             .as_ref()
             .map_or(Ok(()), |a| a.validate("vehicle_state.assistance"))
@@ -244,6 +327,7 @@ impl VehicleState {
             holder_refusal: self.holder_refusal.clone(),
             offered_to: id_to_wire(self.offered_to.as_ref()),
             assistance: self.assistance.as_ref().map(Assistance::to_wire),
+            safeguards: self.safeguards.to_wire(),
         }
     }
 }

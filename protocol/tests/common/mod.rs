@@ -12,8 +12,8 @@ use std::time::Duration;
 use protocol::{
     Announce, Assistance, CameraIntrinsics, Command, ControlAction, ControlMode, ControlReply,
     ControlRequest, Echo, Guidance, Heartbeat, Id, LeaseToken, PartArrival, Point2, Pose2, Pose3,
-    ReplyStatus, Role, SafetyState, StationStamp, Trajectory, TrajectoryPoint, VehicleStamp,
-    VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
+    ReplyStatus, Role, Safeguards, SafetyState, StationStamp, Trajectory, TrajectoryPoint,
+    VehicleStamp, VehicleState, VideoCodec, VideoFrame, VideoRate, VideoReport,
 };
 
 pub fn id(name: &str) -> Id {
@@ -76,6 +76,27 @@ pub fn vehicle_state() -> VehicleState {
         holder_refusal: "stale: loop delay 1.6s is above 1.5s".to_owned(),
         offered_to: None,
         assistance: None,
+        safeguards: Safeguards::default(),
+    }
+}
+
+/// A state of 1.5's safety envelope: clamps and refusals counted, the
+/// emergency brake holding.
+pub fn vehicle_state_safeguards() -> VehicleState {
+    VehicleState {
+        safeguards: Safeguards {
+            steer_rate: 120,
+            lateral_jerk: 33,
+            lateral_accel: 7,
+            longitudinal_accel: 0,
+            longitudinal_jerk: 410,
+            preview_jumps: 2,
+            heading_jumps: 1,
+            sharp_plans: 0,
+            emergency_brakes: 1,
+            braking: "AEB: object 9.8 m ahead on the path at 36.0 km/h".to_owned(),
+        },
+        ..vehicle_state()
     }
 }
 

@@ -101,7 +101,7 @@ impl Node {
     pub(super) fn take_plans(&mut self, now: VehicleStamp) {
         for (request, predicted) in self.planner.plans() {
             self.recording.plan_taken(request.anchor(), now);
-            if let Err(e) = self.core.take_plan(request, predicted) {
+            if let Err(e) = self.core.take_plan(request, predicted, now) {
                 self.refuse("no plan", &e);
             }
         }

@@ -1,6 +1,7 @@
 //! What the vehicle's recording says of itself ([`recording::meta`]): the
 //! build, the road (its file attached, with its hash), the car, the
-//! framework, the predictor and its weights' hash, the tracker, the boot
+//! framework, the predictor and its weights' hash, the tracker, the
+//! safety envelope's limits, the boot
 //! and the vehicle clock's start on the wall clock — what
 //! `ptgc-lab replay` needs to drive the recorded session again.
 
@@ -67,6 +68,11 @@ impl Described<'_> {
             (
                 vehicle::TRACKER,
                 format!("{:?} {:?}", self.agent.stanley, self.agent.stitching),
+            ),
+            (
+                vehicle::SAFETY_ENVELOPE,
+                toml::to_string(&self.agent.safety_settings())
+                    .unwrap_or_else(|e| format!("unwritable: {e}")),
             ),
             (vehicle::BOOT_ID, self.boot.id.to_string()),
             (vehicle::LEASE_SEED, hex::encode(self.boot.lease_seed)),

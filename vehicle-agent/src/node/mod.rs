@@ -361,7 +361,7 @@ struct Node {
     live: Option<LiveServer>,
     /// The LiDAR, where the recording or the learned predictor reads it:
     /// one scan at each state publication (20 Hz) serves both.
-    lidar: Option<Lidar>,
+    lidar: Lidar,
     /// The BEV the learned predictor reads.
     sensing: Option<Sensing>,
     /// Where the learned predictor counts its hand-overs to CTRA.
@@ -434,8 +434,8 @@ impl Node {
             clock_start_unix_ns: clock.start_wall,
         }
         .recording(live.as_ref())?;
-        let lidar =
-            (recording.is_on() || sensing.is_some()).then(|| Lidar::new(LidarConfig::hdl32e(), 1));
+        // The collision check reads every scan.
+        let lidar = Lidar::new(LidarConfig::hdl32e(), 1);
         Ok(Self {
             last_position: sim.snapshot().position,
             stops: StopWatch {
@@ -485,10 +485,10 @@ impl Node {
         let scan = self
             .step
             .is_multiple_of(self.per_state)
-            .then(|| self.lidar.as_mut().map(|l| l.scan(&self.sim)))
-            .flatten();
+            .then(|| self.lidar.scan(&self.sim));
         if let Some(points) = &scan {
             self.sense(points);
+            self.check_collision(now, &car, points);
         }
         self.take_inbound(arrived, &snapshot, now);
         if self.core.take_reset() {

@@ -103,6 +103,25 @@ impl Node {
         }
     }
 
+    /// The collision check on a scan of the car in `car` at `now`; says
+    /// when it pressed the emergency brake.
+    pub(super) fn check_collision(
+        &mut self,
+        now: VehicleStamp,
+        car: &CarState,
+        points: &[LidarPoint],
+    ) {
+        let before = self.core.emergency_brake().events();
+        self.core
+            .on_scan(now, car, points.iter().map(|p| p.point_in_vehicle));
+        let aeb = self.core.emergency_brake();
+        if aeb.events() > before
+            && let Some(braking) = aeb.braking()
+        {
+            tracing::warn!("{}", braking.reason());
+        }
+    }
+
     /// Says when the learned predictor handed plans to CTRA (at most once a
     /// second), and counts them in the summary.
     pub(super) fn report_fallbacks(&mut self) {

@@ -8,13 +8,21 @@
 //!   accepted command asks for a plan from there ([`PlanRequest`]);
 //! - [`AgentCore::take_plan`] with what the caller's predictor made of that
 //!   request: at once in the lock-step lab, from a planning thread in the
-//!   networked agent (so inference never delays a control step);
+//!   networked agent (so inference never delays a control step); a plan
+//!   that jumps from the followed one is refused for a while
+//!   ([`crate::plan_check`]);
 //! - [`AgentCore::on_request`] for control requests (claim, release, mode,
 //!   e-stop, an offer of control and its acceptance — the lease passes with
 //!   the receiver's first command —, a request for help);
+//! - [`AgentCore::on_scan`] with every LiDAR scan: the car's footprint
+//!   swept along the path it is about to drive (the followed plan in PTGC,
+//!   the steering's arc in DC) against the points above the ground, and the
+//!   emergency brake where the first hit is nearer than the stopping
+//!   distance ([`crate::collision`]);
 //! - [`AgentCore::control`] at every control step: DC applies the newest
 //!   command, PTGC tracks the newest plan from its preview point at
-//!   t_d = now − anchor (eq. 11–15); the gate limits either;
+//!   t_d = now − anchor (eq. 11–15); the gate decides and the command
+//!   envelope limits either ([`crate::envelope`]);
 //! - [`AgentCore::vehicle_state`], [`AgentCore::guidance`] and
 //!   [`AgentCore::announcement`] give what the vehicle publishes.
 
@@ -22,20 +30,25 @@ use std::time::Duration;
 
 use protocol::{
     Announce, Command, ControlAction, ControlMode, ControlReply, ControlRequest, FieldError,
-    Guidance, Id, LeaseToken, Pose2, ReplyStatus, SafetyState, Trajectory, VehicleStamp,
-    VehicleState,
+    Guidance, Id, LeaseToken, Pose2, ReplyStatus, Safeguards, SafetyState, Trajectory,
+    VehicleStamp, VehicleState,
 };
 use rand::rngs::StdRng;
 use rand::{Rng as _, SeedableRng as _};
+
+use nalgebra::{Point2, Point3};
 
 use crate::PlanarState;
 use crate::aligner::{
     AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts,
 };
 use crate::bev::Bev;
-use crate::gate::{GateConfig, LeaseChange, SafetyGate};
+use crate::collision::{self, CollisionConfig, EmergencyBrake, PathPose};
+use crate::envelope::{Clamped, Limit};
+use crate::gate::{GateConfig, LeaseChange, Motion, SafetyGate};
 use crate::history::StateSample;
 use crate::history::{CommandInput, PredictorInput};
+use crate::plan_check::{self, PlanLimits, PlanRejection, RefusalCounts};
 use crate::predictor::{Horizon, PredictError, Predictor};
 use crate::stanley::{Stanley, StanleyConfig, StanleyError, Tracking, sample};
 use crate::vehicle::{CarState, Controls, VehicleParams};
@@ -78,6 +91,10 @@ pub struct AgentConfig {
     pub stitching: Option<Stitching>,
     /// The predictor's horizon (default 2 s at 0.1 s).
     pub horizon: Horizon,
+    /// The collision check and the emergency brake.
+    pub collision: CollisionConfig,
+    /// The plan validator's limits; `None`: every valid plan is followed.
+    pub plan_limits: Option<PlanLimits>,
 }
 
 /// Plans stitched to the previous one, as Apollo's planner does
@@ -120,6 +137,30 @@ impl AgentConfig {
             stanley: StanleyConfig::for_vehicle(params),
             stitching: Self::STITCHING,
             horizon: Horizon::default(),
+            collision: CollisionConfig::for_vehicle(params),
+            plan_limits: Some(PlanLimits::default()),
+        }
+    }
+}
+
+/// The safety envelope's settings, as the vehicle's recording keeps them.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct SafetySettings<'a> {
+    /// The command envelope.
+    pub envelope: &'a crate::envelope::EnvelopeConfig,
+    /// The plan validator (absent: off).
+    pub plan_limits: Option<&'a PlanLimits>,
+    /// The collision check and the emergency brake.
+    pub collision: &'a CollisionConfig,
+}
+
+impl AgentConfig {
+    /// The safety envelope's settings.
+    pub fn safety_settings(&self) -> SafetySettings<'_> {
+        SafetySettings {
+            envelope: &self.gate.envelope,
+            plan_limits: self.plan_limits.as_ref(),
+            collision: &self.collision,
         }
     }
 }
@@ -151,6 +192,9 @@ pub enum PlanError {
     /// (not finite, not ordered in time, probabilities that do not sum to one).
     #[error("invalid prediction: {0}")]
     Invalid(#[from] FieldError),
+    /// The plan validator kept the followed plan.
+    #[error("plan refused: {0}")]
+    Refused(#[from] PlanRejection),
 }
 
 /// A plan: the predictor's trajectories from an anchor, in its frame, and
@@ -212,8 +256,12 @@ pub struct Step {
     /// The framework in use.
     pub mode: ControlMode,
     /// In PTGC with a plan, what the tracker decided and why (before the
-    /// gate's limits).
+    /// gate and the envelope).
     pub tracking: Option<Tracking>,
+    /// Which of the envelope's limits acted.
+    pub clamped: Clamped,
+    /// Whether the emergency brake held.
+    pub emergency_brake: bool,
 }
 
 /// The core.
@@ -233,6 +281,11 @@ pub struct AgentCore {
     not_in_control: u64,
     plan_failures: u64,
     stitched: u64,
+    /// Plans the validator refused, by reason.
+    plans_refused: RefusalCounts,
+    /// Since when every new plan was refused.
+    refusing_since: Option<VehicleStamp>,
+    aeb: EmergencyBrake,
     state_seq: u64,
     guidance_seq: u64,
     /// A reset to the start was granted and not yet taken by the caller.
@@ -253,6 +306,7 @@ impl AgentCore {
     /// A core with nobody in control, for the software start `boot`.
     pub fn new(config: AgentConfig, boot: Boot) -> Result<Self, StanleyError> {
         Ok(Self {
+            aeb: EmergencyBrake::new(config.collision),
             boot_id: boot.id,
             tokens: StdRng::from_seed(boot.lease_seed),
             aligner: Aligner::new(config.aligner),
@@ -266,6 +320,8 @@ impl AgentCore {
             not_in_control: 0,
             plan_failures: 0,
             stitched: 0,
+            plans_refused: RefusalCounts::default(),
+            refusing_since: None,
             state_seq: 0,
             guidance_seq: 0,
             reset_pending: false,
@@ -325,6 +381,21 @@ impl AgentCore {
         self.stitched
     }
 
+    /// Plans the validator refused, by reason.
+    pub fn plans_refused(&self) -> &RefusalCounts {
+        &self.plans_refused
+    }
+
+    /// The emergency brake.
+    pub fn emergency_brake(&self) -> &EmergencyBrake {
+        &self.aeb
+    }
+
+    /// Commands each of the envelope's limits acted on.
+    pub fn clamps(&self, limit: Limit) -> u64 {
+        self.gate.envelope().counts().of(limit)
+    }
+
     /// The car's recorded state at `stamp` (interpolated), if the history
     /// covers it: where a plan's anchor was, for example.
     pub fn state_at(&self, stamp: VehicleStamp) -> Option<PlanarState> {
@@ -367,6 +438,8 @@ impl AgentCore {
                 self.gate.note_holder_refusal(now, &rejection.to_string());
             })?;
         self.gate.on_command(command, now);
+        let speed = self.aligner.newest_state().map_or(0.0, |s| s.world.speed);
+        self.aeb.on_holder_command(now, speed);
         let plan = PlanRequest {
             input: self.aligner.predictor_input(&aligned),
             horizon: self.config.horizon,
@@ -380,15 +453,17 @@ impl AgentCore {
         })
     }
 
-    /// Takes what the predictor made of `request`. PTGC tracks it from the
-    /// next [`Self::control`] on, unless it is stale: asked for under an
-    /// earlier lease, or anchored before the plan it would replace (then it
-    /// is dropped, and that is no failure). A failed or invalid prediction
-    /// leaves the previous plan and is counted.
+    /// Takes what the predictor made of `request` at `now`. PTGC tracks it
+    /// from the next [`Self::control`] on, unless it is stale: asked for
+    /// under an earlier lease, or anchored before the plan it would replace
+    /// (then it is dropped, and that is no failure). A failed or invalid
+    /// prediction leaves the previous plan and is counted; so does one the
+    /// validator refuses ([`PlanError::Refused`]).
     pub fn take_plan(
         &mut self,
         request: PlanRequest,
         predicted: Result<Vec<Trajectory>, PredictError>,
+        now: VehicleStamp,
     ) -> Result<(), PlanError> {
         let stale = request.generation != self.plan_generation
             || self
@@ -401,21 +476,55 @@ impl AgentCore {
         let checked = predicted
             .map_err(PlanError::from)
             .and_then(|trajectories| Self::checked(&request, trajectories));
-        match checked {
-            Ok(mut plan) => {
-                if let Some(pose) = self.stitched_anchor(&plan) {
-                    plan.anchor.world = pose;
-                    self.stitched += 1;
-                }
-                self.plan = Some(plan);
-                self.plan_published = false;
-                Ok(())
-            }
-            Err(e) => {
-                self.plan_failures += 1;
-                Err(e)
-            }
+        let mut plan = checked.inspect_err(|_| self.plan_failures += 1)?;
+        let stitched = self.stitched_anchor(&plan);
+        if let Some(pose) = stitched {
+            plan.anchor.world = pose;
         }
+        self.validated(&plan, now)?;
+        if stitched.is_some() {
+            self.stitched += 1;
+        }
+        self.plan = Some(plan);
+        self.plan_published = false;
+        Ok(())
+    }
+
+    /// Whether `plan` may replace the followed one at `now`
+    /// ([`plan_check`]): refused for at most the limits' hold in a row.
+    fn validated(&mut self, plan: &Plan, now: VehicleStamp) -> Result<(), PlanRejection> {
+        let Some(limits) = self.config.plan_limits else {
+            return Ok(());
+        };
+        let speed = self.aligner.newest_state().map_or(0.0, |s| s.world.speed);
+        let age = self.plan_age(plan, now);
+        let points = &plan.trajectories[plan.chosen].points;
+        let start = points.first().map_or(0.0, |p| p.t) + age.as_secs_f64();
+        let rest = &points[points.partition_point(|p| p.t < start)..];
+        let verdict = match preview_of(plan, age) {
+            Some(new) => plan_check::check(
+                &limits,
+                &new,
+                self.preview(now).as_ref(),
+                rest,
+                speed,
+                self.gate.envelope().config().lateral_accel_at(speed),
+            ),
+            None => Ok(()),
+        };
+        let Err(rejection) = verdict else {
+            self.refusing_since = None;
+            return Ok(());
+        };
+        let since = *self.refusing_since.get_or_insert(now);
+        let held = now.checked_since(since).unwrap_or_default();
+        if held >= Duration::from_secs_f64(limits.hold_s.max(0.0)) {
+            // Asked for long enough: the operator meant it.
+            self.refusing_since = None;
+            return Ok(());
+        }
+        self.plans_refused.add(&rejection);
+        Err(rejection)
     }
 
     /// Where the current plan had the car at `next`'s anchor instant, if
@@ -493,6 +602,7 @@ impl AgentCore {
     fn forget_plan(&mut self) {
         self.latest = None;
         self.plan = None;
+        self.refusing_since = None;
         self.stanley.reset();
         self.plan_generation += 1;
     }
@@ -522,13 +632,78 @@ impl AgentCore {
             // The tracker's filter starts afresh when it next steers.
             self.stanley.reset();
         }
-        let out = self.gate.apply(now, wanted, car.world.speed, car.accel, dt);
+        let motion = Motion {
+            speed: car.world.speed,
+            accel: car.accel,
+        };
+        let braking = self.aeb.braking().is_some();
+        let out = self.gate.apply(now, wanted, motion, dt, braking);
         Step {
             controls: out.controls,
             safety: out.state,
             mode,
             tracking,
+            clamped: out.clamped,
+            emergency_brake: braking,
         }
+    }
+
+    /// Checks the LiDAR scan `points` (vehicle frame, taken at `now` of the
+    /// car in `car`) against the path the car is about to drive; presses
+    /// the emergency brake where the first hit is nearer than the stopping
+    /// distance. Returns the first hit's distance ahead on the path, m.
+    pub fn on_scan(
+        &mut self,
+        now: VehicleStamp,
+        car: &CarState,
+        points: impl IntoIterator<Item = Point3<f32>>,
+    ) -> Option<f64> {
+        let paths = self.paths_ahead(now, car);
+        self.aeb.check(now, car.world.speed, &paths, points)
+    }
+
+    /// The paths the car is about to drive, in its vehicle frame, each as
+    /// long as its stopping distance: the arc of the steering applied and,
+    /// in PTGC, the followed plan from its preview point on (as Autoware's
+    /// AEB checks both the path of the car's own motion and the
+    /// controller's predicted one: a plan can lag the car, and the car its
+    /// plan).
+    fn paths_ahead(&self, now: VehicleStamp, car: &CarState) -> Vec<Vec<PathPose>> {
+        let step = self.config.collision.step_m;
+        let length = self.aeb.path_length(car.world.speed);
+        let envelope = self.gate.envelope();
+        let steer = envelope.previous().steering * envelope.config().max_steer;
+        let curvature = steer.tan() / envelope.config().wheelbase;
+        let mut paths = vec![collision::arc(curvature, length, step)];
+        let plan = self
+            .plan
+            .as_ref()
+            .filter(|_| self.gate.mode() == ControlMode::Ptgc);
+        if let Some(plan) = plan {
+            let car_in_anchor = car.world.in_frame_of(&plan.anchor.world);
+            let points = &plan.trajectories[plan.chosen].points;
+            let start =
+                points.first().map_or(0.0, |p| p.t) + self.plan_age(plan, now).as_secs_f64();
+            // What lies ahead of the rear axle: a plan made while the car
+            // stood still, for one, is all behind it once it moves.
+            let ahead: Vec<Point2<f64>> = points
+                .iter()
+                .filter(|p| p.t >= start)
+                .map(|p| {
+                    let at = PlanarState {
+                        x: p.x,
+                        y: p.y,
+                        yaw: p.yaw,
+                        speed: p.speed,
+                    }
+                    .in_frame_of(&car_in_anchor);
+                    Point2::new(at.x, at.y)
+                })
+                .skip_while(|p| p.x <= 0.0)
+                .collect();
+            paths.push(collision::along(&ahead, length, step));
+        }
+        paths
     }
 
     /// PTGC: the plan from its preview point at t_d = now − anchor; past
@@ -564,18 +739,7 @@ impl AgentCore {
     /// frame (its speed the plan's there): what the tracker steers for.
     pub fn preview(&self, now: VehicleStamp) -> Option<PlanarState> {
         let plan = self.plan.as_ref()?;
-        let (point, _) = sample(
-            &plan.trajectories[plan.chosen].points,
-            self.plan_age(plan, now),
-        )
-        .ok()?;
-        let in_anchor = PlanarState {
-            x: point.x,
-            y: point.y,
-            yaw: point.yaw,
-            speed: point.speed,
-        };
-        Some(in_anchor.from_frame_of(&plan.anchor.world))
+        preview_of(plan, self.plan_age(plan, now))
     }
 
     /// The state to publish at `now` for the car in `car`.
@@ -604,6 +768,24 @@ impl AgentCore {
             holder_refusal: holder_refusal.to_owned(),
             offered_to: self.gate.offered_to(now).cloned(),
             assistance: self.gate.assistance(now),
+            safeguards: self.safeguards(),
+        }
+    }
+
+    /// What the envelope, the validator and the emergency brake did.
+    fn safeguards(&self) -> Safeguards {
+        let [preview_jumps, heading_jumps, sharp_plans] = self.plans_refused.0;
+        Safeguards {
+            steer_rate: self.clamps(Limit::SteerRate),
+            lateral_jerk: self.clamps(Limit::LateralJerk),
+            lateral_accel: self.clamps(Limit::LateralAccel),
+            longitudinal_accel: self.clamps(Limit::LongitudinalAccel),
+            longitudinal_jerk: self.clamps(Limit::LongitudinalJerk),
+            preview_jumps,
+            heading_jumps,
+            sharp_plans,
+            emergency_brakes: self.aeb.events(),
+            braking: self.aeb.braking().map(|b| b.reason()).unwrap_or_default(),
         }
     }
 
@@ -652,6 +834,18 @@ impl AgentCore {
             delay,
         })
     }
+}
+
+/// `plan`'s preview point `age` after its anchor, in the world frame.
+fn preview_of(plan: &Plan, age: Duration) -> Option<PlanarState> {
+    let (point, _) = sample(&plan.trajectories[plan.chosen].points, age).ok()?;
+    let in_anchor = PlanarState {
+        x: point.x,
+        y: point.y,
+        yaw: point.yaw,
+        speed: point.speed,
+    };
+    Some(in_anchor.from_frame_of(&plan.anchor.world))
 }
 
 /// Stopped: no steering, full brake.

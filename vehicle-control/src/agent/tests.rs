@@ -81,7 +81,7 @@ fn core_with(station: &str) -> (AgentCore, (&str, Option<LeaseToken>)) {
 
 fn plan_with_ctra(core: &mut AgentCore, request: PlanRequest) -> Result<(), PlanError> {
     let predicted = request.predict(&mut Ctra::default(), None);
-    core.take_plan(request, predicted)
+    core.take_plan(request, predicted, at(1000))
 }
 
 #[test]
@@ -171,12 +171,9 @@ fn a_handover_keeps_the_car_driven_and_the_new_holder_s_commands_count_afresh() 
     );
     let refused = core.on_command(&command(a, 41, 650, 0.1, false), at(1000));
     assert!(matches!(refused, Err(CommandError::NotInControl { .. })));
-    // b's command drives the car.
+    // b's command drives the car: it steers right, a left.
     let step = core.control(at(1000), &car(5.0), 0.05);
-    assert!(
-        step.controls.throttle > 0.0 && step.controls.brake == 0.0,
-        "{step:?}"
-    );
+    assert!(step.controls.steering < 0.0, "{step:?}");
 }
 
 #[test]
@@ -195,14 +192,14 @@ fn a_plan_is_stitched_to_the_one_before_only_within_the_limits() {
             .on_command(&command(s, 1, 600, 0.5, false), at(1000))
             .unwrap();
         let predicted = first.plan.predict(&mut ctra, None);
-        core.take_plan(first.plan, predicted).unwrap();
+        core.take_plan(first.plan, predicted, at(1000)).unwrap();
         let planned = core.preview(at(800)).unwrap();
         assert!(planned.yaw > 0.1 && planned.y > 0.05, "{planned:?}");
         let second = core
             .on_command(&command(s, 2, 800, 0.5, false), at(1000))
             .unwrap();
         let predicted = second.plan.predict(&mut ctra, None);
-        core.take_plan(second.plan, predicted).unwrap();
+        core.take_plan(second.plan, predicted, at(1000)).unwrap();
         assert_eq!(core.plans_stitched(), stitched);
         // The new plan starts where the old one had the car, or where
         // the car was.
@@ -246,11 +243,20 @@ fn dc_and_ptgc_switch_at_run_time() {
         at(1000),
     );
     assert_eq!(reply.mode, ControlMode::Dc);
-    // DC: the operator's steering, limited by the gate's steering rate.
+    // DC: the operator's steering, limited by the envelope: 7 m/s³ of
+    // lateral jerk at 5 m/s over 50 ms; the pedals leave the start's brake
+    // at 5 m/s³.
     let dc = core.control(at(1050), &car(5.25), 0.05);
     assert_eq!(dc.mode, ControlMode::Dc);
-    assert!((dc.controls.steering - 0.1).abs() < 1e-9, "{dc:?}");
-    assert_eq!(dc.controls.throttle, 0.2);
+    let params = VehicleParams::default();
+    let before = ptgc.controls.steering * params.max_steer;
+    let allowed = (before.tan() + 7.0 * 0.05 * params.wheelbase / (5.0 * 5.0)).atan();
+    assert!(
+        (dc.controls.steering - allowed / params.max_steer).abs() < 1e-9,
+        "{dc:?}"
+    );
+    assert!(dc.clamped.by(Limit::LateralJerk) && dc.clamped.by(Limit::LongitudinalJerk));
+    assert!(dc.controls.brake < ptgc.controls.brake, "{dc:?}");
     let state = core.vehicle_state(at(1050), &car(5.25));
     assert_eq!(state.mode, ControlMode::Dc);
     assert_eq!(state.measured_delay, Some(Duration::from_millis(400)));
@@ -316,14 +322,24 @@ fn a_plan_that_comes_back_late_drives_only_while_it_is_current() {
     // The older request comes back after the newer one: dropped.
     plan_with_ctra(&mut core, first.plan).unwrap();
     assert!(core.guidance().is_none(), "{core:?}");
+    // The plan drives: the tracker's pedals, the start's brake let off at
+    // the envelope's jerk.
     let tracking = core.control(at(1015), &car(5.0), 0.005);
-    assert_eq!(tracking.controls.brake, 0.0, "{tracking:?}");
+    assert_eq!(
+        tracking.tracking.unwrap().controls.brake,
+        0.0,
+        "{tracking:?}"
+    );
+    assert!(
+        tracking.controls.brake < waiting.controls.brake,
+        "{tracking:?}"
+    );
     // A failed prediction is counted and leaves the plan.
     let third = core
         .on_command(&command(s, 3, 700, 0.0, false), at(1020))
         .unwrap();
     let e = core
-        .take_plan(third.plan, Err(PredictError::EmptyHistory))
+        .take_plan(third.plan, Err(PredictError::EmptyHistory), at(1020))
         .unwrap_err();
     assert_eq!(e.to_string(), "the predictor's history is empty");
     assert_eq!(core.plan_failures(), 1);
@@ -335,4 +351,108 @@ fn a_plan_that_comes_back_late_drives_only_while_it_is_current() {
     plan_with_ctra(&mut core, fourth.plan).unwrap();
     assert!(core.guidance().is_none(), "{core:?}");
     assert_eq!(core.plan_failures(), 1);
+}
+
+/// A straight path from the anchor, turned `yaw` (rad) left of the car's
+/// heading, at 5 m/s for 2 s.
+fn turned(yaw: f64) -> Vec<Trajectory> {
+    let points = (0..=20)
+        .map(|i| {
+            let t = f64::from(i) * 0.1;
+            protocol::TrajectoryPoint {
+                t,
+                x: 5.0 * t * yaw.cos(),
+                y: 5.0 * t * yaw.sin(),
+                yaw,
+                speed: 5.0,
+            }
+        })
+        .collect();
+    vec![Trajectory {
+        probability: 1.0,
+        points,
+    }]
+}
+
+#[test]
+fn a_plan_that_jumps_from_the_followed_one_is_refused_until_asked_for_long_enough() {
+    let (mut core, s) = core_with("s");
+    core.config.plan_limits = Some(PlanLimits {
+        hold_s: 0.015,
+        ..PlanLimits::default()
+    });
+    let first = core
+        .on_command(&command(s, 1, 600, 0.0, false), at(1000))
+        .unwrap();
+    plan_with_ctra(&mut core, first.plan).unwrap();
+    let followed = core.preview(at(1010)).unwrap();
+    // The unfinished lap's jump: the preview's heading 0.61 rad away.
+    let second = core
+        .on_command(&command(s, 2, 650, 0.0, false), at(1010))
+        .unwrap();
+    let e = core
+        .take_plan(second.plan, Ok(turned(0.61)), at(1010))
+        .unwrap_err();
+    assert!(
+        matches!(e, PlanError::Refused(PlanRejection::PreviewJump { .. })),
+        "{e}"
+    );
+    assert_eq!(
+        core.preview(at(1010)),
+        Some(followed),
+        "the followed plan kept"
+    );
+    assert_eq!(core.plans_refused().0, [1, 0, 0]);
+    assert_eq!(
+        core.vehicle_state(at(1010), &car(5.0))
+            .safeguards
+            .preview_jumps,
+        1
+    );
+    // Asked for again after the hold: the operator means it.
+    let third = core
+        .on_command(&command(s, 3, 700, 0.0, false), at(1030))
+        .unwrap();
+    core.take_plan(third.plan, Ok(turned(0.61)), at(1030))
+        .unwrap();
+    assert!(core.preview(at(1030)).unwrap().yaw > 0.6);
+    assert_eq!(core.plans_refused().total(), 1);
+}
+
+#[test]
+fn an_object_on_the_path_presses_the_emergency_brake_and_the_station_is_told() {
+    let (mut core, s) = core_with("s");
+    core.on_request(
+        &request(s, ControlAction::SetMode(ControlMode::Dc)),
+        at(1000),
+    );
+    core.on_command(&command(s, 1, 600, 0.0, false), at(1000))
+        .unwrap();
+    let moving = core.control(at(1000), &car(5.0), 0.005);
+    assert!(!moving.emergency_brake);
+    // The bumper 4.15 m from the wall, within the 4.83 m the car needs at
+    // 5 m/s.
+    // A wall across the lane 8 m ahead of the rear axle, on the road.
+    let road = (0..24).flat_map(|i| (-4..=4).map(move |j| (i as f32 * 0.5, j as f32 * 0.5, 0.0)));
+    let wall = (-10..=10).map(|i| (8.0, i as f32 * 0.1, 0.8));
+    let wall: Vec<_> = road
+        .chain(wall)
+        .map(|(x, y, z)| Point3::new(x, y, z))
+        .collect();
+    let hit = core.on_scan(at(1000), &car(5.0), wall.iter().copied());
+    assert!(hit.is_some_and(|d| (d - 4.15).abs() <= 0.25), "{hit:?}");
+    let braking = core.control(at(1005), &car(5.0), 0.005);
+    assert!(braking.emergency_brake);
+    assert_eq!(
+        (braking.controls.throttle, braking.controls.brake),
+        (0.0, 1.0)
+    );
+    let state = core.vehicle_state(at(1005), &car(5.0));
+    assert_eq!(state.safeguards.emergency_brakes, 1);
+    assert!(
+        state.safeguards.braking.starts_with("AEB: object 4."),
+        "{}",
+        state.safeguards.braking
+    );
+    state.validate().unwrap();
 }

@@ -1,8 +1,9 @@
 //! The safety gate between the controllers and the car: who may drive (a
 //! lease held by one station at a time), what happens when commands stop (a
 //! watchdog: degraded with a speed cap, then a minimal-risk stop), a latched
-//! emergency stop that only a deliberate release clears, and steering-rate
-//! and acceleration limits on whatever DC or PTGC asks for.
+//! emergency stop that only a deliberate release clears, the emergency
+//! brake's full brake while it holds, and the command envelope
+//! ([`crate::envelope`]) on whatever DC, PTGC or the gate itself asks for.
 //!
 //! Sans-IO: every call takes `now` on the vehicle's clock. The state it
 //! reports ([`SafetyGate::state`]) is what the vehicle publishes in
@@ -46,6 +47,7 @@ use protocol::{
     ReplyStatus, SafetyState, VehicleStamp,
 };
 
+use crate::envelope::{Clamped, Envelope, EnvelopeConfig};
 use crate::vehicle::{Controls, VehicleParams};
 
 mod handover;
@@ -75,16 +77,13 @@ pub struct GateConfig {
     /// Brake pedal that should give [`Self::stop_decel`] (the gate presses
     /// harder when the car decelerates less).
     pub stop_brake: f64,
-    /// Fastest change of normalised steering, 1/s.
-    pub max_steering_rate: f64,
-    /// Largest acceleration the throttle may cause, m/s².
-    pub max_accel: f64,
+    /// The limits every command passes.
+    pub envelope: EnvelopeConfig,
 }
 
 impl GateConfig {
     /// Defaults for `params`' car: degraded after 250 ms (five commands at
-    /// 20 Hz), stop after 1 s, 5 m/s cap, 4 m/s² stop, full lock in 0.5 s,
-    /// 3 m/s² at most.
+    /// 20 Hz), stop after 1 s, 5 m/s cap, 4 m/s² stop, Autoware's envelope.
     pub fn for_vehicle(params: &VehicleParams) -> Self {
         let stop_decel = 4.0;
         Self {
@@ -94,8 +93,7 @@ impl GateConfig {
             degraded_speed: 5.0,
             stop_decel,
             stop_brake: (stop_decel * params.mass / params.max_brake_force).clamp(0.0, 1.0),
-            max_steering_rate: 2.0,
-            max_accel: 3.0,
+            envelope: EnvelopeConfig::for_vehicle(params),
         }
     }
 
@@ -113,8 +111,10 @@ impl GateConfig {
 pub struct GateOutput {
     /// The gate's state.
     pub state: SafetyState,
-    /// The controls to apply to the car.
+    /// The controls to apply to the car, within the envelope.
     pub controls: Controls,
+    /// Which of the envelope's limits acted on them.
+    pub clamped: Clamped,
     /// In the minimal-risk stop: keep steering along the last predicted path
     /// (PTGC) rather than holding the last steering (DC).
     pub follow_path: bool,
@@ -154,7 +154,8 @@ pub struct SafetyGate {
     lease: Option<Lease>,
     last_command: Option<VehicleStamp>,
     e_stop: bool,
-    applied: Controls,
+    /// The limits, with the command let through last.
+    envelope: Envelope,
     offer: Option<Offer>,
     help: Option<Help>,
 }
@@ -168,10 +169,13 @@ impl SafetyGate {
             lease: None,
             last_command: None,
             e_stop: false,
-            applied: Controls {
-                brake: 1.0,
-                ..Controls::default()
-            },
+            envelope: Envelope::new(
+                config.envelope,
+                Controls {
+                    brake: 1.0,
+                    ..Controls::default()
+                },
+            ),
             offer: None,
             help: None,
         }
@@ -498,17 +502,21 @@ impl SafetyGate {
         }
     }
 
-    /// Limits `wanted` (what DC or PTGC asks for) for the car at `speed`
-    /// and `accel` over a step of `dt` seconds.
+    /// What the car gets of `wanted` (what DC or PTGC asks for) at `now`,
+    /// the car at `speed` and `accel`, over a step of `dt` seconds: the
+    /// gate's state decides, the emergency brake (`emergency_brake`: the
+    /// collision check's, [`crate::collision`]) presses the brake fully,
+    /// and the envelope limits the result.
     pub fn apply(
         &mut self,
         now: VehicleStamp,
         wanted: Controls,
-        speed: f64,
-        accel: f64,
+        car: Motion,
         dt: f64,
+        emergency_brake: bool,
     ) -> GateOutput {
         let state = self.state(now);
+        let speed = car.speed;
         if state == SafetyState::MinimalRiskStop && speed.abs() < AT_REST && self.help.is_none() {
             let holder = self
                 .controller(now)
@@ -518,20 +526,36 @@ impl SafetyGate {
                 now,
             );
         }
-        let wanted = wanted.sanitized();
+        let mut controls = self.by_state(state, wanted.sanitized(), car);
+        if emergency_brake {
+            controls.throttle = 0.0;
+            controls.brake = 1.0;
+        }
+        let (controls, clamped) = self.envelope.apply(controls, speed, dt);
+        GateOutput {
+            state,
+            controls,
+            clamped,
+            follow_path: state == SafetyState::MinimalRiskStop && self.mode == ControlMode::Ptgc,
+        }
+    }
+
+    /// What the gate in `state` makes of `wanted`.
+    fn by_state(&self, state: SafetyState, wanted: Controls, car: Motion) -> Controls {
         let c = self.config;
-        let hold = Controls {
-            steering: self.applied.steering,
-            throttle: 0.0,
-            brake: 1.0,
-        };
-        let mut controls = match state {
-            SafetyState::EStop | SafetyState::Idle => hold,
+        let applied = self.envelope.previous();
+        let Motion { speed, accel } = car;
+        match state {
+            SafetyState::EStop | SafetyState::Idle => Controls {
+                steering: applied.steering,
+                throttle: 0.0,
+                brake: 1.0,
+            },
             SafetyState::MinimalRiskStop => Controls {
                 steering: if self.mode == ControlMode::Ptgc {
                     wanted.steering
                 } else {
-                    self.applied.steering
+                    applied.steering
                 },
                 throttle: 0.0,
                 brake: if speed.abs() < AT_REST {
@@ -550,20 +574,22 @@ impl SafetyGate {
                 ..wanted
             },
             SafetyState::Degraded | SafetyState::Nominal => wanted,
-        };
-        if accel > c.max_accel && controls.throttle > 0.0 {
-            controls.throttle *= c.max_accel / accel;
-        }
-        let step = c.max_steering_rate * dt;
-        controls.steering =
-            self.applied.steering + (controls.steering - self.applied.steering).clamp(-step, step);
-        self.applied = controls;
-        GateOutput {
-            state,
-            controls,
-            follow_path: state == SafetyState::MinimalRiskStop && self.mode == ControlMode::Ptgc,
         }
     }
+
+    /// The envelope's limits and what they did.
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
+    }
+}
+
+/// The car's motion as the gate needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Speed, m/s.
+    pub speed: f64,
+    /// Longitudinal acceleration, m/s².
+    pub accel: f64,
 }
 
 /// Why a request that needs the lease is refused.

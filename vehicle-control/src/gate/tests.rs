@@ -3,6 +3,7 @@
 use std::collections::HashMap;
 
 use super::*;
+use crate::envelope::Limit;
 use protocol::StationStamp;
 
 fn id(name: &str) -> Id {
@@ -214,7 +215,9 @@ fn the_e_stop_latches_until_a_deliberate_release_by_the_holder() {
         SafetyState::EStop,
         "commands do not clear it"
     );
-    let out = b.gate.apply(at(30), command_controls(), 3.0, 0.0, 0.01);
+    let out = b
+        .gate
+        .apply(at(30), command_controls(), motion(3.0, 0.0), 0.01, false);
     assert_eq!((out.controls.throttle, out.controls.brake), (0.0, 1.0));
     let reply = b.ask("b", ControlAction::ReleaseEStop, 40);
     assert_eq!(reply.status, ReplyStatus::Rejected);
@@ -237,28 +240,43 @@ fn command_controls() -> Controls {
     }
 }
 
+fn motion(speed: f64, accel: f64) -> Motion {
+    Motion { speed, accel }
+}
+
 #[test]
-fn steering_rate_acceleration_and_degraded_speed_are_limited() {
+fn commands_pass_the_envelope_and_the_degraded_speed_cap() {
     let mut b = Bench::new();
     b.ask("a", ControlAction::Claim, 0);
     b.gate.on_command(&b.command("a", false), at(0));
     let gate = &mut b.gate;
-    let out = gate.apply(at(10), command_controls(), 2.0, 0.0, 0.01);
+    let out = gate.apply(at(10), command_controls(), motion(2.0, 0.0), 0.01, false);
+    let params = VehicleParams::default();
     assert!(
-        (out.controls.steering - 0.02).abs() < 1e-12,
-        "2/s over 10 ms"
+        (out.controls.steering * params.max_steer - 0.01).abs() < 1e-12,
+        "1 rad/s over 10 ms"
     );
-    let out = gate.apply(at(20), command_controls(), 2.0, 6.0, 0.01);
-    assert!(
-        (out.controls.throttle - 0.5).abs() < 1e-12,
-        "6 m/s² halved to 3"
-    );
-    let out = gate.apply(at(400), command_controls(), 9.0, 0.0, 0.01);
+    assert!(out.clamped.by(Limit::SteerRate) && out.clamped.by(Limit::LongitudinalJerk));
+    assert_eq!(gate.envelope().counts().of(Limit::SteerRate), 1);
+    let out = gate.apply(at(400), command_controls(), motion(9.0, 0.0), 0.01, false);
     assert_eq!(out.state, SafetyState::Degraded);
     assert_eq!(out.controls.throttle, 0.0);
     assert!(out.controls.brake > 0.0, "brakes down to the cap");
-    let out = gate.apply(at(1_200), command_controls(), 9.0, 0.0, 0.01);
+    let out = gate.apply(at(1_200), command_controls(), motion(9.0, 0.0), 0.01, false);
     assert!(out.follow_path && out.controls.brake > 0.4);
+}
+
+#[test]
+fn the_emergency_brake_presses_fully_in_every_state() {
+    let mut b = Bench::new();
+    b.ask("a", ControlAction::Claim, 0);
+    b.gate.on_command(&b.command("a", false), at(0));
+    for now in [10, 400, 1_200] {
+        let out = b
+            .gate
+            .apply(at(now), command_controls(), motion(9.0, 0.0), 0.01, true);
+        assert_eq!((out.controls.throttle, out.controls.brake), (0.0, 1.0));
+    }
 }
 
 fn offer(to: &str, ms: u64) -> ControlAction {
@@ -415,9 +433,11 @@ fn a_car_the_watchdog_stopped_asks_for_help_and_a_refused_claim_says_when_the_le
     b.ask("a", ControlAction::Claim, 0);
     drive(&mut b, "a", 100);
     let controls = Controls::default();
-    b.gate.apply(at(1_200), controls, 3.0, -4.0, 0.005);
+    b.gate
+        .apply(at(1_200), controls, motion(3.0, -4.0), 0.005, false);
     assert_eq!(b.gate.assistance(at(1_200)), None, "still moving");
-    b.gate.apply(at(2_000), controls, 0.0, 0.0, 0.005);
+    b.gate
+        .apply(at(2_000), controls, motion(0.0, 0.0), 0.005, false);
     let help = b.gate.assistance(at(2_000)).unwrap();
     assert_eq!(help.reason, "minimal-risk stop: no commands from a");
     // A restarted station a, without its token, learns how long to wait.

@@ -1,0 +1,421 @@
+//! The collision check and the emergency brake: the car's footprint swept
+//! along the path it is about to drive, against the LiDAR's points above
+//! the ground; the brake pressed fully when the first hit is nearer than the
+//! distance the car needs to stop, and held.
+//!
+//! After Autoware's `autoware_autonomous_emergency_braking` and
+//! `obstacle_collision_checker`: the path is the followed plan in PTGC and,
+//! in DC, the arc the steering now applied drives; the footprint is the
+//! body widened by a margin; the stopping distance is RSS-style,
+//! v·t_resp + v²/(2·a) + margin. Autoware's AEB takes t_resp = 1 s and
+//! a = 3 m/s² (a comfortable stop after a reaction); here the vehicle's own
+//! brake acts with only the LiDAR's period and the brake's lag before it
+//! (50 ms + 2.5 × 0.12 s), and presses fully (8.9 m/s² on this car), so
+//! t_resp = 0.35 s and a = 6 m/s² leave a third of the brake in hand; the
+//! 1 m margin is Autoware's. The brake holds at least 3 s (Autoware's hold)
+//! and until the holder's command at rest.
+//!
+//! Sans-IO: points come in the vehicle frame at the scan's instant
+//! (`point_in_vehicle`; the frame's origin on the ground below the rear
+//! axle, so z is the height above the ground under the car).
+
+use std::collections::HashMap;
+use std::time::Duration;
+
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
+use protocol::VehicleStamp;
+use serde::{Deserialize, Serialize};
+
+use crate::PlanarState;
+use crate::vehicle::VehicleParams;
+
+/// Below this speed the car is at rest, m/s.
+const AT_REST: f64 = 0.1;
+
+/// How the check sees the world and when it brakes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionConfig {
+    /// Points lower than this above the ground are the road, its paint and
+    /// its curbs (0.15 m), m.
+    pub min_height_m: f64,
+    /// Points higher than this pass over the car (a sign, a branch), m.
+    pub max_height_m: f64,
+    /// The car's body widened by 0.3 m on each side.
+    pub footprint: Footprint,
+    /// Arc length between the footprint's poses along the path, m.
+    pub step_m: f64,
+    /// t_resp of the stopping distance, s.
+    pub response_s: f64,
+    /// Deceleration the stopping distance counts on, m/s².
+    pub decel: f64,
+    /// Margin of the stopping distance, m.
+    pub margin_m: f64,
+    /// The brake holds at least this long, s.
+    pub hold_s: f64,
+}
+
+impl CollisionConfig {
+    /// The defaults above for `params`' car (its body sets the footprint
+    /// and the top).
+    pub fn for_vehicle(params: &VehicleParams) -> Self {
+        Self {
+            min_height_m: 0.3,
+            max_height_m: params.body_size[2] + 0.5,
+            footprint: Footprint::of(params, 0.3),
+            step_m: 0.25,
+            response_s: 0.35,
+            decel: 6.0,
+            margin_m: 1.0,
+            hold_s: 3.0,
+        }
+    }
+
+    /// How far ahead of the bumper an object must be for the car at
+    /// `speed` to stop short of it, m: v·t_resp + v²/(2·a) + margin.
+    pub fn stopping_distance(&self, speed: f64) -> f64 {
+        let v = speed.abs();
+        v * self.response_s + v * v / (2.0 * self.decel) + self.margin_m
+    }
+}
+
+/// The car's body seen from above, widened by a margin, in its vehicle
+/// frame (x forward from the rear axle, y left).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Footprint {
+    /// The front bumper, m ahead of the rear axle.
+    pub front_m: f64,
+    /// The rear bumper, m ahead of the rear axle (negative: behind it).
+    pub rear_m: f64,
+    /// Half the width with the margin, m.
+    pub half_width_m: f64,
+}
+
+impl Footprint {
+    /// `params`' body widened by `margin_m` on each side.
+    pub fn of(params: &VehicleParams, margin_m: f64) -> Self {
+        let [length, width, _] = params.body_size;
+        Self {
+            front_m: params.body_center_ahead_of_rear_axle + length / 2.0,
+            rear_m: params.body_center_ahead_of_rear_axle - length / 2.0,
+            half_width_m: width / 2.0 + margin_m,
+        }
+    }
+
+    /// How far the bumper is behind `point` (in the frame of the pose the
+    /// footprint stands at) when the footprint covers it.
+    fn covers(&self, point: &Point2<f64>) -> Option<f64> {
+        let inside =
+            (self.rear_m..=self.front_m).contains(&point.x) && point.y.abs() <= self.half_width_m;
+        inside.then_some(self.front_m - point.x)
+    }
+}
+
+/// A pose on the path, in the vehicle frame at the scan, with the arc
+/// length driven to reach it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathPose {
+    /// Arc length from the car's pose, m.
+    pub s: f64,
+    /// The pose (its speed unused).
+    pub pose: PlanarState,
+}
+
+/// The arc of constant `curvature` (1/m, positive left) from the car's
+/// pose, `length` long, a pose every `step`.
+pub fn arc(curvature: f64, length: f64, step: f64) -> Vec<PathPose> {
+    let n = (length / step).ceil().max(0.0) as usize;
+    (0..=n)
+        .map(|i| {
+            let s = (i as f64 * step).min(length);
+            let yaw = curvature * s;
+            let (x, y) = if curvature.abs() < 1e-9 {
+                (s, 0.0)
+            } else {
+                (yaw.sin() / curvature, (1.0 - yaw.cos()) / curvature)
+            };
+            PathPose {
+                s,
+                pose: PlanarState {
+                    x,
+                    y,
+                    yaw,
+                    speed: 0.0,
+                },
+            }
+        })
+        .collect()
+}
+
+/// The path through `points` (in the vehicle frame, from the car's pose
+/// on), a pose every `step` of arc length, headed along each stretch, and
+/// straight on past the last point until it is `length` long.
+pub fn along(points: &[Point2<f64>], length: f64, step: f64) -> Vec<PathPose> {
+    let mut out = vec![PathPose {
+        s: 0.0,
+        pose: PlanarState {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+            speed: 0.0,
+        },
+    }];
+    let mut from = Point2::origin();
+    let mut yaw = 0.0;
+    let mut s = 0.0;
+    let mut next = step;
+    let place = |at: Point2<f64>, yaw: f64, s: f64, out: &mut Vec<PathPose>| {
+        out.push(PathPose {
+            s,
+            pose: PlanarState {
+                x: at.x,
+                y: at.y,
+                yaw,
+                speed: 0.0,
+            },
+        });
+    };
+    for to in points {
+        let d = to - from;
+        let len = d.norm();
+        if len < 1e-6 {
+            continue;
+        }
+        yaw = d.y.atan2(d.x);
+        while next <= s + len && next <= length {
+            place(from + d * ((next - s) / len), yaw, next, &mut out);
+            next += step;
+        }
+        s += len;
+        from = *to;
+        if s >= length {
+            return out;
+        }
+    }
+    let heading = nalgebra::Vector2::new(yaw.cos(), yaw.sin());
+    while next <= length {
+        place(from + heading * (next - s), yaw, next, &mut out);
+        next += step;
+    }
+    out
+}
+
+/// The side of the cells whose lowest points the ground is fitted to, m.
+const GROUND_CELL_M: f32 = 1.0;
+/// Cells further than this from the car do not take part in the fit, m.
+const GROUND_FIT_M: f32 = 25.0;
+/// A cell's lowest point further above the fitted plane than this is not
+/// ground (a curb is 0.15 m), m.
+const GROUND_RESIDUAL_M: f64 = 0.1;
+
+/// The points of a scan that stand in the car's way, within `reach` of the
+/// car, seen from above: between [`CollisionConfig::min_height_m`] and
+/// [`CollisionConfig::max_height_m`] above the ground. The ground is a
+/// plane fitted to the lowest point of each 1 m cell within 25 m, those
+/// more than 0.1 m above the fit dropped and the fit made again, rather
+/// than the vehicle frame's plane: the body pitches and rolls under the
+/// brake, the throttle and in turns, and 2° tilts the road 0.3 m at 9 m.
+pub fn obstacles(
+    points: impl IntoIterator<Item = Point3<f32>>,
+    config: &CollisionConfig,
+    reach: f64,
+) -> Vec<Point2<f64>> {
+    let fit = GROUND_FIT_M.max(reach as f32);
+    let near: Vec<Point3<f32>> = points
+        .into_iter()
+        .filter(|p| p.coords.iter().all(|v| v.is_finite()) && p.x.hypot(p.y) <= fit)
+        .collect();
+    let ground = ground_plane(&near);
+    let (low, high) = (config.min_height_m, config.max_height_m);
+    let reach2 = (reach * reach) as f32;
+    near.iter()
+        .filter(|p| p.x * p.x + p.y * p.y <= reach2)
+        .filter(|p| {
+            let above =
+                f64::from(p.z) - ground.dot(&Vector3::new(1.0, f64::from(p.x), f64::from(p.y)));
+            above >= low && above <= high
+        })
+        .map(|p| Point2::new(f64::from(p.x), f64::from(p.y)))
+        .collect()
+}
+
+/// The ground z = g₀ + g₁·x + g₂·y (vehicle frame) that fits the lowest
+/// point of each cell within [`GROUND_FIT_M`]; the vehicle frame's plane
+/// (z = 0) where too few cells saw the ground.
+fn ground_plane(points: &[Point3<f32>]) -> Vector3<f64> {
+    let mut lowest: HashMap<(i32, i32), Point3<f32>> = HashMap::new();
+    for p in points.iter().filter(|p| p.x.hypot(p.y) <= GROUND_FIT_M) {
+        let cell = (
+            (p.x / GROUND_CELL_M).floor() as i32,
+            (p.y / GROUND_CELL_M).floor() as i32,
+        );
+        let low = lowest.entry(cell).or_insert(*p);
+        if p.z < low.z {
+            *low = *p;
+        }
+    }
+    let cells: Vec<Vector3<f64>> = lowest
+        .values()
+        .map(|p| Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)))
+        .collect();
+    let height =
+        |plane: &Vector3<f64>, c: &Vector3<f64>| c.z - plane.dot(&Vector3::new(1.0, c.x, c.y));
+    let mut plane: Option<Vector3<f64>> = None;
+    // The road's lowest points first, then without what stands above.
+    for _ in 0..3 {
+        let (mut ata, mut atz, mut n) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros(), 0);
+        let ground = cells
+            .iter()
+            .filter(|c| plane.is_none_or(|p| height(&p, c) <= GROUND_RESIDUAL_M));
+        for c in ground {
+            let a = Vector3::new(1.0, c.x, c.y);
+            ata += a * a.transpose();
+            atz += a * c.z;
+            n += 1;
+        }
+        match ata.try_inverse() {
+            Some(inverse) if n >= 10 => plane = Some(inverse * atz),
+            _ => return Vector3::zeros(),
+        }
+    }
+    plane.unwrap_or_else(Vector3::zeros)
+}
+
+/// How far the bumper can go along `path` before `footprint` first covers
+/// one of `obstacles`, m; `None` where it covers none.
+pub fn first_hit(
+    path: &[PathPose],
+    footprint: &Footprint,
+    obstacles: &[Point2<f64>],
+) -> Option<f64> {
+    let reach = footprint
+        .front_m
+        .max(-footprint.rear_m)
+        .hypot(footprint.half_width_m);
+    path.iter().find_map(|at| {
+        let (sin, cos) = at.pose.yaw.sin_cos();
+        obstacles
+            .iter()
+            .filter(|p| (p.x - at.pose.x).hypot(p.y - at.pose.y) <= reach)
+            .filter_map(|p| {
+                let (dx, dy) = (p.x - at.pose.x, p.y - at.pose.y);
+                footprint.covers(&Point2::new(cos * dx + sin * dy, -sin * dx + cos * dy))
+            })
+            .map(|behind| (at.s - behind).max(0.0))
+            .min_by(f64::total_cmp)
+    })
+}
+
+/// The emergency brake while it holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Braking {
+    /// When it was pressed.
+    pub since: VehicleStamp,
+    /// How far ahead on the path the object was, m.
+    pub distance_m: f64,
+    /// The speed then, m/s.
+    pub speed: f64,
+}
+
+impl Braking {
+    /// What the station shows.
+    pub fn reason(&self) -> String {
+        format!(
+            "AEB: object {:.1} m ahead on the path at {:.1} km/h",
+            self.distance_m,
+            self.speed * 3.6
+        )
+    }
+}
+
+/// The emergency brake: pressed by a check that found an object nearer
+/// than the stopping distance, held at least [`CollisionConfig::hold_s`]
+/// and until the holder's command at rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmergencyBrake {
+    config: CollisionConfig,
+    braking: Option<Braking>,
+    events: u64,
+}
+
+impl EmergencyBrake {
+    /// A released brake.
+    pub fn new(config: CollisionConfig) -> Self {
+        Self {
+            config,
+            braking: None,
+            events: 0,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &CollisionConfig {
+        &self.config
+    }
+
+    /// The brake, while it holds.
+    pub fn braking(&self) -> Option<&Braking> {
+        self.braking.as_ref()
+    }
+
+    /// How many times it was pressed.
+    pub fn events(&self) -> u64 {
+        self.events
+    }
+
+    /// How long the path to check is for the car at `speed`: the stopping
+    /// distance, m.
+    pub fn path_length(&self, speed: f64) -> f64 {
+        self.config.stopping_distance(speed)
+    }
+
+    /// Checks the scan `points` (vehicle frame) against each of `paths`
+    /// for the car at `speed` at `now`; presses the brake where the first
+    /// hit on any is within the stopping distance. Returns the nearest
+    /// first hit's distance, m.
+    pub fn check(
+        &mut self,
+        now: VehicleStamp,
+        speed: f64,
+        paths: &[Vec<PathPose>],
+        points: impl IntoIterator<Item = Point3<f32>>,
+    ) -> Option<f64> {
+        let length = paths
+            .iter()
+            .filter_map(|path| path.last().map(|p| p.s))
+            .fold(0.0, f64::max);
+        let footprint = &self.config.footprint;
+        let reach = length + footprint.front_m + footprint.half_width_m;
+        let obstacles = obstacles(points, &self.config, reach);
+        let hit = paths
+            .iter()
+            .filter_map(|path| first_hit(path, footprint, &obstacles))
+            .min_by(f64::total_cmp)?;
+        if hit < self.config.stopping_distance(speed) && self.braking.is_none() {
+            self.events += 1;
+            self.braking = Some(Braking {
+                since: now,
+                distance_m: hit,
+                speed,
+            });
+        }
+        Some(hit)
+    }
+
+    /// The holder's command at `now`, the car at `speed`: releases the brake
+    /// if it has held long enough and the car is at rest.
+    pub fn on_holder_command(&mut self, now: VehicleStamp, speed: f64) {
+        let hold = Duration::from_secs_f64(self.config.hold_s.max(0.0));
+        let held = self
+            .braking
+            .as_ref()
+            .is_some_and(|b| now.checked_since(b.since).is_some_and(|t| t >= hold));
+        if held && speed.abs() < AT_REST {
+            self.braking = None;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
