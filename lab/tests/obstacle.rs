@@ -25,19 +25,22 @@ fn drive(mode: ControlMode, predictor: PredictorSpec) -> ptgc_lab::obstacle::Out
     run(&scenario).expect("the scenario runs")
 }
 
+/// The car drove at the parked car (at 13–14 m/s here; the operator slows
+/// for the lag it perceives before it gets there), the emergency brake
+/// stopped it short, and nothing was hit over the whole drive, the
+/// operator pressing on after each stop.
 fn assert_stopped_short(name: &str, o: &ptgc_lab::obstacle::Outcome) {
     eprintln!("{name}: {o:?}");
     assert!(o.top_speed > 12.0, "{name}: drove at it fast: {o:?}");
     assert!(
-        o.braked_at.is_some_and(|v| v > 10.0),
-        "{name}: braked at speed: {o:?}"
+        o.braked_at.is_some_and(|v| v > 4.0),
+        "{name}: braked while moving: {o:?}"
     );
-    assert_eq!(o.collisions, 0, "{name}: {o:?}");
     assert!(
         o.stopped_short_by.is_some_and(|gap| gap > 0.0),
         "{name}: {o:?}"
     );
-    assert!(o.closest > 0.0, "{name}: never touched it: {o:?}");
+    assert_eq!(o.collisions, 0, "{name}: {o:?}");
 }
 
 #[test]

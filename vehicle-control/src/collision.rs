@@ -8,10 +8,12 @@
 //! in DC, the arc the steering now applied drives; the footprint is the
 //! body widened by a margin; the stopping distance is RSS-style,
 //! v·t_resp + v²/(2·a) + margin. Autoware's AEB takes t_resp = 1 s and
-//! a = 3 m/s² (a comfortable stop after a reaction); here the vehicle's own
-//! brake acts with only the LiDAR's period and the brake's lag before it
-//! (50 ms + 2.5 × 0.12 s), and presses fully (8.9 m/s² on this car), so
-//! t_resp = 0.35 s and a = 6 m/s² leave a third of the brake in hand; the
+//! a = 3 m/s² (a person's reaction and a comfortable stop); here the
+//! vehicle's own brake acts with only the LiDAR's period and the brake's
+//! lag before it (50 ms + 2.5 × 0.12 s), so t_resp = 0.35 s, and it presses
+//! fully, which gives the simulated car 4.6 m/s² (measured by `ptgc-lab
+//! obstacle`: the deceleration settles at 4.58–4.59 m/s² 0.4 s after the
+//! brake from 15 m/s), so a = 4 m/s² leaves an eighth of it in hand; the
 //! 1 m margin is Autoware's. The brake holds at least 3 s (Autoware's hold)
 //! and until the holder's command at rest.
 //!
@@ -65,7 +67,7 @@ impl CollisionConfig {
             footprint: Footprint::of(params, 0.3),
             step_m: 0.25,
             response_s: 0.35,
-            decel: 6.0,
+            decel: 4.0,
             margin_m: 1.0,
             hold_s: 3.0,
         }

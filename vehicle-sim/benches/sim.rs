@@ -1,7 +1,8 @@
 //! Costs of the simulated world on the paper's test road:
 //! one LiDAR frame (6400 rays), one BEV rasterisation, the vehicle's
-//! collision check on a frame (the footprint swept 25 m along a curve, the
-//! stopping distance at 15 m/s, on the road with a car parked in the lane),
+//! collision check on a frame (the ground fitted, the footprint swept along
+//! two paths as long as the stopping distance at 15 m/s, on the road with a
+//! car parked in the lane),
 //! and physics + LiDAR against real time.
 //!
 //! `cargo bench -p vehicle-sim --bench sim`
@@ -70,10 +71,15 @@ fn collision_check_one_frame(bencher: Bencher) {
         .map(|p| p.point_in_vehicle)
         .collect();
     let collision = CollisionConfig::for_vehicle(&config.vehicle);
-    let path = arc(0.01, collision.stopping_distance(15.0), collision.step_m);
+    // PTGC's two paths: the steering's arc and the plan's.
+    let length = collision.stopping_distance(15.0);
+    let paths = [
+        arc(0.01, length, collision.step_m),
+        arc(0.0, length, collision.step_m),
+    ];
     let mut aeb = EmergencyBrake::new(collision);
     let now = protocol::VehicleStamp::from_nanos(1);
-    bencher.bench_local(|| aeb.check(now, 15.0, black_box(&path), points.iter().copied()));
+    bencher.bench_local(|| aeb.check(now, 15.0, black_box(&paths), points.iter().copied()));
 }
 
 /// Ten simulated seconds at 200 Hz physics with a 20 Hz LiDAR: real time is

@@ -430,7 +430,7 @@ fn an_object_on_the_path_presses_the_emergency_brake_and_the_station_is_told() {
         .unwrap();
     let moving = core.control(at(1000), &car(5.0), 0.005);
     assert!(!moving.emergency_brake);
-    // The bumper 4.15 m from the wall, within the 4.83 m the car needs at
+    // The bumper 4.15 m from the wall, within the 5.88 m the car needs at
     // 5 m/s.
     // A wall across the lane 8 m ahead of the rear axle, on the road.
     let road = (0..24).flat_map(|i| (-4..=4).map(move |j| (i as f32 * 0.5, j as f32 * 0.5, 0.0)));

@@ -49,9 +49,9 @@ fn at(ms: u64) -> VehicleStamp {
 fn the_stopping_distance_is_rss_style() {
     let c = config();
     assert!((c.stopping_distance(0.0) - 1.0).abs() < 1e-12, "the margin");
-    // 10 m/s: 3.5 + 8.33 + 1; 15 m/s: 5.25 + 18.75 + 1.
-    assert!((c.stopping_distance(10.0) - 12.833).abs() < 1e-3);
-    assert!((c.stopping_distance(15.0) - 25.0).abs() < 1e-9);
+    // 10 m/s: 3.5 + 12.5 + 1; 15 m/s: 5.25 + 28.125 + 1.
+    assert!((c.stopping_distance(10.0) - 17.0).abs() < 1e-9);
+    assert!((c.stopping_distance(15.0) - 34.375).abs() < 1e-9);
 }
 
 #[test]
@@ -149,7 +149,7 @@ fn a_pitched_body_does_not_see_the_road_as_an_obstacle() {
 fn the_brake_is_pressed_within_the_stopping_distance_and_held_until_the_holder_s_command_at_rest() {
     let mut aeb = EmergencyBrake::new(config());
     let points = on_road(wall(25.0, 1.0));
-    // The bumper 21.15 m from it: beyond 12.8 m at 10 m/s, within 25 m at 15.
+    // The bumper 21.15 m from it: beyond 17 m at 10 m/s, within 34.4 m at 15.
     let path = arc(0.0, aeb.path_length(10.0), 0.25);
     assert_eq!(
         aeb.check(at(0), 10.0, &[path], points.iter().copied()),
