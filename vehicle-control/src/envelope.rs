@@ -14,7 +14,7 @@
 //! | limit | 0.1 / 0.3 / 20 / 30 m/s | acts on |
 //! |---|---|---|
 //! | [`Limit::SteerRate`] | min(1 rad/s, the car's actuator) | road-wheel angle per second |
-//! | [`Limit::LateralJerk`] | 7 / 7 / 7 / 6 m/s³ | change of v²·tan δ / L per second |
+//! | [`Limit::LateralJerk`] | off (Autoware: 7 / 7 / 7 / 6 m/s³) | change of v²·tan δ / L per second |
 //! | [`Limit::LateralAccel`] | 5 / 5 / 5 / 4 m/s² | \|δ\| ≤ atan(a·L / v²) |
 //! | [`Limit::LongitudinalAccel`] | 5 m/s² | the acceleration the pedals ask for |
 //! | [`Limit::LongitudinalJerk`] | 5 m/s³ | its rise per second |
@@ -22,8 +22,18 @@
 //! The lateral limits are on the kinematic bicycle's lateral acceleration at
 //! the measured speed (Autoware's `calcLatAcc`), so they do not act at a
 //! crawl and tighten with speed: at 13 m/s the wheels may turn at most 4.9°
-//! (5 m/s²) and change at most 0.12 rad/s (7 m/s³). The lateral
-//! acceleration comes last, so no command beyond it reaches the car.
+//! (5 m/s²), and with Autoware's lateral jerk change at most 0.12 rad/s
+//! (7 m/s³). The lateral acceleration comes last, so no command beyond it
+//! reaches the car.
+//!
+//! The lateral jerk limit is built and tested but off by default: measured
+//! in lock-step (`ptgc-lab run --mode dc --delay-ms 1000`, the default
+//! cohort), Autoware's 7 m/s³ — a comfort limit for an automated driver —
+//! slows the corrections of an operator a second behind the car enough that
+//! P4's and P6's DC laps leave the road (off the road 5.7 s; stuck off it),
+//! where without it both stay on the road and are valid. The simulated
+//! operator was calibrated without it; it is to be switched on with the
+//! operator's recalibration, not before.
 //!
 //! Where this differs from Autoware's: the pedals ask for an acceleration
 //! through the car's forces ([`VehicleParams`]: drive force capped by power,
@@ -92,8 +102,9 @@ pub struct EnvelopeConfig {
     /// rad/s (Autoware: 1, 1, 1, 0.8; no faster than the car's actuator).
     pub steer_rate: [f64; 4],
     /// Largest lateral jerk at each reference speed, m/s³ (Autoware: 7, 7,
-    /// 7, 6).
-    pub lateral_jerk: [f64; 4],
+    /// 7, 6, [`Self::AUTOWARE_LATERAL_JERK`]); `None`: not limited (the
+    /// default, see the module's docs).
+    pub lateral_jerk: Option<[f64; 4]>,
     /// Largest lateral acceleration at each reference speed, m/s²
     /// (Autoware: 5, 5, 5, 4).
     pub lateral_accel: [f64; 4],
@@ -116,12 +127,15 @@ pub struct EnvelopeConfig {
 }
 
 impl EnvelopeConfig {
-    /// Autoware's defaults for `params`' car.
+    /// Autoware's lateral jerk limits, m/s³.
+    pub const AUTOWARE_LATERAL_JERK: [f64; 4] = [7.0, 7.0, 7.0, 6.0];
+
+    /// Autoware's defaults for `params`' car, the lateral jerk off.
     pub fn for_vehicle(params: &VehicleParams) -> Self {
         let rate = |autoware: f64| autoware.min(params.max_steer_rate);
         Self {
             steer_rate: [rate(1.0), rate(1.0), rate(1.0), rate(0.8)],
-            lateral_jerk: [7.0, 7.0, 7.0, 6.0],
+            lateral_jerk: None,
             lateral_accel: [5.0, 5.0, 5.0, 4.0],
             longitudinal_accel: 5.0,
             longitudinal_jerk: 5.0,
@@ -331,11 +345,14 @@ fn steer_rate(c: &EnvelopeConfig, steer: f64, prev: f64, speed: f64, dt: f64) ->
 /// [`Limit::LateralJerk`]: the lateral acceleration of `steer` no further
 /// from `prev`'s (both at `speed`) than the jerk allows.
 fn lateral_jerk(c: &EnvelopeConfig, steer: f64, prev: f64, speed: f64, dt: f64) -> (f64, bool) {
+    let Some(jerk) = &c.lateral_jerk else {
+        return (steer, false);
+    };
     if speed.abs() < REFERENCE_SPEEDS[0] {
         return (steer, false);
     }
     let before = c.lateral_accel_of(prev, speed);
-    let step = by_speed(&c.lateral_jerk, speed) * dt;
+    let step = by_speed(jerk, speed) * dt;
     let asked = c.lateral_accel_of(steer, speed);
     let allowed = before + (asked - before).clamp(-step, step);
     if (allowed - asked).abs() > 1e-12 {

@@ -243,19 +243,17 @@ fn dc_and_ptgc_switch_at_run_time() {
         at(1000),
     );
     assert_eq!(reply.mode, ControlMode::Dc);
-    // DC: the operator's steering, limited by the envelope: 7 m/s³ of
-    // lateral jerk at 5 m/s over 50 ms; the pedals leave the start's brake
-    // at 5 m/s³.
+    // DC: the operator's steering, limited by the envelope: 1 rad/s over
+    // 50 ms; the pedals leave the start's brake at 5 m/s³.
     let dc = core.control(at(1050), &car(5.25), 0.05);
     assert_eq!(dc.mode, ControlMode::Dc);
     let params = VehicleParams::default();
     let before = ptgc.controls.steering * params.max_steer;
-    let allowed = (before.tan() + 7.0 * 0.05 * params.wheelbase / (5.0 * 5.0)).atan();
     assert!(
-        (dc.controls.steering - allowed / params.max_steer).abs() < 1e-9,
+        (dc.controls.steering - (before + 0.05) / params.max_steer).abs() < 1e-9,
         "{dc:?}"
     );
-    assert!(dc.clamped.by(Limit::LateralJerk) && dc.clamped.by(Limit::LongitudinalJerk));
+    assert!(dc.clamped.by(Limit::SteerRate) && dc.clamped.by(Limit::LongitudinalJerk));
     assert!(dc.controls.brake < ptgc.controls.brake, "{dc:?}");
     let state = core.vehicle_state(at(1050), &car(5.25));
     assert_eq!(state.mode, ControlMode::Dc);

@@ -40,7 +40,11 @@ fn road_wheel(e: &Envelope, controls: &Controls) -> f64 {
 fn defaults_are_autoware_s_within_the_car_s_actuator() {
     let c = EnvelopeConfig::for_vehicle(&VehicleParams::default());
     assert_eq!(c.lateral_accel, [5.0, 5.0, 5.0, 4.0]);
-    assert_eq!(c.lateral_jerk, [7.0, 7.0, 7.0, 6.0]);
+    assert_eq!(
+        c.lateral_jerk, None,
+        "off until the operator is recalibrated"
+    );
+    assert_eq!(EnvelopeConfig::AUTOWARE_LATERAL_JERK, [7.0, 7.0, 7.0, 6.0]);
     assert_eq!((c.longitudinal_accel, c.longitudinal_jerk), (5.0, 5.0));
     // 1 rad/s is slower than the car's 60°/s.
     assert_eq!(c.steer_rate, [1.0, 1.0, 1.0, 0.8]);
@@ -63,8 +67,13 @@ fn a_steering_step_at_a_crawl_is_held_to_the_steering_rate() {
 }
 
 #[test]
-fn a_steering_step_at_speed_is_held_to_the_lateral_jerk() {
-    let mut e = envelope(Controls::default());
+fn a_steering_step_at_speed_is_held_to_the_lateral_jerk_where_it_is_on() {
+    let params = VehicleParams::default();
+    let config = EnvelopeConfig {
+        lateral_jerk: Some(EnvelopeConfig::AUTOWARE_LATERAL_JERK),
+        ..EnvelopeConfig::for_vehicle(&params)
+    };
+    let mut e = Envelope::new(config, Controls::default());
     let v = 13.0;
     let asked = 0.005 / e.config().max_steer;
     let (out, clamped) = e.apply(steering(asked), v, DT);
@@ -74,6 +83,10 @@ fn a_steering_step_at_speed_is_held_to_the_lateral_jerk() {
         (lateral - 7.0 * DT).abs() < 1e-9,
         "7 m/s³ over 10 ms: {lateral}"
     );
+    // Off (the default): the same step passes.
+    let mut e = envelope(Controls::default());
+    let (_, clamped) = e.apply(steering(asked), v, DT);
+    assert!(!clamped.any());
 }
 
 #[test]
