@@ -21,8 +21,14 @@ use ptgc_lab::{RunConfig, run};
 use station_core::cohort::Cohort;
 
 /// The replay's road-wheel SE measured with the shipped tracker (k 0.25,
-/// k_yaw 1.2 s), degrees (DC's replay of the same commands: 4.079°).
-const MEASURED_SE_DEG: f64 = 3.838;
+/// k_yaw 1.2 s) and the vehicle's safety envelope, degrees (DC's replay of
+/// the same commands: 4.063°). Before the envelope it was 3.838° (DC's
+/// 4.079°); the open-loop replay, where nobody answers the car, moved
+/// between 2.0° and 4.7° as the envelope's parts (the collision check, the
+/// lateral acceleration, the steering rate, the acceleration limits) were
+/// switched one by one, so this figure guards the tracker against itself,
+/// not the envelope's choices.
+const MEASURED_SE_DEG: f64 = 4.670;
 /// How far above it a change may take it before this test fails.
 const MARGIN: f64 = 0.10;
 

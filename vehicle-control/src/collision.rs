@@ -351,11 +351,6 @@ impl EmergencyBrake {
         }
     }
 
-    /// The settings.
-    pub fn config(&self) -> &CollisionConfig {
-        &self.config
-    }
-
     /// The brake, while it holds.
     pub fn braking(&self) -> Option<&Braking> {
         self.braking.as_ref()

@@ -17,7 +17,7 @@
 //! | [`Limit::LateralJerk`] | off (Autoware: 7 / 7 / 7 / 6 m/s³) | change of v²·tan δ / L per second |
 //! | [`Limit::LateralAccel`] | 5 / 5 / 5 / 4 m/s² | \|δ\| ≤ atan(a·L / v²) |
 //! | [`Limit::LongitudinalAccel`] | 5 m/s² | the acceleration the pedals ask for |
-//! | [`Limit::LongitudinalJerk`] | 5 m/s³ | its rise per second |
+//! | [`Limit::LongitudinalJerk`] | off (Autoware: 5 m/s³) | its rise per second |
 //!
 //! The lateral limits are on the kinematic bicycle's lateral acceleration at
 //! the measured speed (Autoware's `calcLatAcc`), so they do not act at a
@@ -26,14 +26,17 @@
 //! (7 m/s³). The lateral acceleration comes last, so no command beyond it
 //! reaches the car.
 //!
-//! The lateral jerk limit is built and tested but off by default: measured
-//! in lock-step (`ptgc-lab run --mode dc --delay-ms 1000`, the default
-//! cohort), Autoware's 7 m/s³ — a comfort limit for an automated driver —
-//! slows the corrections of an operator a second behind the car enough that
-//! P4's and P6's DC laps leave the road (off the road 5.7 s; stuck off it),
-//! where without it both stay on the road and are valid. The simulated
-//! operator was calibrated without it; it is to be switched on with the
-//! operator's recalibration, not before.
+//! The two jerk limits are built and tested but off by default. They are
+//! Autoware's comfort limits for an automated driver, and the simulated
+//! operator was calibrated without them; measured in lock-step, they change
+//! what it does: the lateral jerk's 7 m/s³ slows the corrections of an
+//! operator a second behind the car enough that P4's and P6's DC laps at
+//! 1000 ms leave the road (`ptgc-lab run --mode dc --delay-ms 1000`: off
+//! the road 5.7 s; stuck off it), where without it both stay on the road
+//! and are valid; the longitudinal jerk's 5 m/s³ ramps the throttle over
+//! 0.7 s, and P1's perceived pedal lag in DC at 400 ms grows from within
+//! 0.35 s of the loop delay to 0.89 s (`lab/tests/tracker.rs`). They are to
+//! be switched on with the operator's recalibration, not before.
 //!
 //! Where this differs from Autoware's: the pedals ask for an acceleration
 //! through the car's forces ([`VehicleParams`]: drive force capped by power,
@@ -110,8 +113,10 @@ pub struct EnvelopeConfig {
     pub lateral_accel: [f64; 4],
     /// Largest acceleration the pedals may ask for, m/s² (Autoware: 5).
     pub longitudinal_accel: f64,
-    /// Fastest rise of that acceleration, m/s³ (Autoware: 5).
-    pub longitudinal_jerk: f64,
+    /// Fastest rise of that acceleration, m/s³ (Autoware: 5,
+    /// [`Self::AUTOWARE_LONGITUDINAL_JERK`]); `None`: not limited (the
+    /// default, see the module's docs).
+    pub longitudinal_jerk: Option<f64>,
     /// The car: distance between the axles, m.
     pub wheelbase: f64,
     /// The car: largest road-wheel angle (normalised steering 1), rad.
@@ -129,8 +134,10 @@ pub struct EnvelopeConfig {
 impl EnvelopeConfig {
     /// Autoware's lateral jerk limits, m/s³.
     pub const AUTOWARE_LATERAL_JERK: [f64; 4] = [7.0, 7.0, 7.0, 6.0];
+    /// Autoware's longitudinal jerk limit, m/s³.
+    pub const AUTOWARE_LONGITUDINAL_JERK: f64 = 5.0;
 
-    /// Autoware's defaults for `params`' car, the lateral jerk off.
+    /// Autoware's defaults for `params`' car, the jerk limits off.
     pub fn for_vehicle(params: &VehicleParams) -> Self {
         let rate = |autoware: f64| autoware.min(params.max_steer_rate);
         Self {
@@ -138,7 +145,7 @@ impl EnvelopeConfig {
             lateral_jerk: None,
             lateral_accel: [5.0, 5.0, 5.0, 4.0],
             longitudinal_accel: 5.0,
-            longitudinal_jerk: 5.0,
+            longitudinal_jerk: None,
             wheelbase: params.wheelbase,
             max_steer: params.max_steer,
             mass: params.mass,
@@ -309,15 +316,17 @@ impl Envelope {
         out.steering = (steer / c.max_steer).clamp(-1.0, 1.0);
         let a = accel_at_most(c, &mut out, c.longitudinal_accel, speed);
         acted(Limit::LongitudinalAccel, a);
-        // At rest a brake asks for no deceleration.
-        let before = c.accel_of(&prev, speed);
-        let before = if speed.abs() < AT_REST {
-            before.max(0.0)
-        } else {
-            before
-        };
-        let a = accel_at_most(c, &mut out, before + c.longitudinal_jerk * dt, speed);
-        acted(Limit::LongitudinalJerk, a);
+        if let Some(jerk) = c.longitudinal_jerk {
+            // At rest a brake asks for no deceleration.
+            let before = c.accel_of(&prev, speed);
+            let before = if speed.abs() < AT_REST {
+                before.max(0.0)
+            } else {
+                before
+            };
+            let a = accel_at_most(c, &mut out, before + jerk * dt, speed);
+            acted(Limit::LongitudinalJerk, a);
+        }
         self.previous = out;
         self.counts.add(clamped);
         (out, clamped)

@@ -71,9 +71,7 @@ pub enum PlanRejection {
 }
 
 impl PlanRejection {
-    /// Every reason's name, in the order of [`RefusalCounts`].
-    pub const NAMES: [&'static str; 3] = ["preview jump", "heading jump", "curvature"];
-
+    /// Its place in [`RefusalCounts`].
     fn index(&self) -> usize {
         match self {
             Self::PreviewJump { .. } => 0,
@@ -83,7 +81,7 @@ impl PlanRejection {
     }
 }
 
-/// Plans refused, by reason (in the order of [`PlanRejection::NAMES`]).
+/// Plans refused, by reason: preview jump, heading jump, curvature.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RefusalCounts(pub [u64; 3]);
 

@@ -243,8 +243,8 @@ fn dc_and_ptgc_switch_at_run_time() {
         at(1000),
     );
     assert_eq!(reply.mode, ControlMode::Dc);
-    // DC: the operator's steering, limited by the envelope: 1 rad/s over
-    // 50 ms; the pedals leave the start's brake at 5 m/s³.
+    // DC: the operator's steering, limited by the envelope's 1 rad/s over
+    // 50 ms; its pedals.
     let dc = core.control(at(1050), &car(5.25), 0.05);
     assert_eq!(dc.mode, ControlMode::Dc);
     let params = VehicleParams::default();
@@ -253,8 +253,8 @@ fn dc_and_ptgc_switch_at_run_time() {
         (dc.controls.steering - (before + 0.05) / params.max_steer).abs() < 1e-9,
         "{dc:?}"
     );
-    assert!(dc.clamped.by(Limit::SteerRate) && dc.clamped.by(Limit::LongitudinalJerk));
-    assert!(dc.controls.brake < ptgc.controls.brake, "{dc:?}");
+    assert!(dc.clamped.by(Limit::SteerRate));
+    assert_eq!(dc.controls.throttle, 0.2);
     let state = core.vehicle_state(at(1050), &car(5.25));
     assert_eq!(state.mode, ControlMode::Dc);
     assert_eq!(state.measured_delay, Some(Duration::from_millis(400)));
@@ -320,8 +320,7 @@ fn a_plan_that_comes_back_late_drives_only_while_it_is_current() {
     // The older request comes back after the newer one: dropped.
     plan_with_ctra(&mut core, first.plan).unwrap();
     assert!(core.guidance().is_none(), "{core:?}");
-    // The plan drives: the tracker's pedals, the start's brake let off at
-    // the envelope's jerk.
+    // The plan drives: the tracker's pedals.
     let tracking = core.control(at(1015), &car(5.0), 0.005);
     assert_eq!(
         tracking.tracking.unwrap().controls.brake,

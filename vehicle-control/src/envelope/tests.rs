@@ -9,6 +9,15 @@ fn envelope(start: Controls) -> Envelope {
     )
 }
 
+/// With Autoware's longitudinal jerk limit on.
+fn with_longitudinal_jerk(start: Controls) -> Envelope {
+    let config = EnvelopeConfig {
+        longitudinal_jerk: Some(EnvelopeConfig::AUTOWARE_LONGITUDINAL_JERK),
+        ..EnvelopeConfig::for_vehicle(&VehicleParams::default())
+    };
+    Envelope::new(config, start)
+}
+
 fn steering(steering: f64) -> Controls {
     Controls {
         steering,
@@ -45,7 +54,8 @@ fn defaults_are_autoware_s_within_the_car_s_actuator() {
         "off until the operator is recalibrated"
     );
     assert_eq!(EnvelopeConfig::AUTOWARE_LATERAL_JERK, [7.0, 7.0, 7.0, 6.0]);
-    assert_eq!((c.longitudinal_accel, c.longitudinal_jerk), (5.0, 5.0));
+    assert_eq!((c.longitudinal_accel, c.longitudinal_jerk), (5.0, None));
+    assert_eq!(EnvelopeConfig::AUTOWARE_LONGITUDINAL_JERK, 5.0);
     // 1 rad/s is slower than the car's 60°/s.
     assert_eq!(c.steer_rate, [1.0, 1.0, 1.0, 0.8]);
     assert!(
@@ -128,7 +138,7 @@ fn an_acceleration_beyond_the_limit_is_cut_to_it() {
 
 #[test]
 fn a_pedal_step_rises_at_the_longitudinal_jerk() {
-    let mut e = envelope(Controls::default());
+    let mut e = with_longitudinal_jerk(Controls::default());
     let (out, clamped) = e.apply(throttle(1.0), 5.0, DT);
     assert_eq!(acted(clamped), ["longitudinal jerk"]);
     assert!((out.throttle * 6_000.0 / 1_800.0 - 5.0 * DT).abs() < 1e-9);
@@ -137,7 +147,7 @@ fn a_pedal_step_rises_at_the_longitudinal_jerk() {
         brake: 1.0,
         ..Controls::default()
     };
-    let mut e = envelope(braking);
+    let mut e = with_longitudinal_jerk(braking);
     let (out, clamped) = e.apply(Controls::default(), 10.0, DT);
     assert_eq!(acted(clamped), ["longitudinal jerk"]);
     assert!(out.brake > 0.99 && out.throttle == 0.0);
@@ -145,7 +155,7 @@ fn a_pedal_step_rises_at_the_longitudinal_jerk() {
 
 #[test]
 fn braking_is_never_held_back_and_a_start_from_rest_rises_from_zero() {
-    let mut e = envelope(throttle(1.0));
+    let mut e = with_longitudinal_jerk(throttle(1.0));
     let full = Controls {
         brake: 1.0,
         ..Controls::default()
@@ -160,7 +170,7 @@ fn braking_is_never_held_back_and_a_start_from_rest_rises_from_zero() {
 
 #[test]
 fn every_clamp_is_counted_by_reason() {
-    let mut e = envelope(Controls::default());
+    let mut e = with_longitudinal_jerk(Controls::default());
     e.apply(steering(1.0), 0.2, DT);
     e.apply(steering(1.0), 0.2, DT);
     e.apply(throttle(1.0), 0.2, DT);

@@ -256,7 +256,7 @@ fn commands_pass_the_envelope_and_the_degraded_speed_cap() {
         (out.controls.steering * params.max_steer - 0.01).abs() < 1e-12,
         "1 rad/s over 10 ms"
     );
-    assert!(out.clamped.by(Limit::SteerRate) && out.clamped.by(Limit::LongitudinalJerk));
+    assert!(out.clamped.by(Limit::SteerRate));
     assert_eq!(gate.envelope().counts().of(Limit::SteerRate), 1);
     let out = gate.apply(at(400), command_controls(), motion(9.0, 0.0), 0.01, false);
     assert_eq!(out.state, SafetyState::Degraded);
