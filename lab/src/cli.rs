@@ -406,43 +406,14 @@ fn diagnose(args: &DiagnoseArgs, network: RoadNetwork, cohort: &Cohort) -> anyho
 }
 
 fn tune_tracker(args: &TuneArgs, cohort: Cohort) -> anyhow::Result<()> {
-    let base = crate::Tracker::shipped();
-    let mut candidates = Vec::new();
-    for &gain in &args.gains {
-        for &yaw_damping in &args.yaw_damping {
-            for &steer_filter in &args.filters {
-                let stitch_and_hold = args
-                    .stitching
-                    .iter()
-                    .flat_map(|&s| args.plan_hold.iter().map(move |&h| (s, h)));
-                for (stitch, hold) in stitch_and_hold {
-                    let stanley = vehicle_control::stanley::StanleyConfig {
-                        gain,
-                        yaw_damping,
-                        steer_filter,
-                        ..base.stanley
-                    };
-                    vehicle_control::stanley::Stanley::new(stanley).with_context(|| {
-                        format!("k {gain}, k_yaw {yaw_damping}, filter {steer_filter}")
-                    })?;
-                    let name = format!(
-                        "k {gain}, k_yaw {yaw_damping} s, filter {steer_filter} s, {}, {hold}",
-                        if stitch { "stitched" } else { "re-anchored" }
-                    );
-                    let stitching = stitch.then(vehicle_control::agent::Stitching::default);
-                    let plan_limits = hold.limits();
-                    candidates.push((
-                        name,
-                        crate::Tracker {
-                            stanley,
-                            stitching,
-                            plan_limits,
-                        },
-                    ));
-                }
-            }
-        }
-    }
+    let candidates = tune::grid(
+        &crate::Tracker::shipped(),
+        &args.gains,
+        &args.yaw_damping,
+        &args.filters,
+        &args.stitching,
+        &args.plan_hold,
+    )?;
     let config = tune::SweepConfig {
         candidates,
         roads: args.roads,

@@ -15,7 +15,9 @@ use rand::rngs::StdRng;
 use road::RoadNetwork;
 use station_core::cohort::{Cohort, Participant};
 
+use vehicle_control::agent::Stitching;
 use vehicle_control::plan_check::PlanLimits;
+use vehicle_control::stanley::{Stanley, StanleyConfig};
 
 use crate::batch::par_map;
 use crate::dataset::sample_operator;
@@ -59,6 +61,51 @@ impl std::fmt::Display for PlanHold {
             Some(s) => write!(f, "validator held {s} s"),
         }
     }
+}
+
+/// Every combination of the gains k, the yaw-rate dampings, the steering
+/// filters, stitching off or on and the validator's holds, named, the rest
+/// `base`'s; an error names a combination the tracker refuses.
+pub fn grid(
+    base: &Tracker,
+    gains: &[f64],
+    yaw_damping: &[f64],
+    filters: &[f64],
+    stitching: &[bool],
+    holds: &[PlanHold],
+) -> Result<Vec<(String, Tracker)>, LabError> {
+    let mut out = Vec::new();
+    for (&gain, &k_yaw, &filter) in gains.iter().flat_map(|g| {
+        yaw_damping
+            .iter()
+            .flat_map(move |y| filters.iter().map(move |f| (g, y, f)))
+    }) {
+        let stanley = StanleyConfig {
+            gain,
+            yaw_damping: k_yaw,
+            steer_filter: filter,
+            ..base.stanley
+        };
+        Stanley::new(stanley).map_err(|e| {
+            LabError::Config(format!("k {gain}, k_yaw {k_yaw}, filter {filter}: {e}"))
+        })?;
+        for (&stitch, &hold) in stitching
+            .iter()
+            .flat_map(|s| holds.iter().map(move |h| (s, h)))
+        {
+            let name = format!(
+                "k {gain}, k_yaw {k_yaw} s, filter {filter} s, {}, {hold}",
+                if stitch { "stitched" } else { "re-anchored" }
+            );
+            let tracker = Tracker {
+                stanley,
+                stitching: stitch.then(Stitching::default),
+                plan_limits: hold.limits(),
+            };
+            out.push((name, tracker));
+        }
+    }
+    Ok(out)
 }
 
 /// What a sweep drives.

@@ -56,7 +56,7 @@ fn bev_256x256(bencher: Bencher) {
 #[divan::bench]
 fn collision_check_one_frame(bencher: Bencher) {
     let config = SimConfig::default();
-    let mut sim = Sim::new(RoadNetwork::obstacles_in_lane(), config.clone()).unwrap();
+    let mut sim = Sim::new(RoadNetwork::obstacles_in_lane(), config).unwrap();
     // 150 m along the lane: the parked car 26 m ahead, the barrier beside it.
     sim.run_for(
         20.0,
