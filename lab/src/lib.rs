@@ -457,11 +457,22 @@ impl LockStep {
         predictor: Option<Box<dyn Predictor + Send>>,
         bev: bool,
     ) -> Result<Self, LabError> {
+        Self::trained_on(config, &config.network, predictor, bev)
+    }
+
+    /// [`Self::trained`], the training drive on `training_road`.
+    fn trained_on(
+        config: &RunConfig,
+        training_road: &RoadNetwork,
+        predictor: Option<Box<dyn Predictor + Send>>,
+        bev: bool,
+    ) -> Result<Self, LabError> {
         let mut lap = Self::new(config, predictor, bev)?;
         if config.training_s > 0.0 {
             let training_config = RunConfig {
                 // Other noise and delays than the scored lap's.
                 seed: config.seed ^ 0x7ea1_0000,
+                network: training_road.clone(),
                 ..config.clone()
             };
             let (training_predictor, _) = predictor_of(config);

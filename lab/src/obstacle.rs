@@ -22,7 +22,7 @@ use station_core::cohort::Participant;
 use vehicle_control::collision::CollisionConfig;
 
 use crate::batch::LapDelay;
-use crate::{LabError, LockStep, PredictorSpec, RunConfig, TRAINING_S, predictor_of};
+use crate::{LabError, LockStep, PredictorSpec, RunConfig, predictor_of};
 
 /// How long one drive lasts, s.
 pub const DRIVE_S: f64 = 40.0;
@@ -90,34 +90,20 @@ impl Scenario {
             downlink: one_way,
             seed: self.seed,
             predictor: self.predictor.clone(),
-            training_s: 0.0,
             time_limit: DRIVE_S,
             ..RunConfig::paper(self.mode, Duration::ZERO, participant)
         })
     }
 }
 
-/// The drive, its operator trained for [`TRAINING_S`] in its condition
+/// The drive, its operator trained for [`crate::TRAINING_S`] in its condition
 /// on the same loop with nothing in the lanes (as every lap of the study
 /// is trained), so that it has learned the lags it perceives.
 fn trained(config: &RunConfig) -> Result<LockStep, LabError> {
-    let bev = config.predictor.needs_bev();
+    let mut clear = config.network.clone();
+    clear.roads[0].objects.clear();
     let (predictor, _) = predictor_of(config);
-    let mut lap = LockStep::new(config, predictor, bev)?;
-    let mut clear = RunConfig {
-        seed: config.seed ^ 0x7ea1_0000,
-        time_limit: TRAINING_S,
-        ..config.clone()
-    };
-    clear.network.roads[0].objects.clear();
-    let (predictor, _) = predictor_of(&clear);
-    let mut training = LockStep::new(&clear, predictor, bev)?;
-    training.claim(clear.mode)?;
-    while training.sim.time() < TRAINING_S {
-        training.step()?;
-    }
-    lap.operator.keep_training(&training.operator);
-    Ok(lap)
+    LockStep::trained_on(config, &clear, predictor, config.predictor.needs_bev())
 }
 
 /// Drives `scenario`.

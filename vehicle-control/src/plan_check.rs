@@ -8,7 +8,13 @@
 //! for long; an operator who has really changed their mind keeps asking for
 //! the new path, so here a refusal lasts at most [`PlanLimits::hold_s`],
 //! after which the newest plan is followed (the command envelope still
-//! limits how hard the car turns to it).
+//! limits how hard the car turns to it). The hold, 0.25 s, was chosen by
+//! `ptgc-lab tune-tracker --plan-hold off,0.25,0.5,1` on 4 generated loops
+//! at 600 and 1000 ms with operators drawn from the cohort's ranges (never
+//! the test road, never the cohort): eq. 20's improvement over DC +0.9 %
+//! with 8 of 8 laps valid, against −10.1 % (7 of 8) without the validator,
+//! −25.4 % (6 of 8) held 0.5 s and −65.9 % (3 of 8) held 1 s: a plan held
+//! too long drives the car along what the operator no longer asks for.
 //!
 //! The comparison is at the preview point w_td (where the tracker steers
 //! for now), between the plan followed and the new one, both in the world.
@@ -42,7 +48,7 @@ impl Default for PlanLimits {
         Self {
             preview_jump_m: 0.5,
             heading_jump_rad: 0.25,
-            hold_s: 0.5,
+            hold_s: 0.25,
         }
     }
 }
