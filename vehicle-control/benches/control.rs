@@ -14,9 +14,9 @@
 use std::time::Duration;
 
 use divan::{Bencher, black_box};
-use protocol::{Command, Echo, Id, StationStamp, VehicleStamp};
+use protocol::{Command, Echo, Id, StationStamp, Trajectory, VehicleStamp};
 use vehicle_control::PlanarState;
-use vehicle_control::aligner::{Aligner, AlignerConfig};
+use vehicle_control::aligner::{AlignedCommand, Aligner, AlignerConfig};
 use vehicle_control::envelope::{Envelope, EnvelopeConfig};
 use vehicle_control::history::StateSample;
 use vehicle_control::plan_check::{self, PlanLimits};
@@ -97,8 +97,8 @@ fn ctra_predict_2_s_at_10_hz(bencher: Bencher) {
     bencher.bench_local(|| ctra.predict(black_box(&input), None, &horizon).unwrap());
 }
 
-#[divan::bench]
-fn stanley_step(bencher: Bencher) {
+/// The history, the first command aligned on it, and CTRA's plan for it.
+fn planned() -> (Aligner, AlignedCommand, Trajectory) {
     let mut aligner = history();
     let aligned = aligner
         .on_command(&command(1), VehicleStamp::from_nanos(10_000 * MS))
@@ -108,6 +108,12 @@ fn stanley_step(bencher: Bencher) {
         .predict(&input, None, &Horizon::default())
         .unwrap()
         .remove(0);
+    (aligner, aligned, trajectory)
+}
+
+#[divan::bench]
+fn stanley_step(bencher: Bencher) {
+    let (aligner, aligned, trajectory) = planned();
     let now = aligner
         .newest_state()
         .unwrap()
@@ -147,15 +153,7 @@ fn envelope_one_command(bencher: Bencher) {
 
 #[divan::bench]
 fn plan_validator_one_plan(bencher: Bencher) {
-    let mut aligner = history();
-    let aligned = aligner
-        .on_command(&command(1), VehicleStamp::from_nanos(10_000 * MS))
-        .unwrap();
-    let input = aligner.predictor_input(&aligned);
-    let trajectory = Ctra::default()
-        .predict(&input, None, &Horizon::default())
-        .unwrap()
-        .remove(0);
+    let (_, aligned, trajectory) = planned();
     let limits = PlanLimits::default();
     let preview = aligned.anchor.world;
     bencher.bench_local(|| {
