@@ -124,6 +124,19 @@ pub struct PathPose {
     pub pose: PlanarState,
 }
 
+/// The pose at (`x`, `y`) headed `yaw`, `s` along the path.
+fn path_pose(x: f64, y: f64, yaw: f64, s: f64) -> PathPose {
+    PathPose {
+        s,
+        pose: PlanarState {
+            x,
+            y,
+            yaw,
+            speed: 0.0,
+        },
+    }
+}
+
 /// The arc of constant `curvature` (1/m, positive left) from the car's
 /// pose, `length` long, a pose every `step`.
 pub fn arc(curvature: f64, length: f64, step: f64) -> Vec<PathPose> {
@@ -137,15 +150,7 @@ pub fn arc(curvature: f64, length: f64, step: f64) -> Vec<PathPose> {
             } else {
                 (yaw.sin() / curvature, (1.0 - yaw.cos()) / curvature)
             };
-            PathPose {
-                s,
-                pose: PlanarState {
-                    x,
-                    y,
-                    yaw,
-                    speed: 0.0,
-                },
-            }
+            path_pose(x, y, yaw, s)
         })
         .collect()
 }
@@ -154,30 +159,11 @@ pub fn arc(curvature: f64, length: f64, step: f64) -> Vec<PathPose> {
 /// on), a pose every `step` of arc length, headed along each stretch, and
 /// straight on past the last point until it is `length` long.
 pub fn along(points: &[Point2<f64>], length: f64, step: f64) -> Vec<PathPose> {
-    let mut out = vec![PathPose {
-        s: 0.0,
-        pose: PlanarState {
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-            speed: 0.0,
-        },
-    }];
+    let mut out = vec![path_pose(0.0, 0.0, 0.0, 0.0)];
     let mut from = Point2::origin();
     let mut yaw = 0.0;
     let mut s = 0.0;
     let mut next = step;
-    let place = |at: Point2<f64>, yaw: f64, s: f64, out: &mut Vec<PathPose>| {
-        out.push(PathPose {
-            s,
-            pose: PlanarState {
-                x: at.x,
-                y: at.y,
-                yaw,
-                speed: 0.0,
-            },
-        });
-    };
     for to in points {
         let d = to - from;
         let len = d.norm();
@@ -186,7 +172,8 @@ pub fn along(points: &[Point2<f64>], length: f64, step: f64) -> Vec<PathPose> {
         }
         yaw = d.y.atan2(d.x);
         while next <= s + len && next <= length {
-            place(from + d * ((next - s) / len), yaw, next, &mut out);
+            let at = from + d * ((next - s) / len);
+            out.push(path_pose(at.x, at.y, yaw, next));
             next += step;
         }
         s += len;
@@ -197,7 +184,8 @@ pub fn along(points: &[Point2<f64>], length: f64, step: f64) -> Vec<PathPose> {
     }
     let heading = nalgebra::Vector2::new(yaw.cos(), yaw.sin());
     while next <= length {
-        place(from + heading * (next - s), yaw, next, &mut out);
+        let at = from + heading * (next - s);
+        out.push(path_pose(at.x, at.y, yaw, next));
         next += step;
     }
     out
@@ -234,8 +222,7 @@ pub fn obstacles(
     near.iter()
         .filter(|p| p.x * p.x + p.y * p.y <= reach2)
         .filter(|p| {
-            let above =
-                f64::from(p.z) - ground.dot(&Vector3::new(1.0, f64::from(p.x), f64::from(p.y)));
+            let above = height_above(&ground, &Vector3::new(p.x, p.y, p.z).cast());
             above >= low && above <= high
         })
         .map(|p| Point2::new(f64::from(p.x), f64::from(p.y)))
@@ -261,15 +248,13 @@ fn ground_plane(points: &[Point3<f32>]) -> Vector3<f64> {
         .values()
         .map(|p| Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)))
         .collect();
-    let height =
-        |plane: &Vector3<f64>, c: &Vector3<f64>| c.z - plane.dot(&Vector3::new(1.0, c.x, c.y));
     let mut plane: Option<Vector3<f64>> = None;
     // The road's lowest points first, then without what stands above.
     for _ in 0..3 {
         let (mut ata, mut atz, mut n) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros(), 0);
         let ground = cells
             .iter()
-            .filter(|c| plane.is_none_or(|p| height(&p, c) <= GROUND_RESIDUAL_M));
+            .filter(|c| plane.is_none_or(|p| height_above(&p, c) <= GROUND_RESIDUAL_M));
         for c in ground {
             let a = Vector3::new(1.0, c.x, c.y);
             ata += a * a.transpose();
@@ -284,6 +269,12 @@ fn ground_plane(points: &[Point3<f32>]) -> Vector3<f64> {
     plane.unwrap_or_else(Vector3::zeros)
 }
 
+/// How far `point` (x, y, z in the vehicle frame) stands above the plane
+/// z = g₀ + g₁·x + g₂·y, m.
+fn height_above(plane: &Vector3<f64>, point: &Vector3<f64>) -> f64 {
+    point.z - plane.dot(&Vector3::new(1.0, point.x, point.y))
+}
+
 /// How far the bumper can go along `path` before `footprint` first covers
 /// one of `obstacles`, m; `None` where it covers none.
 pub fn first_hit(
@@ -296,13 +287,18 @@ pub fn first_hit(
         .max(-footprint.rear_m)
         .hypot(footprint.half_width_m);
     path.iter().find_map(|at| {
-        let (sin, cos) = at.pose.yaw.sin_cos();
         obstacles
             .iter()
             .filter(|p| (p.x - at.pose.x).hypot(p.y - at.pose.y) <= reach)
             .filter_map(|p| {
-                let (dx, dy) = (p.x - at.pose.x, p.y - at.pose.y);
-                footprint.covers(&Point2::new(cos * dx + sin * dy, -sin * dx + cos * dy))
+                let local = PlanarState {
+                    x: p.x,
+                    y: p.y,
+                    yaw: 0.0,
+                    speed: 0.0,
+                }
+                .in_frame_of(&at.pose);
+                footprint.covers(&Point2::new(local.x, local.y))
             })
             .map(|behind| (at.s - behind).max(0.0))
             .min_by(f64::total_cmp)

@@ -31,7 +31,7 @@ use std::time::Duration;
 use protocol::{
     Announce, Command, ControlAction, ControlMode, ControlReply, ControlRequest, FieldError,
     Guidance, Id, LeaseToken, Pose2, ReplyStatus, Safeguards, SafetyState, Trajectory,
-    VehicleStamp, VehicleState,
+    TrajectoryPoint, VehicleStamp, VehicleState,
 };
 use rand::rngs::StdRng;
 use rand::{Rng as _, SeedableRng as _};
@@ -402,6 +402,11 @@ impl AgentCore {
         self.aligner.state_at(stamp)
     }
 
+    /// The speed of the newest state recorded (0 before the first), m/s.
+    fn newest_speed(&self) -> f64 {
+        self.aligner.newest_state().map_or(0.0, |s| s.world.speed)
+    }
+
     /// Records the car's state at `now` (every control step).
     pub fn record_state(&mut self, now: VehicleStamp, car: &CarState) -> Result<(), HistoryError> {
         self.aligner.record_state(StateSample {
@@ -438,7 +443,7 @@ impl AgentCore {
                 self.gate.note_holder_refusal(now, &rejection.to_string());
             })?;
         self.gate.on_command(command, now);
-        let speed = self.aligner.newest_state().map_or(0.0, |s| s.world.speed);
+        let speed = self.newest_speed();
         self.aeb.on_holder_command(now, speed);
         let plan = PlanRequest {
             input: self.aligner.predictor_input(&aligned),
@@ -496,17 +501,14 @@ impl AgentCore {
         let Some(limits) = self.config.plan_limits else {
             return Ok(());
         };
-        let speed = self.aligner.newest_state().map_or(0.0, |s| s.world.speed);
+        let speed = self.newest_speed();
         let age = self.plan_age(plan, now);
-        let points = &plan.trajectories[plan.chosen].points;
-        let start = points.first().map_or(0.0, |p| p.t) + age.as_secs_f64();
-        let rest = &points[points.partition_point(|p| p.t < start)..];
         let verdict = match preview_of(plan, age) {
             Some(new) => plan_check::check(
                 &limits,
                 &new,
                 self.preview(now).as_ref(),
-                rest,
+                ahead_of_preview(plan, age),
                 speed,
                 self.gate.envelope().config().lateral_accel_at(speed),
             ),
@@ -577,7 +579,7 @@ impl AgentCore {
     /// carry out ([`AgentCore::take_reset`]).
     pub fn on_request(&mut self, request: &ControlRequest, now: VehicleStamp) -> ControlReply {
         let fresh = self.fresh_token();
-        let speed = self.aligner.newest_state().map_or(0.0, |s| s.world.speed);
+        let speed = self.newest_speed();
         let (reply, change) = self.gate.on_request(request, now, fresh, speed);
         if request.action == ControlAction::ResetToStart && reply.status == ReplyStatus::Accepted {
             // Commands that echo a state from before the reset are refused
@@ -681,22 +683,12 @@ impl AgentCore {
             .filter(|_| self.gate.mode() == ControlMode::Ptgc);
         if let Some(plan) = plan {
             let car_in_anchor = car.world.in_frame_of(&plan.anchor.world);
-            let points = &plan.trajectories[plan.chosen].points;
-            let start =
-                points.first().map_or(0.0, |p| p.t) + self.plan_age(plan, now).as_secs_f64();
             // What lies ahead of the rear axle: a plan made while the car
             // stood still, for one, is all behind it once it moves.
-            let ahead: Vec<Point2<f64>> = points
+            let ahead: Vec<Point2<f64>> = ahead_of_preview(plan, self.plan_age(plan, now))
                 .iter()
-                .filter(|p| p.t >= start)
                 .map(|p| {
-                    let at = PlanarState {
-                        x: p.x,
-                        y: p.y,
-                        yaw: p.yaw,
-                        speed: p.speed,
-                    }
-                    .in_frame_of(&car_in_anchor);
+                    let at = planar(p).in_frame_of(&car_in_anchor);
                     Point2::new(at.x, at.y)
                 })
                 .skip_while(|p| p.x <= 0.0)
@@ -839,13 +831,25 @@ impl AgentCore {
 /// `plan`'s preview point `age` after its anchor, in the world frame.
 fn preview_of(plan: &Plan, age: Duration) -> Option<PlanarState> {
     let (point, _) = sample(&plan.trajectories[plan.chosen].points, age).ok()?;
-    let in_anchor = PlanarState {
+    Some(planar(&point).from_frame_of(&plan.anchor.world))
+}
+
+/// The points of `plan`'s followed trajectory from its preview point `age`
+/// after its anchor on (anchor frame).
+fn ahead_of_preview(plan: &Plan, age: Duration) -> &[TrajectoryPoint] {
+    let points = &plan.trajectories[plan.chosen].points;
+    let start = points.first().map_or(0.0, |p| p.t) + age.as_secs_f64();
+    &points[points.partition_point(|p| p.t < start)..]
+}
+
+/// A trajectory's point as a planar state, in the trajectory's frame.
+fn planar(point: &TrajectoryPoint) -> PlanarState {
+    PlanarState {
         x: point.x,
         y: point.y,
         yaw: point.yaw,
         speed: point.speed,
-    };
-    Some(in_anchor.from_frame_of(&plan.anchor.world))
+    }
 }
 
 /// Stopped: no steering, full brake.

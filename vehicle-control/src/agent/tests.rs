@@ -356,7 +356,7 @@ fn turned(yaw: f64) -> Vec<Trajectory> {
     let points = (0..=20)
         .map(|i| {
             let t = f64::from(i) * 0.1;
-            protocol::TrajectoryPoint {
+            TrajectoryPoint {
                 t,
                 x: 5.0 * t * yaw.cos(),
                 y: 5.0 * t * yaw.sin(),
