@@ -12,6 +12,7 @@ use protocol::{
     Command, ControlAction, ControlReply, ControlRequest, Message, ReplyStatus, VehicleStamp,
     VideoReport,
 };
+use vehicle_control::agent::PlanError;
 use vehicle_sim::VehicleSnapshot;
 use zenoh::Wait as _;
 use zenoh::query::Query;
@@ -97,12 +98,14 @@ impl Node {
 
     /// Gives the core the plans the planning thread made, at `now`, and
     /// records when; a failed one is counted (the command drove the car all
-    /// the same).
+    /// the same). One the plan validator refused is no failure: the core
+    /// counts it among its safeguards, which the state carries.
     pub(super) fn take_plans(&mut self, now: VehicleStamp) {
         for (request, predicted) in self.planner.plans() {
             self.recording.plan_taken(request.anchor(), now);
-            if let Err(e) = self.core.take_plan(request, predicted, now) {
-                self.refuse("no plan", &e);
+            match self.core.take_plan(request, predicted, now) {
+                Ok(()) | Err(PlanError::Refused(_)) => {}
+                Err(e) => self.refuse("no plan", &e),
             }
         }
     }
