@@ -21,7 +21,6 @@
 //! (`point_in_vehicle`; the frame's origin on the ground below the rear
 //! axle, so z is the height above the ground under the car).
 
-use std::collections::HashMap;
 use std::time::Duration;
 
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
@@ -233,19 +232,29 @@ pub fn obstacles(
 /// point of each cell within [`GROUND_FIT_M`]; the vehicle frame's plane
 /// (z = 0) where too few cells saw the ground.
 fn ground_plane(points: &[Point3<f32>]) -> Vector3<f64> {
-    let mut lowest: HashMap<(i32, i32), Point3<f32>> = HashMap::new();
+    // A grid of cells around the car, row by row (the same order, and so
+    // the same sums, at every run).
+    let half = (GROUND_FIT_M / GROUND_CELL_M).ceil() as i32;
+    let side = 2 * half as usize + 1;
+    let mut lowest: Vec<Option<Point3<f32>>> = vec![None; side * side];
     for p in points.iter().filter(|p| p.x.hypot(p.y) <= GROUND_FIT_M) {
-        let cell = (
-            (p.x / GROUND_CELL_M).floor() as i32,
-            (p.y / GROUND_CELL_M).floor() as i32,
+        let (col, row) = (
+            (p.x / GROUND_CELL_M).floor() as i32 + half,
+            (p.y / GROUND_CELL_M).floor() as i32 + half,
         );
-        let low = lowest.entry(cell).or_insert(*p);
-        if p.z < low.z {
-            *low = *p;
+        let Some(low) = usize::try_from(row * side as i32 + col)
+            .ok()
+            .and_then(|i| lowest.get_mut(i))
+        else {
+            continue;
+        };
+        if low.is_none_or(|low| p.z < low.z) {
+            *low = Some(*p);
         }
     }
     let cells: Vec<Vector3<f64>> = lowest
-        .values()
+        .iter()
+        .flatten()
         .map(|p| Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)))
         .collect();
     let mut plane: Option<Vector3<f64>> = None;
