@@ -154,22 +154,35 @@ pub fn arc(curvature: f64, length: f64, step: f64) -> Vec<PathPose> {
         .collect()
 }
 
-/// The path through `points` (in the vehicle frame, from the car's pose
-/// on), a pose every `step` of arc length, headed along each stretch, and
-/// straight on past the last point until it is `length` long.
+/// The path through `points` (in the vehicle frame) from the first on, a
+/// pose every `step` of arc length, headed along each stretch, at most
+/// `length` long: the plan's own poses. It starts at the first point, not
+/// at the car: a plan the car follows a metre to its side would otherwise
+/// be swept across sideways from the car into the roadside; and it ends
+/// where the points end: nothing says where a plan goes past its horizon,
+/// and straight on from its end leaves the road in every bend (both
+/// measured in `ptgc-lab safeguards`, as the emergency brakes of PTGC at
+/// 1000 ms). The arc of the steering applied, from the car, is checked
+/// beside it.
 pub fn along(points: &[Point2<f64>], length: f64, step: f64) -> Vec<PathPose> {
-    let mut out = vec![path_pose(0.0, 0.0, 0.0, 0.0)];
-    let mut from = Point2::origin();
-    let mut yaw = 0.0;
+    let Some((&first, rest)) = points.split_first() else {
+        return Vec::new();
+    };
+    let heading = rest
+        .iter()
+        .find(|p| (*p - first).norm() >= 1e-6)
+        .map_or(0.0, |p| (p.y - first.y).atan2(p.x - first.x));
+    let mut out = vec![path_pose(first.x, first.y, heading, 0.0)];
+    let mut from = first;
     let mut s = 0.0;
     let mut next = step;
-    for to in points {
+    for to in rest {
         let d = to - from;
         let len = d.norm();
         if len < 1e-6 {
             continue;
         }
-        yaw = d.y.atan2(d.x);
+        let yaw = d.y.atan2(d.x);
         while next <= s + len && next <= length {
             let at = from + d * ((next - s) / len);
             out.push(path_pose(at.x, at.y, yaw, next));
@@ -178,14 +191,8 @@ pub fn along(points: &[Point2<f64>], length: f64, step: f64) -> Vec<PathPose> {
         s += len;
         from = *to;
         if s >= length {
-            return out;
+            break;
         }
-    }
-    let heading = nalgebra::Vector2::new(yaw.cos(), yaw.sin());
-    while next <= length {
-        let at = from + heading * (next - s);
-        out.push(path_pose(at.x, at.y, yaw, next));
-        next += step;
     }
     out
 }

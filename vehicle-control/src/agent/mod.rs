@@ -496,11 +496,16 @@ impl AgentCore {
     }
 
     /// Whether `plan` may replace the followed one at `now`
-    /// ([`plan_check`]): refused for at most the limits' hold in a row.
+    /// ([`plan_check`]): refused for at most the limits' hold in a row. In
+    /// DC every plan is taken: the car follows none (the station shows it).
     fn validated(&mut self, plan: &Plan, now: VehicleStamp) -> Result<(), PlanRejection> {
         let Some(limits) = self.config.plan_limits else {
             return Ok(());
         };
+        if self.gate.mode() != ControlMode::Ptgc {
+            self.refusing_since = None;
+            return Ok(());
+        }
         let speed = self.newest_speed();
         let age = self.plan_age(plan, now);
         let verdict = match preview_of(plan, age) {
@@ -624,6 +629,15 @@ impl AgentCore {
         let (wanted, tracking) = match (&self.latest, mode) {
             (None, _) => (STOP, None),
             (Some(latest), ControlMode::Dc) => (controls(&latest.input), None),
+            (Some(latest), ControlMode::Ptgc)
+                if car.world.speed.abs() < HAND_BACK_BELOW_MPS
+                    && self.plan_ahead(now, car).is_some_and(|a| a.is_empty()) =>
+            {
+                // Nothing of the plan lies ahead of a car at walking pace
+                // (held by the emergency brake short of an object, say):
+                // the operator's own steering, or it could never turn away.
+                (controls(&latest.input), None)
+            }
             (Some(latest), ControlMode::Ptgc) => {
                 let pedals = latest.input;
                 let tracking = self.track(now, car, &pedals, dt);
@@ -664,9 +678,10 @@ impl AgentCore {
         self.aeb.check(now, car.world.speed, &paths, points)
     }
 
-    /// The paths the car is about to drive, in its vehicle frame, each as
-    /// long as its stopping distance: the arc of the steering applied and,
-    /// in PTGC, the followed plan from its preview point on (as Autoware's
+    /// The paths the car is about to drive, in its vehicle frame, each at
+    /// most as long as its stopping distance: the arc of the steering
+    /// applied and, in PTGC, the followed plan from its preview point on,
+    /// as far as it goes (as Autoware's
     /// AEB checks both the path of the car's own motion and the
     /// controller's predicted one: a plan can lag the car, and the car its
     /// plan).
@@ -677,25 +692,31 @@ impl AgentCore {
         let steer = envelope.previous().steering * envelope.config().max_steer;
         let curvature = steer.tan() / envelope.config().wheelbase;
         let mut paths = vec![collision::arc(curvature, length, step)];
-        let plan = self
-            .plan
-            .as_ref()
-            .filter(|_| self.gate.mode() == ControlMode::Ptgc);
-        if let Some(plan) = plan {
-            let car_in_anchor = car.world.in_frame_of(&plan.anchor.world);
-            // What lies ahead of the rear axle: a plan made while the car
-            // stood still, for one, is all behind it once it moves.
-            let ahead: Vec<Point2<f64>> = ahead_of_preview(plan, self.plan_age(plan, now))
+        if self.gate.mode() == ControlMode::Ptgc
+            && let Some(ahead) = self.plan_ahead(now, car)
+        {
+            paths.push(collision::along(&ahead, length, step));
+        }
+        paths
+    }
+
+    /// The followed plan from its preview point on, in the car's vehicle
+    /// frame, from its first point ahead of the rear axle (a plan made
+    /// while the car stood still, for one, is all behind it once it
+    /// moves); `None` with no plan.
+    fn plan_ahead(&self, now: VehicleStamp, car: &CarState) -> Option<Vec<Point2<f64>>> {
+        let plan = self.plan.as_ref()?;
+        let car_in_anchor = car.world.in_frame_of(&plan.anchor.world);
+        Some(
+            ahead_of_preview(plan, self.plan_age(plan, now))
                 .iter()
                 .map(|p| {
                     let at = planar(p).in_frame_of(&car_in_anchor);
                     Point2::new(at.x, at.y)
                 })
                 .skip_while(|p| p.x <= 0.0)
-                .collect();
-            paths.push(collision::along(&ahead, length, step));
-        }
-        paths
+                .collect(),
+        )
     }
 
     /// PTGC: the plan from its preview point at t_d = now − anchor; past
@@ -853,6 +874,12 @@ fn planar(point: &TrajectoryPoint) -> PlanarState {
 }
 
 /// Stopped: no steering, full brake.
+/// Below this speed, with nothing of the followed plan ahead of the car,
+/// PTGC steers by the operator's newest command, m/s: the speed below
+/// which a learned predictor hands over to CTRA, and CTRA's plan of a car
+/// at rest goes nowhere.
+const HAND_BACK_BELOW_MPS: f64 = 2.0;
+
 const STOP: Controls = Controls {
     steering: 0.0,
     throttle: 0.0,

@@ -414,6 +414,18 @@ fn a_plan_that_jumps_from_the_followed_one_is_refused_until_asked_for_long_enoug
         .unwrap();
     assert!(core.preview(at(1030)).unwrap().yaw > 0.6);
     assert_eq!(core.plans_refused().total(), 1);
+    // In DC the car follows no plan: the same jump is taken, not counted.
+    let reply = core.on_request(
+        &request(s, ControlAction::SetMode(ControlMode::Dc)),
+        at(1040),
+    );
+    assert_eq!(reply.status, ReplyStatus::Accepted);
+    let fourth = core
+        .on_command(&command(s, 4, 750, 0.0, false), at(1050))
+        .unwrap();
+    core.take_plan(fourth.plan, Ok(turned(0.0)), at(1050))
+        .unwrap();
+    assert_eq!(core.plans_refused().total(), 1);
 }
 
 #[test]
@@ -452,4 +464,26 @@ fn an_object_on_the_path_presses_the_emergency_brake_and_the_station_is_told() {
         state.safeguards.braking
     );
     state.validate().unwrap();
+}
+
+#[test]
+fn a_car_at_walking_pace_past_its_plan_steers_by_the_operator_in_ptgc() {
+    let (mut core, s) = core_with("s");
+    let first = core
+        .on_command(&command(s, 1, 600, -0.4, false), at(1000))
+        .unwrap();
+    plan_with_ctra(&mut core, first.plan).unwrap();
+    // At speed on the plan: the tracker steers.
+    let tracked = core.control(at(1000), &car(5.0), 0.01);
+    assert!(tracked.tracking.is_some());
+    // Stopped 40 m further on, all of the plan behind it: the operator's
+    // steering (-0.4), reached at the envelope's rate.
+    let mut stopped = car(45.0);
+    stopped.world.speed = 0.5;
+    let mut step = core.control(at(1010), &stopped, 0.01);
+    for k in 2..=100 {
+        step = core.control(at(1000 + 10 * k), &stopped, 0.01);
+    }
+    assert!(step.tracking.is_none());
+    assert!((step.controls.steering + 0.4).abs() < 1e-9, "{step:?}");
 }

@@ -55,20 +55,38 @@ fn the_stopping_distance_is_rss_style() {
 }
 
 #[test]
-fn paths_are_arcs_or_the_plan_straight_on() {
+fn paths_are_arcs_or_the_plan_as_far_as_it_goes() {
     let quarter = arc(0.1, std::f64::consts::FRAC_PI_2 * 10.0, 0.25);
     let end = quarter.last().unwrap().pose;
     assert!((end.x - 10.0).abs() < 1e-9 && (end.y - 10.0).abs() < 1e-9);
     assert!((end.yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
     let straight = arc(0.0, 5.0, 0.25);
     assert_eq!(straight.len(), 21);
-    let plan = along(&[Point2::new(4.0, 0.0), Point2::new(4.0, 4.0)], 12.0, 0.5);
+    let corner = [
+        Point2::new(0.0, 0.0),
+        Point2::new(4.0, 0.0),
+        Point2::new(4.0, 4.0),
+    ];
+    let plan = along(&corner, 12.0, 0.5);
     let end = plan.last().unwrap();
-    assert!((end.s - 12.0).abs() < 1e-9);
+    assert!((end.s - 8.0).abs() < 1e-9, "ends with the plan: {end:?}");
     assert!(
-        (end.pose.x - 4.0).abs() < 1e-9 && (end.pose.y - 8.0).abs() < 1e-9,
+        (end.pose.x - 4.0).abs() < 1e-9 && (end.pose.y - 4.0).abs() < 1e-9,
         "{end:?}"
     );
+    let short = along(&corner, 6.0, 0.5);
+    assert!(
+        (short.last().unwrap().s - 6.0).abs() < 1e-9,
+        "or at the length"
+    );
+    // A plan a metre to the car's left starts there, headed along itself.
+    let beside = along(&[Point2::new(1.0, 1.0), Point2::new(5.0, 1.0)], 12.0, 0.5);
+    let start = beside[0].pose;
+    assert!(
+        (start.x - 1.0).abs() < 1e-9 && (start.y - 1.0).abs() < 1e-9 && start.yaw.abs() < 1e-9,
+        "{start:?}"
+    );
+    assert!(along(&[], 12.0, 0.5).is_empty());
     assert!(
         plan.windows(2)
             .all(|w| (w[1].s - w[0].s - 0.5).abs() < 1e-9)
