@@ -102,6 +102,10 @@ enum Cmd {
     /// (`road/roads/obstacles-in-lane.toml`) at each speed, framework and
     /// delay: where the vehicle's collision check stopped the car.
     Obstacle(crate::obstacle::ObstacleArgs),
+    /// What each of the vehicle's safeguards does in the study's laps at
+    /// one delay level: none, each alone and all, and how the operator and
+    /// the tracker disagree.
+    Safeguards(crate::safeguards::SafeguardsArgs),
 }
 
 /// `ptgc-lab tune-tracker`'s flags: the grid is every combination.
@@ -189,7 +193,8 @@ struct StudyArgs {
     /// The arms: `ctra` (the paper's design with PTGC(CTRA)), `mc` (the
     /// same with the shipped learned MC), `radio` (DC and PTGC(CTRA) on the
     /// 180–550 ms radio delay), `trace=FILE` (on a one-way delay trace, CSV
-    /// `t_ms,delay_ms`).
+    /// `t_ms,delay_ms`); with `mc`, the radio and trace arms drive
+    /// PTGC(MC) too.
     #[arg(long, value_delimiter = ',', default_value = "ctra,radio")]
     arms: Vec<Arm>,
     /// Where runs.csv, report.md and the figures go.
@@ -354,6 +359,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::RecordCommands(args) => record_commands(&args, network, &cohort),
         Cmd::TuneTracker(args) => tune_tracker(&args, cohort),
         Cmd::Obstacle(args) => crate::obstacle::obstacle(&args, &cohort),
+        Cmd::Safeguards(args) => crate::safeguards::safeguards(&args, network, cohort),
         Cmd::Replay(args) => crate::replay_cli::replay(&args),
         Cmd::Recover(args) => crate::replay_cli::recover(&args),
     }
@@ -956,6 +962,7 @@ fn table(args: TableArgs, network: RoadNetwork, cohort: Cohort) -> anyhow::Resul
         network,
         threads,
         predictor: args.predictor.spec()?,
+        modes: vec![ControlMode::Dc, ControlMode::Ptgc],
     };
     let started = std::time::Instant::now();
     let runs = run_table(&config)?;

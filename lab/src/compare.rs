@@ -173,6 +173,8 @@ mod tests {
             d2c_m2: 300.0,
             se_deg: 2.5,
             valid,
+            collisions: None,
+            emergency_brakes: None,
         }
     }
 

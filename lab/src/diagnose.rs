@@ -17,6 +17,7 @@ use std::path::Path;
 use anyhow::{Context as _, bail};
 use biquad::{Biquad as _, Coefficients, DirectForm2Transposed, Q_BUTTERWORTH_F64, ToHertz as _};
 use protocol::{Command, Message as _};
+use vehicle_control::envelope::Clamped;
 
 use crate::{LabError, LockStep, RunConfig, RunResult};
 
@@ -43,6 +44,29 @@ pub struct SteeringLog {
     pub crosstrack_terms: Vec<f64>,
     /// Physics steps with the road wheels at the steering limit.
     pub at_limit: u64,
+    /// At every state published (20 Hz): the operator's newest steering
+    /// against what the car was asked.
+    pub steering: Vec<SteerPair>,
+    /// When the car collided, simulated s.
+    pub collisions: Vec<f64>,
+}
+
+/// One state's steering: the operator's newest against the tracker's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SteerPair {
+    /// Simulated time, s.
+    pub t: f64,
+    /// The car's speed, m/s.
+    pub speed: f64,
+    /// The operator's newest steering the vehicle holds, road-wheel rad.
+    pub operator: f64,
+    /// The tracker's road-wheel angle in PTGC with a plan (`tracked`),
+    /// otherwise the command's, rad (before the envelope).
+    pub tracker: f64,
+    /// Whether the tracker steered.
+    pub tracked: bool,
+    /// Which of the envelope's limits acted on the command.
+    pub clamped: Clamped,
 }
 
 /// A band-split steering effort: the mean absolute angle, its part below

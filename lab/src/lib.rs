@@ -23,6 +23,7 @@ pub mod predict_cli;
 pub mod replay;
 pub mod replay_cli;
 pub mod report;
+pub mod safeguards;
 pub mod stats;
 pub mod study;
 pub mod table;
@@ -32,7 +33,7 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use diagnose::{Arrival, SteeringLog};
+use diagnose::{Arrival, SteerPair, SteeringLog};
 use nalgebra::Point2;
 use netem_core::delay::{DelayProcess, DelaySpec};
 use predictor::{Fallback, FallbackNotices, Learned};
@@ -49,11 +50,12 @@ use vehicle_control::PlanarState;
 use vehicle_control::agent::{Accepted, AgentConfig, AgentCore, Boot, Stitching};
 use vehicle_control::aligner::HistoryError;
 use vehicle_control::bev::{Bev, BevConfig};
+use vehicle_control::envelope::EnvelopeConfig;
 use vehicle_control::history::PredictorInput;
 use vehicle_control::plan_check::PlanLimits;
 use vehicle_control::predictor::{Ctra, Horizon, PredictError, Predictor};
 use vehicle_control::stanley::{StanleyConfig, StanleyError};
-use vehicle_control::vehicle::CarState;
+use vehicle_control::vehicle::{CarState, VehicleParams};
 use vehicle_control::vehicle_clock;
 use vehicle_sim::bev::BevRasterizer;
 use vehicle_sim::lidar::{Lidar, LidarConfig};
@@ -92,6 +94,30 @@ pub struct RunConfig {
     /// ([`station_core::operator::SimulatedOperator::keep_training`]); the car
     /// then starts the lap afresh. 0: no training.
     pub training_s: f64,
+    /// The command envelope and the emergency brake, on or off (the plan
+    /// validator is the tracker's).
+    pub safeguards: Safeguards,
+}
+
+/// Which of the vehicle's safeguards a run has beside the plan validator:
+/// both, as the vehicle ships. Off, a run is driven as before the safety
+/// envelope, to measure what each does (`ptgc-lab safeguards`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Safeguards {
+    /// The command envelope's limits ([`vehicle_control::envelope`]); off:
+    /// only the car's own steering actuator limits the command.
+    pub envelope: bool,
+    /// The LiDAR collision check and emergency brake
+    /// ([`vehicle_control::collision`]); off: the scans go only to the BEV.
+    pub emergency_brake: bool,
+}
+
+impl Safeguards {
+    /// Both, as the vehicle ships.
+    pub const SHIPPED: Self = Self {
+        envelope: true,
+        emergency_brake: true,
+    };
 }
 
 /// The default training drive before every lap, s: with the operator's
@@ -184,6 +210,7 @@ impl RunConfig {
             predictor: PredictorSpec::Ctra,
             tracker: Tracker::shipped(),
             training_s: TRAINING_S,
+            safeguards: Safeguards::SHIPPED,
         }
     }
 }
@@ -298,6 +325,25 @@ impl<T> DelayLine<T> {
     }
 }
 
+/// The vehicle's configuration for `params`' car, without the envelope's
+/// limits where `safeguards` say so.
+fn agent_config(vehicle_id: Id, params: &VehicleParams, safeguards: Safeguards) -> AgentConfig {
+    let mut config = AgentConfig::for_vehicle(vehicle_id, params);
+    if !safeguards.envelope {
+        // Limits no command reaches (finite, so a limit times dt stays a number).
+        let unreachable = 1e9;
+        config.gate.envelope = EnvelopeConfig {
+            steer_rate: [unreachable; 4],
+            lateral_jerk: None,
+            lateral_accel: [unreachable; 4],
+            longitudinal_accel: unreachable,
+            longitudinal_jerk: None,
+            ..config.gate.envelope
+        };
+    }
+    config
+}
+
 fn tilt(s: &VehicleSnapshot) -> f64 {
     let up = s.world_from_vehicle.rotation * nalgebra::Vector3::z();
     up.z.clamp(-1.0, 1.0).acos()
@@ -404,6 +450,8 @@ struct Sensors {
     lidar: Lidar,
     /// The BEV's raster and the newest BEV, where the predictor reads one.
     bev: Option<(BevRasterizer, Bev)>,
+    /// Whether the collision check reads the scans.
+    collision_check: bool,
 }
 
 /// One lap in progress: the car and the vehicle's core, the station's core
@@ -523,7 +571,7 @@ impl LockStep {
                 },
                 stitching: config.tracker.stitching,
                 plan_limits: config.tracker.plan_limits,
-                ..AgentConfig::for_vehicle(vehicle_id.clone(), &params)
+                ..agent_config(vehicle_id.clone(), &params, config.safeguards)
             },
             // Lock-step runs are reproducible: a fixed boot.
             Boot {
@@ -558,6 +606,7 @@ impl LockStep {
             sensors: Sensors {
                 lidar: Lidar::new(LidarConfig::hdl32e(), config.seed),
                 bev: bev.then(|| (BevRasterizer::new(BevConfig::default()), Bev::empty())),
+                collision_check: config.safeguards.emergency_brake,
             },
             states: None,
             log: None,
@@ -596,14 +645,20 @@ impl LockStep {
     }
 
     /// A LiDAR scan of the car in `car` at `now`: the collision check on
-    /// it, and the BEV from it where the predictor reads one.
+    /// it, and the BEV from it where the predictor reads one (no scan
+    /// where neither does).
     fn scan(&mut self, now: VehicleStamp, car: &CarState) {
+        if !self.sensors.collision_check && self.sensors.bev.is_none() {
+            return;
+        }
         let points = self.sensors.lidar.scan(&self.sim);
         if let Some((rasterizer, bev)) = &mut self.sensors.bev {
             rasterizer.rasterize(&points, bev);
         }
-        self.core
-            .on_scan(now, car, points.iter().map(|p| p.point_in_vehicle));
+        if self.sensors.collision_check {
+            self.core
+                .on_scan(now, car, points.iter().map(|p| p.point_in_vehicle));
+        }
     }
 
     /// Simulated time since the start, ns.
@@ -668,6 +723,20 @@ impl LockStep {
             if let Some(tracking) = out.tracking {
                 log.heading_terms.push(tracking.heading_term);
                 log.crosstrack_terms.push(tracking.crosstrack_term);
+            }
+            if self.step.is_multiple_of(self.period)
+                && let Some(latest) = self.core.latest_command()
+            {
+                let max_steer = self.sim.config().vehicle.max_steer;
+                let operator = latest.input.steering * max_steer;
+                log.steering.push(SteerPair {
+                    t: self.sim.time(),
+                    speed: car.world.speed,
+                    operator,
+                    tracker: out.tracking.map_or(operator, |t| t.steer),
+                    tracked: out.tracking.is_some(),
+                    clamped: out.clamped,
+                });
             }
         }
         self.record_lap();
@@ -787,6 +856,9 @@ impl LockStep {
         for event in self.sim.take_events() {
             if matches!(event, SimEvent::Collision { .. }) {
                 self.recorder.collision();
+                if let Some(log) = &mut self.log {
+                    log.collisions.push(after.time);
+                }
             }
         }
     }

@@ -132,16 +132,7 @@ pub fn descriptive(context: &Context, rows: &[RunRow], why: &str) -> String {
         participants.len(),
         participants.into_iter().collect::<Vec<_>>().join(", "),
     );
-    let mut cells: Vec<Cell> = rows.iter().map(Cell::of).collect();
-    cells.sort_by(|a, b| {
-        (a.control != ControlMode::Dc, &a.predictor, &a.delay).cmp(&(
-            b.control != ControlMode::Dc,
-            &b.predictor,
-            &b.delay,
-        ))
-    });
-    cells.dedup();
-    for cell in cells {
+    for cell in cells_of(rows) {
         let runs: Vec<&RunRow> = rows.iter().filter(|r| cell.contains(r)).collect();
         let valid = runs.iter().filter(|r| r.valid).count();
         let _ = write!(out, "| {cell} | {} | {valid} |", runs.len());
@@ -154,6 +145,59 @@ pub fn descriptive(context: &Context, rows: &[RunRow], why: &str) -> String {
             }
         }
         out.push('\n');
+    }
+    out.push_str(&safety_counts(rows));
+    out
+}
+
+/// The tasks of `rows`, each once: DC first, then PTGC by predictor, each
+/// by delay.
+fn cells_of(rows: &[RunRow]) -> Vec<Cell> {
+    let mut cells: Vec<Cell> = rows.iter().map(Cell::of).collect();
+    cells.sort_by(|a, b| {
+        (a.control != ControlMode::Dc, &a.predictor, &a.delay).cmp(&(
+            b.control != ControlMode::Dc,
+            &b.predictor,
+            &b.delay,
+        ))
+    });
+    cells.dedup();
+    cells
+}
+
+/// Per task: the runs with a collision, the collisions and the emergency
+/// brakes, where the runs counted them (nothing where none did).
+fn safety_counts(rows: &[RunRow]) -> String {
+    if rows
+        .iter()
+        .all(|r| r.collisions.is_none() && r.emergency_brakes.is_none())
+    {
+        return String::new();
+    }
+    let mut out = String::from(
+        "\n## Collisions and emergency brakes per task\n\n| task | runs | valid | runs with a collision | collisions | emergency brakes |\n|---|---|---|---|---|---|\n",
+    );
+    for cell in cells_of(rows) {
+        let runs: Vec<&RunRow> = rows.iter().filter(|r| cell.contains(r)).collect();
+        let counted = |f: &dyn Fn(&RunRow) -> Option<u64>| {
+            let counts: Vec<u64> = runs.iter().filter_map(|r| f(r)).collect();
+            if counts.is_empty() {
+                ("–".to_owned(), "–".to_owned())
+            } else {
+                (
+                    counts.iter().filter(|&&n| n > 0).count().to_string(),
+                    counts.iter().sum::<u64>().to_string(),
+                )
+            }
+        };
+        let (with_collision, collisions) = counted(&|r| r.collisions.map(u64::from));
+        let (_, brakes) = counted(&|r| r.emergency_brakes);
+        let _ = writeln!(
+            out,
+            "| {cell} | {} | {} | {with_collision} | {collisions} | {brakes} |",
+            runs.len(),
+            runs.iter().filter(|r| r.valid).count(),
+        );
     }
     out
 }
@@ -226,6 +270,7 @@ pub fn markdown(
         );
     }
     out.push_str(&other_arms(rows));
+    out.push_str(&safety_counts(rows));
     out.push_str("\n## Figures\n\n");
     for figure in figures {
         let _ = writeln!(out, "![{0}]({0})", figure.display());
@@ -356,14 +401,16 @@ fn other_arms(rows: &[RunRow]) -> String {
         "\n## Variable delay: means of the valid runs\n\n| delay | framework | TCT (s) | D2C (m²) | SE (°) | valid |\n|---|---|---|---|---|---|\n",
     );
     for name in &named {
-        for mode in [ControlMode::Dc, ControlMode::Ptgc] {
-            let runs: Vec<&RunRow> = rows
-                .iter()
-                .filter(|r| {
-                    r.control == mode
-                        && matches!(&r.delay_ms, crate::stats::TaskDelay::Named(n) if n == name)
-                })
-                .collect();
+        let named_cells: Vec<Cell> = cells_of(rows)
+            .into_iter()
+            .filter(|c| matches!(&c.delay, crate::stats::TaskDelay::Named(n) if n == name))
+            .collect();
+        for cell in named_cells {
+            let runs: Vec<&RunRow> = rows.iter().filter(|r| cell.contains(r)).collect();
+            let framework = match &cell.predictor {
+                Some(p) => format!("PTGC({})", p.to_uppercase()),
+                None => "DC".to_owned(),
+            };
             let text = |metric| {
                 let (mean, _, n) = valid_spread(&runs, metric);
                 if n == 0 {
@@ -374,7 +421,7 @@ fn other_arms(rows: &[RunRow]) -> String {
             };
             let _ = writeln!(
                 out,
-                "| {name} | {mode:?} | {} | {} | {} | {}/{} |",
+                "| {name} | {framework} | {} | {} | {} | {}/{} |",
                 text(Metric::Tct),
                 text(Metric::D2c),
                 text(Metric::Se),

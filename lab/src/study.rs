@@ -7,8 +7,9 @@
 //! of §V-D. Further arms add tasks: `radio` (DC and PTGC on the paper's
 //! variable radio delay, 180–550 ms) and `trace=FILE` (DC and PTGC on a
 //! one-way delay trace replayed each way, named by its file stem), both
-//! with CTRA, and `mc` (PTGC with the shipped learned MC at 200 … 1000 ms,
-//! beside `ctra`'s tasks or with DC's own).
+//! with CTRA and, with the arm `mc`, with the MC too, and `mc` (PTGC with
+//! the shipped learned MC at 200 … 1000 ms, beside `ctra`'s tasks or with
+//! DC's own).
 //!
 //! Every run starts with its own 30 s training drive in its condition
 //! ([`crate::RunConfig::training_s`]), and the operator's learned lags do
@@ -44,9 +45,10 @@ pub enum Arm {
     /// The paper's design with PTGC(CTRA): DC at 0 ms, DC and PTGC at
     /// 200 … 1000 ms.
     Ctra,
-    /// DC and PTGC(CTRA) on the paper's radio delay.
+    /// DC and PTGC(CTRA) on the paper's radio delay (and PTGC(MC) with the
+    /// arm `mc`).
     Radio,
-    /// DC and PTGC(CTRA) on a delay trace.
+    /// DC and PTGC(CTRA) on a delay trace (and PTGC(MC) with the arm `mc`).
     Trace(PathBuf),
     /// PTGC with the learned MC at 200 … 1000 ms (and DC there, if `ctra`
     /// does not drive it already).
@@ -136,11 +138,15 @@ impl StudyRun {
             d2c_m2: m.d2c,
             se_deg: m.se,
             valid: m.is_valid(),
+            collisions: Some(m.collisions),
+            emergency_brakes: Some(self.result.emergency_brakes),
         }
     }
 }
 
-/// The tasks of `arms`: DC at 0 ms first, each once.
+/// The tasks of `arms`: DC at 0 ms first, each once. With the arm `mc`,
+/// the radio and trace arms drive PTGC(MC) beside PTGC(CTRA), so that the
+/// shipped default is measured on those delays too.
 fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
     let both = |delay: LapDelay| {
         [ControlMode::Dc, ControlMode::Ptgc].map(|mode| Task {
@@ -148,6 +154,17 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
             delay: delay.clone(),
             mc: false,
         })
+    };
+    let varying = |delay: LapDelay| {
+        let mut tasks = both(delay.clone()).to_vec();
+        if arms.contains(&Arm::Mc) {
+            tasks.push(Task {
+                mode: ControlMode::Ptgc,
+                delay,
+                mc: true,
+            });
+        }
+        tasks
     };
     let mut tasks = vec![Task {
         mode: ControlMode::Dc,
@@ -157,7 +174,7 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
     for arm in arms {
         match arm {
             Arm::Ctra => tasks.extend(LEVELS_MS.iter().flat_map(|&ms| both(LapDelay::ms(ms)))),
-            Arm::Radio => tasks.extend(both(LapDelay::Radio)),
+            Arm::Radio => tasks.extend(varying(LapDelay::Radio)),
             Arm::Trace(path) => {
                 let trace = Trace::load(path, true, None)
                     .map_err(|e| LabError::Config(format!("arm trace: {e}")))?;
@@ -171,7 +188,7 @@ fn tasks(arms: &[Arm]) -> Result<Vec<Task>, LabError> {
                             path.display()
                         ))
                     })?;
-                tasks.extend(both(LapDelay::Trace {
+                tasks.extend(varying(LapDelay::Trace {
                     name,
                     spec: DelaySpec::Trace(trace),
                 }));
@@ -343,6 +360,14 @@ mod tests {
         with_mc.mc = Some(PredictorSpec::Ctra);
         let jobs = schedule(&with_mc).unwrap();
         assert_eq!(jobs.len(), 9 * 3 * 16, "the paper's 11 tasks and MC's 5");
+        with_mc.arms.push(Arm::Radio);
+        let radio_mc = schedule(&with_mc)
+            .unwrap()
+            .into_iter()
+            .filter(|(_, j)| matches!(j.delay, LapDelay::Radio))
+            .filter(|(_, j)| j.mode == ControlMode::Ptgc)
+            .count();
+        assert_eq!(radio_mc, 9 * 3 * 2, "PTGC(CTRA) and PTGC(MC) on the radio");
         let e = "tarce=x.csv".parse::<Arm>().unwrap_err();
         assert!(
             e.contains("unknown arm") && e.contains("ctra, mc, radio"),

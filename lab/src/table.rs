@@ -27,6 +27,9 @@ pub struct TableConfig {
     pub threads: usize,
     /// What predicts for PTGC.
     pub predictor: PredictorSpec,
+    /// The frameworks driven (both for the table; a lap keeps its seed
+    /// whichever are left out).
+    pub modes: Vec<ControlMode>,
 }
 
 /// One run of the table.
@@ -44,14 +47,19 @@ pub struct TableRun {
     pub result: RunResult,
 }
 
-/// Runs every participant at every level in both frameworks.
+/// Runs every participant at every level in the frameworks asked for.
 pub fn run_table(config: &TableConfig) -> Result<Vec<TableRun>, LabError> {
     let mut jobs = Vec::new();
+    let mut slot = 0;
     for &level_ms in &config.levels_ms {
         for mode in [ControlMode::Dc, ControlMode::Ptgc] {
             for participant in &config.cohort.participants {
                 for repetition in 0..config.repetitions {
-                    let seed = 1 + u64::from(repetition) * 7919 + jobs.len() as u64;
+                    let seed = 1 + u64::from(repetition) * 7919 + slot;
+                    slot += 1;
+                    if !config.modes.contains(&mode) {
+                        continue;
+                    }
                     jobs.push(Job {
                         participant: participant.clone(),
                         mode,

@@ -91,12 +91,9 @@ fn runs(levels_ms: Vec<u64>, mode: ControlMode) -> Vec<TableRun> {
         network: RoadNetwork::paper_test_road(),
         threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
         predictor: PredictorSpec::Ctra,
+        modes: vec![mode],
     };
-    run_table(&config)
-        .unwrap()
-        .into_iter()
-        .filter(|r| r.mode == mode)
-        .collect()
+    run_table(&config).unwrap()
 }
 
 /// The cohort's median of `f` at `level_ms`.

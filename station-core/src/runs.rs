@@ -14,8 +14,9 @@ use std::str::FromStr;
 use protocol::ControlMode;
 use serde::{Serialize, Serializer};
 
-/// The columns of `runs.csv`, in order: its header, exactly.
-pub const RUNS_HEADER: [&str; 9] = [
+/// The columns of `runs.csv`, in order: its header, exactly (a file
+/// written before the safety counts has the first [`BEFORE_SAFETY`]).
+pub const RUNS_HEADER: [&str; 11] = [
     "participant",
     "control",
     "predictor",
@@ -25,7 +26,13 @@ pub const RUNS_HEADER: [&str; 9] = [
     "d2c_m2",
     "se_deg",
     "valid",
+    "collisions",
+    "emergency_brakes",
 ];
+
+/// The columns of a `runs.csv` written before the runs counted their
+/// collisions and emergency brakes; read with those counts unknown.
+pub const BEFORE_SAFETY: usize = 9;
 
 /// Why `runs.csv` could not be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -168,6 +175,13 @@ pub struct RunRow {
     pub se_deg: f64,
     /// Whether the run passed the validity rules of §V-D.
     pub valid: bool,
+    /// Collisions with anything in the run; none (an empty field) where
+    /// they were not counted (a station sees no collision; a file from
+    /// before the counts).
+    pub collisions: Option<u32>,
+    /// Times the vehicle's emergency brake was pressed in the run; none
+    /// where not counted.
+    pub emergency_brakes: Option<u64>,
 }
 
 /// Reads `runs.csv`. Every row is checked: its fields parse, a DC run has
@@ -179,7 +193,11 @@ pub fn read_runs(path: &Path) -> Result<Vec<RunRow>, RunsError> {
         .from_path(path)
         .map_err(|e| csv_error(path, e))?;
     let headers = reader.headers().map_err(|e| csv_error(path, e))?.clone();
-    if headers.iter().ne(RUNS_HEADER) {
+    if headers.iter().ne(RUNS_HEADER)
+        && headers
+            .iter()
+            .ne(RUNS_HEADER[..BEFORE_SAFETY].iter().copied())
+    {
         return Err(RunsError::Header {
             path: path.to_owned(),
             found: headers.iter().collect::<Vec<_>>().join(","),
@@ -272,7 +290,10 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// The fields of `record` (of [`RUNS_HEADER`]'s columns, as `write_runs`
 /// writes them), or the column at fault and what is wrong.
 fn parse_row(record: &csv::StringRecord) -> Result<RunRow, (&'static str, String)> {
-    let fields: Vec<&str> = record.iter().collect();
+    let mut fields: Vec<&str> = record.iter().collect();
+    if fields.len() == BEFORE_SAFETY {
+        fields.extend(["", ""]);
+    }
     let [
         participant,
         control,
@@ -283,6 +304,8 @@ fn parse_row(record: &csv::StringRecord) -> Result<RunRow, (&'static str, String
         d2c_m2,
         se_deg,
         valid,
+        collisions,
+        emergency_brakes,
     ] = fields[..]
     else {
         // The CSV reader refuses a row whose length is not the header's.
@@ -291,6 +314,12 @@ fn parse_row(record: &csv::StringRecord) -> Result<RunRow, (&'static str, String
     let number = |column: &'static str, text: &str| {
         text.parse::<f64>()
             .map_err(|e| (column, format!("not a number: {e}")))
+    };
+    let count = |column: &'static str, text: &str| {
+        (!text.is_empty())
+            .then(|| text.parse::<u64>())
+            .transpose()
+            .map_err(|e| (column, format!("not a count: {e}")))
     };
     Ok(RunRow {
         participant: participant.to_owned(),
@@ -314,6 +343,10 @@ fn parse_row(record: &csv::StringRecord) -> Result<RunRow, (&'static str, String
             "false" => false,
             _ => return Err(("valid", "not `true` or `false`".to_owned())),
         },
+        collisions: count("collisions", collisions)?
+            .map(|n| u32::try_from(n).map_err(|e| ("collisions", format!("not a count: {e}"))))
+            .transpose()?,
+        emergency_brakes: count("emergency_brakes", emergency_brakes)?,
     })
 }
 
@@ -496,6 +529,8 @@ mod tests {
             d2c_m2: 2.0 * value,
             se_deg: 3.0 * value,
             valid,
+            collisions: None,
+            emergency_brakes: None,
         }
     }
 
@@ -569,8 +604,31 @@ mod tests {
         let (_dir, path) = write("participant,control,delay_ms\nP1,dc,0\n");
         assert!(read_runs(&path).unwrap_err().to_string().ends_with(
             "the header is `participant,control,delay_ms`, not \
-             `participant,control,predictor,delay_ms,repetition,tct_s,d2c_m2,se_deg,valid`"
+             `participant,control,predictor,delay_ms,repetition,tct_s,d2c_m2,se_deg,valid,collisions,emergency_brakes`"
         ));
+    }
+
+    #[test]
+    fn the_safety_counts_are_read_where_the_file_has_them() {
+        let header = RUNS_HEADER.join(",");
+        let (_dir, path) = write(&format!(
+            "{header}\nP1,dc,,0,1,100.5,20.25,3.5,true,2,5\nP1,dc,,0,2,100.5,20.25,3.5,true,,\n"
+        ));
+        let rows = read_runs(&path).unwrap();
+        assert_eq!(
+            (rows[0].collisions, rows[0].emergency_brakes),
+            (Some(2), Some(5))
+        );
+        assert_eq!((rows[1].collisions, rows[1].emergency_brakes), (None, None));
+        let (_dir, path) = write(&format!("{header}\nP1,dc,,0,1,100.5,20.25,3.5,true,-1,0\n"));
+        let e = read_runs(&path).unwrap_err().to_string();
+        assert!(
+            e.ends_with("field `collisions` (`-1`): not a count: invalid digit found in string"),
+            "{e}"
+        );
+        // A file from before the counts: read, the counts unknown.
+        let (_dir, path) = write(&format!("{HEADER}P1,dc,,0,1,100.5,20.25,3.5,true\n"));
+        assert_eq!(read_runs(&path).unwrap()[0].collisions, None);
     }
 
     #[test]
@@ -600,8 +658,8 @@ mod tests {
             text.lines().take(3).collect::<Vec<_>>(),
             [
                 RUNS_HEADER.join(",").as_str(),
-                "P1,dc,,0,1,101.25,202.5,303.75,true",
-                "P1,ptgc,mc,radio,3,NaN,NaN,NaN,false",
+                "P1,dc,,0,1,101.25,202.5,303.75,true,,",
+                "P1,ptgc,mc,radio,3,NaN,NaN,NaN,false,,",
             ]
         );
         assert!(

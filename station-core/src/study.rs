@@ -233,6 +233,8 @@ mod tests {
             d2c_m2: 100.0,
             se_deg: 3.0,
             valid: true,
+            collisions: None,
+            emergency_brakes: None,
         }
     }
 

@@ -144,6 +144,8 @@ fn study(seed: u64) -> Vec<RunRow> {
                     d2c_m2: metrics[1],
                     se_deg: metrics[2],
                     valid,
+                    collisions: None,
+                    emergency_brakes: None,
                 });
             }
         }
@@ -266,9 +268,9 @@ fn analysis_agrees_with_statsmodels_and_scipy() {
 
 #[test]
 fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
-    // Four participants, three repetitions: a design that keeps
-    // participants (one without a valid run in some task is dropped) and
-    // still has invalid runs to leave out.
+    // Four participants, two repetitions (88 laps, each scanning its LiDAR
+    // at 20 Hz): a design that keeps participants (one without a valid run
+    // in some task is dropped) and still has invalid runs to leave out.
     let default = Cohort::default_cohort();
     let config = StudyConfig {
         cohort: Cohort {
@@ -276,7 +278,7 @@ fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
         },
         network: RoadNetwork::paper_test_road(),
         arms: vec![Arm::Ctra],
-        repetitions: 3,
+        repetitions: 2,
         seed: 3,
         threads: 2,
         mc: None,
@@ -290,7 +292,7 @@ fn analysis_of_a_lock_step_study_agrees_with_statsmodels_and_scipy() {
     let path = dir.path().join("runs.csv");
     write_runs(&path, &rows).unwrap();
     let rows = read_runs(&path).unwrap();
-    assert_eq!(rows.len(), 4 * 33);
+    assert_eq!(rows.len(), 4 * 22);
     let analysis = Analysis::new(&rows, "ctra").unwrap();
     assert!(analysis.participants.len() >= 3, "{:?}", analysis.dropped);
     assert!(analysis.counts.valid < analysis.counts.records);

@@ -591,6 +591,8 @@ mod tests {
                 d2c_m2: v,
                 se_deg: v,
                 valid: true,
+                collisions: None,
+                emergency_brakes: None,
             })
             .collect();
         let analysis = Analysis::new(&rows, "ctra").unwrap();

@@ -132,6 +132,8 @@ mod testing {
             d2c_m2: 2.0 * value,
             se_deg: 3.0 * value,
             valid,
+            collisions: None,
+            emergency_brakes: None,
         }
     }
 }

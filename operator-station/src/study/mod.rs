@@ -424,6 +424,9 @@ fn row(options: &StudyOptions, task: &Cell, repetition: u32, m: &LapMetrics) -> 
         d2c_m2: m.d2c,
         se_deg: m.se,
         valid: m.is_valid(),
+        // The station sees no collision and counts no brake.
+        collisions: None,
+        emergency_brakes: None,
     }
 }
 
