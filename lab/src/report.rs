@@ -790,3 +790,46 @@ fn path_plot<DB: DrawingBackend>(
         .border_style(BLACK)
         .draw()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::TaskDelay;
+
+    fn row(control: ControlMode, rep: u32, collisions: Option<u32>, brakes: Option<u64>) -> RunRow {
+        RunRow {
+            participant: "P1".to_owned(),
+            control,
+            predictor: (control == ControlMode::Ptgc).then(|| "mc".to_owned()),
+            delay_ms: TaskDelay::Constant(1000),
+            repetition: rep,
+            tct_s: 100.0,
+            d2c_m2: 500.0,
+            se_deg: 4.0,
+            valid: collisions == Some(0),
+            collisions,
+            emergency_brakes: brakes,
+        }
+    }
+
+    #[test]
+    fn the_safety_counts_are_per_task_and_only_where_counted() {
+        let rows = [
+            row(ControlMode::Dc, 1, Some(0), Some(3)),
+            row(ControlMode::Dc, 2, Some(2), Some(1)),
+            row(ControlMode::Ptgc, 1, None, None),
+        ];
+        let table = safety_counts(&rows);
+        let lines: Vec<&str> = table.lines().filter(|l| l.starts_with("| ")).collect();
+        assert_eq!(lines.len(), 3, "{table}");
+        // DC: two runs, one valid, one with a collision, 2 collisions, 4 brakes.
+        assert!(lines[1].ends_with("| 2 | 1 | 1 | 2 | 4 |"), "{table}");
+        // PTGC's run counted nothing.
+        assert!(lines[2].ends_with("| 1 | 0 | – | – | – |"), "{table}");
+        assert_eq!(
+            safety_counts(&rows[2..]),
+            "",
+            "nothing where no run counted"
+        );
+    }
+}
