@@ -873,13 +873,13 @@ fn planar(point: &TrajectoryPoint) -> PlanarState {
     }
 }
 
-/// Stopped: no steering, full brake.
 /// Below this speed, with nothing of the followed plan ahead of the car,
 /// PTGC steers by the operator's newest command, m/s: the speed below
 /// which a learned predictor hands over to CTRA, and CTRA's plan of a car
 /// at rest goes nowhere.
 const HAND_BACK_BELOW_MPS: f64 = 2.0;
 
+/// Stopped: no steering, full brake.
 const STOP: Controls = Controls {
     steering: 0.0,
     throttle: 0.0,
