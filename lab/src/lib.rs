@@ -120,6 +120,15 @@ impl Safeguards {
     };
 }
 
+/// A framework as the tables name it: `DC`, or PTGC with its predictor
+/// named (`ctra` → `PTGC(CTRA)`).
+pub fn framework_label(mode: ControlMode, predictor: &str) -> String {
+    match mode {
+        ControlMode::Dc => "DC".to_owned(),
+        ControlMode::Ptgc => format!("PTGC({})", predictor.to_uppercase()),
+    }
+}
+
 /// The default training drive before every lap, s: with the operator's
 /// 20 s memory of its internal models, long enough for the lag it
 /// perceives to settle (`research/ptgc-steering-effort.md`: 10–30 s).

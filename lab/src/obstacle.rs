@@ -228,10 +228,7 @@ pub fn obstacle(args: &ObstacleArgs, cohort: &station_core::cohort::Cohort) -> a
                     _ => "barrier",
                 },
                 speed: s.speed,
-                framework: match s.mode {
-                    ControlMode::Dc => "DC".to_owned(),
-                    ControlMode::Ptgc => format!("PTGC({})", s.predictor.name().to_uppercase()),
-                },
+                framework: crate::framework_label(s.mode, &s.predictor.name()),
                 delay: s.delay.label(),
                 outcome: outcome?,
             })

@@ -375,10 +375,7 @@ impl Settings {
 
     /// `PTGC(MC)`, `DC`, …
     pub fn label(&self) -> String {
-        match self.mode {
-            ControlMode::Dc => "DC".to_owned(),
-            ControlMode::Ptgc => format!("PTGC({})", self.predictor.to_string().to_uppercase()),
-        }
+        crate::framework_label(self.mode, &self.predictor.to_string())
     }
 }
 

@@ -407,10 +407,8 @@ fn other_arms(rows: &[RunRow]) -> String {
             .collect();
         for cell in named_cells {
             let runs: Vec<&RunRow> = rows.iter().filter(|r| cell.contains(r)).collect();
-            let framework = match &cell.predictor {
-                Some(p) => format!("PTGC({})", p.to_uppercase()),
-                None => "DC".to_owned(),
-            };
+            let framework =
+                crate::framework_label(cell.control, cell.predictor.as_deref().unwrap_or_default());
             let text = |metric| {
                 let (mean, _, n) = valid_spread(&runs, metric);
                 if n == 0 {

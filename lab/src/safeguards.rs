@@ -21,7 +21,6 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use clap::Args;
-use protocol::ControlMode;
 use road::RoadNetwork;
 use station_core::cohort::Cohort;
 use station_core::metrics::percentile;
@@ -340,10 +339,7 @@ fn order(guards: Guards) -> usize {
 
 /// The lap's framework as the tables name it.
 fn framework(job: &Job) -> String {
-    match job.mode {
-        ControlMode::Dc => "DC".to_owned(),
-        ControlMode::Ptgc => format!("PTGC({})", job.predictor.name().to_uppercase()),
-    }
+    crate::framework_label(job.mode, &job.predictor.name())
 }
 
 /// One CSV row per lap.
@@ -387,7 +383,7 @@ fn lap_rows(laps: &[Lap]) -> String {
 /// and what each part did; the saved laps; the disagreements.
 fn report(laps: &[Lap], args: &SafeguardsArgs, seconds: f64) -> String {
     let mut out = format!(
-        "# The safeguards in the study's laps at {} ms\n\n`ptgc-lab safeguards --delay-ms {} --arms {}` ({} laps, {seconds:.0} s). Each lap of the study's schedule at {} ms (its participant, task and seed) driven with none of the safeguards and with all three; where either is invalid, with each alone too.\n\n",
+        "# The safeguards in the study's laps at {} ms\n\n`ptgc-lab safeguards --delay-ms {} --arms {}` ({} laps, {seconds:.0} s). Each lap of the study's schedule at {} ms (its participant, task and seed) driven with none of the safeguards and with all three; where either is invalid or hits something, with each alone too.\n\n",
         args.delay_ms,
         args.delay_ms,
         args.arms
@@ -548,6 +544,7 @@ fn row(out: &mut String, label: &str, these: &[Disagreement]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::ControlMode;
 
     fn pair(speed: f64, operator_deg: f64, tracker_deg: f64) -> SteerPair {
         SteerPair {
