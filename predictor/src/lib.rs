@@ -33,7 +33,7 @@ use features::{FUTURE_STEPS, HISTORY_FEATURES, HISTORY_STEPS, STEP_S};
 pub use model::{Kind, Model, ModelConfig};
 
 /// The slowest anchor the models predict for, m/s (slower: CTRA).
-pub const MIN_SPEED: f64 = 2.0;
+pub const MIN_SPEED: f64 = vehicle_control::predictor::LEARNED_MIN_SPEED;
 
 /// The weights shipped in the repository, by model.
 pub fn shipped(kind: Kind) -> PathBuf {

@@ -21,6 +21,11 @@ use road::wrap_angle;
 /// closed form (whose terms cancel as ω → 0).
 const SERIES_LIMIT: f64 = 1.0;
 
+/// The slowest car a learned predictor plans for, m/s: slower, CTRA plans
+/// (`predictor::MIN_SPEED`), and the agent hands PTGC's steering back to
+/// the operator where nothing of the plan lies ahead.
+pub const LEARNED_MIN_SPEED: f64 = 2.0;
+
 /// How far ahead and how finely to predict.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Horizon {

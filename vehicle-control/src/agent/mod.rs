@@ -877,7 +877,7 @@ fn planar(point: &TrajectoryPoint) -> PlanarState {
 /// PTGC steers by the operator's newest command, m/s: the speed below
 /// which a learned predictor hands over to CTRA, and CTRA's plan of a car
 /// at rest goes nowhere.
-const HAND_BACK_BELOW_MPS: f64 = 2.0;
+const HAND_BACK_BELOW_MPS: f64 = crate::predictor::LEARNED_MIN_SPEED;
 
 /// Stopped: no steering, full brake.
 const STOP: Controls = Controls {
