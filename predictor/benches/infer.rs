@@ -37,6 +37,7 @@ fn input() -> PredictorInput {
                     steering: 0.1,
                     throttle: 0.2,
                     brake: 0.0,
+                    reverse: false,
                 }),
             }
         })

@@ -216,6 +216,7 @@ mod tests {
                         steering: 0.0,
                         throttle: 0.3,
                         brake: 0.0,
+                        reverse: false,
                     }),
                 }
             })

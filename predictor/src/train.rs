@@ -277,6 +277,7 @@ impl Windows {
                         steering: f[5],
                         throttle: f[6],
                         brake: f[7],
+                        reverse: false,
                     }),
                 }
             })

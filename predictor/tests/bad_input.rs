@@ -37,6 +37,7 @@ fn turning() -> PredictorInput {
                     steering: 0.15,
                     throttle: 0.2,
                     brake: 0.0,
+                    reverse: false,
                 }),
             }
         })

@@ -11,7 +11,7 @@ use crate::{
 /// The protocol's major version: decoders reject any other.
 pub const VERSION_MAJOR: u32 = 1;
 /// The protocol's minor version: minor versions only add fields.
-pub const VERSION_MINOR: u32 = 5;
+pub const VERSION_MINOR: u32 = 6;
 /// The largest video payload, in bytes.
 pub const MAX_VIDEO_PAYLOAD_BYTES: usize = 4 << 20;
 /// The largest encoded message, in bytes: a full video payload plus headroom.
@@ -132,6 +132,7 @@ mod tests {
             e_stop: false,
             deadman: true,
             lease: None,
+            reverse: false,
         }
     }
 
@@ -153,7 +154,7 @@ mod tests {
         let message = Command::decode(&bytes).unwrap_err().to_string();
         assert_eq!(
             message,
-            "protocol version 2.3 is not supported (this build speaks 1.5)"
+            "protocol version 2.3 is not supported (this build speaks 1.6)"
         );
     }
 

@@ -20,6 +20,7 @@
 //!     e_stop: false,
 //!     deadman: true,
 //!     lease: None,
+//!     reverse: false,
 //! };
 //! let bytes = command.encode()?;
 //! assert_eq!(Command::decode(&bytes)?, command);

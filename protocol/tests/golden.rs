@@ -43,6 +43,7 @@ fn check<M: Message + PartialEq + Debug>(name: &str, sample: &M) {
 fn command() {
     check("command", &common::command());
     check("command_first", &common::first_command());
+    check("command_reverse", &common::reversing_command());
 }
 
 #[test]

@@ -65,13 +65,18 @@ fn fields(command: &Command) -> Value {
         "e_stop": command.e_stop,
         "deadman": command.deadman,
         "lease_token": command.lease.map_or(0, LeaseToken::get),
+        "reverse": command.reverse,
     })
 }
 
 #[test]
 fn python_decodes_our_commands_from_the_schema_alone() {
     let dir = tempfile::tempdir().unwrap();
-    for command in [common::command(), common::first_command()] {
+    for command in [
+        common::command(),
+        common::first_command(),
+        common::reversing_command(),
+    ] {
         let path = dir.path().join("command.bin");
         std::fs::write(&path, command.encode().unwrap()).unwrap();
         let decoded: Value =
@@ -84,7 +89,7 @@ fn python_decodes_our_commands_from_the_schema_alone() {
 #[test]
 fn we_decode_commands_python_encodes_from_the_schema_alone() {
     let dir = tempfile::tempdir().unwrap();
-    let command = common::command();
+    let command = common::reversing_command();
     let input = dir.path().join("command.json");
     let output = dir.path().join("command.bin");
     std::fs::write(&input, fields(&command).to_string()).unwrap();

@@ -67,6 +67,7 @@ prop_compose! {
             e_stop,
             deadman,
             lease: LeaseToken::new(lease),
+            reverse: false,
         }
     }
 }

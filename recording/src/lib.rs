@@ -613,6 +613,7 @@ mod tests {
             e_stop: false,
             deadman: true,
             lease: None,
+            reverse: false,
         };
         for i in 0..3 {
             recording.message_at("teleop/car1/cmd", 1_000 + i, &command.encode().unwrap());

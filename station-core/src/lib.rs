@@ -6,6 +6,8 @@
 //!   commands that echo its stamp, control requests;
 //! - [`operator`]: the simulated operator (two-point visual model with
 //!   reaction time, neuromuscular lag, motor noise and a speed policy);
+//! - [`recovery`]: how it backs up when the emergency brake holds the car
+//!   at rest;
 //! - [`cohort`]: its participants' parameters, each with its range, and the
 //!   cohort file that holds them;
 //! - [`fleet`]: the operations centre's list of vehicles, from their
@@ -22,6 +24,7 @@ pub mod fleet;
 pub mod lag;
 pub mod metrics;
 pub mod operator;
+pub mod recovery;
 pub mod runs;
 pub mod station;
 pub mod study;

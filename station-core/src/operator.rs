@@ -94,6 +94,7 @@ use road::{Centerline, wrap_angle};
 
 use crate::cohort::Participant;
 use crate::lag::{LagBank, LagConfig, MAX_INPUTS};
+use crate::recovery::Recovery;
 
 /// The driver's eye ahead of the rear axle, m.
 const EYE_FORWARD: f64 = 1.3;
@@ -137,6 +138,8 @@ pub struct View {
     pub yaw: f64,
     /// Speed, m/s.
     pub speed: f64,
+    /// The HUD says the car's emergency brake holds.
+    pub braking: bool,
 }
 
 /// What the operator's hands and feet do.
@@ -148,6 +151,8 @@ pub struct DriverInput {
     pub throttle: f64,
     /// Brake, 0 ..= 1.
     pub brake: f64,
+    /// Reverse gear.
+    pub reverse: bool,
 }
 
 /// What the operator takes in from one look at the screen.
@@ -200,6 +205,7 @@ pub struct SimulatedOperator {
     difficulty: f64,
     last_time: Option<f64>,
     lags: LearnedLags,
+    recovery: Recovery,
 }
 
 /// What an operator has learned of how late the car answers it: the
@@ -256,6 +262,7 @@ impl SimulatedOperator {
             difficulty: 0.0,
             last_time: None,
             lags: LearnedLags::new(),
+            recovery: Recovery::new(&car),
         }
     }
 
@@ -276,6 +283,11 @@ impl SimulatedOperator {
     /// The participant.
     pub fn participant(&self) -> &Participant {
         &self.participant
+    }
+
+    /// How many times it backed up from an emergency stop.
+    pub fn backups(&self) -> u64 {
+        self.recovery.backups()
     }
 
     /// The smoothed lane error that slows the operator down, m.
@@ -304,6 +316,7 @@ impl SimulatedOperator {
                 steering: 0.0,
                 throttle: 0.0,
                 brake: 1.0,
+                reverse: false,
             };
         };
         self.steer_towards(&seen, dt);
@@ -317,12 +330,17 @@ impl SimulatedOperator {
         }
         self.update_difficulty(&seen, dt);
         let (throttle, brake) = self.pedals(&seen);
-        let input = DriverInput {
+        let driving = DriverInput {
             steering: (self.steer / self.car.max_steer).clamp(-1.0, 1.0),
             throttle,
             brake,
+            reverse: false,
         };
-        self.learn_lags(now, &input, view);
+        let input = self.recovery.step(now, view, driving);
+        if self.recovery.driving() {
+            // Backing up is not the car the internal models learn.
+            self.learn_lags(now, &input, view);
+        }
         input
     }
 
@@ -527,6 +545,7 @@ mod tests {
             position: Point2::new(50.0, lane - 1.0),
             yaw: 0.0,
             speed: 8.0,
+            braking: false,
         };
         let reaction = operator.participant().reaction_time;
         let first = operator.step(0.0, Some(&view));

@@ -227,6 +227,7 @@ impl StationCore {
             position: nalgebra::Point2::new(s.world_from_vehicle.x, s.world_from_vehicle.y),
             yaw: s.world_from_vehicle.yaw,
             speed: s.speed,
+            braking: !s.safeguards.braking.is_empty(),
         })
     }
 
@@ -255,6 +256,7 @@ impl StationCore {
             e_stop: buttons.e_stop,
             deadman: buttons.deadman,
             lease: self.lease,
+            reverse: input.reverse,
         }
     }
 
@@ -365,6 +367,7 @@ mod tests {
             steering: f64::NAN,
             throttle: f64::NAN,
             brake: f64::NAN,
+            reverse: false,
         };
         let c = station.command(&input, at(0), Buttons::DRIVING);
         assert_eq!((c.steering, c.throttle, c.brake), (0.0, 0.0, 1.0));
@@ -372,6 +375,7 @@ mod tests {
             steering: -7.0,
             throttle: f64::INFINITY,
             brake: -1.0,
+            reverse: false,
         };
         let c = station.command(&wild, at(1), Buttons::DRIVING);
         assert_eq!((c.steering, c.throttle, c.brake), (-1.0, 1.0, 0.0));

@@ -52,6 +52,7 @@ fn command(
         e_stop: false,
         deadman: true,
         lease,
+        reverse: false,
     }
 }
 

@@ -50,6 +50,7 @@ fn command(seq: u64) -> Command {
         e_stop: false,
         deadman: true,
         lease: None,
+        reverse: false,
     }
 }
 

@@ -66,6 +66,7 @@ fn command(seq: u64) -> Command {
         e_stop: false,
         deadman: true,
         lease: None,
+        reverse: false,
     }
 }
 
@@ -146,6 +147,7 @@ fn envelope_one_command(bencher: Bencher) {
             steering: (f64::from(k) * 0.1).sin(),
             throttle: 0.5,
             brake: 0.0,
+            reverse: false,
         };
         envelope.apply(black_box(wanted), 13.0, 0.005)
     });

@@ -398,6 +398,7 @@ impl Aligner {
             steering: command.steering,
             throttle: command.throttle,
             brake: command.brake,
+            reverse: command.reverse,
         };
         let at = self
             .commands
@@ -499,6 +500,7 @@ mod tests {
             e_stop: false,
             deadman: true,
             lease: None,
+            reverse: false,
         }
     }
 
@@ -725,6 +727,7 @@ mod tests {
                 e_stop: false,
                 deadman: true,
                 lease: None,
+                reverse: false,
             };
             commands.push((sampled + down(sampled), cmd, injected));
         }

@@ -31,7 +31,7 @@ use crate::PlanarState;
 use crate::vehicle::VehicleParams;
 
 /// Below this speed the car is at rest, m/s.
-const AT_REST: f64 = 0.1;
+pub const AT_REST: f64 = 0.1;
 
 /// How the check sees the world and when it brakes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -101,6 +101,19 @@ impl Footprint {
             front_m: params.body_center_ahead_of_rear_axle + length / 2.0,
             rear_m: params.body_center_ahead_of_rear_axle - length / 2.0,
             half_width_m: width / 2.0 + margin_m,
+        }
+    }
+
+    /// The footprint of the car driven backwards, in the mirror x → −x
+    /// (what was the rear bumper leads): reversing along the arc of
+    /// curvature κ is, mirrored, driving forwards along the same arc, so
+    /// the forward check answers for reverse with the obstacles mirrored
+    /// too.
+    pub fn mirrored(&self) -> Self {
+        Self {
+            front_m: -self.rear_m,
+            rear_m: -self.front_m,
+            half_width_m: self.half_width_m,
         }
     }
 
@@ -330,17 +343,33 @@ pub struct Braking {
     pub distance_m: f64,
     /// The speed then, m/s.
     pub speed: f64,
+    /// Which way the car was about to drive.
+    pub direction: Direction,
 }
 
 impl Braking {
     /// What the station shows.
     pub fn reason(&self) -> String {
+        let side = match self.direction {
+            Direction::Forward => "ahead on",
+            Direction::Reverse => "behind on",
+        };
         format!(
-            "AEB: object {:.1} m ahead on the path at {:.1} km/h",
+            "AEB: object {:.1} m {side} the path at {:.1} km/h",
             self.distance_m,
-            self.speed * 3.6
+            self.speed.abs() * 3.6
         )
     }
+}
+
+/// Which way the car is about to drive along the paths checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Forwards: the paths are ahead of the front bumper.
+    Forward,
+    /// In reverse: the paths are given mirrored (x → −x; see
+    /// [`Footprint::mirrored`]), the rear bumper leading.
+    Reverse,
 }
 
 /// The emergency brake: pressed by a check that found an object nearer
@@ -380,13 +409,14 @@ impl EmergencyBrake {
     }
 
     /// Checks the scan `points` (vehicle frame) against each of `paths`
-    /// for the car at `speed` at `now`; presses the brake where the first
-    /// hit on any is within the stopping distance. Returns the nearest
-    /// first hit's distance, m.
+    /// for the car at `speed` at `now`, driving in `direction`; presses the
+    /// brake where the first hit on any is within the stopping distance.
+    /// Returns the nearest first hit's distance, m.
     pub fn check(
         &mut self,
         now: VehicleStamp,
         speed: f64,
+        direction: Direction,
         paths: &[Vec<PathPose>],
         points: impl IntoIterator<Item = Point3<f32>>,
     ) -> Option<f64> {
@@ -394,12 +424,18 @@ impl EmergencyBrake {
             .iter()
             .filter_map(|path| path.last().map(|p| p.s))
             .fold(0.0, f64::max);
-        let footprint = &self.config.footprint;
+        let footprint = match direction {
+            Direction::Forward => self.config.footprint,
+            Direction::Reverse => self.config.footprint.mirrored(),
+        };
         let reach = length + footprint.front_m + footprint.half_width_m;
-        let obstacles = obstacles(points, &self.config, reach);
+        let mut obstacles = obstacles(points, &self.config, reach);
+        if direction == Direction::Reverse {
+            obstacles.iter_mut().for_each(|p| p.x = -p.x);
+        }
         let hit = paths
             .iter()
-            .filter_map(|path| first_hit(path, footprint, &obstacles))
+            .filter_map(|path| first_hit(path, &footprint, &obstacles))
             .min_by(f64::total_cmp)?;
         if hit < self.config.stopping_distance(speed) && self.braking.is_none() {
             self.events += 1;
@@ -407,6 +443,7 @@ impl EmergencyBrake {
                 since: now,
                 distance_m: hit,
                 speed,
+                direction,
             });
         }
         Some(hit)

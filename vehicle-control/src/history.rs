@@ -17,7 +17,7 @@ pub struct StateSample {
 }
 
 /// The operator's command: steering −1 ..= 1 (positive left), throttle and
-/// brake 0 ..= 1.
+/// brake 0 ..= 1, and the gear.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandInput {
     /// Normalised steering.
@@ -26,6 +26,8 @@ pub struct CommandInput {
     pub throttle: f64,
     /// Brake.
     pub brake: f64,
+    /// Reverse gear.
+    pub reverse: bool,
 }
 
 /// One step of the predictor's history.

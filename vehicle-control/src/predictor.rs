@@ -415,6 +415,7 @@ mod tests {
                 steering,
                 throttle: 0.0,
                 brake: 0.0,
+                reverse: false,
             }),
         };
         let samples = [

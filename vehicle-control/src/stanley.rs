@@ -240,6 +240,7 @@ impl Stanley {
                 steering: steer / c.max_steer,
                 throttle,
                 brake,
+                reverse: false,
             }
             .sanitized(),
             steer,
@@ -327,6 +328,7 @@ mod tests {
         steering: -0.7,
         throttle: 0.3,
         brake: 0.1,
+        reverse: false,
     };
 
     #[test]

@@ -76,6 +76,9 @@ pub struct Controls {
     pub throttle: f64,
     /// Brake, 0 ..= 1.
     pub brake: f64,
+    /// Reverse gear: the throttle drives the car backwards. The car shifts
+    /// only at rest; until then the throttle does nothing.
+    pub reverse: bool,
 }
 
 impl Controls {
@@ -88,6 +91,7 @@ impl Controls {
             steering: clamp(self.steering, -1.0, 1.0, 0.0),
             throttle: clamp(self.throttle, 0.0, 1.0, 0.0),
             brake: clamp(self.brake, 0.0, 1.0, 1.0),
+            reverse: self.reverse,
         }
     }
 }
@@ -115,6 +119,7 @@ mod tests {
             steering: f64::NAN,
             throttle: 7.0,
             brake: f64::NAN,
+            reverse: false,
         }
         .sanitized();
         assert_eq!(
@@ -122,7 +127,8 @@ mod tests {
             Controls {
                 steering: 0.0,
                 throttle: 1.0,
-                brake: 1.0
+                brake: 1.0,
+                reverse: false,
             }
         );
     }

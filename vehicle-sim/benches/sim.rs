@@ -15,7 +15,7 @@
 use divan::{Bencher, black_box};
 use road::RoadNetwork;
 use vehicle_control::bev::{Bev, BevConfig};
-use vehicle_control::collision::{CollisionConfig, EmergencyBrake, arc};
+use vehicle_control::collision::{CollisionConfig, Direction, EmergencyBrake, arc};
 use vehicle_control::vehicle::Controls;
 use vehicle_sim::bev::BevRasterizer;
 use vehicle_sim::lidar::{Lidar, LidarConfig};
@@ -79,7 +79,15 @@ fn collision_check_one_frame(bencher: Bencher) {
     ];
     let mut aeb = EmergencyBrake::new(collision);
     let now = protocol::VehicleStamp::from_nanos(1);
-    bencher.bench_local(|| aeb.check(now, 15.0, black_box(&paths), points.iter().copied()));
+    bencher.bench_local(|| {
+        aeb.check(
+            now,
+            15.0,
+            Direction::Forward,
+            black_box(&paths),
+            points.iter().copied(),
+        )
+    });
 }
 
 /// Ten simulated seconds at 200 Hz physics with a 20 Hz LiDAR: real time is
@@ -93,6 +101,7 @@ fn ten_seconds_physics_and_lidar(bencher: Bencher) {
                 steering: 0.05,
                 throttle: 0.3,
                 brake: 0.0,
+                reverse: false,
             };
             for _ in 0..200 {
                 sim.run_for(0.05, controls);

@@ -53,6 +53,7 @@ impl LaneFollower {
             steering: (steer / params.max_steer).clamp(-1.0, 1.0),
             throttle: (0.3 * error + 0.15).clamp(0.0, 1.0) * f64::from(error > -0.5),
             brake: (-0.25 * error).clamp(0.0, 1.0) * f64::from(error < -1.0),
+            reverse: false,
         }
     }
 }

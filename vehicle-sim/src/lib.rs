@@ -494,7 +494,7 @@ impl Sim {
         let dt = self.dt();
         let params = self.config.vehicle;
         let speed_before = self.forward_speed();
-        self.actuators.update(&params, controls, dt);
+        self.actuators.update(&params, controls, speed_before, dt);
         let drive = self.actuators.drive_force(&params, speed_before);
         let brake_impulse = self.actuators.brake * params.max_brake_force / 4.0 * dt;
         for (i, wheel) in self.car.wheels_mut().iter_mut().enumerate() {

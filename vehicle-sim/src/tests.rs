@@ -14,6 +14,7 @@ fn drive(throttle: f64, steering: f64) -> Controls {
         steering,
         throttle,
         brake: 0.0,
+        reverse: false,
     }
 }
 

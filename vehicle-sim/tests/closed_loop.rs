@@ -154,6 +154,7 @@ impl Loop {
                 steering: 0.0,
                 throttle: 0.0,
                 brake: 0.0,
+                reverse: false,
             };
             let tracking = self
                 .stanley
@@ -435,6 +436,7 @@ fn teleoperate(
                     e_stop: false,
                     deadman: true,
                     lease: None,
+                    reverse: false,
                 },
             ));
         }
@@ -474,6 +476,7 @@ fn teleoperate(
                     steering: aligned.input.steering,
                     throttle: aligned.input.throttle,
                     brake: aligned.input.brake,
+                    reverse: false,
                 }
             };
         }
@@ -595,6 +598,7 @@ fn stop_when_commands_end(
                         e_stop: false,
                         deadman: true,
                         lease,
+                        reverse: false,
                     },
                     now,
                 );

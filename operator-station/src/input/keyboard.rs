@@ -30,6 +30,8 @@ pub struct Keys {
     pub down: bool,
     /// The emergency stop.
     pub e_stop: bool,
+    /// The gear key: each press toggles reverse.
+    pub reverse: bool,
 }
 
 impl Keys {

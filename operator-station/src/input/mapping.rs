@@ -26,6 +26,7 @@
 //! [buttons]
 //! deadman = "RightTrigger"       # optional: must be held to drive
 //! e_stop = "Mode"                # optional: latches the emergency stop
+//! reverse = "West"               # optional: each press toggles reverse gear
 //! ```
 //!
 //! Axis names are gilrs's (`LeftStickX`, `LeftStickY`, `LeftZ`,
@@ -92,6 +93,7 @@ struct AxisFile {
 struct ButtonsFile {
     deadman: Option<Button>,
     e_stop: Option<Button>,
+    reverse: Option<Button>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -200,6 +202,8 @@ pub enum Mapped {
     Deadman(bool),
     /// The emergency-stop button is pressed (true) or let go.
     EStop(bool),
+    /// The gear button is pressed (true) or let go.
+    Reverse(bool),
 }
 
 /// A device's mapping.
@@ -211,11 +215,12 @@ pub struct Mapping {
     brake: AxisMap,
     deadman: Option<Button>,
     e_stop: Option<Button>,
+    reverse: Option<Button>,
 }
 
 /// The mapping used without `--input-map`: a gamepad with the standard
 /// layout (left stick steers, right trigger accelerates, left trigger
-/// brakes; Select latches the emergency stop).
+/// brakes; Select latches the emergency stop; West toggles reverse).
 const GAMEPAD: &str = r#"
 [steering]
 axis = "LeftStickX"
@@ -235,6 +240,7 @@ dead_zone = 0.05
 
 [buttons]
 e_stop = "Select"
+reverse = "West"
 "#;
 
 impl Default for Mapping {
@@ -276,6 +282,7 @@ impl Mapping {
             brake,
             deadman: file.buttons.deadman,
             e_stop: file.buttons.e_stop,
+            reverse: file.buttons.reverse,
         })
     }
 
@@ -318,6 +325,9 @@ impl Mapping {
         }
         if Some(button) == self.e_stop {
             return Some(Mapped::EStop(value > 0.5));
+        }
+        if Some(button) == self.reverse {
+            return Some(Mapped::Reverse(value > 0.5));
         }
         None
     }

@@ -137,6 +137,10 @@ pub struct Controls {
     pad: DriverInput,
     deadman: bool,
     pad_e_stop: bool,
+    /// The gear keys or button as last seen (each press toggles `reverse`).
+    gear_pressed: (bool, bool),
+    /// Reverse gear selected.
+    reverse: bool,
     in_use: InUse,
     /// The device in use went away: brake until it is back or the keyboard
     /// takes over.
@@ -154,6 +158,8 @@ impl Controls {
             device: None,
             pad: DriverInput::default(),
             pad_e_stop: false,
+            gear_pressed: (false, false),
+            reverse: false,
             in_use: InUse::Keyboard,
             lost: None,
             last_step: None,
@@ -206,6 +212,10 @@ impl Controls {
                     Mapped::Brake(b) => self.pad.brake = b,
                     Mapped::Deadman(held) => self.deadman = held,
                     Mapped::EStop(pressed) => self.pad_e_stop = pressed,
+                    Mapped::Reverse(pressed) => {
+                        self.reverse ^= pressed && !self.gear_pressed.1;
+                        self.gear_pressed.1 = pressed;
+                    }
                 }
                 if self.pad != DriverInput::default() {
                     self.in_use = InUse::Device;
@@ -229,11 +239,17 @@ impl Controls {
         }
         // The pad's button is let go when the pad goes away.
         let e_stop = keys.e_stop || self.pad_e_stop;
+        self.reverse ^= keys.reverse && !self.gear_pressed.0;
+        self.gear_pressed.0 = keys.reverse;
         let (input, deadman) = match (self.lost.is_some(), self.in_use) {
             (true, _) => (full_brake(), true),
             (false, InUse::Keyboard) => (typed, true),
             (false, InUse::Device) if !self.deadman => (full_brake(), false),
             (false, InUse::Device) => (self.pad, true),
+        };
+        let input = DriverInput {
+            reverse: self.reverse,
+            ..input
         };
         (input, Buttons { e_stop, deadman })
     }
@@ -265,6 +281,7 @@ fn full_brake() -> DriverInput {
         steering: 0.0,
         throttle: 0.0,
         brake: 1.0,
+        reverse: false,
     }
 }
 
@@ -323,6 +340,32 @@ mod tests {
         );
         assert!(input.brake == 0.0 && input.throttle > 0.0, "{input:?}");
         assert_eq!(controls.shown(input).in_use, InUse::Keyboard);
+    }
+
+    #[test]
+    fn each_press_of_the_gear_key_or_button_toggles_reverse() {
+        let mut controls = Controls::new(Mapping::default());
+        let r = Keys {
+            reverse: true,
+            ..Keys::default()
+        };
+        assert!(!controls.step(0.0, Keys::default()).0.reverse);
+        assert!(controls.step(0.05, r).0.reverse);
+        assert!(controls.step(0.10, r).0.reverse, "held: no second toggle");
+        assert!(controls.step(0.15, Keys::default()).0.reverse);
+        assert!(!controls.step(0.20, r).0.reverse);
+        controls.on_event(&connected());
+        let west = |value| InputEvent::Button {
+            button: Button::West,
+            code: 3,
+            value,
+        };
+        controls.on_event(&west(1.0));
+        controls.on_event(&west(1.0));
+        assert!(controls.step(0.25, Keys::default()).0.reverse);
+        controls.on_event(&west(0.0));
+        controls.on_event(&west(1.0));
+        assert!(!controls.step(0.30, Keys::default()).0.reverse);
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub(super) const BRAKE: DriverInput = DriverInput {
     steering: 0.0,
     throttle: 0.0,
     brake: 1.0,
+    reverse: false,
 };
 /// How long the car may take to stop and be put back before the run fails.
 const PREPARE_TIMEOUT: Duration = Duration::from_secs(60);

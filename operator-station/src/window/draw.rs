@@ -337,6 +337,12 @@ fn input_panel(ui: &mut egui::Ui, screen: &Screen) {
             InUse::Device => "device",
         };
         ui.label(format!("input: {in_use} (device: {device})"));
+        let gear = if input.input.reverse {
+            "R (reverse)"
+        } else {
+            "D"
+        };
+        ui.label(format!("gear {gear}"));
         let steer = input.input.steering;
         ui.label(format!("steering input {:+4.0} % (+ left)", 100.0 * steer));
         bar(

@@ -413,6 +413,7 @@ impl StationApp {
             up: i.key_down(Key::ArrowUp) || i.key_down(Key::W),
             down: i.key_down(Key::ArrowDown) || i.key_down(Key::S),
             e_stop: i.key_down(Key::Space),
+            reverse: i.key_down(Key::R),
         });
         let (claim, toggle, enter) = ctx.input(|i| {
             (

@@ -58,6 +58,9 @@ pub struct Command {
     pub deadman: bool,
     /// The token of the lease the station holds; `None` before a claim.
     pub lease: Option<LeaseToken>,
+    /// Reverse gear: the throttle drives the car backwards (the vehicle
+    /// shifts only at rest).
+    pub reverse: bool,
 }
 
 /// What the station had shown when it sampled a command.
@@ -85,6 +88,7 @@ impl Command {
             e_stop: raw.e_stop,
             deadman: raw.deadman,
             lease: LeaseToken::new(raw.lease_token),
+            reverse: raw.reverse,
         })
     }
 
@@ -120,6 +124,7 @@ impl Command {
             e_stop: self.e_stop,
             deadman: self.deadman,
             lease_token: token_to_wire(self.lease),
+            reverse: self.reverse,
         }
     }
 }

@@ -35,6 +35,19 @@ pub fn command() -> Command {
         e_stop: false,
         deadman: true,
         lease: LeaseToken::new(0x0123_4567_89ab_cdef),
+        reverse: false,
+    }
+}
+
+/// The command of an operator backing up (protocol 1.6).
+pub fn reversing_command() -> Command {
+    Command {
+        seq: 43,
+        steering: 0.5,
+        throttle: 0.25,
+        brake: 0.0,
+        reverse: true,
+        ..command()
     }
 }
 
@@ -50,6 +63,7 @@ pub fn first_command() -> Command {
         e_stop: true,
         deadman: false,
         lease: None,
+        reverse: false,
     }
 }
 

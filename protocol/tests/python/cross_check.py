@@ -40,6 +40,7 @@ def command_fields(command):
         "e_stop": command.e_stop,
         "deadman": command.deadman,
         "lease_token": command.lease_token,
+        "reverse": command.reverse,
     }
 
 

@@ -236,6 +236,7 @@ mod tests {
                     e_stop: false,
                     deadman: true,
                     lease,
+                    reverse: false,
                 };
                 core.on_command(&command, at(1000)).unwrap().plan
             })

@@ -43,7 +43,7 @@ use crate::aligner::{
     AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts,
 };
 use crate::bev::Bev;
-use crate::collision::{self, CollisionConfig, EmergencyBrake, PathPose};
+use crate::collision::{self, AT_REST, CollisionConfig, Direction, EmergencyBrake, PathPose};
 use crate::envelope::{Clamped, Limit};
 use crate::gate::{GateConfig, LeaseChange, Motion, SafetyGate};
 use crate::history::StateSample;
@@ -630,12 +630,15 @@ impl AgentCore {
             (None, _) => (STOP, None),
             (Some(latest), ControlMode::Dc) => (controls(&latest.input), None),
             (Some(latest), ControlMode::Ptgc)
-                if car.world.speed.abs() < HAND_BACK_BELOW_MPS
-                    && self.plan_ahead(now, car).is_some_and(|a| a.is_empty()) =>
+                if latest.input.reverse
+                    || car.world.speed < -AT_REST
+                    || (car.world.speed.abs() < HAND_BACK_BELOW_MPS
+                        && self.plan_ahead(now, car).is_some_and(|a| a.is_empty())) =>
             {
-                // Nothing of the plan lies ahead of a car at walking pace
-                // (held by the emergency brake short of an object, say):
-                // the operator's own steering, or it could never turn away.
+                // In reverse (the plans only go forwards), or with nothing
+                // of the plan ahead of a car at walking pace (held by the
+                // emergency brake short of an object, say): the operator's
+                // own command, or it could never back up or turn away.
                 (controls(&latest.input), None)
             }
             (Some(latest), ControlMode::Ptgc) => {
@@ -674,25 +677,47 @@ impl AgentCore {
         car: &CarState,
         points: impl IntoIterator<Item = Point3<f32>>,
     ) -> Option<f64> {
-        let paths = self.paths_ahead(now, car);
-        self.aeb.check(now, car.world.speed, &paths, points)
+        let direction = self.direction(car);
+        let paths = self.paths_ahead(now, car, direction);
+        self.aeb
+            .check(now, car.world.speed, direction, &paths, points)
+    }
+
+    /// Which way the car is about to drive: backwards while it rolls
+    /// backwards, or at rest in reverse gear (the gear of the command
+    /// applied last); forwards otherwise.
+    fn direction(&self, car: &CarState) -> Direction {
+        let speed = car.world.speed;
+        let reverse = self.gate.envelope().previous().reverse;
+        if speed < -AT_REST || (speed.abs() < AT_REST && reverse) {
+            Direction::Reverse
+        } else {
+            Direction::Forward
+        }
     }
 
     /// The paths the car is about to drive, in its vehicle frame, each at
     /// most as long as its stopping distance: the arc of the steering
-    /// applied and, in PTGC, the followed plan from its preview point on,
-    /// as far as it goes (as Autoware's
+    /// applied and, forwards in PTGC, the followed plan from its preview
+    /// point on, as far as it goes (as Autoware's
     /// AEB checks both the path of the car's own motion and the
     /// controller's predicted one: a plan can lag the car, and the car its
-    /// plan).
-    fn paths_ahead(&self, now: VehicleStamp, car: &CarState) -> Vec<Vec<PathPose>> {
+    /// plan). In reverse the arc is given mirrored
+    /// ([`collision::Footprint::mirrored`]): the arc of the same curvature.
+    fn paths_ahead(
+        &self,
+        now: VehicleStamp,
+        car: &CarState,
+        direction: Direction,
+    ) -> Vec<Vec<PathPose>> {
         let step = self.config.collision.step_m;
         let length = self.aeb.path_length(car.world.speed);
         let envelope = self.gate.envelope();
         let steer = envelope.previous().steering * envelope.config().max_steer;
         let curvature = steer.tan() / envelope.config().wheelbase;
         let mut paths = vec![collision::arc(curvature, length, step)];
-        if self.gate.mode() == ControlMode::Ptgc
+        if direction == Direction::Forward
+            && self.gate.mode() == ControlMode::Ptgc
             && let Some(ahead) = self.plan_ahead(now, car)
         {
             paths.push(collision::along(&ahead, length, step));
@@ -884,6 +909,7 @@ const STOP: Controls = Controls {
     steering: 0.0,
     throttle: 0.0,
     brake: 1.0,
+    reverse: false,
 };
 
 fn controls(input: &CommandInput) -> Controls {
@@ -891,6 +917,7 @@ fn controls(input: &CommandInput) -> Controls {
         steering: input.steering,
         throttle: input.throttle,
         brake: input.brake,
+        reverse: input.reverse,
     }
 }
 

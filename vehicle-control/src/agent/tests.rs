@@ -44,6 +44,7 @@ fn command(
         e_stop,
         deadman: true,
         lease,
+        reverse: false,
     }
 }
 
@@ -486,4 +487,70 @@ fn a_car_at_walking_pace_past_its_plan_steers_by_the_operator_in_ptgc() {
     }
     assert!(step.tracking.is_none());
     assert!((step.controls.steering + 0.4).abs() < 1e-9, "{step:?}");
+}
+
+#[test]
+fn held_short_of_an_object_the_holder_backs_away_in_reverse_and_the_brake_watches_behind() {
+    let (mut core, s) = core_with("s");
+    let first = core
+        .on_command(&command(s, 1, 600, 0.0, false), at(1000))
+        .unwrap();
+    plan_with_ctra(&mut core, first.plan).unwrap();
+    // The road around the car, a wall 0.5 m ahead of the front bumper and,
+    // from `behind` on, one behind it.
+    let front = CollisionConfig::for_vehicle(&VehicleParams::default())
+        .footprint
+        .front_m as f32;
+    let scan = |behind: Option<f32>| -> Vec<Point3<f32>> {
+        let road =
+            (-40..40).flat_map(|i| (-8..=8).map(move |j| (i as f32 * 0.5, j as f32 * 0.5, 0.0)));
+        let walls = [Some(front + 0.5), behind].into_iter().flatten();
+        let walls = walls.flat_map(|x| (-15..=15).map(move |i| (x, i as f32 * 0.1, 0.8)));
+        road.chain(walls)
+            .map(|(x, y, z)| Point3::new(x, y, z))
+            .collect()
+    };
+    let mut rest = car(0.0);
+    rest.world.speed = 0.0;
+    for k in 21..=146 {
+        core.record_state(at(k * 50), &rest).unwrap();
+    }
+    core.on_scan(at(1000), &rest, scan(None));
+    assert!(core.control(at(1000), &rest, 0.01).emergency_brake);
+    // Forwards, the brake is pressed again by the next scan however long
+    // it has held.
+    core.on_command(&command(s, 2, 4000, 0.0, false), at(4100))
+        .unwrap();
+    core.on_scan(at(4150), &rest, scan(None));
+    assert!(core.control(at(4150), &rest, 0.01).emergency_brake);
+    assert_eq!(core.emergency_brake().events(), 2);
+    // In reverse, in PTGC too, the operator's own command backs the car
+    // up, and the wall ahead is not on its path.
+    let back = Command {
+        reverse: true,
+        ..command(s, 3, 7100, 0.3, false)
+    };
+    core.on_command(&back, at(7200)).unwrap();
+    let step = core.control(at(7200), &rest, 0.01);
+    assert!(step.tracking.is_none());
+    assert!(step.controls.reverse);
+    core.on_scan(at(7250), &rest, scan(None));
+    let backing = core.control(at(7250), &rest, 0.01);
+    assert!(!backing.emergency_brake, "nothing behind");
+    assert!(backing.controls.throttle > 0.0);
+    // Rolling backwards towards a wall 1 m behind the rear bumper: braked,
+    // and the station is told it was behind.
+    let rear = CollisionConfig::for_vehicle(&VehicleParams::default())
+        .footprint
+        .rear_m as f32;
+    let mut rolling = rest;
+    rolling.world.speed = -1.0;
+    core.on_scan(at(7300), &rolling, scan(Some(rear - 1.0)));
+    assert!(core.control(at(7300), &rolling, 0.01).emergency_brake);
+    let state = core.vehicle_state(at(7300), &rolling);
+    assert!(
+        state.safeguards.braking.contains("m behind on the path"),
+        "{}",
+        state.safeguards.braking
+    );
 }

@@ -170,7 +170,13 @@ fn the_brake_is_pressed_within_the_stopping_distance_and_held_until_the_holder_s
     // The bumper 21.15 m from it: beyond 17 m at 10 m/s, within 34.4 m at 15.
     let path = arc(0.0, aeb.path_length(10.0), 0.25);
     assert_eq!(
-        aeb.check(at(0), 10.0, &[path], points.iter().copied()),
+        aeb.check(
+            at(0),
+            10.0,
+            Direction::Forward,
+            &[path],
+            points.iter().copied()
+        ),
         None
     );
     let path = arc(0.0, aeb.path_length(15.0), 0.25);
@@ -178,6 +184,7 @@ fn the_brake_is_pressed_within_the_stopping_distance_and_held_until_the_holder_s
         .check(
             at(50),
             15.0,
+            Direction::Forward,
             std::slice::from_ref(&path),
             points.iter().copied(),
         )
@@ -195,8 +202,80 @@ fn the_brake_is_pressed_within_the_stopping_distance_and_held_until_the_holder_s
     aeb.on_holder_command(at(3_100), 2.0);
     assert!(aeb.braking().is_some(), "not at rest");
     // A second check while it holds is not a second event.
-    aeb.check(at(3_150), 2.0, &[path], points.iter().copied());
+    aeb.check(
+        at(3_150),
+        2.0,
+        Direction::Forward,
+        &[path],
+        points.iter().copied(),
+    );
     aeb.on_holder_command(at(3_200), 0.0);
     assert!(aeb.braking().is_none());
     assert_eq!(aeb.events(), 1);
+}
+
+#[test]
+fn in_reverse_the_path_behind_the_rear_bumper_is_checked() {
+    let footprint = footprint();
+    // The road behind the car, and a wall across it `gap` m behind the
+    // rear bumper.
+    let behind = |gap: f32| -> Vec<Point3<f32>> {
+        road(0.0)
+            .into_iter()
+            .chain(wall(0.0, 1.0))
+            .map(|p| Point3::new(footprint.rear_m as f32 - gap - p.x, p.y, p.z))
+            .collect()
+    };
+    let mut aeb = EmergencyBrake::new(config());
+    let path = arc(0.3, aeb.path_length(1.0), 0.25);
+    let far = behind(2.0);
+    assert_eq!(
+        aeb.check(
+            at(0),
+            -1.0,
+            Direction::Forward,
+            std::slice::from_ref(&path),
+            far.iter().copied()
+        ),
+        None,
+        "nothing ahead"
+    );
+    let hit = aeb
+        .check(
+            at(0),
+            -1.0,
+            Direction::Reverse,
+            &[arc(0.0, 3.0, 0.25)],
+            far.iter().copied(),
+        )
+        .unwrap();
+    assert!((hit - 2.0).abs() <= 0.25, "{hit}");
+    assert!(aeb.braking().is_none(), "2 m behind: beyond 1.5 m at 1 m/s");
+    let near = behind(1.2);
+    aeb.check(
+        at(50),
+        -1.0,
+        Direction::Reverse,
+        &[path],
+        near.iter().copied(),
+    );
+    let braking = aeb.braking().unwrap();
+    assert!(
+        braking
+            .reason()
+            .contains("m behind on the path at 3.6 km/h"),
+        "{}",
+        braking.reason()
+    );
+}
+
+#[test]
+fn the_mirrored_footprint_leads_with_the_rear_bumper() {
+    let f = footprint();
+    let m = f.mirrored();
+    assert_eq!(
+        (m.front_m, m.rear_m, m.half_width_m),
+        (-f.rear_m, -f.front_m, f.half_width_m)
+    );
+    assert_eq!(m.mirrored(), f);
 }

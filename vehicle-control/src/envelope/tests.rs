@@ -189,6 +189,7 @@ fn nan_commands_and_speeds_are_made_safe() {
             steering: f64::NAN,
             throttle: f64::NAN,
             brake: f64::NAN,
+            reverse: false,
         },
         f64::NAN,
         f64::NAN,

@@ -550,6 +550,7 @@ impl SafetyGate {
                 steering: applied.steering,
                 throttle: 0.0,
                 brake: 1.0,
+                reverse: applied.reverse,
             },
             SafetyState::MinimalRiskStop => Controls {
                 steering: if self.mode == ControlMode::Ptgc {
@@ -565,6 +566,7 @@ impl SafetyGate {
                     let shortfall = c.stop_decel + accel;
                     (c.stop_brake + STOP_BRAKE_GAIN * shortfall).clamp(c.stop_brake / 2.0, 1.0)
                 },
+                reverse: applied.reverse,
             },
             SafetyState::Degraded if speed > c.degraded_speed => Controls {
                 throttle: 0.0,

@@ -78,6 +78,7 @@ impl Bench {
             e_stop,
             deadman: true,
             lease: self.tokens.get(station).copied(),
+            reverse: false,
         }
     }
 }
@@ -237,6 +238,7 @@ fn command_controls() -> Controls {
         steering: 1.0,
         throttle: 1.0,
         brake: 0.0,
+        reverse: false,
     }
 }
 
