@@ -140,6 +140,8 @@ pub struct View {
     pub speed: f64,
     /// The HUD says the car's emergency brake holds.
     pub braking: bool,
+    /// The HUD's count of emergency brakes.
+    pub brakes: u64,
 }
 
 /// What the operator's hands and feet do.
@@ -546,6 +548,7 @@ mod tests {
             yaw: 0.0,
             speed: 8.0,
             braking: false,
+            brakes: 0,
         };
         let reaction = operator.participant().reaction_time;
         let first = operator.step(0.0, Some(&view));

@@ -6,17 +6,22 @@
 //! of a pole, and from there no steering forwards clears it: the car
 //! cannot turn in place. A driver who sees that on the screen (the HUD
 //! says "AEB: object 0.6 m ahead on the path") shifts into reverse, backs
-//! up with the wheels turned the other way, so the nose swings towards
-//! the lane, and drives on; teleoperation stacks carry the gear in the
+//! up straight — turned wheels would swing the nose or the side into what
+//! stopped the car — and drives on; teleoperation stacks carry the gear in the
 //! command for that (TUM's `tod_msgs` `eGearPosition`, whose shared
 //! control checks the objects behind the car in reverse; Autoware's
 //! `gear_cmd`).
 //!
 //! The manoeuvre, with the figures it takes:
-//! - it starts once the car has been seen held at rest for a
-//!   perception–reaction time, 1.5 s (Green 2000, "How long does it take to
-//!   stop?", Transportation Human Factors 2(3): about 1.5 s for an
-//!   unexpected event);
+//! - it starts only where the car is stuck: seen at rest with the brake
+//!   holding, then the brake pressed again (the HUD's count of emergency
+//!   brakes goes up) with the car still within 1 m of where it stopped —
+//!   the brake let go, the car set off and the next scan stopped it again.
+//!   A brake that lets the car drive on once it has held is driven through;
+//! - it starts a perception–reaction time after that second press is on
+//!   the screen, 1.5 s (Green 2000, "How long does it take to stop?",
+//!   Transportation Human Factors 2(3): about 1.5 s for an unexpected
+//!   event);
 //! - the car backs up at walking pace, 1 m/s, for one turning radius at
 //!   full lock (L / tan δ_max, 4.9 m for the default car), enough for the
 //!   nose to swing clear;
@@ -33,9 +38,11 @@ use nalgebra::Point2;
 
 use crate::operator::{DriverInput, KnownCar, View};
 
-/// How long the car must be seen held at rest before the operator backs
-/// up, s (a perception–reaction time; Green 2000).
+/// How long after the second press is seen the operator backs up, s (a
+/// perception–reaction time; Green 2000).
 const DECIDE_S: f64 = 1.5;
+/// A car within this of where it stopped has not got away, m.
+const STUCK_WITHIN_M: f64 = 1.0;
 /// Backing speed, m/s (walking pace).
 const BACK_SPEED: f64 = 1.0;
 /// The longest back-up, s.
@@ -43,17 +50,28 @@ const BACK_FOR_MAX_S: f64 = 15.0;
 /// The car shown slower than this is at rest, m/s.
 const AT_REST: f64 = 0.1;
 
+/// Where the car was seen stopped by its emergency brake.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stop {
+    at: Point2<f64>,
+    /// The count of emergency brakes then.
+    brakes: u64,
+    /// When the brake was seen pressed again there.
+    pressed_again: Option<f64>,
+}
+
 /// Where the operator is in the manoeuvre.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
-    /// Driving on: since when the car has been seen held at rest, if it is.
-    Driving { held_since: Option<f64> },
-    /// Backing up from `from`, since `since`; `released`: the brake of the
-    /// stop has been seen released since.
+    /// Driving on, with where the car last stood braked.
+    Driving { stop: Option<Stop> },
+    /// Backing up from `from`, since `since`; `rolled_back`: the car has
+    /// been seen rolling backwards since (so a brake now is for something
+    /// behind, not the stop's own).
     Backing {
         from: Point2<f64>,
         since: f64,
-        released: bool,
+        rolled_back: bool,
     },
     /// Braking to rest before shifting into drive.
     Stopping,
@@ -72,7 +90,7 @@ impl Recovery {
     /// backs up).
     pub fn new(car: &KnownCar) -> Self {
         Self {
-            phase: Phase::Driving { held_since: None },
+            phase: Phase::Driving { stop: None },
             distance: car.wheelbase / car.max_steer.tan().max(1e-3),
             backups: 0,
         }
@@ -95,57 +113,15 @@ impl Recovery {
         let Some(view) = view else {
             return driving;
         };
-        let at_rest = view.speed.abs() < AT_REST;
-        match self.phase {
-            Phase::Driving { held_since } => {
-                let held_since = (view.braking && at_rest).then(|| held_since.unwrap_or(now));
-                self.phase = match held_since {
-                    Some(since) if now - since >= DECIDE_S => {
-                        self.backups += 1;
-                        Phase::Backing {
-                            from: view.position,
-                            since: now,
-                            released: false,
-                        }
-                    }
-                    _ => Phase::Driving { held_since },
-                };
-            }
-            Phase::Backing {
-                from,
-                since,
-                released,
-            } => {
-                let backed = (view.position - from).norm();
-                let held_again = released && view.braking;
-                self.phase = if view.speed > AT_REST && !view.braking {
-                    // Rolling forwards on its own: the brake let go and the
-                    // way ahead was clear (the screen is late).
-                    Phase::Driving { held_since: None }
-                } else if backed >= self.distance || held_again || now - since >= BACK_FOR_MAX_S {
-                    Phase::Stopping
-                } else {
-                    Phase::Backing {
-                        from,
-                        since,
-                        released: released || !view.braking,
-                    }
-                };
-            }
-            Phase::Stopping => {
-                if at_rest && !view.braking {
-                    self.phase = Phase::Driving { held_since: None };
-                }
-            }
-        }
+        self.phase = self.next_phase(now, view);
         match self.phase {
             Phase::Driving { .. } => driving,
             Phase::Backing { .. } => {
                 let error = BACK_SPEED + view.speed.min(0.0);
                 DriverInput {
-                    // Wheels the other way: backing, the nose swings to
-                    // where the operator wanted to steer.
-                    steering: -driving.steering,
+                    // Straight back: turned wheels swing the nose or the
+                    // side into what stopped the car.
+                    steering: 0.0,
                     throttle: (0.3 * error + 0.1).clamp(0.0, 0.4),
                     brake: 0.0,
                     reverse: true,
@@ -159,6 +135,64 @@ impl Recovery {
             },
         }
     }
+
+    fn next_phase(&mut self, now: f64, view: &View) -> Phase {
+        let at_rest = view.speed.abs() < AT_REST;
+        match self.phase {
+            Phase::Driving { stop } => {
+                let stop = match stop {
+                    Some(stop) if (view.position - stop.at).norm() > STUCK_WITHIN_M => None,
+                    Some(mut stop) => {
+                        if stop.pressed_again.is_none() && view.brakes > stop.brakes {
+                            stop.pressed_again = Some(now);
+                        }
+                        Some(stop)
+                    }
+                    None => (view.braking && at_rest).then_some(Stop {
+                        at: view.position,
+                        brakes: view.brakes,
+                        pressed_again: None,
+                    }),
+                };
+                match stop.and_then(|s| s.pressed_again) {
+                    Some(seen) if now - seen >= DECIDE_S => {
+                        self.backups += 1;
+                        Phase::Backing {
+                            from: view.position,
+                            since: now,
+                            rolled_back: false,
+                        }
+                    }
+                    _ => Phase::Driving { stop },
+                }
+            }
+            Phase::Backing {
+                from,
+                since,
+                rolled_back,
+            } => {
+                let backed = (view.position - from).norm();
+                if view.speed > AT_REST && !view.braking {
+                    // Rolling forwards on its own: the brake let go and the
+                    // way ahead was clear (the screen is late).
+                    Phase::Driving { stop: None }
+                } else if backed >= self.distance
+                    || (rolled_back && view.braking)
+                    || now - since >= BACK_FOR_MAX_S
+                {
+                    Phase::Stopping
+                } else {
+                    Phase::Backing {
+                        from,
+                        since,
+                        rolled_back: rolled_back || view.speed < -AT_REST,
+                    }
+                }
+            }
+            Phase::Stopping if at_rest => Phase::Driving { stop: None },
+            Phase::Stopping => Phase::Stopping,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -170,12 +204,13 @@ mod tests {
         wheelbase: 2.9,
     };
 
-    fn view(x: f64, speed: f64, braking: bool) -> View {
+    fn view(x: f64, speed: f64, braking: bool, brakes: u64) -> View {
         View {
             position: Point2::new(x, 0.0),
             yaw: 0.0,
             speed,
             braking,
+            brakes,
         }
     }
 
@@ -186,53 +221,73 @@ mod tests {
         reverse: false,
     };
 
-    #[test]
-    fn held_at_rest_it_backs_up_a_turning_radius_with_the_wheels_the_other_way_then_drives_on() {
+    /// An operator whose car was stopped at x = 0 and pressed again there,
+    /// seen at `pressed_again`.
+    fn stuck(pressed_again: f64) -> Recovery {
         let mut recovery = Recovery::new(&CAR);
+        assert_eq!(
+            recovery.step(0.0, Some(&view(0.0, 3.0, true, 1)), FORWARD),
+            FORWARD
+        );
+        assert_eq!(
+            recovery.step(0.5, Some(&view(0.0, 0.0, true, 1)), FORWARD),
+            FORWARD
+        );
+        assert_eq!(
+            recovery.step(3.5, Some(&view(0.05, 0.2, false, 1)), FORWARD),
+            FORWARD
+        );
+        let again = view(0.1, 0.0, true, 2);
+        assert_eq!(recovery.step(pressed_again, Some(&again), FORWARD), FORWARD);
+        recovery
+    }
+
+    #[test]
+    fn stuck_it_backs_up_straight_a_turning_radius_then_drives_on() {
+        let mut recovery = stuck(3.6);
         let radius = 2.9 / 0.6_f64.tan();
         assert!((recovery.distance - radius).abs() < 1e-12);
-        // Braking while still rolling, then at rest: it waits 1.5 s.
+        // A reaction time after the second press.
         assert_eq!(
-            recovery.step(0.0, Some(&view(0.0, 3.0, true)), FORWARD),
+            recovery.step(5.0, Some(&view(0.1, 0.0, true, 2)), FORWARD),
             FORWARD
         );
-        assert_eq!(
-            recovery.step(0.5, Some(&view(0.0, 0.0, true)), FORWARD),
-            FORWARD
-        );
-        assert_eq!(
-            recovery.step(1.9, Some(&view(0.0, 0.0, true)), FORWARD),
-            FORWARD
-        );
-        let back = recovery.step(2.0, Some(&view(0.0, 0.0, true)), FORWARD);
+        let back = recovery.step(5.2, Some(&view(0.1, 0.0, true, 2)), FORWARD);
         assert!(
             back.reverse && back.throttle > 0.0 && back.brake == 0.0,
             "{back:?}"
         );
-        assert_eq!(back.steering, -FORWARD.steering);
+        assert_eq!(back.steering, 0.0, "straight back");
         assert_eq!(recovery.backups(), 1);
         // Backing at walking pace: no more throttle than it needs.
-        let cruising = recovery.step(3.0, Some(&view(-1.0, -1.0, false)), FORWARD);
+        let cruising = recovery.step(6.0, Some(&view(-1.0, -1.0, false, 2)), FORWARD);
         assert!(cruising.reverse && cruising.throttle < back.throttle);
         // A turning radius behind: brake, shift into drive, and on.
-        let stop = recovery.step(8.0, Some(&view(-radius - 0.1, -1.0, false)), FORWARD);
+        let stop = recovery.step(
+            11.0,
+            Some(&view(0.1 - radius - 0.1, -1.0, false, 2)),
+            FORWARD,
+        );
         assert!(
             !stop.reverse && stop.brake == 1.0 && stop.throttle == 0.0,
             "{stop:?}"
         );
         assert!(!recovery.driving());
-        let on = recovery.step(9.0, Some(&view(-radius - 0.3, 0.0, false)), FORWARD);
+        let on = recovery.step(12.0, Some(&view(-radius - 0.3, 0.0, false, 2)), FORWARD);
         assert_eq!(on, FORWARD);
         assert!(recovery.driving());
     }
 
     #[test]
-    fn a_brake_that_releases_before_the_decision_is_driven_through() {
+    fn a_brake_that_lets_the_car_drive_on_is_driven_through() {
         let mut recovery = Recovery::new(&CAR);
-        recovery.step(0.0, Some(&view(0.0, 0.0, true)), FORWARD);
-        recovery.step(1.0, Some(&view(0.0, 0.0, false)), FORWARD);
+        recovery.step(0.0, Some(&view(0.0, 0.0, true, 1)), FORWARD);
+        recovery.step(3.0, Some(&view(0.0, 0.0, true, 1)), FORWARD);
+        recovery.step(4.0, Some(&view(2.0, 3.0, false, 1)), FORWARD);
+        // Pressed again further on, while moving: a new stop, not stuck.
+        recovery.step(6.0, Some(&view(10.0, 0.0, true, 2)), FORWARD);
         assert_eq!(
-            recovery.step(2.0, Some(&view(0.0, 0.0, true)), FORWARD),
+            recovery.step(9.0, Some(&view(10.0, 0.0, true, 2)), FORWARD),
             FORWARD
         );
         assert_eq!(recovery.backups(), 0);
@@ -240,42 +295,44 @@ mod tests {
 
     #[test]
     fn something_behind_ends_the_back_up() {
-        let mut recovery = Recovery::new(&CAR);
-        recovery.step(0.0, Some(&view(0.0, 0.0, true)), FORWARD);
-        recovery.step(1.5, Some(&view(0.0, 0.0, true)), FORWARD);
-        // Still the brake of the stop forwards, then released, then held
-        // again behind.
+        let mut recovery = stuck(3.6);
+        // Still the brake of the stop forwards, pressed again there, then
+        // rolling back, then held again behind.
         assert!(
             recovery
-                .step(2.0, Some(&view(0.0, 0.0, true)), FORWARD)
+                .step(5.2, Some(&view(0.1, 0.0, true, 2)), FORWARD)
                 .reverse
         );
         assert!(
             recovery
-                .step(4.0, Some(&view(0.0, 0.0, true)), FORWARD)
+                .step(6.0, Some(&view(0.1, 0.0, false, 2)), FORWARD)
                 .reverse
         );
         assert!(
             recovery
-                .step(5.0, Some(&view(-0.5, -0.8, false)), FORWARD)
+                .step(7.0, Some(&view(0.1, 0.0, true, 3)), FORWARD)
                 .reverse
         );
-        let stop = recovery.step(5.5, Some(&view(-0.6, 0.0, true)), FORWARD);
+        assert!(
+            recovery
+                .step(8.0, Some(&view(-0.5, -0.8, false, 3)), FORWARD)
+                .reverse
+        );
+        let stop = recovery.step(8.5, Some(&view(-0.6, 0.0, true, 4)), FORWARD);
         assert_eq!(stop.brake, 1.0);
         assert!(!stop.reverse);
     }
 
     #[test]
     fn a_car_seen_rolling_forwards_calls_the_back_up_off() {
-        let mut recovery = Recovery::new(&CAR);
-        recovery.step(0.0, Some(&view(0.0, 0.0, true)), FORWARD);
+        let mut recovery = stuck(3.6);
         assert!(
             recovery
-                .step(1.5, Some(&view(0.0, 0.0, true)), FORWARD)
+                .step(5.2, Some(&view(0.1, 0.0, true, 2)), FORWARD)
                 .reverse
         );
         assert_eq!(
-            recovery.step(2.0, Some(&view(0.5, 1.5, false)), FORWARD),
+            recovery.step(5.5, Some(&view(0.5, 1.5, false, 2)), FORWARD),
             FORWARD
         );
         assert!(recovery.driving());

@@ -228,6 +228,7 @@ impl StationCore {
             yaw: s.world_from_vehicle.yaw,
             speed: s.speed,
             braking: !s.safeguards.braking.is_empty(),
+            brakes: s.safeguards.emergency_brakes,
         })
     }
 

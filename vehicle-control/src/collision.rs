@@ -6,7 +6,9 @@
 //! After Autoware's `autoware_autonomous_emergency_braking` and
 //! `obstacle_collision_checker`: the path is the followed plan in PTGC and,
 //! in DC, the arc the steering now applied drives; the footprint is the
-//! body widened by a margin; the stopping distance is RSS-style,
+//! body widened by Autoware AEB's `expand_width`, 0.1 m a side (0.3 m
+//! before: the study's PTGC laps at 1000 ms that lost their validity to
+//! 6–13 brakes hit nothing with no brake at all); the stopping distance is RSS-style,
 //! v·t_resp + v²/(2·a) + margin. Autoware's AEB takes t_resp = 1 s and
 //! a = 3 m/s² (a person's reaction and a comfortable stop); here the
 //! vehicle's own brake acts with only the LiDAR's period and the brake's
@@ -42,7 +44,8 @@ pub struct CollisionConfig {
     pub min_height_m: f64,
     /// Points higher than this pass over the car (a sign, a branch), m.
     pub max_height_m: f64,
-    /// The car's body widened by 0.3 m on each side.
+    /// The car's body widened by 0.1 m on each side (Autoware AEB's
+    /// `expand_width`).
     pub footprint: Footprint,
     /// Arc length between the footprint's poses along the path, m.
     pub step_m: f64,
@@ -63,7 +66,7 @@ impl CollisionConfig {
         Self {
             min_height_m: 0.3,
             max_height_m: params.body_size[2] + 0.5,
-            footprint: Footprint::of(params, 0.3),
+            footprint: Footprint::of(params, 0.1),
             step_m: 0.25,
             response_s: 0.35,
             decel: 4.0,
@@ -91,6 +94,10 @@ pub struct Footprint {
     pub rear_m: f64,
     /// Half the width with the margin, m.
     pub half_width_m: f64,
+    /// The margin in that, m (absent in recordings made before it was
+    /// kept: 0, the footprint as it was checked then).
+    #[serde(default)]
+    pub margin_m: f64,
 }
 
 impl Footprint {
@@ -101,6 +108,7 @@ impl Footprint {
             front_m: params.body_center_ahead_of_rear_axle + length / 2.0,
             rear_m: params.body_center_ahead_of_rear_axle - length / 2.0,
             half_width_m: width / 2.0 + margin_m,
+            margin_m,
         }
     }
 
@@ -114,6 +122,16 @@ impl Footprint {
             front_m: -self.rear_m,
             rear_m: -self.front_m,
             half_width_m: self.half_width_m,
+            margin_m: self.margin_m,
+        }
+    }
+
+    /// The body alone, without the margin.
+    fn body(&self) -> Self {
+        Self {
+            half_width_m: self.half_width_m - self.margin_m,
+            margin_m: 0.0,
+            ..*self
         }
     }
 
@@ -305,12 +323,50 @@ fn height_above(plane: &Vector3<f64>, point: &Vector3<f64>) -> f64 {
 }
 
 /// How far the bumper can go along `path` before `footprint` first covers
-/// one of `obstacles`, m; `None` where it covers none.
+/// one of `obstacles`, m; `None` where it covers none. An object the
+/// footprint covers already where the path starts is beside the car,
+/// within the margin (a car the brake stopped next to a pole, say): it is
+/// checked against the body alone, so the car may drive past it but not
+/// into it — with the margin the car could move neither way.
 pub fn first_hit(
     path: &[PathPose],
     footprint: &Footprint,
     obstacles: &[Point2<f64>],
 ) -> Option<f64> {
+    let Some(start) = path.first() else {
+        return None;
+    };
+    let (beside, ahead): (Vec<Point2<f64>>, Vec<Point2<f64>>) = obstacles
+        .iter()
+        .partition(|p| footprint.covers(&local_to(&start.pose, p)).is_some());
+    let body = footprint.body();
+    [
+        first_cover(path, footprint, &ahead),
+        first_cover(path, &body, &beside),
+    ]
+    .into_iter()
+    .flatten()
+    .min_by(f64::total_cmp)
+}
+
+/// `p` in the frame of `pose`.
+fn local_to(pose: &PlanarState, p: &Point2<f64>) -> Point2<f64> {
+    let local = PlanarState {
+        x: p.x,
+        y: p.y,
+        yaw: 0.0,
+        speed: 0.0,
+    }
+    .in_frame_of(pose);
+    Point2::new(local.x, local.y)
+}
+
+/// How far the bumper can go along `path` before `footprint` first covers
+/// one of `obstacles`, m.
+fn first_cover(path: &[PathPose], footprint: &Footprint, obstacles: &[Point2<f64>]) -> Option<f64> {
+    if obstacles.is_empty() {
+        return None;
+    }
     let reach = footprint
         .front_m
         .max(-footprint.rear_m)
@@ -319,16 +375,7 @@ pub fn first_hit(
         obstacles
             .iter()
             .filter(|p| (p.x - at.pose.x).hypot(p.y - at.pose.y) <= reach)
-            .filter_map(|p| {
-                let local = PlanarState {
-                    x: p.x,
-                    y: p.y,
-                    yaw: 0.0,
-                    speed: 0.0,
-                }
-                .in_frame_of(&at.pose);
-                footprint.covers(&Point2::new(local.x, local.y))
-            })
+            .filter_map(|p| footprint.covers(&local_to(&at.pose, p)))
             .map(|behind| (at.s - behind).max(0.0))
             .min_by(f64::total_cmp)
     })

@@ -274,8 +274,35 @@ fn the_mirrored_footprint_leads_with_the_rear_bumper() {
     let f = footprint();
     let m = f.mirrored();
     assert_eq!(
-        (m.front_m, m.rear_m, m.half_width_m),
-        (-f.rear_m, -f.front_m, f.half_width_m)
+        (m.front_m, m.rear_m, m.half_width_m, m.margin_m),
+        (-f.rear_m, -f.front_m, f.half_width_m, f.margin_m)
     );
     assert_eq!(m.mirrored(), f);
+}
+
+#[test]
+fn an_object_already_beside_the_car_within_the_margin_is_passed_but_not_driven_into() {
+    let f = footprint();
+    // A pole 0.15 m from the car's left side, level with its middle.
+    let pole = [Point2::new(
+        (f.front_m + f.rear_m) / 2.0,
+        f.half_width_m - f.margin_m + 0.15,
+    )];
+    assert_eq!(
+        first_hit(&arc(0.0, 10.0, 0.25), &f, &pole),
+        None,
+        "straight on: past it"
+    );
+    assert_eq!(
+        first_hit(&arc(-0.1, 10.0, 0.25), &f, &pole),
+        None,
+        "turning away"
+    );
+    let into = first_hit(&arc(0.2, 10.0, 0.25), &f, &pole);
+    assert!(into.is_some(), "turning into it");
+    // The same pole 0.15 m further out is met by the margin on the way.
+    let approached = [Point2::new(f.front_m + 3.0, f.half_width_m - 0.1)];
+    assert!(
+        first_hit(&arc(0.0, 10.0, 0.25), &f, &approached).is_some_and(|d| (d - 3.0).abs() <= 0.25)
+    );
 }
