@@ -908,7 +908,7 @@ fn print_lap(config: &RunConfig, result: &RunResult) {
         .collect();
     let at = |q: f64| percentile(&measured, q).map_or("–".to_owned(), |d| format!("{d:.0}"));
     println!(
-        "{} {:?}: TCT {:.1} s, D2C {:.1} m², SE {:.2}°, mean speed {:.1} km/h, off road {:.1} s (longest {:.1} s), collisions {}, emergency brakes {}, plans refused {}, measured t_d p50 {} ms p95 {} ms max {} ms, {} commands rejected",
+        "{} {:?}: TCT {:.1} s, D2C {:.1} m², SE {:.2}°, mean speed {:.1} km/h, off road {:.1} s (longest {:.1} s), collisions {}, emergency brakes {} (backed up {} times), plans refused {}, measured t_d p50 {} ms p95 {} ms max {} ms, {} commands rejected",
         config.participant.name,
         config.mode,
         m.tct,
@@ -919,6 +919,7 @@ fn print_lap(config: &RunConfig, result: &RunResult) {
         m.longest_off_road,
         m.collisions,
         result.emergency_brakes,
+        result.backups,
         result.plans_refused,
         at(0.5),
         at(0.95),

@@ -276,6 +276,8 @@ pub struct RunResult {
     pub perceived_lag: (f64, f64),
     /// Times the emergency brake was pressed.
     pub emergency_brakes: u64,
+    /// Times the operator backed up from a stop it was stuck in.
+    pub backups: u64,
     /// Plans the plan validator refused.
     pub plans_refused: u64,
 }
@@ -644,6 +646,7 @@ impl LockStep {
             path: self.path,
             fallbacks: fallbacks.map_or(0, FallbackNotices::count),
             emergency_brakes: self.core.emergency_brake().events(),
+            backups: self.operator.backups(),
             plans_refused: self.core.plans_refused().total(),
             perceived_lag: {
                 let (steering, pedals, n) = self.lag_sums;

@@ -333,9 +333,7 @@ pub fn first_hit(
     footprint: &Footprint,
     obstacles: &[Point2<f64>],
 ) -> Option<f64> {
-    let Some(start) = path.first() else {
-        return None;
-    };
+    let start = path.first()?;
     let (beside, ahead): (Vec<Point2<f64>>, Vec<Point2<f64>>) = obstacles
         .iter()
         .partition(|p| footprint.covers(&local_to(&start.pose, p)).is_some());
