@@ -23,8 +23,8 @@
 //!   Transportation Human Factors 2(3): about 1.5 s for an unexpected
 //!   event);
 //! - the car backs up at walking pace, 1 m/s, for one turning radius at
-//!   full lock (L / tan δ_max, 4.9 m for the default car), enough for the
-//!   nose to swing clear;
+//!   full lock (L / tan δ_max, 4.9 m for the default car): room to turn
+//!   away from the object when it drives on;
 //! - it ends sooner where the brake holds the car again (something
 //!   behind) or after 15 s; then the operator brakes to rest, shifts into
 //!   drive and drives on;
