@@ -30,10 +30,7 @@ use protocol::VehicleStamp;
 use serde::{Deserialize, Serialize};
 
 use crate::PlanarState;
-use crate::vehicle::VehicleParams;
-
-/// Below this speed the car is at rest, m/s.
-pub const AT_REST: f64 = 0.1;
+use crate::vehicle::{AT_REST, VehicleParams};
 
 /// How the check sees the world and when it brakes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -49,14 +49,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::vehicle::{Controls, VehicleParams};
+use crate::vehicle::{AT_REST, Controls, VehicleParams};
 
 /// The speeds the limits are given at, m/s (Autoware's
 /// `reference_speed_points`).
 pub const REFERENCE_SPEEDS: [f64; 4] = [0.1, 0.3, 20.0, 30.0];
-
-/// Below this speed the car is at rest for the longitudinal limits, m/s.
-const AT_REST: f64 = 0.1;
 
 /// One limit of the chain, in the order they are applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -67,6 +67,10 @@ impl Default for VehicleParams {
     }
 }
 
+/// Below this speed the car is at rest, m/s: where the gate grants a reset,
+/// the emergency brake lets go and the gear may change.
+pub const AT_REST: f64 = 0.1;
+
 /// What the driver (or the tracker) asks of the car.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Controls {

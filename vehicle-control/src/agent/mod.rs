@@ -43,7 +43,7 @@ use crate::aligner::{
     AlignedCommand, Aligner, AlignerConfig, HistoryError, Rejection, RejectionCounts,
 };
 use crate::bev::Bev;
-use crate::collision::{self, AT_REST, CollisionConfig, Direction, EmergencyBrake, PathPose};
+use crate::collision::{self, CollisionConfig, Direction, EmergencyBrake, PathPose};
 use crate::envelope::{Clamped, Limit};
 use crate::gate::{GateConfig, LeaseChange, Motion, SafetyGate};
 use crate::history::StateSample;
@@ -51,7 +51,7 @@ use crate::history::{CommandInput, PredictorInput};
 use crate::plan_check::{self, PlanLimits, PlanRejection, RefusalCounts};
 use crate::predictor::{Horizon, PredictError, Predictor};
 use crate::stanley::{Stanley, StanleyConfig, StanleyError, Tracking, sample};
-use crate::vehicle::{CarState, Controls, VehicleParams};
+use crate::vehicle::{AT_REST, CarState, Controls, VehicleParams};
 
 /// What is new at every start of the vehicle's software. The caller draws
 /// both from the operating system's randomness (the lock-step lab uses

@@ -48,14 +48,12 @@ use protocol::{
 };
 
 use crate::envelope::{Clamped, Envelope, EnvelopeConfig};
-use crate::vehicle::{Controls, VehicleParams};
+use crate::vehicle::{AT_REST, Controls, VehicleParams};
 
 mod handover;
 
 use handover::{Help, Offer};
 
-/// Below this speed the car counts as at rest, m/s.
-const AT_REST: f64 = 0.1;
 /// Extra brake pedal per m/s² the minimal-risk stop falls short of its
 /// deceleration.
 const STOP_BRAKE_GAIN: f64 = 0.15;
